@@ -1,0 +1,30 @@
+# Every target creates the virtual environment when it is missing.
+PYTHON ?= python3
+VENV ?= .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: setup run test lint bench clean
+
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e ".[dev]"
+	touch $(STAMP)
+
+setup: $(STAMP)  ## create .venv and install qdmod with its dev tools
+
+run: $(STAMP)  ## the main job: a short MAP-Elites run
+	$(BIN)/qdmod run --strategy map-elites --task sphere --evaluations 20000 --seed 1 --out runs/quickstart
+
+test: $(STAMP)  ## the test suite
+	$(BIN)/python -m pytest -q
+
+lint: $(STAMP)
+	$(BIN)/ruff check .
+
+bench: $(STAMP)  ## performance benchmarks (print their figures)
+	$(BIN)/python benchmarks/bench_sphere_overhead.py
+
+clean:
+	rm -rf $(VENV) runs .pytest_cache
