@@ -1,0 +1,196 @@
+"""Columnar batches of individuals.
+
+A batch is a set of parallel arrays, as in pyribs: one row per individual. Strategies
+create offspring batches (genomes, parents, operators); the Optimizer assigns ids and
+births and fills in the evaluation (fitness, descriptors, status, error).
+
+Genomes are a numpy array whose first axis is the batch: ``(n, dim)`` floats for real
+vectors, ``(n,)`` with ``dtype=object`` for any other genome type (trees, dicts ...).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields, replace
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+#: Parent id meaning "no parent".
+NO_PARENT = -1
+
+#: Status of an evaluation that produced finite fitness and descriptors.
+OK = "ok"
+#: Status of an evaluation that raised or returned non-finite values.
+FAILED = "failed"
+#: Status of an evaluation whose physics went wrong (set by simulation tasks).
+UNSTABLE = "unstable"
+
+
+def object_array(items: list[Any] | tuple[Any, ...]) -> np.ndarray:
+    """Builds a 1-D object array element-wise (never lets numpy broadcast nested data).
+
+    Parameters
+    ----------
+    items : sequence
+        Any Python objects, e.g. genomes.
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape ``(len(items),)``, ``dtype=object``.
+    """
+    out = np.empty(len(items), dtype=object)
+    for i, item in enumerate(items):
+        out[i] = item
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class Individuals:
+    """A batch of individuals, stored column by column.
+
+    Attributes
+    ----------
+    genomes : numpy.ndarray
+        ``(n, ...)`` genomes; see the module docstring.
+    parents : numpy.ndarray
+        ``(n, 2)`` int64 parent ids, :data:`NO_PARENT` where there is none.
+    operators : numpy.ndarray
+        ``(n,)`` str, the operator that made each individual ("init", "mutation",
+        "crossover", ...).
+    ids : numpy.ndarray or None
+        ``(n,)`` int64 unique ids, assigned by the Optimizer.
+    births : numpy.ndarray or None
+        ``(n,)`` int64, the number of evaluations done when the individual was created.
+    fitness : numpy.ndarray or None
+        ``(n,)`` float64; NaN where the evaluation failed.
+    descriptors : numpy.ndarray or None
+        ``(n, d)`` float64; NaN where the evaluation failed.
+    status : numpy.ndarray or None
+        ``(n,)`` str: :data:`OK`, :data:`FAILED` or :data:`UNSTABLE`.
+    errors : numpy.ndarray or None
+        ``(n,)`` object, the error text of failed evaluations, else None.
+    """
+
+    genomes: np.ndarray
+    parents: np.ndarray
+    operators: np.ndarray
+    ids: np.ndarray | None = None
+    births: np.ndarray | None = None
+    fitness: np.ndarray | None = None
+    descriptors: np.ndarray | None = None
+    status: np.ndarray | None = None
+    errors: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        n = len(self.genomes)
+        if self.parents.shape != (n, 2):
+            raise ValueError(f"parents must have shape ({n}, 2), got {self.parents.shape}")
+        if self.operators.shape != (n,):
+            raise ValueError(f"operators must have shape ({n},), got {self.operators.shape}")
+        for f in fields(self)[3:]:
+            value = getattr(self, f.name)
+            if value is not None and len(value) != n:
+                raise ValueError(f"{f.name} has {len(value)} rows, genomes have {n}")
+
+    @classmethod
+    def offspring(
+        cls,
+        genomes: np.ndarray,
+        parents: np.ndarray | None = None,
+        operators: np.ndarray | str = "init",
+    ) -> Individuals:
+        """Makes a batch of new, unevaluated individuals, as a strategy's ``ask`` does.
+
+        Parameters
+        ----------
+        genomes : numpy.ndarray
+            ``(n, ...)`` genomes.
+        parents : numpy.ndarray, optional
+            ``(n,)`` or ``(n, 2)`` parent ids; None means no parents.
+        operators : numpy.ndarray or str
+            One operator name per individual, or one name for all.
+        """
+        n = len(genomes)
+        if parents is None:
+            parent_ids = np.full((n, 2), NO_PARENT, dtype=np.int64)
+        else:
+            parent_ids = np.asarray(parents, dtype=np.int64)
+            if parent_ids.ndim == 1:
+                parent_ids = np.stack([parent_ids, np.full(n, NO_PARENT)], axis=1)
+        if isinstance(operators, str):
+            ops = np.full(n, operators, dtype=object)
+        else:
+            ops = np.asarray(operators, dtype=object)
+        return cls(genomes=genomes, parents=parent_ids, operators=ops)
+
+    def __len__(self) -> int:
+        return len(self.genomes)
+
+    @property
+    def evaluated(self) -> bool:
+        """Whether fitness, descriptors and status are filled in."""
+        return self.status is not None
+
+    @property
+    def ok(self) -> np.ndarray:
+        """``(n,)`` bool mask of individuals whose evaluation succeeded."""
+        if self.status is None:
+            raise ValueError("this batch has not been evaluated yet")
+        return self.status == OK
+
+    def with_(self, **columns: Any) -> Individuals:
+        """Returns a copy with some columns replaced (the batch itself is immutable)."""
+        return replace(self, **columns)
+
+    def take(self, index: np.ndarray | slice) -> Individuals:
+        """Returns the rows selected by an integer array, a bool mask or a slice."""
+        columns = {
+            f.name: getattr(self, f.name)[index]
+            for f in fields(self)
+            if getattr(self, f.name) is not None
+        }
+        return Individuals(**columns)
+
+    @staticmethod
+    def concat(batches: list[Individuals]) -> Individuals:
+        """Concatenates batches row-wise; a column is kept only if every batch has it."""
+        if not batches:
+            raise ValueError("cannot concatenate an empty list of batches")
+        columns = {}
+        for f in fields(Individuals):
+            values = [getattr(b, f.name) for b in batches]
+            if all(v is not None for v in values):
+                columns[f.name] = np.concatenate(values)
+        return Individuals(**columns)
+
+    def to_frame(self, descriptor_names: list[str] | None = None) -> pd.DataFrame:
+        """The batch as a DataFrame: one row per individual, one column per field.
+
+        Descriptors are split into one column per descriptor (named by
+        ``descriptor_names``, default ``descriptor_0`` ...); parents into ``parent_0``
+        and ``parent_1``; genomes are kept, one Python object per row, in ``genome``.
+        """
+        frame: dict[str, Any] = {}
+        if self.ids is not None:
+            frame["id"] = self.ids
+        frame["parent_0"] = self.parents[:, 0]
+        frame["parent_1"] = self.parents[:, 1]
+        frame["operator"] = self.operators
+        if self.births is not None:
+            frame["birth"] = self.births
+        if self.fitness is not None:
+            frame["fitness"] = self.fitness
+        if self.descriptors is not None:
+            names = descriptor_names or [
+                f"descriptor_{j}" for j in range(self.descriptors.shape[1])
+            ]
+            for j, name in enumerate(names):
+                frame[name] = self.descriptors[:, j]
+        if self.status is not None:
+            frame["status"] = self.status
+        if self.errors is not None:
+            frame["error"] = self.errors
+        frame["genome"] = object_array(list(self.genomes))
+        return pd.DataFrame(frame)

@@ -1,0 +1,17 @@
+"""Strategies: MAP-Elites, NSGA-II and a generational GA, plus the plugin registry."""
+
+from qdmod.strategies.base import Strategy
+from qdmod.strategies.registry import (
+    available_strategies,
+    make_strategy,
+    register_strategy,
+    strategy_class,
+)
+
+__all__ = [
+    "Strategy",
+    "available_strategies",
+    "make_strategy",
+    "register_strategy",
+    "strategy_class",
+]

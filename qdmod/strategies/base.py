@@ -1,0 +1,87 @@
+"""The Strategy protocol: how an algorithm meets the Optimizer."""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import Any, ClassVar
+
+import numpy as np
+from ribs.archives import GridArchive
+
+from qdmod.individuals import Individuals
+from qdmod.task import Task
+
+
+class Strategy(ABC):
+    """An optimisation algorithm in ask/tell form, blind to genomes and evaluation.
+
+    A strategy never evaluates and never assigns ids. The Optimizer calls, in order::
+
+        strategy.setup(task, seed)          # once
+        batch = strategy.ask()              # Individuals: genomes, parents, operators
+        ...                                 # Optimizer assigns ids, evaluates
+        strategy.tell(evaluated_batch)      # same rows, with ids, fitness, descriptors,
+                                            # status; failed rows have status != "ok"
+
+    Constructors only store parameters (scikit-learn style); :meth:`setup` builds the
+    state. A new strategy is one file: subclass this, implement the four abstract
+    members, and decorate it with :func:`qdmod.strategies.register_strategy`.
+
+    Parameters
+    ----------
+    batch_size : int
+        Individuals per batch after the first.
+    init_size : int
+        Individuals in the first batch (the random initial population).
+    """
+
+    #: Registered name; set by :func:`~qdmod.strategies.register_strategy`.
+    name: ClassVar[str] = "strategy"
+
+    def __init__(self, *, batch_size: int, init_size: int) -> None:
+        self.batch_size = batch_size
+        self.init_size = init_size
+
+    def _validate(self) -> None:
+        """Checks the parameters; called by :meth:`setup`, raises ``ValueError``."""
+        for name in ("batch_size", "init_size"):
+            value = getattr(self, name)
+            if not isinstance(value, int | np.integer) or value < 1:
+                raise ValueError(f"{name} must be a positive integer, got {value!r}")
+
+    @abstractmethod
+    def setup(self, task: Task, seed: np.random.SeedSequence) -> None:
+        """Binds the strategy to a task; every random generator derives from ``seed``."""
+
+    @abstractmethod
+    def ask(self) -> Individuals:
+        """The next batch to evaluate: ``init_size`` rows first, then ``batch_size``."""
+
+    @abstractmethod
+    def tell(self, batch: Individuals) -> None:
+        """Takes the evaluated batch returned by the last :meth:`ask`."""
+
+    @property
+    @abstractmethod
+    def archive(self) -> GridArchive:
+        """The elites over the task's descriptor grid (a real pyribs ``GridArchive``).
+
+        Population-based strategies return their population projected into the grid
+        (best fitness per cell), so all strategies are compared on the same metrics.
+        """
+
+    @abstractmethod
+    def population(self) -> Individuals:
+        """The current population (the archive's elites for archive-based strategies)."""
+
+    def population_extras(self) -> dict[str, np.ndarray]:
+        """Strategy-specific per-individual columns for :meth:`population` (e.g. curiosity)."""
+        return {}
+
+    def params(self) -> dict[str, Any]:
+        """The constructor parameters (JSON-serialisable), as saved with a run."""
+        return {k: v for k, v in vars(self).items() if not k.startswith("_")}
+
+    def __repr__(self) -> str:
+        args = ", ".join(f"{k}={v!r}" for k, v in self.params().items())
+        return f"{type(self).__name__}({args})"

@@ -1,0 +1,32 @@
+"""Projection of a population into the task's grid, for population-based strategies."""
+
+from __future__ import annotations
+
+from ribs.archives import GridArchive
+
+from qdmod.descriptor_space import DescriptorSpace
+from qdmod.individuals import Individuals
+from qdmod.representation import Representation
+
+
+def project_population(
+    population: Individuals, space: DescriptorSpace, representation: Representation
+) -> GridArchive:
+    """A ``GridArchive`` holding the best individual of ``population`` in each cell.
+
+    Failed individuals are left out. The archive stores ids, parents, births and
+    operators like every qdmod archive.
+    """
+    archive = space.make_archive(representation.solution_dim, representation.solution_dtype)
+    ok = population.take(population.ok)
+    if len(ok):
+        archive.add(
+            ok.genomes,
+            ok.fitness,
+            ok.descriptors,
+            id=ok.ids,
+            parents=ok.parents,
+            birth=ok.births,
+            operator=ok.operators,
+        )
+    return archive
