@@ -1,6 +1,7 @@
 """Strategies: MAP-Elites, NSGA-II and a generational GA, plus the plugin registry."""
 
 from qdmod.strategies.base import Strategy
+from qdmod.strategies.map_elites import MapElites
 from qdmod.strategies.registry import (
     available_strategies,
     make_strategy,
@@ -9,6 +10,7 @@ from qdmod.strategies.registry import (
 )
 
 __all__ = [
+    "MapElites",
     "Strategy",
     "available_strategies",
     "make_strategy",

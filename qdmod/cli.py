@@ -1,0 +1,124 @@
+"""The ``qdmod`` command."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import NoReturn
+
+import qdmod
+from qdmod.strategies.registry import available_strategies
+from qdmod.task import Task
+
+#: Task factories of ``qdmod run --task``; each takes the parsed arguments.
+TASKS: dict[str, Callable[[argparse.Namespace], Task]] = {
+    "sphere": lambda a: qdmod.tasks.Sphere(dim=a.dim or 100),
+    "arm": lambda a: qdmod.tasks.Arm(dof=a.dim or 20),
+}
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
+    return value
+
+
+def _non_negative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {value}")
+    return value
+
+
+def _strategy_name(text: str) -> str:
+    known = available_strategies()
+    names = set(known) | {alias for aliases in known.values() for alias in aliases}
+    if text.strip().lower().replace("_", "-") not in names:
+        valid = ", ".join(sorted(names))
+        raise argparse.ArgumentTypeError(f"unknown strategy {text!r} (valid: {valid})")
+    return text
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line, not a usage block."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the ``qdmod`` command."""
+    parser = _Parser(
+        prog="qdmod", description="Quality-diversity runs and analysis."
+    )
+    parser.add_argument("--version", action="version", version=f"qdmod {qdmod.__version__}")
+    commands = parser.add_subparsers(dest="command", required=True)
+    run = commands.add_parser("run", help="run a strategy on a task and save the results")
+    run.add_argument("--strategy", type=_strategy_name, default="map-elites",
+                     help="map-elites (qdsa), nsga2 (mofd), ga (sofo) or a plugin")
+    run.add_argument("--task", choices=sorted(TASKS), default="sphere")
+    run.add_argument("--dim", type=_positive_int, default=None,
+                     help="sphere dimension (default 100) or arm degrees of freedom (20)")
+    run.add_argument("--evaluations", type=_positive_int, default=20_000)
+    run.add_argument("--batch-size", type=_positive_int, default=None)
+    run.add_argument("--init-size", type=_positive_int, default=None)
+    run.add_argument("--seed", type=_non_negative_int, default=None)
+    run.add_argument("--workers", type=_positive_int, default=1)
+    run.add_argument("--out", type=Path, required=True, help="output directory")
+    run.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    return parser
+
+
+def _run(args: argparse.Namespace) -> int:
+    task = TASKS[args.task](args)
+    params = {
+        name: value
+        for name, value in (("batch_size", args.batch_size), ("init_size", args.init_size))
+        if value is not None
+    }
+    with qdmod.Optimizer(
+        strategy=args.strategy,
+        task=task,
+        seed=args.seed,
+        workers=args.workers,
+        strategy_params=params,
+    ) as opt:
+        result = opt.run(args.evaluations, progress=not args.no_progress)
+    out = result.save(args.out)
+    last = result.metrics.iloc[-1]
+    print(
+        f"{result.config['strategy']} on {args.task}: {int(last.evaluations)} evaluations, "
+        f"best fitness {last.best_fitness:.4g}, coverage {last.coverage:.4f}, "
+        f"QD-score {last.qd_score:.6g} -> {out}"
+    )
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``qdmod`` command; returns the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        if args.command == "run":
+            return _run(args)
+    except (ValueError, TypeError, OSError) as exc:
+        print(f"qdmod: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("qdmod: interrupted", file=sys.stderr)
+        return 130
+    parser.error(f"unknown command {args.command!r}")
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

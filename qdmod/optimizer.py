@@ -1,0 +1,239 @@
+"""The Optimizer: ask -> evaluate -> tell, for every strategy on every task."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterable
+from concurrent.futures import Executor
+from importlib.metadata import version
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from qdmod.callbacks import Callback, ProgressBar
+from qdmod.evaluation.evaluator import Evaluator
+from qdmod.evaluation.validate import validate_evaluations
+from qdmod.individuals import OK, Individuals
+from qdmod.metrics import METRIC_COLUMNS, archive_metrics
+from qdmod.result import Result
+from qdmod.strategies.base import Strategy
+from qdmod.strategies.registry import make_strategy
+from qdmod.task import Evaluations, Task
+
+
+class Optimizer:
+    """Runs a strategy on a task: one call, whatever the strategy.
+
+    ::
+
+        opt = qdmod.Optimizer(strategy="map-elites", task=qdmod.tasks.Sphere(dim=100), seed=1)
+        result = opt.run(evaluations=50_000)
+
+    Swapping the algorithm is one word: ``strategy="nsga2"`` or ``strategy="ga"`` (or the
+    paper's names "qdsa", "mofd", "sofo"), or a configured instance such as
+    ``qdmod.strategies.MapElites(batch_size=100)``.
+
+    The Optimizer owns everything but the algorithm: ids (unique, consecutive from 0),
+    births (evaluations done when an individual was created), evaluation, failure
+    handling, metrics and callbacks. For evaluating elsewhere, use :meth:`ask` and
+    :meth:`tell` directly.
+
+    Parameters
+    ----------
+    strategy : str or Strategy
+        A registered name or alias, or a strategy instance.
+    task : Task
+        The problem.
+    seed : int, optional
+        Seeds every random generator of the run; None draws fresh entropy (recorded in
+        :attr:`config`, so the run can still be repeated).
+    workers : int
+        1: evaluate in this process; N > 1: a local pool of N processes.
+    executor : concurrent.futures.Executor, optional
+        Evaluate on this executor instead (e.g. ``dask.distributed.Client.get_executor()``).
+    strategy_params : dict, optional
+        Constructor parameters when ``strategy`` is a name.
+    callbacks : iterable of Callback
+        Called at the start, after every batch and at the end of :meth:`run`.
+    """
+
+    def __init__(
+        self,
+        strategy: str | Strategy = "map-elites",
+        task: Task | None = None,
+        *,
+        seed: int | None = None,
+        workers: int = 1,
+        executor: Executor | None = None,
+        strategy_params: dict[str, Any] | None = None,
+        callbacks: Iterable[Callback] = (),
+    ) -> None:
+        if not isinstance(task, Task):
+            raise TypeError(f"task must be a qdmod.Task, got {task!r}")
+        if seed is not None and (not isinstance(seed, int | np.integer) or seed < 0):
+            raise ValueError(f"seed must be a non-negative integer or None, got {seed!r}")
+        self.task = task
+        self.strategy = make_strategy(strategy, **(strategy_params or {}))
+        self._seed_sequence = np.random.SeedSequence(seed)
+        self.seed = int(self._seed_sequence.entropy)  # type: ignore[arg-type]
+        self.callbacks = list(callbacks)
+        self.strategy.setup(task, self._seed_sequence.spawn(1)[0])
+        self._evaluator = Evaluator(task, workers=workers, executor=executor)
+        self._next_id = 0
+        self.evaluations = 0
+        self._pending: Individuals | None = None
+        self._metrics: list[dict[str, Any]] = []
+        self._started = 0.0  # wall clock of the first ask()
+
+    @property
+    def config(self) -> dict[str, Any]:
+        """The run's configuration, JSON-serialisable."""
+        return {
+            "strategy": self.strategy.name,
+            "strategy_params": self.strategy.params(),
+            "task": self.task.config(),
+            "representation": self.task.representation.config(),
+            "seed": self.seed,
+            "workers": self._evaluator.workers,
+            "backend": self._evaluator.backend,
+            "versions": {
+                pkg: version(pkg)
+                for pkg in ("qdmod", "ribs", "pymoo", "deap", "numpy")
+            },
+        }
+
+    def ask(self) -> Individuals:
+        """The next batch to evaluate, with ids and births assigned.
+
+        Raises ``RuntimeError`` if the previous batch has not been told yet.
+        """
+        if self._pending is not None:
+            raise RuntimeError("ask() called twice: tell() the pending batch first")
+        if self._next_id == 0:
+            self._started = time.perf_counter()
+        batch = self.strategy.ask()
+        n = len(batch)
+        ids = np.arange(self._next_id, self._next_id + n, dtype=np.int64)
+        births = np.full(n, self.evaluations, dtype=np.int64)
+        self._next_id += n
+        self._pending = batch.with_(ids=ids, births=births)
+        return self._pending
+
+    def tell(
+        self,
+        fitness: np.ndarray,
+        descriptors: np.ndarray,
+        status: np.ndarray | None = None,
+        errors: np.ndarray | None = None,
+    ) -> dict[str, Any]:
+        """Gives the evaluation of the pending batch, row for row; returns its metrics.
+
+        Non-finite fitness or descriptors mark a row failed (it never enters an
+        archive). ``status`` may mark rows "failed" or "unstable" explicitly.
+        """
+        return self._tell(Evaluations(fitness, descriptors, status, errors))
+
+    def _tell(self, evaluations: Evaluations) -> dict[str, Any]:
+        if self._pending is None:
+            raise RuntimeError("tell() called without a pending batch: ask() first")
+        batch = self._pending
+        checked = validate_evaluations(evaluations, len(batch), self.task.descriptor_space.dim)
+        batch = batch.with_(
+            fitness=checked.fitness,
+            descriptors=checked.descriptors,
+            status=checked.status,
+            errors=checked.errors,
+        )
+        self.strategy.tell(batch)
+        self._pending = None
+        self.evaluations += len(batch)
+        row = self._record(batch)
+        for callback in self.callbacks:
+            callback.on_batch(self, batch, row)
+        return row
+
+    def _record(self, batch: Individuals) -> dict[str, Any]:
+        ok = batch.ok
+        row: dict[str, Any] = {
+            "batch": len(self._metrics),
+            "evaluations": self.evaluations,
+            **archive_metrics(self.strategy.archive, self.task.descriptor_space),
+            "batch_size": len(batch),
+            "batch_failed": int(len(batch) - ok.sum()),
+            "batch_best_fitness": float(batch.fitness[ok].max()) if ok.any() else np.nan,
+            "elapsed_s": time.perf_counter() - self._started,
+        }
+        self._metrics.append(row)
+        return row
+
+    def step(self) -> dict[str, Any]:
+        """Asks, evaluates and tells one batch; returns its metrics row."""
+        batch = self.ask()
+        return self._tell(self._evaluator.evaluate(batch.genomes))
+
+    def run(self, evaluations: int, *, progress: bool = False) -> Result:
+        """Runs batches until at least ``evaluations`` evaluations are done in total.
+
+        Batches are never cut, so the run can end up to one batch past the budget.
+        Calling ``run`` again continues the same run up to the new total.
+        """
+        if not isinstance(evaluations, int | np.integer) or evaluations < 1:
+            raise ValueError(f"evaluations must be a positive integer, got {evaluations!r}")
+        callbacks = list(self.callbacks)
+        if progress:
+            callbacks.append(ProgressBar(total=int(evaluations)))
+        saved, self.callbacks = self.callbacks, callbacks
+        try:
+            for callback in callbacks:
+                callback.on_start(self)
+            while self.evaluations < evaluations:
+                self.step()
+            result = self.result()
+            for callback in callbacks:
+                callback.on_end(self, result)
+        finally:
+            self.callbacks = saved
+        return result
+
+    @property
+    def metrics(self) -> pd.DataFrame:
+        """One row per told batch (columns :data:`qdmod.metrics.METRIC_COLUMNS`)."""
+        return pd.DataFrame(self._metrics, columns=list(METRIC_COLUMNS))
+
+    def population(self) -> pd.DataFrame:
+        """The strategy's current population as a DataFrame."""
+        frame = self.strategy.population().to_frame(list(self.task.descriptor_space.names))
+        for name, values in self.strategy.population_extras().items():
+            frame[name] = values
+        return frame
+
+    def result(self) -> Result:
+        """The run so far: archive, metrics, population and configuration."""
+        config = self.config
+        config["evaluations"] = self.evaluations
+        return Result(
+            archive=self.strategy.archive,
+            metrics=self.metrics,
+            population=self.population(),
+            config=config,
+        )
+
+    def close(self) -> None:
+        """Releases the evaluation backend (a process pool this Optimizer started)."""
+        self._evaluator.close()
+
+    def __enter__(self) -> Optimizer:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        return (
+            f"Optimizer(strategy={self.strategy!r}, task={self.task!r}, seed={self.seed}, "
+            f"evaluations={self.evaluations})"
+        )
+
+
+__all__ = ["OK", "Optimizer"]

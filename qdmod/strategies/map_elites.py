@@ -1,0 +1,153 @@
+"""MAP-Elites on a pyribs GridArchive, with the paper's curiosity selection (QDSA)."""
+
+from __future__ import annotations
+
+import numpy as np
+from ribs.archives import GridArchive
+
+from qdmod.individuals import OK, Individuals
+from qdmod.strategies.base import Strategy
+from qdmod.strategies.curiosity_emitter import SELECTIONS, CuriosityEmitter
+from qdmod.strategies.registry import register_strategy
+from qdmod.task import Task
+
+
+@register_strategy("map-elites", aliases=("qdsa", "mapelites", "me"))
+class MapElites(Strategy):
+    """MAP-Elites: an archive of the best individual per descriptor cell.
+
+    The archive is a real ``ribs.archives.GridArchive`` over the task's descriptor
+    grid; offspring come from a :class:`~qdmod.strategies.curiosity_emitter.CuriosityEmitter`.
+    Defaults are the paper's QDSA: initial population 1000, batches of 200, crossover
+    probability 0.2, tournament of 2 on curiosity (+1.0 / -0.5).
+
+    With ``selection="uniform"``, ``init_size=batch_size=540``, ``p_crossover=0`` and
+    the Sphere task's Gaussian representation this is pyribs' own MAP-Elites
+    (``GaussianEmitter``, sigma 0.5, x0 = 0) on its sphere example.
+
+    Parameters
+    ----------
+    batch_size : int
+    init_size : int
+    selection : {"curiosity", "uniform"}
+    tournament_size : int
+        Elites drawn per curiosity tournament.
+    p_crossover : float
+        Probability that a child is a crossover of two parents (then mutated).
+    curiosity_reward, curiosity_penalty : float
+        Curiosity change of a parent whose child is / is not inserted.
+    """
+
+    def __init__(
+        self,
+        *,
+        batch_size: int = 200,
+        init_size: int = 1000,
+        selection: str = "curiosity",
+        tournament_size: int = 2,
+        p_crossover: float = 0.2,
+        curiosity_reward: float = 1.0,
+        curiosity_penalty: float = -0.5,
+    ) -> None:
+        super().__init__(batch_size=batch_size, init_size=init_size)
+        self.selection = selection
+        self.tournament_size = tournament_size
+        self.p_crossover = p_crossover
+        self.curiosity_reward = curiosity_reward
+        self.curiosity_penalty = curiosity_penalty
+
+    def _validate(self) -> None:
+        super()._validate()
+        if self.selection not in SELECTIONS:
+            raise ValueError(f"selection must be one of {SELECTIONS}, got {self.selection!r}")
+        if not isinstance(self.tournament_size, int | np.integer) or self.tournament_size < 1:
+            raise ValueError(
+                f"tournament_size must be a positive integer, got {self.tournament_size!r}"
+            )
+        if not 0.0 <= self.p_crossover <= 1.0:
+            raise ValueError(f"p_crossover must be in [0, 1], got {self.p_crossover!r}")
+        for name in ("curiosity_reward", "curiosity_penalty"):
+            if not np.isfinite(getattr(self, name)):
+                raise ValueError(f"{name} must be finite, got {getattr(self, name)!r}")
+
+    def setup(self, task: Task, seed: np.random.SeedSequence) -> None:
+        """Builds the archive and the emitter for ``task``."""
+        self._validate()
+        archive_seed, emitter_seed = seed.spawn(2)
+        rep = task.representation
+        self._archive = task.descriptor_space.make_archive(
+            rep.solution_dim,
+            rep.solution_dtype,
+            seed=int(archive_seed.generate_state(1)[0]),
+        )
+        self._emitter = CuriosityEmitter(
+            self._archive,
+            representation=rep,
+            batch_size=self.batch_size,
+            init_size=self.init_size,
+            selection=self.selection,
+            tournament_size=self.tournament_size,
+            p_crossover=self.p_crossover,
+            reward=self.curiosity_reward,
+            penalty=self.curiosity_penalty,
+            seed=emitter_seed,
+        )
+
+    @property
+    def emitter(self) -> CuriosityEmitter:
+        """The emitter (its ``curiosity`` array holds every cell's score)."""
+        return self._emitter
+
+    def ask(self) -> Individuals:
+        """Offspring of the archive's elites (random genomes while it is empty)."""
+        return self._emitter.ask_offspring()
+
+    def tell(self, batch: Individuals) -> None:
+        """Adds the successful rows to the archive and credits the parents' curiosity."""
+        ok = batch.ok
+        n = len(batch)
+        inserted = np.zeros(n, dtype=bool)
+        cells = np.zeros(n, dtype=np.int64)
+        if ok.any():
+            good = batch.take(ok)
+            self._archive.add(
+                good.genomes,
+                good.fitness,
+                good.descriptors,
+                id=good.ids,
+                parents=good.parents,
+                birth=good.births,
+                operator=good.operators,
+            )
+            # The real outcome: a child is inserted only if it is its cell's elite now.
+            # After the add every successful child's cell holds an elite (it or a better
+            # one), so retrieve() gives each child's cell index as well.
+            occupied, elites = self._archive.retrieve(good.descriptors)
+            cells[ok] = elites["index"]
+            inserted[ok] = occupied & (elites["id"] == good.ids)
+        self._emitter.tell_outcome(batch.parents, batch.ids, cells, inserted)
+
+    @property
+    def archive(self) -> GridArchive:
+        """The MAP-Elites archive itself."""
+        return self._archive
+
+    def population(self) -> Individuals:
+        """The archive's elites."""
+        data = self._archive.data()
+        n = len(data["index"])
+        return Individuals(
+            genomes=data["solution"],
+            parents=data["parents"],
+            operators=data["operator"],
+            ids=data["id"],
+            births=data["birth"],
+            fitness=data["objective"],
+            descriptors=data["measures"],
+            status=np.full(n, OK, dtype=object),
+            errors=np.full(n, None, dtype=object),
+        )
+
+    def population_extras(self) -> dict[str, np.ndarray]:
+        """Each elite's curiosity score."""
+        return {"curiosity": self._emitter.curiosity[self._archive.data("index")]}
