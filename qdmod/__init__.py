@@ -1,6 +1,6 @@
 """qdmod: a pluggable quality-diversity research library with a modular-robot benchmark."""
 
-from qdmod import strategies, tasks
+from qdmod import representations, strategies, tasks
 from qdmod.callbacks import Callback, ProgressBar
 from qdmod.descriptor_space import DescriptorSpace
 from qdmod.individuals import Individuals
@@ -23,6 +23,7 @@ __all__ = [
     "Result",
     "Task",
     "__version__",
+    "representations",
     "strategies",
     "tasks",
 ]

@@ -132,13 +132,19 @@ class Optimizer:
         Non-finite fitness or descriptors mark a row failed (it never enters an
         archive). ``status`` may mark rows "failed" or "unstable" explicitly.
         """
-        return self._tell(Evaluations(fitness, descriptors, status, errors))
-
-    def _tell(self, evaluations: Evaluations) -> dict[str, Any]:
         if self._pending is None:
             raise RuntimeError("tell() called without a pending batch: ask() first")
+        checked = validate_evaluations(
+            Evaluations(fitness, descriptors, status, errors),
+            len(self._pending),
+            self.task.descriptor_space.dim,
+        )
+        return self._tell(checked)
+
+    def _tell(self, checked: Evaluations) -> dict[str, Any]:
+        """Tells the pending batch its evaluation, already checked by validate_evaluations."""
         batch = self._pending
-        checked = validate_evaluations(evaluations, len(batch), self.task.descriptor_space.dim)
+        assert batch is not None
         batch = batch.with_(
             fitness=checked.fitness,
             descriptors=checked.descriptors,

@@ -1,6 +1,7 @@
 """Strategies: MAP-Elites, NSGA-II and a generational GA, plus the plugin registry."""
 
 from qdmod.strategies.base import Strategy
+from qdmod.strategies.ga import GA
 from qdmod.strategies.map_elites import MapElites
 from qdmod.strategies.registry import (
     available_strategies,
@@ -10,6 +11,7 @@ from qdmod.strategies.registry import (
 )
 
 __all__ = [
+    "GA",
     "MapElites",
     "Strategy",
     "available_strategies",

@@ -46,12 +46,16 @@ class Strategy(ABC):
         """Checks the parameters; called by :meth:`setup`, raises ``ValueError``."""
         for name in ("batch_size", "init_size"):
             value = getattr(self, name)
-            if not isinstance(value, int | np.integer) or value < 1:
+            if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
                 raise ValueError(f"{name} must be a positive integer, got {value!r}")
 
     @abstractmethod
     def setup(self, task: Task, seed: np.random.SeedSequence) -> None:
-        """Binds the strategy to a task; every random generator derives from ``seed``."""
+        """Binds the strategy to a task; every random generator derives from ``seed``.
+
+        The Optimizer calls this once, with a ``SeedSequence`` of the strategy's own,
+        which the strategy may spawn from.
+        """
 
     @abstractmethod
     def ask(self) -> Individuals:

@@ -324,9 +324,9 @@ class GA(Strategy):
         mu = self.init_size
         pop_members = _members(_selection_fitness(population))
         off_members = _members(_selection_fitness(offspring))
-        with swapped_global_random(self._random):
+        ok = population.ok
+        with swapped_global_random(self._random):  # selBest draws nothing; kept uniform
             pop_ranked = [m.row for m in tools.selBest(pop_members, len(pop_members))]
-            ok = population.ok
             elites = [row for row in pop_ranked if ok[row]][: self.elitism]
             n_offspring = min(mu - len(elites), len(offspring))
             best = [m.row for m in tools.selBest(off_members, n_offspring)]

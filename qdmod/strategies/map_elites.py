@@ -109,7 +109,7 @@ class MapElites(Strategy):
         inserted = np.zeros(n, dtype=bool)
         cells = np.zeros(n, dtype=np.int64)
         if ok.any():
-            good = batch.take(ok)
+            good = batch if ok.all() else batch.take(ok)
             self._archive.add(
                 good.genomes,
                 good.fitness,

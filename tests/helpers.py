@@ -1,0 +1,65 @@
+"""Small tasks shared by the tests."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+import qdmod
+from qdmod.representations import GaussianVector
+
+
+class LineTask(qdmod.Task):
+    """1-D genomes; descriptor = genome, fitness = -|genome - 5| (10 cells over [0, 10])."""
+
+    name = "line"
+
+    def __init__(self) -> None:
+        self.representation = GaussianVector(1, sigma=1.0, x0=5.0)
+        self.descriptor_space = qdmod.DescriptorSpace(("x",), (0.0,), (10.0,), (10,))
+
+    def evaluate(self, genomes: np.ndarray) -> qdmod.Evaluations:
+        x = np.asarray(genomes, dtype=float)[:, 0]
+        return qdmod.Evaluations(-np.abs(x - 5.0), x[:, None])
+
+    def __repr__(self) -> str:
+        return "LineTask()"
+
+
+class FlakySphere(qdmod.tasks.Sphere):
+    """A sphere whose evaluation raises for some genomes and returns NaN for others."""
+
+    name = "flaky-sphere"
+
+    def evaluate(self, genomes: np.ndarray) -> qdmod.Evaluations:
+        genomes = np.asarray(genomes, dtype=float)
+        if (genomes[:, 0] > 0.8).any():
+            raise RuntimeError("simulated crash on a broken genome")
+        result = super().evaluate(genomes)
+        fitness = result.fitness.copy()
+        fitness[genomes[:, 1] > 0.8] = np.nan
+        return qdmod.Evaluations(fitness, result.descriptors)
+
+
+class ProcessCountingSphere(qdmod.tasks.Sphere):
+    """A sphere that reports, as a second output, how often this copy was called.
+
+    Its lazily built "expensive state" is a counter created on first use in each
+    process; the test reads it back through ``Evaluations.errors`` of ok rows.
+    """
+
+    name = "counting-sphere"
+
+    def evaluate(self, genomes: np.ndarray) -> qdmod.Evaluations:
+        state = self.__dict__.setdefault("_state", {"pid": os.getpid(), "calls": 0})
+        state["calls"] += 1
+        result = super().evaluate(genomes)
+        note = np.full(len(genomes), f"{state['pid']}:{state['calls']}", dtype=object)
+        return qdmod.Evaluations(result.fitness, result.descriptors, errors=note)
+
+
+def run_metrics(strategy: str, task: qdmod.Task, evaluations: int, seed: int, **params):
+    """Runs the Optimizer and returns (result, optimizer)."""
+    opt = qdmod.Optimizer(strategy=strategy, task=task, seed=seed, strategy_params=params)
+    return opt.run(evaluations), opt

@@ -1,0 +1,191 @@
+"""The Optimizer's bookkeeping: ids, births, batch sizes, failures, ask/tell, seeds."""
+
+from __future__ import annotations
+
+import random
+
+import numpy as np
+import pandas as pd
+import pytest
+from ribs.archives import GridArchive
+
+import qdmod
+
+from helpers import FlakySphere, LineTask
+
+
+class BatchRecorder(qdmod.Callback):
+    """Keeps every evaluated batch."""
+
+    def __init__(self) -> None:
+        self.batches: list[qdmod.Individuals] = []
+        self.started = self.ended = 0
+
+    def on_start(self, optimizer) -> None:
+        self.started += 1
+
+    def on_batch(self, optimizer, batch, metrics) -> None:
+        self.batches.append(batch)
+
+    def on_end(self, optimizer, result) -> None:
+        self.ended += 1
+
+
+def test_ids_are_unique_and_births_count_evaluations() -> None:
+    rec = BatchRecorder()
+    opt = qdmod.Optimizer(
+        "map-elites", qdmod.tasks.Sphere(dim=6), seed=1, callbacks=[rec],
+        strategy_params={"init_size": 50, "batch_size": 20},
+    )
+    opt.run(210)
+    assert (rec.started, rec.ended) == (1, 1)
+    sizes = [len(b) for b in rec.batches]
+    assert sizes == [50] + [20] * 8
+    ids = np.concatenate([b.ids for b in rec.batches])
+    assert (ids == np.arange(len(ids))).all()
+    births = [set(b.births.tolist()) for b in rec.batches]
+    assert births == [{0}] + [{50 + 20 * k} for k in range(8)]
+    # Every parent existed before its child.
+    for b in rec.batches[1:]:
+        assert (b.parents[:, 0] >= 0).all() and (b.parents[:, 0] < b.ids.min()).all()
+    assert opt.evaluations == 210 and opt.metrics["evaluations"].iloc[-1] == 210
+
+
+def test_result_has_a_real_archive_metrics_and_population() -> None:
+    result = qdmod.Optimizer("qdsa", qdmod.tasks.Sphere(dim=10), seed=2).run(3000)
+    assert isinstance(result.archive, GridArchive)
+    assert isinstance(result.metrics, pd.DataFrame) and len(result.metrics) == 11
+    for column in ("evaluations", "best_fitness", "mean_fitness", "coverage", "qd_score",
+                   "num_elites"):
+        assert column in result.metrics
+    last = result.metrics.iloc[-1]
+    assert last.num_elites == len(result.archive) == len(result.population)
+    assert last.qd_score == pytest.approx(result.population["fitness"].sum())
+    assert last.best_fitness == result.population["fitness"].max()
+    assert last.coverage == pytest.approx(len(result.archive) / 10_000)
+    assert {"id", "parent_0", "parent_1", "operator", "birth", "measure_0", "curiosity",
+            "genome"} <= set(result.population)
+    assert set(result.population["operator"]) <= {"init", "mutation", "crossover"}
+
+
+def test_map_elites_improves_qd_score_and_best_fitness() -> None:
+    for task, evals in ((qdmod.tasks.Sphere(dim=20), 8000), (qdmod.tasks.Arm(dof=8), 8000)):
+        result = qdmod.Optimizer("map-elites", task, seed=4).run(evals)
+        first, last = result.metrics.iloc[0], result.metrics.iloc[-1]
+        assert last.qd_score > 1.5 * first.qd_score, task
+        assert last.best_fitness > first.best_fitness, task
+        assert last.coverage > 1.5 * first.coverage, task
+
+
+def test_same_seed_same_run_even_after_other_runs() -> None:
+    def run(seed: int) -> qdmod.Result:
+        return qdmod.Optimizer("map-elites", qdmod.tasks.Sphere(dim=10), seed=seed).run(2400)
+
+    first = run(7)
+    run(8)
+    random.seed(123)
+    np.random.seed(123)  # noqa: NPY002 - scrambles the legacy global on purpose
+    again = run(7)
+    pd.testing.assert_frame_equal(
+        first.metrics.drop(columns="elapsed_s"), again.metrics.drop(columns="elapsed_s")
+    )
+    pd.testing.assert_frame_equal(
+        first.population.drop(columns="genome"), again.population.drop(columns="genome")
+    )
+    assert np.array_equal(np.stack(first.population["genome"]),
+                          np.stack(again.population["genome"]))
+    other = run(8)
+    assert not other.metrics["qd_score"].equals(first.metrics["qd_score"])
+
+
+def test_seed_none_is_recorded_and_repeats_the_run() -> None:
+    opt = qdmod.Optimizer("map-elites", qdmod.tasks.Sphere(dim=4), seed=None)
+    result = opt.run(1200)
+    again = qdmod.Optimizer("map-elites", qdmod.tasks.Sphere(dim=4), seed=result.config["seed"])
+    assert again.run(1200).metrics["qd_score"].equals(result.metrics["qd_score"])
+
+
+def test_failing_and_nan_genomes_are_recorded_failed_and_the_run_goes_on() -> None:
+    rec = BatchRecorder()
+    opt = qdmod.Optimizer(
+        "map-elites", FlakySphere(dim=4), seed=3, callbacks=[rec],
+        strategy_params={"init_size": 100, "batch_size": 50},
+    )
+    result = opt.run(1000)
+    batches = qdmod.Individuals.concat(rec.batches)
+    failed = batches.status == "failed"
+    raised = np.char.startswith(batches.errors[failed].astype(str), "RuntimeError")
+    nan = np.char.startswith(batches.errors[failed].astype(str), "evaluation returned")
+    assert raised.sum() > 10 and nan.sum() > 10 and (raised | nan).all()
+    assert "simulated crash" in batches.errors[failed][raised][0]
+    assert np.isnan(batches.fitness[failed]).all()
+    # The failing genomes are exactly those the task rejects, and none reached the archive.
+    g = np.stack(batches.genomes)
+    assert np.array_equal(failed, (g[:, 0] > 0.8) | (g[:, 1] > 0.8))
+    assert not set(batches.ids[failed]) & set(result.population["id"])
+    assert result.metrics["batch_failed"].sum() == failed.sum()
+    assert result.metrics["evaluations"].iloc[-1] == 1000
+
+
+def test_ask_tell_by_hand() -> None:
+    task = LineTask()
+    opt = qdmod.Optimizer("map-elites", task, seed=1,
+                          strategy_params={"init_size": 10, "batch_size": 5})
+    batch = opt.ask()
+    with pytest.raises(RuntimeError, match="ask\\(\\) called twice"):
+        opt.ask()
+    ev = task.evaluate(batch.genomes)
+    row = opt.tell(ev.fitness, ev.descriptors)
+    assert row["evaluations"] == 10
+    with pytest.raises(RuntimeError, match="without a pending batch"):
+        opt.tell(ev.fitness, ev.descriptors)
+    batch = opt.ask()
+    with pytest.raises(ValueError, match="3 fitness values for 5 genomes"):
+        opt.tell(np.zeros(3), np.zeros((3, 1)))
+    opt.tell(np.zeros(5), np.full((5, 1), 2.5), status=np.array(["ok"] * 4 + ["unstable"]))
+    assert opt.metrics["batch_failed"].tolist() == [0, 1]
+
+
+def test_bad_arguments_name_the_problem() -> None:
+    task = qdmod.tasks.Sphere(dim=4)
+    with pytest.raises(ValueError, match=r"unknown strategy 'cma-me'.*map-elites.*qdsa"):
+        qdmod.Optimizer("cma-me", task)
+    with pytest.raises(TypeError, match=r"task must be a qdmod\.Task"):
+        qdmod.Optimizer("ga", "sphere")
+    with pytest.raises(ValueError, match="seed"):
+        qdmod.Optimizer("map-elites", task, seed=-1)
+    with pytest.raises(ValueError, match="batch_size"):
+        qdmod.Optimizer("map-elites", task, strategy_params={"batch_size": 0})
+    with pytest.raises(ValueError, match="selection"):
+        qdmod.Optimizer(qdmod.strategies.MapElites(selection="best"), task)
+    with pytest.raises(ValueError, match="p_crossover"):
+        qdmod.Optimizer(qdmod.strategies.MapElites(p_crossover=1.5), task)
+    with pytest.raises(ValueError, match="evaluations"):
+        qdmod.Optimizer("map-elites", task).run(0)
+    with pytest.raises(ValueError, match="workers"):
+        qdmod.Optimizer("map-elites", task, workers=0)
+
+
+def test_run_continues_up_to_a_new_total() -> None:
+    opt = qdmod.Optimizer("map-elites", qdmod.tasks.Sphere(dim=4), seed=9)
+    opt.run(1400)
+    opt.run(2000)
+    whole = qdmod.Optimizer("map-elites", qdmod.tasks.Sphere(dim=4), seed=9).run(2000)
+    assert opt.metrics["qd_score"].equals(whole.metrics["qd_score"])
+
+
+def test_save_writes_tables_and_config(tmp_path) -> None:
+    result = qdmod.Optimizer("map-elites", qdmod.tasks.Sphere(dim=6), seed=1).run(1200)
+    out = result.save(tmp_path / "run")
+    archive = pd.read_csv(out / "archive.csv")
+    assert len(archive) == len(result.archive)
+    assert pd.read_csv(out / "metrics.csv")["qd_score"].tolist() == pytest.approx(
+        result.metrics["qd_score"].tolist()
+    )
+    genomes = np.load(out / "population_genomes.npy")
+    assert genomes.shape == (len(result.population), 6)
+    import json
+
+    config = json.loads((out / "config.json").read_text())
+    assert config["strategy"] == "map-elites" and config["seed"] == 1
+    assert config["task"] == {"name": "sphere", "dim": 6, "resolution": 100, "sigma": 0.5}
