@@ -3,6 +3,7 @@
 from qdmod.strategies.base import Strategy
 from qdmod.strategies.ga import GA
 from qdmod.strategies.map_elites import MapElites
+from qdmod.strategies.nsga2 import NSGA2
 from qdmod.strategies.registry import (
     available_strategies,
     make_strategy,
@@ -12,6 +13,7 @@ from qdmod.strategies.registry import (
 
 __all__ = [
     "GA",
+    "NSGA2",
     "MapElites",
     "Strategy",
     "available_strategies",

@@ -110,7 +110,7 @@ class MapElites(Strategy):
         cells = np.zeros(n, dtype=np.int64)
         if ok.any():
             good = batch if ok.all() else batch.take(ok)
-            self._archive.add(
+            add_info = self._archive.add(
                 good.genomes,
                 good.fitness,
                 good.descriptors,
@@ -119,12 +119,15 @@ class MapElites(Strategy):
                 birth=good.births,
                 operator=good.operators,
             )
-            # The real outcome: a child is inserted only if it is its cell's elite now.
-            # After the add every successful child's cell holds an elite (it or a better
-            # one), so retrieve() gives each child's cell index as well.
-            occupied, elites = self._archive.retrieve(good.descriptors)
-            cells[ok] = elites["index"]
-            inserted[ok] = occupied & (elites["id"] == good.ids)
+            # The real outcome: pyribs reports every child that beat its cell's previous
+            # elite as added, even two siblings in one cell; a child is inserted only if
+            # it is its cell's elite now.
+            rows = np.flatnonzero(ok)[add_info["status"] > 0]
+            if len(rows):
+                _, elites = self._archive.retrieve(batch.descriptors[rows])
+                kept = elites["id"] == batch.ids[rows]
+                inserted[rows[kept]] = True
+                cells[rows] = elites["index"]
         self._emitter.tell_outcome(batch.parents, batch.ids, cells, inserted)
 
     @property

@@ -1,0 +1,551 @@
+"""NSGA-II with one diversity objective per descriptor (MOFD), on pymoo's NSGA-II.
+
+Every individual is ranked on ``1 + d`` objectives, all maximised: its fitness and, for
+each descriptor ``j``, its diversity (see :func:`diversity`). Diversity depends on the
+population it is measured against, so it is recomputed at every survival over the
+merged parents and offspring, never carried over from an earlier generation.
+
+pymoo runs in ask/tell form on opaque genomes: the problem has a single variable of
+``dtype=object`` that holds, per pymoo individual, a small record with the genome, the
+qdmod id it was given and the ids of its parents. Variation goes only through the task's
+:class:`~qdmod.representation.Representation`.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from pymoo.algorithms.moo.nsga2 import NSGA2 as PymooNSGA2
+from pymoo.algorithms.moo.nsga2 import binary_tournament
+from pymoo.core.crossover import Crossover
+from pymoo.core.duplicate import ElementwiseDuplicateElimination
+from pymoo.core.individual import Individual
+from pymoo.core.mutation import Mutation
+from pymoo.core.population import Population
+from pymoo.core.problem import Problem
+from pymoo.core.sampling import Sampling
+from pymoo.core.termination import NoTermination
+from pymoo.operators.selection.tournament import TournamentSelection
+from pymoo.operators.survival.rank_and_crowding import RankAndCrowding
+from ribs.archives import GridArchive
+
+from qdmod.individuals import NO_PARENT, Individuals, object_array
+from qdmod.representation import Representation
+from qdmod.strategies.base import Strategy
+from qdmod.strategies.projection import project_population
+from qdmod.strategies.registry import register_strategy
+from qdmod.task import Task
+
+#: How many times a short initial batch is topped up with new, distinct genomes before
+#: the rest is filled with genomes that may repeat (only with ``eliminate_duplicates``).
+MAX_REFILLS = 20
+
+
+def diversity(descriptors: np.ndarray) -> np.ndarray:
+    """The MOFD diversity of each individual, per descriptor, within a population.
+
+    ``diversity[i, j] = mean over k of (1 - exp(-|descriptors[i, j] - descriptors[k, j]|))``,
+    the mean running over the whole population, ``i`` included (its own term is 0).
+    Values lie in ``[0, 1)`` and grow with the distance to the other individuals.
+
+    Parameters
+    ----------
+    descriptors : numpy.ndarray
+        ``(n, d)`` finite descriptors of the population.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(n, d)`` float64.
+    """
+    descriptors = np.asarray(descriptors, dtype=np.float64)
+    if descriptors.ndim != 2:
+        raise ValueError(f"descriptors must have shape (n, d), got {descriptors.shape}")
+    out = np.zeros(descriptors.shape)
+    if len(descriptors) == 0:
+        return out
+    for j in range(descriptors.shape[1]):
+        column = descriptors[:, j]
+        distance = np.abs(column[:, None] - column[None, :])
+        out[:, j] = np.mean(-np.expm1(-distance), axis=1)
+    return out
+
+
+@dataclass(eq=False, slots=True)
+class _Member:
+    """What qdmod knows about one pymoo individual; stored as its only variable."""
+
+    genome: Any
+    parents: tuple[int, int]
+    operator: str
+    id: int | None = None
+    fitness: float = np.nan
+    descriptors: np.ndarray | None = None
+    ok: bool = False
+
+
+def _member(individual: Individual) -> _Member:
+    return individual.X[0]
+
+
+def _variables(members: list[_Member]) -> np.ndarray:
+    """The ``(n, 1)`` object array pymoo stores as X."""
+    return object_array(members).reshape(-1, 1)
+
+
+def _same_genome(a: Any, b: Any) -> bool:
+    """Genome equality by the genome's own ``==`` (element-wise for arrays)."""
+    if a is b:
+        return True
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return bool(np.array_equal(a, b))
+    return bool(a == b)
+
+
+class _Variation:
+    """The task's representation, the strategy's generator and genome batching."""
+
+    def __init__(self, representation: Representation, rng: np.random.Generator) -> None:
+        self.representation = representation
+        self.rng = rng
+        self.object_genomes = np.dtype(representation.solution_dtype) == np.dtype(object)
+
+    def stack(self, genomes: list[Any]) -> np.ndarray:
+        """Genomes as the ``(n, ...)`` batch the representation expects."""
+        if self.object_genomes:
+            return object_array(genomes)
+        return np.stack(genomes)
+
+    def empty(self) -> np.ndarray:
+        """A batch of zero genomes."""
+        dim = self.representation.solution_dim
+        shape = (0, *((dim,) if isinstance(dim, int) else dim))
+        return np.empty(shape, dtype=self.representation.solution_dtype)
+
+
+class _Sampling(Sampling):
+    """Initial genomes from ``representation.random``."""
+
+    def __init__(self, variation: _Variation) -> None:
+        super().__init__()
+        self.variation = variation
+
+    def _do(self, problem: Problem, n_samples: int, *args: Any, **kwargs: Any) -> np.ndarray:
+        genomes = self.variation.representation.random(n_samples, self.variation.rng)
+        return _variables(
+            [_Member(g, (NO_PARENT, NO_PARENT), "init") for g in genomes]
+        )
+
+
+class _Crossover(Crossover):
+    """One child per pair of tournament winners.
+
+    With probability ``prob`` the child is ``representation.crossover`` of both parents;
+    otherwise it is a copy of the first one. The mutation that follows turns copies into
+    mutants, so the operator names are settled here.
+    """
+
+    def __init__(self, variation: _Variation, prob: float) -> None:
+        super().__init__(n_parents=2, n_offsprings=1)
+        self.variation = variation
+        self.p_crossover = prob
+
+    def do(  # type: ignore[override]
+        self,
+        problem: Problem,
+        pop: Population,
+        parents: np.ndarray | None = None,
+        *args: Any,
+        random_state: np.random.Generator | None = None,
+        **kwargs: Any,
+    ) -> Population:
+        matings = pop if parents is None else pop[parents]
+        first = [_member(ind) for ind in matings[:, 0]]
+        second = [_member(ind) for ind in matings[:, 1]]
+        children = [_Member(a.genome, (a.id, NO_PARENT), "mutation") for a in first]
+        crossed = np.flatnonzero(self.variation.rng.random(len(first)) < self.p_crossover)
+        if len(crossed):
+            genomes = self.variation.representation.crossover(
+                self.variation.stack([first[k].genome for k in crossed]),
+                self.variation.stack([second[k].genome for k in crossed]),
+                self.variation.rng,
+            )
+            for k, genome in zip(crossed, genomes, strict=True):
+                children[k] = _Member(genome, (first[k].id, second[k].id), "crossover")
+        return Population.new("X", _variables(children))
+
+
+class _Mutation(Mutation):
+    """Every offspring goes through ``representation.mutate`` (probability 1)."""
+
+    def __init__(self, variation: _Variation) -> None:
+        super().__init__(prob=1.0)
+        self.variation = variation
+
+    def do(  # type: ignore[override]
+        self, problem: Problem, pop: Population, *args: Any, **kwargs: Any
+    ) -> Population:
+        members = [_member(ind) for ind in pop]
+        genomes = self.variation.representation.mutate(
+            self.variation.stack([m.genome for m in members]), self.variation.rng
+        )
+        for member, genome in zip(members, genomes, strict=True):
+            member.genome = genome
+        return pop
+
+
+class _DuplicateElimination(ElementwiseDuplicateElimination):
+    """Duplicates by genome equality (pymoo's default compares float vectors)."""
+
+    def is_equal(self, a: Individual, b: Individual) -> bool:
+        return _same_genome(_member(a).genome, _member(b).genome)
+
+
+class _DiversitySurvival(RankAndCrowding):
+    """Rank and crowding on (fitness, diversity per descriptor), recomputed on the spot.
+
+    F is rebuilt from the members of the merged population: minus the fitness and minus
+    the diversity over the individuals that evaluated successfully. Failed individuals
+    get ``F = +inf``, take no part in the diversity and ranking, and survive only when
+    there are not enough others, ranked after them all (crowding 0).
+    """
+
+    def _do(  # type: ignore[override]
+        self,
+        problem: Problem,
+        pop: Population,
+        *args: Any,
+        random_state: np.random.Generator | None = None,
+        n_survive: int | None = None,
+        **kwargs: Any,
+    ) -> Population:
+        members = [_member(ind) for ind in pop]
+        ok = np.array([m.ok for m in members], dtype=bool)
+        objectives = np.full((len(pop), problem.n_obj), np.inf)
+        evaluated = [m for m in members if m.ok]
+        if evaluated:
+            fitness = np.array([m.fitness for m in evaluated])
+            descriptors = np.stack([m.descriptors for m in evaluated])
+            objectives[ok] = -np.column_stack([fitness, diversity(descriptors)])
+        pop.set("F", objectives)
+
+        n_survive = len(pop) if n_survive is None else n_survive
+        good, failed = np.flatnonzero(ok), np.flatnonzero(~ok)
+        survivors = Population.empty()
+        if len(good):
+            survivors = super()._do(
+                problem,
+                pop[good],
+                random_state=random_state,
+                n_survive=min(n_survive, len(good)),
+            )
+        n_fill = n_survive - len(survivors)
+        if n_fill > 0:
+            filler = pop[failed[:n_fill]]
+            worst = 1 + max((ind.get("rank") for ind in survivors), default=-1)
+            filler.set("rank", worst, "crowding", 0.0)
+            survivors = Population.merge(survivors, filler)
+        return survivors
+
+
+class _Algorithm(PymooNSGA2):
+    """pymoo's NSGA-II whose every infill has exactly the requested size.
+
+    Duplicate elimination can leave pymoo's batches short. The initial batch is topped
+    up with further distinct genomes (at most :data:`MAX_REFILLS` rounds); offspring
+    already had pymoo's own retries. Whatever is still missing is then made without
+    duplicate elimination, with a warning. So pymoo never ends the run itself, as it
+    would on an empty mating.
+    """
+
+    def _initialize_infill(self) -> Population:
+        sampling = self.initialization.sampling
+        return self._fill(
+            super()._initialize_infill(),
+            self.pop_size,
+            lambda n: self.initialization.do(self.problem, n, random_state=self.random_state),
+            lambda n: sampling.do(self.problem, n, random_state=self.random_state),
+            attempts=MAX_REFILLS,
+        )
+
+    def _infill(self) -> Population:
+        def mate(n: int) -> Population:
+            return self.mating.do(
+                self.problem, self.pop, n, algorithm=self, random_state=self.random_state
+            )
+
+        def mate_freely(n: int) -> Population:
+            return self.mating._do(
+                self.problem, self.pop, n, algorithm=self, random_state=self.random_state
+            )
+
+        # pymoo's mating already retried its own n_max_iterations times
+        return self._fill(
+            mate(self.n_offsprings), self.n_offsprings, mate, mate_freely, attempts=0
+        )
+
+    def _fill(
+        self,
+        batch: Population,
+        size: int,
+        make: Callable[[int], Population],
+        make_freely: Callable[[int], Population],
+        attempts: int,
+    ) -> Population:
+        """Tops ``batch`` up to ``size`` rows: ``attempts`` rounds of distinct ones first."""
+        for _ in range(attempts):
+            if len(batch) >= size:
+                break
+            more = make(size - len(batch))
+            batch = Population.merge(
+                batch, self.eliminate_duplicates.do(more, batch, to_itself=False)
+            )
+        if len(batch) < size:
+            warnings.warn(
+                f"could only make {len(batch)} distinct genomes of {size}; the rest of "
+                "the batch may repeat genomes",
+                RuntimeWarning,
+                stacklevel=6,  # the caller of NSGA2.ask()
+            )
+            batch = Population.merge(batch, make_freely(size - len(batch)))
+        return batch[:size]
+
+
+@register_strategy("nsga2", aliases=("mofd",))
+class NSGA2(Strategy):
+    """NSGA-II on fitness plus one diversity objective per descriptor (the paper's MOFD).
+
+    The population has ``init_size`` individuals. Each later batch holds ``batch_size``
+    offspring, each made from binary-tournament winners (rank first, then crowding
+    distance): with probability ``p_crossover`` by ``representation.crossover`` of two
+    winners, then ``representation.mutate``; otherwise by ``representation.mutate`` of
+    one winner. Survival keeps the best ``init_size`` of parents and offspring by
+    non-dominated rank and crowding distance on the objectives (fitness,
+    ``diversity_0``, ..., ``diversity_{d-1}``), all maximised, with diversity (see
+    :func:`diversity`) recomputed over the merged set of successfully evaluated
+    individuals. Failed individuals rank after every other one.
+
+    Parameters
+    ----------
+    batch_size : int
+        Offspring per batch after the first.
+    init_size : int
+        Size of the random initial batch and of the population.
+    p_crossover : float
+        Probability, in ``[0, 1]``, that an offspring is a crossover child.
+    eliminate_duplicates : bool
+        Whether offspring equal (by ``==`` on genomes, element-wise for arrays) to a
+        member of the population or of the same batch are replaced by new ones. Batches
+        keep their size: if the genome space runs out of distinct genomes, a
+        ``RuntimeWarning`` is issued and the batch is completed with repeats.
+
+    Notes
+    -----
+    The parent ids of the offspring are ``(parent, -1)`` for mutation, ``(a, b)`` for
+    crossover and ``(-1, -1)`` for the initial batch, with operators ``"mutation"``,
+    ``"crossover"`` and ``"init"``.
+    """
+
+    def __init__(
+        self,
+        *,
+        batch_size: int = 200,
+        init_size: int = 200,
+        p_crossover: float = 0.2,
+        eliminate_duplicates: bool = False,
+    ) -> None:
+        super().__init__(batch_size=batch_size, init_size=init_size)
+        self.p_crossover = p_crossover
+        self.eliminate_duplicates = eliminate_duplicates
+
+    def _validate(self) -> None:
+        super()._validate()
+        p = self.p_crossover
+        if isinstance(p, bool) or not isinstance(p, int | float | np.number) or not 0 <= p <= 1:
+            raise ValueError(f"p_crossover must be a probability in [0, 1], got {p!r}")
+        if not isinstance(self.eliminate_duplicates, bool | np.bool_):
+            raise ValueError(
+                f"eliminate_duplicates must be a bool, got {self.eliminate_duplicates!r}"
+            )
+
+    def setup(self, task: Task, seed: np.random.SeedSequence) -> None:
+        """Binds the strategy to ``task`` and builds a fresh pymoo NSGA-II.
+
+        Parameters
+        ----------
+        task : Task
+            The task whose representation varies genomes and whose descriptor space
+            sets the number of diversity objectives and the archive.
+        seed : numpy.random.SeedSequence
+            The source of all randomness. It is read, not consumed: the same sequence
+            gives the same run every time.
+        """
+        self._validate()
+        rng = np.random.default_rng(seed)
+        pymoo_seed = int(rng.integers(2**63))
+        self._task = task
+        self._variation = _Variation(task.representation, rng)
+        self._algorithm = _Algorithm(
+            pop_size=int(self.init_size),
+            n_offsprings=int(self.batch_size),
+            sampling=_Sampling(self._variation),
+            selection=TournamentSelection(func_comp=binary_tournament),
+            crossover=_Crossover(self._variation, float(self.p_crossover)),
+            mutation=_Mutation(self._variation),
+            survival=_DiversitySurvival(),
+            eliminate_duplicates=(
+                _DuplicateElimination() if self.eliminate_duplicates else False
+            ),
+            seed=pymoo_seed,
+        )
+        self._algorithm.tournament_type = "comp_by_rank_and_crowding"
+        problem = Problem(n_var=1, n_obj=1 + task.descriptor_space.dim, vtype=object)
+        self._algorithm.setup(problem, termination=NoTermination())
+        self._pending: Population | None = None
+        self._population: Individuals | None = None
+
+    def _require_setup(self) -> None:
+        if not hasattr(self, "_algorithm"):
+            raise RuntimeError(f"{type(self).__name__}.setup(task, seed) must be called first")
+
+    def ask(self) -> Individuals:
+        """The next batch: ``init_size`` random genomes first, then ``batch_size`` offspring.
+
+        Returns
+        -------
+        Individuals
+            Genomes, ``(n, 2)`` parent ids and operators; no ids, births or evaluation.
+
+        Raises
+        ------
+        RuntimeError
+            If the previous batch has not been told yet.
+        """
+        self._require_setup()
+        if self._pending is not None:
+            raise RuntimeError(
+                "ask() was called again before the previous batch was passed to tell()"
+            )
+        if not self._algorithm.has_next():
+            raise RuntimeError("pymoo's termination fired; it must never end a qdmod run")
+        off = self._algorithm.ask()
+        expected = self.init_size if self._population is None else self.batch_size
+        if off is None or len(off) != expected:
+            n = 0 if off is None else len(off)
+            raise RuntimeError(f"pymoo returned {n} of {expected} individuals")
+        members = [_member(ind) for ind in off]
+        self._pending = off
+        return Individuals.offspring(
+            self._variation.stack([m.genome for m in members]),
+            parents=np.array([m.parents for m in members], dtype=np.int64),
+            operators=object_array([m.operator for m in members]),
+        )
+
+    def tell(self, batch: Individuals) -> None:
+        """Takes the evaluated batch of the last :meth:`ask` and runs survival.
+
+        Parameters
+        ----------
+        batch : Individuals
+            The rows of the last :meth:`ask`, in order, with ids, births, fitness,
+            descriptors and status filled in. Rows whose status is not ``"ok"`` (or
+            whose values are not finite) count as failed.
+
+        Raises
+        ------
+        RuntimeError
+            If there is no batch awaiting evaluation.
+        ValueError
+            If ``batch`` does not match it or is not evaluated.
+        """
+        self._require_setup()
+        if self._pending is None:
+            raise RuntimeError("tell() was called without a batch from ask()")
+        off = self._pending
+        if len(batch) != len(off):
+            raise ValueError(f"batch has {len(batch)} rows, the last ask() returned {len(off)}")
+        missing = [
+            name for name in ("ids", "births", "fitness", "descriptors", "status", "errors")
+            if getattr(batch, name) is None
+        ]
+        if missing:
+            raise ValueError(f"batch must be evaluated and have ids; missing {missing}")
+        ok = batch.ok & np.isfinite(batch.fitness) & np.isfinite(batch.descriptors).all(axis=1)
+        for ind, row in zip(off, range(len(batch)), strict=True):
+            member = _member(ind)
+            member.id = int(batch.ids[row])
+            member.fitness = float(batch.fitness[row])
+            member.descriptors = np.array(batch.descriptors[row], dtype=np.float64)
+            member.ok = bool(ok[row])
+
+        merged = batch if self._population is None else Individuals.concat(
+            [self._population, batch]
+        )
+        self._pending = None
+        self._algorithm.tell(infills=off)
+        row_of = {int(i): row for row, i in enumerate(merged.ids)}
+        survivors = [row_of[_member(ind).id] for ind in self._algorithm.pop]
+        self._population = merged.take(np.array(survivors, dtype=np.int64))
+
+    def population(self) -> Individuals:
+        """The current population, in pymoo's order, as evaluated rows.
+
+        Returns
+        -------
+        Individuals
+            ``init_size`` rows with every column filled (empty before the first
+            :meth:`tell`). It may hold failed rows only while fewer than ``init_size``
+            individuals have evaluated successfully.
+        """
+        self._require_setup()
+        if self._population is not None:
+            return self._population
+        d = self._task.descriptor_space.dim
+        return Individuals(
+            genomes=self._variation.empty(),
+            parents=np.empty((0, 2), dtype=np.int64),
+            operators=np.empty(0, dtype=object),
+            ids=np.empty(0, dtype=np.int64),
+            births=np.empty(0, dtype=np.int64),
+            fitness=np.empty(0),
+            descriptors=np.empty((0, d)),
+            status=np.empty(0, dtype=object),
+            errors=np.empty(0, dtype=object),
+        )
+
+    def population_extras(self) -> dict[str, np.ndarray]:
+        """NSGA-II's view of each row of :meth:`population`.
+
+        Returns
+        -------
+        dict of str to numpy.ndarray
+            ``rank`` (``(n,)`` int64, 0 is the first front), ``crowding`` (``(n,)``
+            float64, inf at the front's extremes), and ``diversity_<name>`` per
+            descriptor (``(n,)`` float64), as computed at the last survival over the
+            parents and offspring it ranked; NaN for failed rows.
+        """
+        self._require_setup()
+        pop = self._algorithm.pop if self._population is not None else Population.empty()
+        objectives = -np.asarray(pop.get("F"), dtype=np.float64).reshape(
+            len(pop), self._algorithm.problem.n_obj
+        )
+        objectives[~np.isfinite(objectives)] = np.nan
+        extras = {
+            "rank": np.asarray(pop.get("rank"), dtype=np.int64).reshape(len(pop)),
+            "crowding": np.asarray(pop.get("crowding"), dtype=np.float64).reshape(len(pop)),
+        }
+        for j, name in enumerate(self._task.descriptor_space.names):
+            extras[f"diversity_{name}"] = objectives[:, 1 + j]
+        return extras
+
+    @property
+    def archive(self) -> GridArchive:
+        """The current population projected into the task's grid (failed rows left out)."""
+        self._require_setup()
+        return project_population(
+            self.population(), self._task.descriptor_space, self._task.representation
+        )

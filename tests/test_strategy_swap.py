@@ -1,0 +1,86 @@
+"""All three strategies through one unchanged Optimizer call."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+from ribs.archives import GridArchive
+
+import qdmod
+
+STRATEGIES = ("map-elites", "nsga2", "ga")
+PAPER_NAMES = {"qdsa": "map-elites", "mofd": "nsga2", "sofo": "ga"}
+
+
+class Sizes(qdmod.Callback):
+    def __init__(self) -> None:
+        self.sizes: list[int] = []
+        self.operators: set[str] = set()
+
+    def on_batch(self, optimizer, batch, metrics) -> None:
+        self.sizes.append(len(batch))
+        self.operators |= set(batch.operators)
+
+
+def run(strategy: str, task: qdmod.Task, evaluations: int, seed: int = 1):
+    sizes = Sizes()
+    result = qdmod.Optimizer(strategy=strategy, task=task, seed=seed, callbacks=[sizes]).run(
+        evaluations=evaluations
+    )
+    return result, sizes
+
+
+@pytest.mark.parametrize("strategy", STRATEGIES)
+@pytest.mark.parametrize("task", [qdmod.tasks.Sphere(dim=10), qdmod.tasks.Arm(dof=8)],
+                         ids=["sphere", "arm"])
+def test_every_strategy_runs_and_improves_through_the_same_call(strategy, task) -> None:
+    result, sizes = run(strategy, task, evaluations=6000)
+    init = result.config["strategy_params"]["init_size"]
+    batch = result.config["strategy_params"]["batch_size"]
+    # Paper defaults, exact batch sizes.
+    assert (init, batch) == ((1000, 200) if strategy == "map-elites" else (200, 200))
+    assert sizes.sizes == [init] + [batch] * (len(sizes.sizes) - 1)
+    assert sizes.operators == {"init", "mutation", "crossover"}
+    assert isinstance(result.archive, GridArchive)
+    first, last = result.metrics.iloc[0], result.metrics.iloc[-1]
+    assert last.qd_score > 1.3 * first.qd_score
+    assert last.best_fitness >= first.best_fitness
+    if isinstance(task, qdmod.tasks.Sphere):  # Arm starts next to its optimum
+        assert last.best_fitness > first.best_fitness + 1.0
+    assert np.isfinite(result.metrics[["best_fitness", "mean_fitness", "qd_score"]]).all().all()
+    assert 0 < last.coverage <= 1
+    assert len(result.population) == (last.num_elites if strategy == "map-elites" else init)
+
+
+@pytest.mark.parametrize(("alias", "name"), sorted(PAPER_NAMES.items()))
+def test_paper_names_run_the_same_algorithm(alias: str, name: str) -> None:
+    task = qdmod.tasks.Sphere(dim=6)
+    a, _ = run(alias, task, 1600, seed=3)
+    b, _ = run(name, task, 1600, seed=3)
+    assert a.config["strategy"] == name
+    pd.testing.assert_frame_equal(a.metrics.drop(columns="elapsed_s"),
+                                  b.metrics.drop(columns="elapsed_s"))
+
+
+@pytest.mark.parametrize("strategy", STRATEGIES)
+def test_same_seed_same_run_for_every_strategy(strategy: str) -> None:
+    task = qdmod.tasks.Arm(dof=6)
+    first, _ = run(strategy, task, 1800, seed=5)
+    run(strategy, task, 1800, seed=6)
+    again, _ = run(strategy, task, 1800, seed=5)
+    pd.testing.assert_frame_equal(first.metrics.drop(columns="elapsed_s"),
+                                  again.metrics.drop(columns="elapsed_s"))
+    assert np.array_equal(np.stack(first.population["genome"]),
+                          np.stack(again.population["genome"]))
+
+
+@pytest.mark.parametrize("strategy", ["nsga2", "ga"])
+def test_population_strategies_project_their_population_into_the_grid(strategy) -> None:
+    result, _ = run(strategy, qdmod.tasks.Sphere(dim=6), 1000)
+    pop = result.population
+    cells = result.archive.index_of(pop[["measure_0", "measure_1"]].to_numpy())
+    best_per_cell = pop.assign(cell=cells).groupby("cell")["fitness"].max()
+    elites = result.archive.data(return_type="pandas")
+    assert len(elites) == len(best_per_cell)
+    assert np.allclose(np.sort(elites["objective"]), np.sort(best_per_cell.to_numpy()))
