@@ -8,6 +8,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from ribs.archives import GridArchive
 
+from qdmod.individuals import Individuals
+
 #: Extra per-elite fields every qdmod archive stores beside the solution.
 ARCHIVE_FIELDS: dict[str, tuple[tuple[int, ...], type]] = {
     "id": ((), np.int64),
@@ -15,6 +17,19 @@ ARCHIVE_FIELDS: dict[str, tuple[tuple[int, ...], type]] = {
     "birth": ((), np.int64),
     "operator": ((), object),
 }
+
+
+def archive_fields(batch: Individuals) -> dict[str, np.ndarray]:
+    """The :data:`ARCHIVE_FIELDS` of an evaluated batch, as ``GridArchive.add`` takes them.
+
+    ``archive.add(batch.genomes, batch.fitness, batch.descriptors, **archive_fields(batch))``
+    """
+    return {
+        "id": batch.ids,
+        "parents": batch.parents,
+        "birth": batch.births,
+        "operator": batch.operators,
+    }
 
 
 @dataclass(frozen=True)

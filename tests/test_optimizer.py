@@ -189,3 +189,22 @@ def test_save_writes_tables_and_config(tmp_path) -> None:
     config = json.loads((out / "config.json").read_text())
     assert config["strategy"] == "map-elites" and config["seed"] == 1
     assert config["task"] == {"name": "sphere", "dim": 6, "resolution": 100, "sigma": 0.5}
+
+
+def test_coverage_of_reachable_cells_uses_the_tasks_mask() -> None:
+    class HalfReachable(LineTask):
+        def __init__(self) -> None:
+            super().__init__()
+            reachable = np.arange(10) < 5  # cells 0..4 only
+            self.descriptor_space = qdmod.DescriptorSpace(
+                ("x",), (0.0,), (10.0,), (10,), reachable=reachable
+            )
+
+    opt = qdmod.Optimizer("map-elites", HalfReachable(), seed=0,
+                          strategy_params={"init_size": 2, "batch_size": 1})
+    opt.ask()
+    row = opt.tell(np.zeros(2), np.array([[0.5], [1.5]]))
+    assert row["coverage"] == pytest.approx(0.2)
+    assert row["coverage_reachable"] == pytest.approx(0.4)
+    with pytest.raises(ValueError, match="reachable has shape"):
+        qdmod.DescriptorSpace(("x",), (0.0,), (1.0,), (10,), reachable=np.ones(3, bool))

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import qdmod
+from qdmod.descriptor_space import archive_fields
 from qdmod.strategies import register_strategy, strategy_class
 from qdmod.strategies.map_elites import MapElites
 
@@ -48,8 +49,7 @@ def test_a_plugin_registered_with_the_decorator_runs_through_the_optimizer() -> 
 
         def tell(self, batch):
             ok = batch.take(batch.ok)
-            self._archive.add(ok.genomes, ok.fitness, ok.descriptors, id=ok.ids,
-                              parents=ok.parents, birth=ok.births, operator=ok.operators)
+            self._archive.add(ok.genomes, ok.fitness, ok.descriptors, **archive_fields(ok))
 
         @property
         def archive(self):

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 from ribs.archives import GridArchive
 
+from qdmod.descriptor_space import archive_fields
 from qdmod.individuals import OK, Individuals
 from qdmod.strategies.base import Strategy
 from qdmod.strategies.curiosity_emitter import SELECTIONS, CuriosityEmitter
@@ -111,13 +112,7 @@ class MapElites(Strategy):
         if ok.any():
             good = batch if ok.all() else batch.take(ok)
             add_info = self._archive.add(
-                good.genomes,
-                good.fitness,
-                good.descriptors,
-                id=good.ids,
-                parents=good.parents,
-                birth=good.births,
-                operator=good.operators,
+                good.genomes, good.fitness, good.descriptors, **archive_fields(good)
             )
             # The real outcome: pyribs reports every child that beat its cell's previous
             # elite as added, even two siblings in one cell; a child is inserted only if

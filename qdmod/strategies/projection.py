@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from ribs.archives import GridArchive
 
-from qdmod.descriptor_space import DescriptorSpace
+from qdmod.descriptor_space import DescriptorSpace, archive_fields
 from qdmod.individuals import Individuals
 from qdmod.representation import Representation
 
@@ -20,13 +20,5 @@ def project_population(
     archive = space.make_archive(representation.solution_dim, representation.solution_dtype)
     ok = population.take(population.ok)
     if len(ok):
-        archive.add(
-            ok.genomes,
-            ok.fitness,
-            ok.descriptors,
-            id=ok.ids,
-            parents=ok.parents,
-            birth=ok.births,
-            operator=ok.operators,
-        )
+        archive.add(ok.genomes, ok.fitness, ok.descriptors, **archive_fields(ok))
     return archive
