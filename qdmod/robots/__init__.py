@@ -1,0 +1,1 @@
+"""The modular-robot benchmark: morphology trees, wave controllers, PyBullet simulation."""
