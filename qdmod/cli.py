@@ -75,6 +75,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--workers", type=_positive_int, default=1)
     run.add_argument("--out", type=Path, required=True, help="output directory")
     run.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    run.add_argument("--no-lineage", action="store_true",
+                     help="do not record the lineage (OUT/lineage.sqlite)")
     return parser
 
 
@@ -91,9 +93,11 @@ def _run(args: argparse.Namespace) -> int:
         seed=args.seed,
         workers=args.workers,
         strategy_params=params,
+        run_dir=args.out,
+        lineage=not args.no_lineage,
     ) as opt:
         result = opt.run(args.evaluations, progress=not args.no_progress)
-    out = result.save(args.out)
+        out = result.save(args.out)
     last = result.metrics.iloc[-1]
     print(
         f"{result.config['strategy']} on {args.task}: {int(last.evaluations)} evaluations, "

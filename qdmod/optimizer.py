@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import tempfile
 import time
 from collections.abc import Iterable
 from concurrent.futures import Executor
 from importlib.metadata import version
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -15,6 +17,7 @@ from qdmod.callbacks import Callback, ProgressBar
 from qdmod.evaluation.evaluator import Evaluator
 from qdmod.evaluation.validate import validate_evaluations
 from qdmod.individuals import OK, Individuals
+from qdmod.lineage import LineageRecorder, LineageStore
 from qdmod.metrics import METRIC_COLUMNS, archive_metrics
 from qdmod.result import Result
 from qdmod.strategies.base import Strategy
@@ -56,6 +59,15 @@ class Optimizer:
         Constructor parameters when ``strategy`` is a name.
     callbacks : iterable of Callback
         Called at the start, after every batch and at the end of :meth:`run`.
+    run_dir : str or Path, optional
+        Directory of the run: the lineage store is ``run_dir/lineage.sqlite``.
+    lineage : bool or str or Path
+        Record every individual and membership event in a
+        :class:`~qdmod.lineage.LineageStore` (True, the default; in ``run_dir`` or else
+        in a new temporary directory), at the given path, or not at all (False).
+    lineage_genomes : bool, optional
+        Store every genome in the lineage; None uses the representation's default
+        (on for robots, off for cheap real vectors).
     """
 
     def __init__(
@@ -68,6 +80,9 @@ class Optimizer:
         executor: Executor | None = None,
         strategy_params: dict[str, Any] | None = None,
         callbacks: Iterable[Callback] = (),
+        run_dir: str | Path | None = None,
+        lineage: bool | str | Path = True,
+        lineage_genomes: bool | None = None,
     ) -> None:
         if not isinstance(task, Task):
             raise TypeError(f"task must be a qdmod.Task, got {task!r}")
@@ -77,6 +92,8 @@ class Optimizer:
         self.strategy = make_strategy(strategy, **(strategy_params or {}))
         self._seed_sequence = np.random.SeedSequence(seed)
         self.seed = int(self._seed_sequence.entropy)  # type: ignore[arg-type]
+        self.run_dir = None if run_dir is None else Path(run_dir)
+        self.lineage = self._lineage_recorder(lineage, lineage_genomes)
         self.callbacks = list(callbacks)
         self.strategy.setup(task, self._seed_sequence.spawn(1)[0])
         self._evaluator = Evaluator(task, workers=workers, executor=executor)
@@ -85,6 +102,25 @@ class Optimizer:
         self._pending: Individuals | None = None
         self._metrics: list[dict[str, Any]] = []
         self._started = 0.0  # wall clock of the first ask()
+
+    def _lineage_recorder(
+        self, lineage: bool | str | Path, genomes: bool | None
+    ) -> LineageRecorder | None:
+        if lineage is False:
+            return None
+        if lineage is True:
+            directory = self.run_dir or Path(tempfile.mkdtemp(prefix="qdmod-run-"))
+            path = directory / "lineage.sqlite"
+        elif isinstance(lineage, str | Path):
+            path = Path(lineage)
+        else:
+            raise TypeError(f"lineage must be a bool or a path, got {lineage!r}")
+        return LineageRecorder(path, genomes=genomes)
+
+    @property
+    def lineage_store(self) -> LineageStore | None:
+        """The run's lineage store (None before the first batch or with lineage off)."""
+        return None if self.lineage is None else self.lineage.store
 
     @property
     def config(self) -> dict[str, Any]:
@@ -155,6 +191,8 @@ class Optimizer:
         self._pending = None
         self.evaluations += len(batch)
         row = self._record(batch)
+        if self.lineage is not None:
+            self.lineage.on_batch(self, batch, row)
         for callback in self.callbacks:
             callback.on_batch(self, batch, row)
         return row
@@ -223,11 +261,14 @@ class Optimizer:
             metrics=self.metrics,
             population=self.population(),
             config=config,
+            lineage=self.lineage_store,
         )
 
     def close(self) -> None:
-        """Releases the evaluation backend (a process pool this Optimizer started)."""
+        """Releases the evaluation backend and closes the lineage store."""
         self._evaluator.close()
+        if self.lineage is not None:
+            self.lineage.close()
 
     def __enter__(self) -> Optimizer:
         return self

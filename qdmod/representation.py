@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from abc import ABC, abstractmethod
 from typing import Any
 
@@ -26,6 +27,16 @@ class Representation(ABC):
 
     solution_dim: int | tuple[int, ...] = ()
     solution_dtype: Any = object
+    #: Whether the lineage store keeps every genome by default (off for cheap vectors).
+    store_genomes: bool = False
+
+    def serialize(self, genome: Any) -> str:
+        """One genome as text for the lineage store (default: JSON of its values)."""
+        return json.dumps(np.asarray(genome).tolist())
+
+    def deserialize(self, text: str) -> Any:
+        """Inverse of :meth:`serialize`."""
+        return np.asarray(json.loads(text), dtype=self.solution_dtype)
 
     @abstractmethod
     def random(self, n: int, rng: np.random.Generator) -> np.ndarray:

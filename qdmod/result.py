@@ -11,6 +11,8 @@ import numpy as np
 import pandas as pd
 from ribs.archives import GridArchive
 
+from qdmod.lineage.store import LineageStore
+
 
 @dataclass
 class Result:
@@ -29,21 +31,29 @@ class Result:
         strategy-specific columns (e.g. curiosity).
     config : dict
         Everything needed to repeat the run (strategy, parameters, task, seed, ...).
+    lineage : LineageStore or None
+        Every individual of the run and its membership events (None with lineage off).
     """
 
     archive: GridArchive
     metrics: pd.DataFrame
     population: pd.DataFrame
     config: dict[str, Any] = field(default_factory=dict)
+    lineage: LineageStore | None = None
 
     def save(self, directory: str | Path) -> Path:
         """Writes ``archive.csv``, ``population.csv``, ``metrics.csv`` and ``config.json``.
 
         Real-vector genomes are also written as ``population_genomes.npy`` (row ``i`` is
         the genome of population row ``i``); ``population.csv`` leaves the genome out.
+        The lineage store is copied to ``lineage.sqlite`` unless it is already there.
         """
         out = Path(directory)
         out.mkdir(parents=True, exist_ok=True)
+        if self.lineage is not None:
+            target = out / "lineage.sqlite"
+            if not target.exists() or not target.samefile(self.lineage.path):
+                self.lineage.copy_to(target)
         self.archive.data(return_type="pandas").to_csv(out / "archive.csv", index=False)
         self.metrics.to_csv(out / "metrics.csv", index=False)
         population = self.population.drop(columns=["genome"], errors="ignore")

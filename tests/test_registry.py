@@ -56,7 +56,14 @@ def test_a_plugin_registered_with_the_decorator_runs_through_the_optimizer() -> 
             return self._archive
 
         def population(self):
-            return qdmod.Individuals.offspring(np.zeros((0, 1)))
+            data = self._archive.data()
+            return qdmod.Individuals(
+                genomes=data["solution"], parents=data["parents"],
+                operators=data["operator"], ids=data["id"], births=data["birth"],
+                fitness=data["objective"], descriptors=data["measures"],
+                status=np.full(len(data["id"]), "ok", dtype=object),
+                errors=np.full(len(data["id"]), None, dtype=object),
+            )
 
     assert "random-search-test" in qdmod.strategies.available_strategies()
     result = qdmod.Optimizer("rs-test", qdmod.tasks.Sphere(dim=4), seed=1).run(200)

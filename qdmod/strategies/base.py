@@ -37,6 +37,9 @@ class Strategy(ABC):
 
     #: Registered name; set by :func:`~qdmod.strategies.register_strategy`.
     name: ClassVar[str] = "strategy"
+    #: "archive" (members enter by insertion, leave when replaced) or "population"
+    #: (members survive selection or are removed); names the lineage events.
+    membership: ClassVar[str] = "population"
 
     def __init__(self, *, batch_size: int, init_size: int) -> None:
         self.batch_size = batch_size
@@ -77,6 +80,13 @@ class Strategy(ABC):
     @abstractmethod
     def population(self) -> Individuals:
         """The current population (the archive's elites for archive-based strategies)."""
+
+    def membership_changes(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """Ids that entered and left the population at the last :meth:`tell`.
+
+        Return None (the default) to let the lineage recorder compare populations.
+        """
+        return None
 
     def population_extras(self) -> dict[str, np.ndarray]:
         """Strategy-specific per-individual columns for :meth:`population` (e.g. curiosity)."""

@@ -85,6 +85,9 @@ class CuriosityEmitter(EmitterBase):
         self._occupant = np.full(archive.cells, NO_PARENT, dtype=np.int64)
         self._pending_parent_cells: np.ndarray | None = None
         self._initialised = False
+        #: Ids that entered and left the archive in the last told batch.
+        self.last_entered = np.empty(0, dtype=np.int64)
+        self.last_left = np.empty(0, dtype=np.int64)
 
     def _select(self, n: int) -> dict[str, np.ndarray]:
         """``n`` parents: the archive's fields of each, as ``sample_elites`` returns them."""
@@ -161,8 +164,11 @@ class CuriosityEmitter(EmitterBase):
             raise ValueError(f"told {len(parents)} children, asked {len(parent_cells)}")
         # New elites start with no curiosity.
         cells = child_cells[inserted]
+        previous = self._occupant[cells]
+        self.last_entered = child_ids[inserted]
+        self.last_left = previous[previous != NO_PARENT]
         self.curiosity[cells] = 0.0
-        self._occupant[cells] = child_ids[inserted]
+        self._occupant[cells] = self.last_entered
         # Credit each parent that is still the elite of the cell it was selected from.
         credit = np.where(inserted, self.reward, self.penalty)
         for slot in range(2):

@@ -39,6 +39,8 @@ class MapElites(Strategy):
         Curiosity change of a parent whose child is / is not inserted.
     """
 
+    membership = "archive"
+
     def __init__(
         self,
         *,
@@ -145,6 +147,10 @@ class MapElites(Strategy):
             status=np.full(n, OK, dtype=object),
             errors=np.full(n, None, dtype=object),
         )
+
+    def membership_changes(self) -> tuple[np.ndarray, np.ndarray]:
+        """Children inserted by the last batch, and the elites they replaced."""
+        return self._emitter.last_entered, self._emitter.last_left
 
     def population_extras(self) -> dict[str, np.ndarray]:
         """Each elite's curiosity score."""
