@@ -3,28 +3,42 @@
 One file per run, in WAL mode, one transaction per batch: a run killed at any moment
 leaves a store that opens and holds every batch committed before the kill.
 
+Writing a row per individual costs SQLite a few microseconds each, more than a cheap
+task's whole evaluation, so the run writes one row per *batch* (table ``batches``),
+its columns as packed arrays. For SQL, :meth:`LineageStore.materialize` unpacks them
+into one row per individual (``individuals``) and per membership event (``events``);
+queries that need SQL (:meth:`LineageStore.ancestry`) materialise on demand, and
+everything else reads the packed batches directly.
+
 Tables
 ------
 ``meta(key TEXT PRIMARY KEY, value TEXT)``
-    ``schema_version``, ``descriptor_names`` (JSON list), ``strategy``, ``config`` (the
-    run's configuration as JSON), ``membership`` ("archive" or "population").
-``individuals``
-    One row per evaluated individual: ``id``, ``parent_0``, ``parent_1`` (NULL for none),
-    ``operator``, ``birth`` (evaluations done when it was created), ``batch``,
-    ``fitness`` (NULL when the evaluation failed), ``descriptor_0`` ...,
-    ``status`` ("ok", "failed", "unstable"), ``error`` and ``genome`` (text, or NULL
-    when genomes are not stored).
-``events``
-    ``(evaluation, batch, id, event)``: the individual entered ("inserted" into an
-    archive, "survived" into a population) or left ("replaced" in an archive,
-    "removed" from a population) once ``evaluation`` evaluations were done.
+    JSON values: ``schema_version``, ``descriptor_names``, ``strategy``,
+    ``membership`` ("archive" or "population"), ``config`` (the run's configuration),
+    ``materialized_batches`` (how many batches ``individuals``/``events`` hold).
+``batches``
+    ``(batch, evaluation, size, ids, parents, births, fitness, descriptors, status,
+    operators, errors, genomes, entered, left)``: int64/float64 arrays as raw
+    little-endian bytes; status as int8 codes of :data:`STATUS_CODES`; operators as
+    JSON ``[vocabulary, hex of int64 codes]``; genomes as a JSON list; errors as a
+    JSON object {row: text}; ``entered``/``left`` the ids that entered / left the
+    population or archive at that batch.
+``individuals`` (materialised)
+    ``id``, ``parent_0``, ``parent_1`` (NULL for none), ``operator``, ``birth``,
+    ``batch``, ``fitness`` (NULL when failed), ``descriptor_0`` ..., ``status``,
+    ``error``, ``genome`` (NULL when genomes are not stored).
+``events`` (materialised)
+    ``(evaluation, batch, id, event)``: "inserted" into / "replaced" in an archive,
+    "survived" into / "removed" from a population, once ``evaluation`` evaluations
+    were done.
 """
 
 from __future__ import annotations
 
 import json
 import sqlite3
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -36,21 +50,61 @@ from qdmod.individuals import NO_PARENT, Individuals
 SCHEMA_VERSION = 1
 #: Event names by membership kind: (entering, leaving).
 EVENTS = {"archive": ("inserted", "replaced"), "population": ("survived", "removed")}
-ENTER_EVENTS = tuple(e for e, _ in EVENTS.values())
-LEAVE_EVENTS = tuple(e for _, e in EVENTS.values())
+#: Status names by their int8 code in ``batches.status``.
+STATUS_CODES = ("ok", "failed", "unstable")
+_STATUS_INDEX = {name: code for code, name in enumerate(STATUS_CODES)}
+
+_BATCH_COLUMNS = ("batch", "evaluation", "size", "ids", "parents", "births", "fitness",
+                  "descriptors", "status", "operators", "errors", "genomes", "entered",
+                  "left")
 
 
 class LineageError(RuntimeError):
     """A lineage file that cannot be opened or does not hold a qdmod lineage."""
 
 
-def _nullable_parents(parents: np.ndarray) -> list[list[int | None]]:
-    out = parents.tolist()
-    for row in out:
-        for k in (0, 1):
-            if row[k] == NO_PARENT:
-                row[k] = None
-    return out
+def _pack(array: np.ndarray, dtype: type) -> bytes:
+    return np.ascontiguousarray(array, dtype=np.dtype(dtype).newbyteorder("<")).tobytes()
+
+
+def _unpack(blob: bytes, dtype: type) -> np.ndarray:
+    return np.frombuffer(blob, dtype=np.dtype(dtype).newbyteorder("<")).astype(dtype)
+
+
+@dataclass(frozen=True)
+class Columns:
+    """Every recorded individual and event, as arrays (row ``i`` of each is one individual).
+
+    Attributes
+    ----------
+    ids, parents, births, batches : numpy.ndarray
+        ``(n,)``, ``(n, 2)``, ``(n,)``, ``(n,)`` int64.
+    fitness : numpy.ndarray
+        ``(n,)`` float64, NaN where the evaluation failed.
+    descriptors : numpy.ndarray
+        ``(n, d)`` float64.
+    status, operators, errors, genomes : numpy.ndarray
+        ``(n,)`` object.
+    event_ids, event_evaluations, event_batches : numpy.ndarray
+        int64, one entry per membership event.
+    event_entered : numpy.ndarray
+        bool, True for an entering event, False for a leaving one.
+    """
+
+    ids: np.ndarray
+    parents: np.ndarray
+    births: np.ndarray
+    batches: np.ndarray
+    fitness: np.ndarray
+    descriptors: np.ndarray
+    status: np.ndarray
+    operators: np.ndarray
+    errors: np.ndarray
+    genomes: np.ndarray
+    event_ids: np.ndarray
+    event_evaluations: np.ndarray
+    event_batches: np.ndarray
+    event_entered: np.ndarray
 
 
 class LineageStore:
@@ -63,7 +117,7 @@ class LineageStore:
     descriptor_names : sequence of str, optional
         Required when creating a new store.
     readonly : bool
-        Open an existing store for queries only.
+        Open an existing store for queries only (no materialisation either).
     """
 
     def __init__(
@@ -73,24 +127,21 @@ class LineageStore:
         readonly: bool = False,
     ) -> None:
         self.path = Path(path)
-        self._closed = False
         self._readonly = readonly
+        self._closed = False
+        self._cache: tuple[int, Columns] | None = None
+        self._membership: str | None = None
         exists = self.path.exists() and self.path.stat().st_size > 0
         if readonly and not exists:
             raise LineageError(f"no lineage store at {self.path}")
         try:
-            if readonly:
-                uri = f"file:{self.path.resolve()}?mode=ro"
-                self._db = sqlite3.connect(uri, uri=True)
-            else:
-                self._db = sqlite3.connect(self.path)
-                self._db.execute("PRAGMA journal_mode=WAL")
-                self._db.execute("PRAGMA synchronous=NORMAL")
+            self._db = self._connect()
             if exists:
                 names = self._read_meta().get("descriptor_names")
                 if names is None:
                     raise LineageError(f"{self.path} is not a qdmod lineage store")
                 self.descriptor_names = list(json.loads(names))
+                self._membership = json.loads(self._read_meta().get("membership", "null"))
             else:
                 if descriptor_names is None:
                     raise ValueError("descriptor_names are needed to create a lineage store")
@@ -98,14 +149,22 @@ class LineageStore:
                 self._create()
         except sqlite3.DatabaseError as exc:
             raise LineageError(f"cannot open lineage store {self.path}: {exc}") from exc
-        d = len(self.descriptor_names)
-        self._descriptor_columns = [f"descriptor_{j}" for j in range(d)]
-        columns = ["id", "parent_0", "parent_1", "operator", "birth", "batch", "fitness",
-                   *self._descriptor_columns, "status", "error", "genome"]
-        self._insert_individuals = (
-            f"INSERT INTO individuals ({', '.join(columns)}) "
-            f"VALUES ({', '.join('?' * len(columns))})"
-        )
+        self._descriptor_columns = [f"descriptor_{j}" for j in range(len(self.descriptor_names))]
+
+    def _connect(self) -> sqlite3.Connection:
+        if self._readonly:
+            return sqlite3.connect(f"file:{self.path.resolve()}?mode=ro", uri=True)
+        db = sqlite3.connect(self.path)
+        db.execute("PRAGMA journal_mode=WAL")
+        db.execute("PRAGMA synchronous=NORMAL")
+        return db
+
+    @property
+    def _conn(self) -> sqlite3.Connection:
+        if self._closed:  # queries after close() reopen the file
+            self._closed = False
+            self._db = self._connect()
+        return self._db
 
     # -- schema --------------------------------------------------------------------
 
@@ -115,46 +174,51 @@ class LineageStore:
             self._db.executescript(
                 f"""
                 CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT);
+                CREATE TABLE batches (
+                    batch INTEGER PRIMARY KEY, evaluation INTEGER, size INTEGER,
+                    ids BLOB, parents BLOB, births BLOB, fitness BLOB, descriptors BLOB,
+                    status BLOB, operators TEXT, errors TEXT, genomes TEXT,
+                    entered BLOB, left BLOB);
                 CREATE TABLE individuals (
                     id INTEGER PRIMARY KEY, parent_0 INTEGER, parent_1 INTEGER,
                     operator TEXT, birth INTEGER, batch INTEGER, fitness REAL{d_cols},
                     status TEXT, error TEXT, genome TEXT);
                 CREATE TABLE events (
                     evaluation INTEGER, batch INTEGER, id INTEGER, event TEXT);
+                CREATE INDEX individuals_by_parent_0 ON individuals (parent_0);
                 CREATE INDEX events_by_id ON events (id);
-                CREATE INDEX events_by_evaluation ON events (evaluation);
                 """
             )
             self._db.executemany(
                 "INSERT INTO meta VALUES (?, ?)",
-                [("schema_version", str(SCHEMA_VERSION)),
-                 ("descriptor_names", json.dumps(self.descriptor_names))],
+                [("schema_version", json.dumps(SCHEMA_VERSION)),
+                 ("descriptor_names", json.dumps(self.descriptor_names)),
+                 ("materialized_batches", "0")],
             )
 
     def _read_meta(self) -> dict[str, str]:
         try:
             return dict(self._conn.execute("SELECT key, value FROM meta").fetchall())
-        except sqlite3.OperationalError as exc:
+        except sqlite3.DatabaseError as exc:
             raise LineageError(f"{self.path} is not a qdmod lineage store: {exc}") from exc
 
     @property
     def meta(self) -> dict[str, Any]:
         """The ``meta`` table, JSON values decoded."""
-        out: dict[str, Any] = {}
-        for key, value in self._read_meta().items():
-            try:
-                out[key] = json.loads(value)
-            except json.JSONDecodeError:
-                out[key] = value
-        return out
+        return {key: json.loads(value) for key, value in self._read_meta().items()}
 
     def set_meta(self, **values: Any) -> None:
         """Stores JSON-serialisable values in the ``meta`` table."""
-        with self._db:
+        self._check_writable()
+        with self._conn:
             self._db.executemany(
                 "INSERT OR REPLACE INTO meta VALUES (?, ?)",
                 [(k, json.dumps(v, default=str)) for k, v in values.items()],
             )
+
+    def _check_writable(self) -> None:
+        if self._readonly:
+            raise LineageError(f"lineage store {self.path} is not open for writing")
 
     # -- writing -------------------------------------------------------------------
 
@@ -166,7 +230,7 @@ class LineageStore:
         entered: np.ndarray,
         left: np.ndarray,
         membership: str = "archive",
-        genomes: Iterable[str | None] | None = None,
+        genomes: Sequence[str] | None = None,
     ) -> None:
         """Records an evaluated batch and the membership changes it caused, atomically.
 
@@ -180,33 +244,84 @@ class LineageStore:
         entered, left : numpy.ndarray
             Ids that entered / left the population or archive at this batch.
         membership : {"archive", "population"}
-            Names the events.
-        genomes : iterable of str or None, optional
+            Names the events (stored once in ``meta``).
+        genomes : sequence of str, optional
             One serialised genome per row; None stores no genomes.
         """
-        if self._readonly or self._closed:
-            raise LineageError(f"lineage store {self.path} is not open for writing")
-        n = len(batch)
-        enter, leave = EVENTS[membership]
-        status = batch.status.tolist()
-        fitness = [None if s != "ok" else f for s, f in zip(status, batch.fitness.tolist(),
-                                                            strict=True)]
-        descriptors = np.where(np.isfinite(batch.descriptors), batch.descriptors, np.nan)
-        descriptor_rows = [[None if d != d else d for d in row] for row in descriptors.tolist()]
-        genome_column = [None] * n if genomes is None else list(genomes)
+        self._check_writable()
+        if membership not in EVENTS:
+            raise ValueError(f"membership must be one of {sorted(EVENTS)}, got {membership!r}")
+        errors = {
+            str(i): str(batch.errors[i])
+            for i in np.flatnonzero(batch.status != "ok").tolist()
+            if batch.errors[i] is not None
+        }
+        codes, vocabulary = pd.factorize(batch.operators)
+        status = np.zeros(len(batch), dtype=np.int8)
+        for name, code in _STATUS_INDEX.items():
+            status[batch.status == name] = code
+        row = (
+            int(batch_index), int(evaluation), len(batch),
+            _pack(batch.ids, np.int64), _pack(batch.parents, np.int64),
+            _pack(batch.births, np.int64), _pack(batch.fitness, np.float64),
+            _pack(batch.descriptors, np.float64), status.tobytes(),
+            json.dumps([list(vocabulary), _pack(codes, np.int64).hex()]), json.dumps(errors),
+            None if genomes is None else json.dumps(list(genomes)),
+            _pack(entered, np.int64), _pack(left, np.int64),
+        )
+        with self._conn:
+            if membership != self._membership:
+                self._db.execute("INSERT OR REPLACE INTO meta VALUES ('membership', ?)",
+                                 (json.dumps(membership),))
+                self._membership = membership
+            self._db.execute(
+                f"INSERT INTO batches ({', '.join(_BATCH_COLUMNS)}) "
+                f"VALUES ({', '.join('?' * len(_BATCH_COLUMNS))})",
+                row,
+            )
+
+    def materialize(self) -> int:
+        """Unpacks every batch not yet unpacked into ``individuals`` and ``events``.
+
+        Idempotent and incremental (a resumed run's new batches are added); one
+        transaction. Returns the number of individuals added.
+        """
+        self._check_writable()
+        done = int(json.loads(self._read_meta()["materialized_batches"]))
+        total = self._batch_count()
+        if done >= total:
+            return 0
+        columns = self._columns(first_batch=done)
+        enter, leave = EVENTS[self.meta.get("membership", "archive")]
         rows = [
-            (i, p[0], p[1], op, b, batch_index, f, *d, s, e, g)
-            for i, p, op, b, f, d, s, e, g in zip(
-                batch.ids.tolist(), _nullable_parents(batch.parents), batch.operators.tolist(),
-                batch.births.tolist(), fitness, descriptor_rows, status,
-                batch.errors.tolist(), genome_column, strict=True,
+            (i, None if p0 == NO_PARENT else p0, None if p1 == NO_PARENT else p1, op, b, bt,
+             None if f != f else f, *(None if v != v else v for v in d), s, e, g)
+            for i, (p0, p1), op, b, bt, f, d, s, e, g in zip(
+                columns.ids.tolist(), columns.parents.tolist(), columns.operators.tolist(),
+                columns.births.tolist(), columns.batches.tolist(), columns.fitness.tolist(),
+                columns.descriptors.tolist(), columns.status.tolist(),
+                columns.errors.tolist(), columns.genomes.tolist(), strict=True,
             )
         ]
-        events = [(evaluation, batch_index, int(i), enter) for i in entered.tolist()]
-        events += [(evaluation, batch_index, int(i), leave) for i in left.tolist()]
-        with self._db:
-            self._db.executemany(self._insert_individuals, rows)
+        events = [
+            (ev, bt, i, enter if entered else leave)
+            for ev, bt, i, entered in zip(
+                columns.event_evaluations.tolist(), columns.event_batches.tolist(),
+                columns.event_ids.tolist(), columns.event_entered.tolist(), strict=True,
+            )
+        ]
+        names = ["id", "parent_0", "parent_1", "operator", "birth", "batch", "fitness",
+                 *self._descriptor_columns, "status", "error", "genome"]
+        with self._conn:
+            self._db.executemany(
+                f"INSERT INTO individuals ({', '.join(names)}) "
+                f"VALUES ({', '.join('?' * len(names))})",
+                rows,
+            )
             self._db.executemany("INSERT INTO events VALUES (?, ?, ?, ?)", events)
+            self._db.execute("UPDATE meta SET value = ? WHERE key = 'materialized_batches'",
+                             (json.dumps(total),))
+        return len(rows)
 
     def copy_to(self, path: str | Path) -> None:
         """A consistent copy of the store at ``path`` (SQLite's online backup).
@@ -225,18 +340,12 @@ class LineageStore:
     def close(self) -> None:
         """Closes the connection (checkpointing the WAL into the main file).
 
-        Queries still work afterwards: they reopen the file read-only.
+        Queries (and writes, for a store opened writable) still work afterwards: they
+        reopen the file.
         """
-        self._db.close()
+        if not self._closed:
+            self._db.close()
         self._closed = True
-
-    @property
-    def _conn(self) -> sqlite3.Connection:
-        if self._closed:
-            self._db = sqlite3.connect(f"file:{self.path.resolve()}?mode=ro", uri=True)
-            self._closed = False
-            self._readonly = True
-        return self._db
 
     def __enter__(self) -> LineageStore:
         return self
@@ -244,45 +353,162 @@ class LineageStore:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
-    # -- queries -------------------------------------------------------------------
+    # -- reading -------------------------------------------------------------------
 
-    def _frame(self, sql: str, params: Sequence[Any] = ()) -> pd.DataFrame:
-        frame = pd.read_sql_query(sql, self._conn, params=params)
-        renames = dict(zip(self._descriptor_columns, self.descriptor_names, strict=True))
-        frame = frame.rename(columns=renames)
-        for column in ("parent_0", "parent_1"):
-            if column in frame:
-                frame[column] = frame[column].fillna(NO_PARENT).astype(np.int64)
-        return frame
+    def _batch_count(self) -> int:
+        return int(self._conn.execute("SELECT COUNT(*) FROM batches").fetchone()[0])
 
-    def _columns(self, genomes: bool) -> str:
-        columns = ["i.id", "i.parent_0", "i.parent_1", "i.operator", "i.birth", "i.batch",
-                   "i.fitness", *(f"i.{c}" for c in self._descriptor_columns), "i.status",
-                   "i.error"]
+    def _columns(self, first_batch: int = 0) -> Columns:
+        """All recorded batches from ``first_batch`` on, unpacked (cached for reads)."""
+        count = self._batch_count()
+        if first_batch == 0 and self._cache is not None and self._cache[0] == count:
+            return self._cache[1]
+        d = len(self.descriptor_names)
+        parts: dict[str, list[Any]] = {name: [] for name in Columns.__dataclass_fields__}
+        cursor = self._conn.execute(
+            f"SELECT {', '.join(_BATCH_COLUMNS)} FROM batches WHERE batch >= ? "
+            "ORDER BY batch",
+            (first_batch,),
+        )
+        for (b, evaluation, size, ids, parents, births, fitness, descriptors, status,
+             operators, errors, genomes, entered, left) in cursor:
+            parts["ids"].append(_unpack(ids, np.int64))
+            parts["parents"].append(_unpack(parents, np.int64).reshape(size, 2))
+            parts["births"].append(_unpack(births, np.int64))
+            parts["batches"].append(np.full(size, b, dtype=np.int64))
+            parts["fitness"].append(_unpack(fitness, np.float64))
+            parts["descriptors"].append(_unpack(descriptors, np.float64).reshape(size, d))
+            codes = np.frombuffer(status, dtype=np.int8)
+            parts["status"].append(np.array(STATUS_CODES, dtype=object)[codes])
+            vocabulary, codes = json.loads(operators)
+            parts["operators"].append(
+                np.array(vocabulary, dtype=object)[_unpack(bytes.fromhex(codes), np.int64)]
+            )
+            error_column = np.full(size, None, dtype=object)
+            for row, text in json.loads(errors).items():
+                error_column[int(row)] = text
+            parts["errors"].append(error_column)
+            genome_column = np.full(size, None, dtype=object)
+            if genomes is not None:
+                genome_column[:] = json.loads(genomes)
+            parts["genomes"].append(genome_column)
+            came, went = _unpack(entered, np.int64), _unpack(left, np.int64)
+            parts["event_ids"].append(np.concatenate([came, went]))
+            parts["event_evaluations"].append(np.full(len(came) + len(went), evaluation))
+            parts["event_batches"].append(np.full(len(came) + len(went), b))
+            parts["event_entered"].append(
+                np.concatenate([np.ones(len(came), bool), np.zeros(len(went), bool)])
+            )
+        empty = {
+            "parents": np.empty((0, 2), np.int64), "descriptors": np.empty((0, d)),
+            "fitness": np.empty(0), "event_entered": np.empty(0, bool),
+            "status": np.empty(0, object), "operators": np.empty(0, object),
+            "errors": np.empty(0, object), "genomes": np.empty(0, object),
+        }
+        columns = Columns(**{
+            name: np.concatenate(values) if values else empty.get(name, np.empty(0, np.int64))
+            for name, values in parts.items()
+        })
+        if first_batch == 0:
+            self._cache = (count, columns)
+        return columns
+
+    def _frame(self, rows: np.ndarray | slice, columns: Columns, genomes: bool) -> pd.DataFrame:
+        frame: dict[str, Any] = {
+            "id": columns.ids[rows],
+            "parent_0": columns.parents[rows, 0],
+            "parent_1": columns.parents[rows, 1],
+            "operator": columns.operators[rows],
+            "birth": columns.births[rows],
+            "batch": columns.batches[rows],
+            "fitness": columns.fitness[rows],
+        }
+        for j, name in enumerate(self.descriptor_names):
+            frame[name] = columns.descriptors[rows, j]
+        frame["status"] = columns.status[rows]
+        frame["error"] = columns.errors[rows]
         if genomes:
-            columns.append("i.genome")
-        return ", ".join(columns)
+            frame["genome"] = columns.genomes[rows]
+        return pd.DataFrame(frame)
+
+    def columns(self) -> Columns:
+        """Every recorded individual and event as arrays (the fast path for analysis)."""
+        return self._columns()
 
     def individuals(self, genomes: bool = False) -> pd.DataFrame:
-        """Every recorded individual, by id."""
-        return self._frame(f"SELECT {self._columns(genomes)} FROM individuals i ORDER BY i.id")
+        """Every recorded individual, by id: one row each, parents -1 where none."""
+        columns = self._columns()
+        order = np.argsort(columns.ids, kind="stable")
+        return self._frame(order, columns, genomes)
 
     def individual(self, id_: int, genomes: bool = True) -> pd.Series:
         """One individual's row; ``KeyError`` if it was never recorded."""
-        frame = self._frame(
-            f"SELECT {self._columns(genomes)} FROM individuals i WHERE i.id = ?", (int(id_),)
-        )
-        if frame.empty:
+        columns = self._columns()
+        rows = np.flatnonzero(columns.ids == int(id_))
+        if not len(rows):
             raise KeyError(f"individual {id_} is not in {self.path}")
-        return frame.iloc[0]
+        return self._frame(rows, columns, genomes).iloc[0]
+
+    def events(self) -> pd.DataFrame:
+        """Every membership event, batch by batch (entering before leaving)."""
+        columns = self._columns()
+        enter, leave = EVENTS[self.meta.get("membership", "archive")]
+        return pd.DataFrame({
+            "evaluation": columns.event_evaluations,
+            "batch": columns.event_batches,
+            "id": columns.event_ids,
+            "event": np.where(columns.event_entered, enter, leave),
+        })
+
+    def population_at(self, evaluation: int, genomes: bool = False) -> pd.DataFrame:
+        """The population (or archive) once ``evaluation`` evaluations were done.
+
+        Members that entered at or before ``evaluation`` and had not left by then, by
+        id, with the column ``entered`` (evaluation count when the member entered).
+        """
+        columns = self._columns()
+        upto = columns.event_evaluations <= int(evaluation)
+        ids = columns.event_ids[upto]
+        came = columns.event_entered[upto]
+        entered_at = dict(zip(ids[came].tolist(), columns.event_evaluations[upto][came].tolist(),
+                              strict=True))
+        members = np.setdiff1d(ids[came], ids[~came])
+        rows = np.flatnonzero(np.isin(columns.ids, members))
+        rows = rows[np.argsort(columns.ids[rows], kind="stable")]
+        frame = self._frame(rows, columns, genomes)
+        frame["entered"] = [entered_at[i] for i in frame["id"].tolist()]
+        return frame
+
+    @property
+    def evaluations(self) -> int:
+        """Evaluations recorded (that of the last batch; 0 when empty)."""
+        value = self._conn.execute("SELECT MAX(evaluation) FROM batches").fetchone()[0]
+        return 0 if value is None else int(value)
+
+    def final_population(self, genomes: bool = False) -> pd.DataFrame:
+        """The population after the last recorded batch."""
+        return self.population_at(self.evaluations, genomes=genomes)
 
     def ancestry(self, id_: int, genomes: bool = False) -> pd.DataFrame:
         """The individual and all its ancestors (through both parents), with their depth.
 
-        ``depth`` is the number of generations back along the shortest path (0 for the
-        individual itself). Shared ancestors appear once.
+        A recursive SQL query on the materialised ``individuals`` table (materialised
+        first if needed; a read-only store must have been materialised). ``depth`` is
+        the number of generations back along the shortest path (0 for the individual
+        itself). Shared ancestors appear once. Parents are -1 where there is none.
         """
-        self.individual(id_, genomes=False)  # raises KeyError if unknown
+        self.individual(id_, genomes=False)  # KeyError if unknown
+        if not self._readonly:
+            self.materialize()
+        elif int(json.loads(self._read_meta()["materialized_batches"])) < self._batch_count():
+            raise LineageError(
+                f"{self.path} is open read-only and not materialised; open it writable"
+            )
+        columns = ", ".join(
+            ["i.id", "i.parent_0", "i.parent_1", "i.operator", "i.birth", "i.batch",
+             "i.fitness", *(f"i.{c}" for c in self._descriptor_columns), "i.status",
+             "i.error", *(["i.genome"] if genomes else [])]
+        )
         sql = f"""
             WITH RECURSIVE ancestors(id, depth) AS (
                 SELECT ?, 0
@@ -294,52 +520,20 @@ class LineageStore:
                       SELECT id, parent_1 FROM individuals WHERE parent_1 IS NOT NULL) p
                   ON p.id = a.id
             )
-            SELECT {self._columns(genomes)}, MIN(a.depth) AS depth
+            SELECT {columns}, MIN(a.depth) AS depth
             FROM ancestors a JOIN individuals i ON i.id = a.id
             GROUP BY i.id ORDER BY depth, i.id
         """
-        return self._frame(sql, (int(id_),))
-
-    def events(self) -> pd.DataFrame:
-        """Every membership event, in the order they happened."""
-        return pd.read_sql_query(
-            "SELECT evaluation, batch, id, event FROM events ORDER BY rowid", self._conn
-        )
-
-    def population_at(self, evaluation: int, genomes: bool = False) -> pd.DataFrame:
-        """The population (or archive) once ``evaluation`` evaluations were done.
-
-        Members entered at or before ``evaluation`` and had not left by then. Adds the
-        column ``entered`` (evaluation count when the member entered).
-        """
-        enter = ", ".join("?" * len(ENTER_EVENTS))
-        leave = ", ".join("?" * len(LEAVE_EVENTS))
-        sql = f"""
-            SELECT {self._columns(genomes)}, e.entered
-            FROM (SELECT id, MAX(evaluation) AS entered FROM events
-                  WHERE event IN ({enter}) AND evaluation <= ? GROUP BY id) e
-            JOIN individuals i ON i.id = e.id
-            WHERE NOT EXISTS (
-                SELECT 1 FROM events l
-                WHERE l.id = e.id AND l.event IN ({leave})
-                  AND l.evaluation <= ? AND l.evaluation >= e.entered)
-            ORDER BY i.id
-        """
-        params = (*ENTER_EVENTS, int(evaluation), *LEAVE_EVENTS, int(evaluation))
-        return self._frame(sql, params)
-
-    @property
-    def evaluations(self) -> int:
-        """Evaluations recorded (the largest event evaluation count, 0 when empty)."""
-        value = self._conn.execute("SELECT MAX(evaluation) FROM events").fetchone()[0]
-        return 0 if value is None else int(value)
-
-    def final_population(self, genomes: bool = False) -> pd.DataFrame:
-        """The population at the last recorded batch."""
-        return self.population_at(self.evaluations, genomes=genomes)
+        frame = pd.read_sql_query(sql, self._conn, params=(int(id_),))
+        frame = frame.rename(columns=dict(zip(self._descriptor_columns, self.descriptor_names,
+                                              strict=True)))
+        for column in ("parent_0", "parent_1"):
+            frame[column] = frame[column].fillna(NO_PARENT).astype(np.int64)
+        return frame
 
     def __len__(self) -> int:
-        return int(self._conn.execute("SELECT COUNT(*) FROM individuals").fetchone()[0])
+        value = self._conn.execute("SELECT SUM(size) FROM batches").fetchone()[0]
+        return 0 if value is None else int(value)
 
     def __repr__(self) -> str:
         return f"LineageStore({str(self.path)!r})"
