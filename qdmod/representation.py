@@ -38,6 +38,14 @@ class Representation(ABC):
         """Inverse of :meth:`serialize`."""
         return np.asarray(json.loads(text), dtype=self.solution_dtype)
 
+    def structure_changed(self, parent: Any, child: Any) -> bool | None:
+        """Whether ``child``'s body differs from ``parent``'s (for lineage figures).
+
+        None (the default) means the representation has no notion of a body apart from
+        its parameters; analysis then falls back on a change of descriptor cell.
+        """
+        return None
+
     @abstractmethod
     def random(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """``n`` new genomes for the initial population, shape ``(n, ...)``."""
