@@ -12,10 +12,22 @@ import qdmod
 from qdmod.strategies.registry import available_strategies
 from qdmod.task import Task
 
+
+def _locomotion(args: argparse.Namespace) -> Task:
+    """The robot task with the paper's representation parameters for the strategy."""
+    from qdmod.robots.locomotion import PAPER_REPRESENTATION, Locomotion
+    from qdmod.strategies.registry import strategy_class
+
+    params = PAPER_REPRESENTATION.get(strategy_class(args.strategy).name, {})
+    return Locomotion(args.terrain, sim_seconds=args.sim_seconds,
+                      warmup_seconds=args.warmup_seconds, **params)
+
+
 #: Task factories of ``qdmod run --task``; each takes the parsed arguments.
 TASKS: dict[str, Callable[[argparse.Namespace], Task]] = {
     "sphere": lambda a: qdmod.tasks.Sphere(dim=a.dim or 100),
     "arm": lambda a: qdmod.tasks.Arm(dof=a.dim or 20),
+    "locomotion": _locomotion,
 }
 
 
@@ -37,6 +49,16 @@ def _int_at_least(minimum: int) -> Callable[[str], int]:
 
 _positive_int = _int_at_least(1)
 _non_negative_int = _int_at_least(0)
+
+
+def _seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected seconds, got {text!r}") from None
+    if not value >= 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a finite number of seconds >= 0, got {text}")
+    return value
 
 
 def _strategy_name(text: str) -> str:
@@ -68,6 +90,12 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--task", choices=sorted(TASKS), default="sphere")
     run.add_argument("--dim", type=_positive_int, default=None,
                      help="sphere dimension (default 100) or arm degrees of freedom (20)")
+    run.add_argument("--terrain", choices=("flat", "wall", "ripple"), default="flat",
+                     help="terrain of the locomotion task")
+    run.add_argument("--sim-seconds", type=_seconds, default=20.0,
+                     help="measured simulation time of the locomotion task (s)")
+    run.add_argument("--warmup-seconds", type=_seconds, default=2.0,
+                     help="warm-up before measuring (s)")
     run.add_argument("--evaluations", type=_positive_int, default=20_000)
     run.add_argument("--batch-size", type=_positive_int, default=None)
     run.add_argument("--init-size", type=_positive_int, default=None)

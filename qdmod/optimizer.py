@@ -262,6 +262,7 @@ class Optimizer:
             population=self.population(),
             config=config,
             lineage=self.lineage_store,
+            representation=self.task.representation,
         )
 
     def close(self) -> None:

@@ -12,6 +12,7 @@ import pandas as pd
 from ribs.archives import GridArchive
 
 from qdmod.lineage.store import LineageStore
+from qdmod.representation import Representation
 
 
 @dataclass
@@ -33,6 +34,8 @@ class Result:
         Everything needed to repeat the run (strategy, parameters, task, seed, ...).
     lineage : LineageStore or None
         Every individual of the run and its membership events (None with lineage off).
+    representation : Representation or None
+        The task's representation, used to write non-array genomes as text.
     """
 
     archive: GridArchive
@@ -40,12 +43,15 @@ class Result:
     population: pd.DataFrame
     config: dict[str, Any] = field(default_factory=dict)
     lineage: LineageStore | None = None
+    representation: Representation | None = None
 
     def save(self, directory: str | Path) -> Path:
         """Writes ``archive.csv``, ``population.csv``, ``metrics.csv`` and ``config.json``.
 
         Real-vector genomes are also written as ``population_genomes.npy`` (row ``i`` is
-        the genome of population row ``i``); ``population.csv`` leaves the genome out.
+        the genome of population row ``i``), other genomes as ``population_genomes.jsonl``
+        (line ``i``: the representation's text form); ``population.csv`` leaves the
+        genome out.
         The lineage store is copied to ``lineage.sqlite`` unless it is already there.
         """
         out = Path(directory)
@@ -59,9 +65,12 @@ class Result:
         population = self.population.drop(columns=["genome"], errors="ignore")
         population.to_csv(out / "population.csv", index=False)
         if "genome" in self.population and len(self.population):
-            genomes = np.stack(self.population["genome"].to_list())
-            if genomes.dtype != object:
-                np.save(out / "population_genomes.npy", genomes)
+            genomes = self.population["genome"].to_list()
+            if isinstance(genomes[0], np.ndarray) and genomes[0].dtype != object:
+                np.save(out / "population_genomes.npy", np.stack(genomes))
+            elif self.representation is not None:
+                lines = [self.representation.serialize(g).replace("\n", " ") for g in genomes]
+                (out / "population_genomes.jsonl").write_text("\n".join(lines) + "\n")
         with open(out / "config.json", "w") as f:
             json.dump(self.config, f, indent=2, default=_json_default)
             f.write("\n")

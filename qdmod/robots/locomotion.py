@@ -1,0 +1,206 @@
+"""The paper's benchmark as a qdmod Task: evolve modular robots that walk far."""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+import numpy as np
+
+from qdmod.descriptor_space import DescriptorSpace
+from qdmod.individuals import FAILED
+from qdmod.robots.encoding import MorphologyError, from_json
+from qdmod.robots.morphology import MAX_DEPTH, MAX_MODULES, Morphology
+from qdmod.robots.operators import MorphologyRepresentation
+from qdmod.robots.simulation import TIMESTEP, SimulationResult, World, simulate
+from qdmod.robots.terrains import make_terrain
+from qdmod.task import Evaluations, Task
+
+#: The paper's representation parameters per strategy (its table of experiment
+#: parameters): morphological mutation probability and controller sigma.
+PAPER_REPRESENTATION = {
+    "map-elites": {"p_morph": 0.4, "p_ctrl": 1.0, "sigma": 0.005},
+    "nsga2": {"p_morph": 0.2, "p_ctrl": 1.0, "sigma": 0.01},
+    "ga": {"p_morph": 0.2, "p_ctrl": 1.0, "sigma": 0.01},
+}
+
+
+def module_count_space(max_modules: int = MAX_MODULES) -> DescriptorSpace:
+    """The paper's repertoire: one cell per (Rect count, Servo count) pair.
+
+    Rect counts 1..max_modules (the root is a Rect) by Servo counts 0..max_modules-1,
+    so ``max_modules x max_modules`` cells, of which those with
+    ``rects + servos <= max_modules`` are reachable (210 of 400 for 20 modules).
+    """
+    rects = np.arange(1, max_modules + 1)[:, None]
+    servos = np.arange(max_modules)[None, :]
+    return DescriptorSpace(
+        names=("rect_modules", "servo_modules"),
+        lower=(0.5, -0.5),
+        upper=(max_modules + 0.5, max_modules - 0.5),
+        resolution=(max_modules, max_modules),
+        reachable=rects + servos <= max_modules,
+        qd_offset=0.0,
+    )
+
+
+class Locomotion(Task):
+    """Modular robots walking on a terrain, as in the paper.
+
+    Genomes are :class:`~qdmod.robots.morphology.Morphology` trees varied by a
+    :class:`~qdmod.robots.operators.MorphologyRepresentation`. Each evaluation builds
+    the robot in this process's :class:`~qdmod.robots.simulation.World` (made on first
+    use and kept for every later evaluation; never pickled), runs the controllers for
+    ``warmup_seconds`` and then ``sim_seconds``, and scores the horizontal
+    straight-line displacement of the root over the measured period. Descriptors are
+    the realised (Rect, Servo) counts. Physics explosions and escapes come back with
+    status "unstable" and no fitness.
+
+    Parameters
+    ----------
+    terrain : {"flat", "wall", "ripple"}
+    sim_seconds, warmup_seconds : float
+        Measured and warm-up durations (s).
+    timestep : float
+        Physics step (s), 1/240 by default.
+    p_morph, p_ctrl, sigma, max_modules, max_depth
+        The representation's parameters (see :class:`MorphologyRepresentation`); the
+        paper's values per strategy are in :data:`PAPER_REPRESENTATION`.
+    terrain_params : dict, optional
+        Dimensions overriding the terrain's defaults (see :mod:`qdmod.robots.terrains`).
+    """
+
+    name = "locomotion"
+
+    def __init__(
+        self,
+        terrain: str = "flat",
+        sim_seconds: float = 20.0,
+        warmup_seconds: float = 2.0,
+        timestep: float = TIMESTEP,
+        *,
+        p_morph: float = 0.2,
+        p_ctrl: float = 1.0,
+        sigma: float = 0.01,
+        max_modules: int = MAX_MODULES,
+        max_depth: int = MAX_DEPTH,
+        terrain_params: dict[str, float] | None = None,
+    ) -> None:
+        for label, value in (("sim_seconds", sim_seconds), ("warmup_seconds", warmup_seconds)):
+            if not (isinstance(value, int | float) and np.isfinite(value) and value >= 0):
+                raise ValueError(f"{label} must be a finite number of seconds >= 0, "
+                                 f"got {value!r}")
+        self.terrain = terrain
+        self.sim_seconds = float(sim_seconds)
+        self.warmup_seconds = float(warmup_seconds)
+        self.timestep = float(timestep)
+        self.terrain_params = dict(terrain_params or {})
+        self.representation = MorphologyRepresentation(
+            p_morph=p_morph, p_ctrl=p_ctrl, sigma=sigma, max_modules=max_modules,
+            max_depth=max_depth,
+        )
+        self.descriptor_space = module_count_space(max_modules)
+        self._world: World | None = None
+        # Fail now, not in a worker, on an unknown terrain or a bad parameter.
+        make_terrain(terrain, **self.terrain_params)
+        if not 0 < self.timestep <= 0.1:
+            raise ValueError(f"timestep must be in (0, 0.1] s, got {timestep!r}")
+
+    @classmethod
+    def paper(cls, strategy: str, terrain: str = "flat", **kwargs: Any) -> Locomotion:
+        """The task with the paper's representation parameters for ``strategy``."""
+        from qdmod.strategies.registry import strategy_class
+
+        name = strategy_class(strategy).name
+        if name not in PAPER_REPRESENTATION:
+            raise ValueError(f"the paper has no parameters for strategy {strategy!r}; "
+                             f"it has {sorted(PAPER_REPRESENTATION)}")
+        return cls(terrain, **{**PAPER_REPRESENTATION[name], **kwargs})
+
+    @property
+    def world(self) -> World:
+        """This process's World (built on first use, then kept)."""
+        if self._world is None:
+            self._world = World(self.terrain, timestep=self.timestep, **self.terrain_params)
+        return self._world
+
+    def simulate(self, genome: Morphology, record_every: int | None = None) -> SimulationResult:
+        """One full evaluation of ``genome`` (optionally recording link poses)."""
+        return simulate(self.world, genome, self.sim_seconds, self.warmup_seconds,
+                        record_every=record_every)
+
+    def evaluate(self, genomes: np.ndarray) -> Evaluations:
+        """Simulates each genome in turn; unstable or invalid ones come back as such."""
+        n = len(genomes)
+        fitness = np.full(n, np.nan)
+        descriptors = np.full((n, 2), np.nan)
+        status = np.full(n, "ok", dtype=object)
+        errors = np.full(n, None, dtype=object)
+        for i, genome in enumerate(genomes):
+            if not isinstance(genome, Morphology):
+                status[i] = FAILED
+                errors[i] = f"genome is a {type(genome).__name__}, not a Morphology"
+                continue
+            result = self.simulate(genome)
+            fitness[i] = result.fitness
+            descriptors[i] = result.descriptors
+            status[i] = result.status
+            errors[i] = result.error
+        return Evaluations(fitness, descriptors, status, errors)
+
+    def config(self) -> dict[str, Any]:
+        """Parameters of this task (the representation's are saved separately)."""
+        return {
+            "name": self.name,
+            "terrain": self.terrain,
+            "terrain_params": self.terrain_params,
+            "sim_seconds": self.sim_seconds,
+            "warmup_seconds": self.warmup_seconds,
+            "timestep": self.timestep,
+            "max_modules": self.representation.max_modules,
+            "max_depth": self.representation.max_depth,
+        }
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["_world"] = None  # each process builds its own
+        return state
+
+    def close(self) -> None:
+        """Closes this process's World (a new one is made if the task is used again)."""
+        if self._world is not None:
+            self._world.close()
+            self._world = None
+
+    def __repr__(self) -> str:
+        return (f"Locomotion(terrain={self.terrain!r}, sim_seconds={self.sim_seconds}, "
+                f"warmup_seconds={self.warmup_seconds})")
+
+
+_WORLDS: dict[str, World] = {}
+
+
+def evaluate(
+    morphology: Morphology | str | dict,
+    terrain: str = "flat",
+    sim_seconds: float = 20.0,
+    warmup_seconds: float = 2.0,
+    record_every: int | None = None,
+    **terrain_params: float,
+) -> SimulationResult:
+    """Evaluates one robot (a Morphology, its JSON text or its JSON dict).
+
+    Worlds are kept per terrain configuration in this process, so repeated calls cost
+    only the simulation.
+    """
+    if isinstance(morphology, dict):
+        morphology = json.dumps(morphology)
+    if isinstance(morphology, str | bytes):
+        morphology = from_json(morphology)
+    if not isinstance(morphology, Morphology):
+        raise MorphologyError(f"expected a Morphology or its JSON, got {type(morphology).__name__}")
+    key = json.dumps([terrain, sorted(terrain_params.items())])
+    if key not in _WORLDS:
+        _WORLDS[key] = World(terrain, **terrain_params)
+    return simulate(_WORLDS[key], morphology, sim_seconds, warmup_seconds,
+                    record_every=record_every)
