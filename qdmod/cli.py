@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import NoReturn
 
 import qdmod
+from qdmod.analysis.report import add_analyse_command, run_analyse
 from qdmod.strategies.registry import available_strategies
 from qdmod.task import Task
 
@@ -105,6 +106,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     run.add_argument("--no-lineage", action="store_true",
                      help="do not record the lineage (OUT/lineage.sqlite)")
+    add_analyse_command(commands)
     return parser
 
 
@@ -142,6 +144,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.command == "run":
             return _run(args)
+        if args.command == "analyse":
+            return run_analyse(args)
     except (ValueError, TypeError, OSError) as exc:
         print(f"qdmod: error: {exc}", file=sys.stderr)
         return 2

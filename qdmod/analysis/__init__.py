@@ -6,5 +6,50 @@ from qdmod.analysis.ancestry import (
     cell_index,
     population_ancestry,
 )
+from qdmod.analysis.report import analyse
+from qdmod.analysis.runs import (
+    TASK_FACTORIES,
+    AncestryGraph,
+    Run,
+    ancestry_graph,
+    ancestry_table,
+    archive_table,
+    descriptor_space,
+    final_table,
+    load_run,
+    load_runs,
+    metrics_table,
+    register_task,
+)
+from qdmod.analysis.statistics import (
+    FitnessModel,
+    MeanCI,
+    fit_fitness_model,
+    mean_ci,
+    pairwise_mannwhitney,
+)
 
-__all__ = ["Genealogy", "ancestry_over_time", "cell_index", "population_ancestry"]
+__all__ = [
+    "TASK_FACTORIES",
+    "AncestryGraph",
+    "FitnessModel",
+    "Genealogy",
+    "MeanCI",
+    "Run",
+    "analyse",
+    "ancestry_graph",
+    "ancestry_over_time",
+    "ancestry_table",
+    "archive_table",
+    "cell_index",
+    "descriptor_space",
+    "final_table",
+    "fit_fitness_model",
+    "load_run",
+    "load_runs",
+    "mean_ci",
+    "metrics_table",
+    "pairwise_mannwhitney",
+    "population_ancestry",
+    "register_task",
+]

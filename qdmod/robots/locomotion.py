@@ -157,9 +157,18 @@ class Locomotion(Task):
             "sim_seconds": self.sim_seconds,
             "warmup_seconds": self.warmup_seconds,
             "timestep": self.timestep,
+            "p_morph": self.representation.p_morph,
+            "p_ctrl": self.representation.p_ctrl,
+            "sigma": self.representation.sigma,
             "max_modules": self.representation.max_modules,
             "max_depth": self.representation.max_depth,
         }
+
+    @classmethod
+    def from_config(cls, config: dict[str, Any]) -> Locomotion:
+        """The task a run recorded with :meth:`config`."""
+        params = {k: v for k, v in config.items() if k != "name"}
+        return cls(params.pop("terrain", "flat"), **params)
 
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()

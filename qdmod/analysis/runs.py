@@ -1,0 +1,553 @@
+"""Run directories as tidy pandas tables, grouped by strategy.
+
+A run directory (written by :meth:`qdmod.Result.save`) holds ``config.json``,
+``metrics.csv``, ``archive.csv``, ``population.csv`` and, when lineage was recorded,
+``lineage.sqlite``. :func:`load_run` reads one, :func:`load_runs` several, grouped by
+the strategy each recorded; the table functions turn the groups into long tables with
+``strategy`` and ``run`` columns, ready for plots and tests.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from qdmod.analysis.ancestry import ancestry_over_time, cell_index
+from qdmod.descriptor_space import DescriptorSpace
+from qdmod.individuals import NO_PARENT
+from qdmod.lineage.store import LineageStore
+from qdmod.representation import Representation
+from qdmod.task import Task
+from qdmod.tasks import Arm, Sphere
+
+#: Builds a task from the ``task`` entry of a run's config (its ``name`` included).
+TaskFactory = Callable[[dict[str, Any]], Task]
+
+
+def _from_params(cls: type[Task]) -> TaskFactory:
+    """A factory calling ``cls(**params)`` with the config's parameters but ``name``."""
+
+    def factory(params: dict[str, Any]) -> Task:
+        return cls(**{k: v for k, v in params.items() if k != "name"})
+
+    return factory
+
+
+def _locomotion(params: dict[str, Any]) -> Task:
+    """The robot task (imported only when a robot run is analysed)."""
+    from qdmod.robots.locomotion import Locomotion
+
+    return Locomotion.from_config(params)
+
+
+#: Task name (``config["task"]["name"]``) -> factory; see :func:`register_task`.
+TASK_FACTORIES: dict[str, TaskFactory] = {
+    "arm": _from_params(Arm),
+    "sphere": _from_params(Sphere),
+    "locomotion": _locomotion,
+}
+
+
+def register_task(name: str, factory: TaskFactory) -> None:
+    """Makes runs of task ``name`` analysable: ``factory(config["task"])`` rebuilds it.
+
+    Parameters
+    ----------
+    name : str
+        The task's ``name`` as its ``config()`` records it (e.g. ``"locomotion"``).
+    factory : callable
+        Takes the recorded task config (a dict, ``name`` included), returns the
+        :class:`~qdmod.Task` whose descriptor space and representation analysis uses.
+    """
+    TASK_FACTORIES[name] = factory
+
+
+@dataclass
+class Run:
+    """One run directory, loaded.
+
+    Attributes
+    ----------
+    path : Path
+        The directory.
+    config : dict
+        ``config.json`` (empty if missing).
+    strategy : str
+        The recorded strategy name (config, else lineage meta, else ``"unknown"``).
+    metrics : pandas.DataFrame
+        ``metrics.csv``: one row per batch.
+    archive : pandas.DataFrame or None
+        ``archive.csv`` (the final archive, or population projected into the grid).
+    population : pandas.DataFrame or None
+        ``population.csv``.
+    lineage : LineageStore or None
+        ``lineage.sqlite`` opened read-only, if present.
+    name : str
+        A short label (the directory name; made unique by :func:`load_runs`).
+    """
+
+    path: Path
+    config: dict[str, Any]
+    strategy: str
+    metrics: pd.DataFrame
+    archive: pd.DataFrame | None = None
+    population: pd.DataFrame | None = None
+    lineage: LineageStore | None = None
+    name: str = ""
+    _task: Task | None = field(default=None, repr=False)
+
+    @property
+    def seed(self) -> int | None:
+        """The recorded seed, if any."""
+        seed = self.config.get("seed")
+        return None if seed is None else int(seed)
+
+    @property
+    def task_name(self) -> str | None:
+        """The recorded task name, if any."""
+        return (self.config.get("task") or {}).get("name")
+
+    def task(self) -> Task:
+        """The run's task, rebuilt from its config through :data:`TASK_FACTORIES`.
+
+        Raises
+        ------
+        KeyError
+            The task is not registered (see :func:`register_task`).
+        """
+        if self._task is None:
+            params = dict(self.config.get("task") or {})
+            name = params.get("name")
+            if name not in TASK_FACTORIES:
+                known = ", ".join(sorted(TASK_FACTORIES))
+                raise KeyError(
+                    f"cannot rebuild task {name!r} of run {self.path} (known: {known}); "
+                    "register it with qdmod.analysis.register_task or pass a space"
+                )
+            self._task = TASK_FACTORIES[name](params)
+        return self._task
+
+    def close(self) -> None:
+        """Closes the lineage store."""
+        if self.lineage is not None:
+            self.lineage.close()
+
+
+def _read_csv(path: Path) -> pd.DataFrame | None:
+    return pd.read_csv(path) if path.is_file() else None
+
+
+def load_run(directory: str | Path) -> Run:
+    """Loads a run directory.
+
+    Parameters
+    ----------
+    directory : str or Path
+        A directory written by :meth:`qdmod.Result.save` (``metrics.csv`` required).
+
+    Returns
+    -------
+    Run
+
+    Raises
+    ------
+    FileNotFoundError
+        Not a directory, or no ``metrics.csv`` in it.
+    """
+    path = Path(directory)
+    if not path.is_dir():
+        raise FileNotFoundError(f"no run directory {path}")
+    metrics = _read_csv(path / "metrics.csv")
+    if metrics is None:
+        raise FileNotFoundError(f"{path} is not a qdmod run directory (no metrics.csv)")
+    config: dict[str, Any] = {}
+    if (path / "config.json").is_file():
+        config = json.loads((path / "config.json").read_text())
+    lineage = None
+    if (path / "lineage.sqlite").is_file():
+        lineage = LineageStore(path / "lineage.sqlite", readonly=True)
+    strategy = config.get("strategy")
+    if strategy is None and lineage is not None:
+        strategy = lineage.meta.get("strategy")
+    if not config and lineage is not None:
+        config = dict(lineage.meta.get("config") or {})
+    return Run(
+        path=path, config=config, strategy=str(strategy or "unknown"), metrics=metrics,
+        archive=_read_csv(path / "archive.csv"),
+        population=_read_csv(path / "population.csv"), lineage=lineage,
+        name=path.resolve().name,
+    )
+
+
+#: Runs grouped by strategy, in the order strategies first appear.
+RunGroups = dict[str, list[Run]]
+
+
+def load_runs(directories: Iterable[str | Path]) -> RunGroups:
+    """Loads run directories and groups them by their recorded strategy.
+
+    Strategies keep the order in which they first appear; runs keep theirs. Run names
+    are the directory names, made unique (``parent/name``) where two coincide.
+    """
+    runs = [load_run(d) for d in directories]
+    if not runs:
+        raise ValueError("no run directories given")
+    names = [run.name for run in runs]
+    for run in runs:
+        if names.count(run.name) > 1:
+            run.name = f"{run.path.resolve().parent.name}/{run.name}"
+    groups: RunGroups = {}
+    for run in runs:
+        groups.setdefault(run.strategy, []).append(run)
+    return groups
+
+
+def descriptor_space(run: Run, space: DescriptorSpace | None = None) -> DescriptorSpace:
+    """The descriptor space of a run: ``space`` if given, else rebuilt from its config.
+
+    Raises
+    ------
+    KeyError
+        The run's task is not in :data:`TASK_FACTORIES` and no ``space`` is given.
+    ValueError
+        The space's descriptor names differ from those the lineage recorded.
+    """
+    space = space if space is not None else run.task().descriptor_space
+    if run.lineage is not None and list(space.names) != run.lineage.descriptor_names:
+        raise ValueError(
+            f"descriptor space names {list(space.names)} differ from the lineage's "
+            f"{run.lineage.descriptor_names} in {run.path}"
+        )
+    return space
+
+
+def representation(run: Run) -> Representation | None:
+    """The run's representation (rebuilt with its task), or None if it cannot be."""
+    try:
+        return run.task().representation
+    except (KeyError, TypeError, ValueError, ImportError, OSError):
+        return None
+
+
+def _iter_runs(groups: Mapping[str, Sequence[Run]]) -> Iterable[tuple[str, Run]]:
+    for strategy, runs in groups.items():
+        for run in runs:
+            yield strategy, run
+
+
+def _labelled(frame: pd.DataFrame, strategy: str, run: Run) -> pd.DataFrame:
+    frame = frame.copy()
+    frame.insert(0, "strategy", strategy)
+    frame.insert(1, "run", run.name)
+    frame.insert(2, "seed", run.seed)
+    return frame
+
+
+def metrics_table(groups: Mapping[str, Sequence[Run]]) -> pd.DataFrame:
+    """Every run's ``metrics.csv`` in one long table (``strategy``, ``run``, ``seed`` first)."""
+    return pd.concat([_labelled(run.metrics, s, run) for s, run in _iter_runs(groups)],
+                     ignore_index=True)
+
+
+def final_table(groups: Mapping[str, Sequence[Run]]) -> pd.DataFrame:
+    """One row per run: its last metrics row (best fitness, coverage, QD-score ...)."""
+    return pd.concat(
+        [_labelled(run.metrics.tail(1), s, run) for s, run in _iter_runs(groups)
+         if len(run.metrics)],
+        ignore_index=True,
+    )
+
+
+def archive_table(
+    groups: Mapping[str, Sequence[Run]], space: DescriptorSpace | None = None
+) -> pd.DataFrame:
+    """Every run's final archive in one long table, with its flat grid ``cell``.
+
+    Columns ``strategy``, ``run``, ``seed``, ``cell``, ``objective`` and the
+    descriptors under the space's names. ``cell`` is pyribs' ``index`` column, or
+    computed from the descriptors when the file lacks it. Runs without
+    ``archive.csv`` are left out.
+    """
+    frames = []
+    for strategy, run in _iter_runs(groups):
+        if run.archive is None:
+            continue
+        grid = descriptor_space(run, space)
+        archive = run.archive
+        measures = archive[[f"measures_{j}" for j in range(grid.dim)]].to_numpy(np.float64)
+        cells = (archive["index"].to_numpy(np.int64) if "index" in archive
+                 else cell_index(measures, grid))
+        frame = pd.DataFrame({"cell": cells, "objective": archive["objective"].to_numpy()})
+        for j, name in enumerate(grid.names):
+            frame[name] = measures[:, j]
+        frames.append(_labelled(frame, strategy, run))
+    columns = ["strategy", "run", "seed", "cell", "objective"]
+    return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=columns)
+
+
+def step_values(evaluations: np.ndarray, values: np.ndarray, grid: np.ndarray) -> np.ndarray:
+    """A recorded curve read at ``grid``: the last value at or before each point.
+
+    NaN before the first recorded point and after the last (a run is not extended
+    past its end).
+    """
+    evaluations = np.asarray(evaluations, dtype=np.float64)
+    values = np.asarray(values, dtype=np.float64)
+    grid = np.asarray(grid, dtype=np.float64)
+    if not len(evaluations):
+        return np.full(grid.shape, np.nan)
+    pos = np.searchsorted(evaluations, grid, side="right") - 1
+    inside = (pos >= 0) & (grid <= evaluations[-1])
+    return np.where(inside, values[np.clip(pos, 0, None)], np.nan)
+
+
+def curve_matrix(runs: Sequence[Run], column: str) -> tuple[np.ndarray, np.ndarray]:
+    """The metric ``column`` of several runs on a shared evaluation grid.
+
+    Returns
+    -------
+    grid : numpy.ndarray
+        ``(t,)`` the union of the runs' recorded evaluation counts.
+    values : numpy.ndarray
+        ``(runs, t)``, each run read at ``grid`` with :func:`step_values`.
+    """
+    grid = np.unique(np.concatenate([run.metrics["evaluations"].to_numpy() for run in runs]))
+    values = np.stack([
+        step_values(run.metrics["evaluations"].to_numpy(), run.metrics[column].to_numpy(), grid)
+        for run in runs
+    ])
+    return grid, values
+
+
+def default_evaluations(groups: Mapping[str, Sequence[Run]], count: int = 10) -> list[int]:
+    """``count`` evenly spaced evaluation counts that every run reached.
+
+    From the latest first batch of any run to the earliest last batch.
+    """
+    firsts, lasts = [], []
+    for _, run in _iter_runs(groups):
+        if len(run.metrics):
+            firsts.append(int(run.metrics["evaluations"].iloc[0]))
+            lasts.append(int(run.metrics["evaluations"].iloc[-1]))
+    if not firsts:
+        return []
+    lo, hi = max(firsts), min(lasts)
+    if hi <= lo:
+        return [hi]
+    return sorted(set(np.rint(np.linspace(lo, hi, count)).astype(np.int64).tolist()))
+
+
+#: Columns of :func:`ancestry_table`.
+ANCESTRY_COLUMNS = ("strategy", "run", "seed", "evaluations", "population", "fitness",
+                    "max_fitness", "age", "num_ancestors", "ancestry_cells",
+                    "ancestry_coverage", "ancestry_qd_score")
+
+
+def ancestry_table(
+    groups: Mapping[str, Sequence[Run]],
+    evaluations: Sequence[int] | None = None,
+    space: DescriptorSpace | None = None,
+) -> pd.DataFrame:
+    """Population means of the stepping-stone metrics per run and evaluation count.
+
+    Uses :func:`qdmod.analysis.ancestry_over_time` on every run with a lineage store
+    (others are left out). ``max_fitness`` is the run's best fitness then (its
+    ``best_fitness`` metric, read with :func:`step_values`); ``fitness`` the
+    population's mean fitness.
+
+    Parameters
+    ----------
+    groups : mapping of str to sequence of Run
+    evaluations : sequence of int, optional
+        Evaluation counts; default :func:`default_evaluations`.
+    space : DescriptorSpace, optional
+        Overrides the spaces rebuilt from the runs' configs.
+    """
+    ks = list(evaluations) if evaluations is not None else default_evaluations(groups)
+    frames = []
+    for strategy, run in _iter_runs(groups):
+        if run.lineage is None or not ks:
+            continue
+        frame = ancestry_over_time(run.lineage, descriptor_space(run, space), ks)
+        frame["max_fitness"] = step_values(run.metrics["evaluations"].to_numpy(),
+                                           run.metrics["best_fitness"].to_numpy(),
+                                           frame["evaluations"].to_numpy())
+        frames.append(_labelled(frame, strategy, run))
+    if not frames:
+        return pd.DataFrame(columns=list(ANCESTRY_COLUMNS))
+    table = pd.concat(frames, ignore_index=True)
+    return table[[c for c in ANCESTRY_COLUMNS if c in table]]
+
+
+@dataclass(frozen=True)
+class AncestryGraph:
+    """An individual's ancestry as nodes and parent -> child edges.
+
+    Attributes
+    ----------
+    root : int
+        The individual whose ancestry this is.
+    nodes : pandas.DataFrame
+        One row per individual (the root included): ``id``, ``batch`` (generation),
+        ``birth``, ``operator``, ``fitness``, ``cell`` (flat grid index, -1 if none),
+        ``depth`` (generations back from the root along the shortest path) and the
+        descriptors under the space's names.
+    edges : pandas.DataFrame
+        ``parent``, ``child``, ``changed`` (bool), ``crossover`` (the child has two
+        parents).
+    basis : str
+        What ``changed`` means: ``"structure"`` (the representation's
+        ``structure_changed`` on the stored genomes) or ``"cell"`` (the descriptor cell
+        changed from parent to child).
+    total : int
+        Individuals in the full ancestry (``nodes`` holds fewer if truncated).
+    """
+
+    root: int
+    nodes: pd.DataFrame
+    edges: pd.DataFrame
+    basis: str
+    total: int
+
+
+def _ancestry_depths(parents: dict[int, tuple[int, int]], root: int) -> dict[int, int]:
+    """Breadth-first depth of every ancestor of ``root`` (root at 0)."""
+    depth = {root: 0}
+    frontier = [root]
+    while frontier:
+        following = []
+        for child in frontier:
+            for parent in parents[child]:
+                if parent != NO_PARENT and parent in parents and parent not in depth:
+                    depth[parent] = depth[child] + 1
+                    following.append(parent)
+        frontier = following
+    return depth
+
+
+def _structure_changes(
+    edges: pd.DataFrame, genomes: dict[int, Any], rep: Representation | None
+) -> np.ndarray | None:
+    """``structure_changed`` per edge, or None when genomes or the notion are missing."""
+    if rep is None or not len(edges):
+        return None
+    needed = set(edges["parent"]) | set(edges["child"])
+    if any(genomes.get(i) is None for i in needed):
+        return None
+    decoded = {i: rep.deserialize(genomes[i]) for i in needed}
+    changed = [rep.structure_changed(decoded[p], decoded[c])
+               for p, c in zip(edges["parent"], edges["child"], strict=True)]
+    if not all(isinstance(v, bool | np.bool_) for v in changed):
+        return None
+    return np.array(changed, dtype=bool)
+
+
+def ancestry_graph(
+    run: Run,
+    individual: int | None = None,
+    space: DescriptorSpace | None = None,
+    rep: Representation | None = None,
+    max_nodes: int | None = None,
+) -> AncestryGraph:
+    """The ancestry of one individual of a run, for the ancestry tree figure.
+
+    Parameters
+    ----------
+    run : Run
+        A run with a lineage store.
+    individual : int, optional
+        Its id; default the best (highest fitness) member of the final population.
+    space : DescriptorSpace, optional
+        Overrides the space rebuilt from the config.
+    rep : Representation, optional
+        Judges body changes between stored genomes; default the run's representation.
+        Edges are classified by descriptor cell instead when genomes are not stored or
+        ``structure_changed`` returns None.
+    max_nodes : int, optional
+        Keep only the individuals nearest the root (by depth) up to this many.
+
+    Raises
+    ------
+    ValueError
+        The run has no lineage, or its final population is empty.
+    KeyError
+        ``individual`` was never recorded.
+    """
+    if run.lineage is None:
+        raise ValueError(f"run {run.path} has no lineage store")
+    grid = descriptor_space(run, space)
+    store = run.lineage
+    if individual is None:
+        final = store.final_population()
+        if not len(final) or final["fitness"].isna().all():
+            raise ValueError(f"run {run.path} has no evaluated final population")
+        individual = int(final.loc[final["fitness"].idxmax(), "id"])
+    frame = store.individuals(genomes=True).set_index("id", drop=False)
+    if int(individual) not in frame.index:
+        raise KeyError(f"individual {individual} is not in {store.path}")
+    parents = dict(zip(frame["id"].tolist(),
+                       zip(frame["parent_0"].tolist(), frame["parent_1"].tolist(), strict=True),
+                       strict=True))
+    depth = _ancestry_depths(parents, int(individual))
+    kept = sorted(depth, key=lambda i: (depth[i], i))
+    if max_nodes is not None:
+        kept = kept[: max(1, int(max_nodes))]
+    nodes = frame.loc[kept, ["id", "batch", "birth", "operator", "fitness", *grid.names]]
+    nodes = nodes.reset_index(drop=True)
+    nodes["cell"] = cell_index(nodes[list(grid.names)].to_numpy(np.float64), grid)
+    nodes["depth"] = [depth[i] for i in nodes["id"].tolist()]
+    edges = _edges(nodes, parents)
+    genomes = dict(zip(frame.loc[kept, "id"].tolist(), frame.loc[kept, "genome"].tolist(),
+                       strict=True))
+    changed = _structure_changes(edges, genomes, rep if rep is not None else representation(run))
+    basis = "structure"
+    if changed is None:
+        cell = dict(zip(nodes["id"].tolist(), nodes["cell"].tolist(), strict=True))
+        changed = np.array([cell[p] != cell[c] for p, c in
+                            zip(edges["parent"], edges["child"], strict=True)], dtype=bool)
+        basis = "cell"
+    edges["changed"] = changed
+    return AncestryGraph(root=int(individual), nodes=nodes, edges=edges, basis=basis,
+                         total=len(depth))
+
+
+def _edges(nodes: pd.DataFrame, parents: dict[int, tuple[int, int]]) -> pd.DataFrame:
+    """Parent -> child edges between the kept nodes."""
+    kept = set(nodes["id"].tolist())
+    rows = []
+    for child in nodes["id"].tolist():
+        both = [p for p in parents[child] if p != NO_PARENT]
+        for parent in dict.fromkeys(both):
+            if parent in kept:
+                rows.append({"parent": parent, "child": child, "crossover": len(both) == 2})
+    return pd.DataFrame(rows, columns=["parent", "child", "crossover"]).astype(
+        {"parent": np.int64, "child": np.int64, "crossover": bool})
+
+
+__all__ = [
+    "ANCESTRY_COLUMNS",
+    "TASK_FACTORIES",
+    "AncestryGraph",
+    "Run",
+    "RunGroups",
+    "TaskFactory",
+    "ancestry_graph",
+    "ancestry_table",
+    "archive_table",
+    "curve_matrix",
+    "default_evaluations",
+    "descriptor_space",
+    "final_table",
+    "load_run",
+    "load_runs",
+    "metrics_table",
+    "register_task",
+    "representation",
+    "step_values",
+]
