@@ -14,8 +14,10 @@ $(STAMP): pyproject.toml
 
 setup: $(STAMP)  ## create .venv and install qdmod with its dev tools
 
-run: $(STAMP)  ## the main job: a short MAP-Elites run
-	$(BIN)/qdmod run --strategy map-elites --task sphere --evaluations 20000 --seed 1 --out runs/quickstart
+run: $(STAMP)  ## the main job: a short MAP-Elites run on the modular-robot benchmark
+	$(BIN)/qdmod run --strategy map-elites --task locomotion --terrain flat \
+		--evaluations 300 --init-size 100 --batch-size 50 --seed 1 --workers 2 \
+		--out runs/quickstart-$$(date +%Y%m%d-%H%M%S)
 
 test: $(STAMP)  ## the test suite
 	$(BIN)/python -m pytest -q
@@ -25,6 +27,8 @@ lint: $(STAMP)
 
 bench: $(STAMP)  ## performance benchmarks (print their figures)
 	$(BIN)/python benchmarks/bench_sphere_overhead.py
+	$(BIN)/python benchmarks/bench_robot_eval.py
+	$(BIN)/python benchmarks/bench_ancestry.py
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache

@@ -135,7 +135,7 @@ class Optimizer:
             "backend": self._evaluator.backend,
             "versions": {
                 pkg: version(pkg)
-                for pkg in ("qdmod", "ribs", "pymoo", "deap", "numpy")
+                for pkg in ("qdmod", "ribs", "pymoo", "deap", "numpy", "pandas", "pybullet")
             },
         }
 
