@@ -1,15 +1,18 @@
 """qdmod: a pluggable quality-diversity research library with a modular-robot benchmark."""
 
-from qdmod import representations, strategies, tasks
+from qdmod import evaluation, representations, robots, strategies, tasks
 from qdmod.callbacks import Callback, ProgressBar
 from qdmod.descriptor_space import DescriptorSpace
 from qdmod.individuals import Individuals
 from qdmod.optimizer import Optimizer
 from qdmod.representation import ObjectRepresentation, Representation
 from qdmod.result import Result
+from qdmod.robots.registration import register_env as _register_env
 from qdmod.task import Evaluations, Task
 
 __version__ = "0.1.0.dev0"
+
+_register_env()  # gymnasium.make("qdmod/ModularRobot-v0") works after `import qdmod`
 
 __all__ = [
     "Callback",
@@ -23,7 +26,9 @@ __all__ = [
     "Result",
     "Task",
     "__version__",
+    "evaluation",
     "representations",
+    "robots",
     "strategies",
     "tasks",
 ]

@@ -107,6 +107,20 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--no-lineage", action="store_true",
                      help="do not record the lineage (OUT/lineage.sqlite)")
     add_analyse_command(commands)
+    replay = commands.add_parser(
+        "replay", help="render a recorded robot's evaluation as a GIF or PNG frames")
+    replay.add_argument("source", type=Path,
+                        help="a run directory (robot task) or a morphology JSON file")
+    replay.add_argument("--id", type=_non_negative_int, default=None,
+                        help="individual to replay (default: the best of the final population)")
+    replay.add_argument("--out", type=Path, default=None,
+                        help="OUT.gif or a directory of PNG frames "
+                             "(default: SOURCE/replay-ID.gif)")
+    replay.add_argument("--terrain", choices=("flat", "wall", "ripple"), default=None,
+                        help="override the run's terrain")
+    replay.add_argument("--fps", type=_positive_int, default=15)
+    replay.add_argument("--width", type=_positive_int, default=480)
+    replay.add_argument("--height", type=_positive_int, default=360)
     return parser
 
 
@@ -137,6 +151,46 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _replay(args: argparse.Namespace) -> int:
+    from qdmod.analysis.runs import load_run
+    from qdmod.robots.encoding import from_json
+    from qdmod.robots.replay import render_frames, save_frames
+
+    task_config: dict = {}
+    if args.source.is_dir():
+        run = load_run(args.source)
+        task_config = dict(run.config.get("task") or {})
+        if task_config.get("name") != "locomotion":
+            raise ValueError(f"{args.source} is a run of task {task_config.get('name')!r}, "
+                             "not of the robot task 'locomotion'")
+        if run.lineage is None:
+            raise ValueError(f"{args.source} has no lineage.sqlite to take the genome from")
+        ident = args.id
+        if ident is None:
+            ident = int(run.population.loc[run.population["fitness"].idxmax(), "id"])
+        genome_text = run.lineage.individual(ident, genomes=True)["genome"]
+        if genome_text is None:
+            raise ValueError(f"the lineage of {args.source} holds no genomes")
+        label = f"replay-{ident}"
+        default_out = args.source / f"{label}.gif"
+    else:
+        genome_text = args.source.read_text()
+        default_out = args.source.with_suffix(".gif")
+    morphology = from_json(genome_text)
+    frames, result = render_frames(
+        morphology,
+        terrain=args.terrain or task_config.get("terrain", "flat"),
+        sim_seconds=task_config.get("sim_seconds", 20.0),
+        warmup_seconds=task_config.get("warmup_seconds", 2.0),
+        fps=args.fps, width=args.width, height=args.height,
+        terrain_params=task_config.get("terrain_params") or None,
+    )
+    out = save_frames(frames, args.out or default_out, fps=args.fps)
+    print(f"{len(frames)} frames, status {result.status}, fitness {result.fitness:.4g} m "
+          f"-> {out}")
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``qdmod`` command; returns the exit status."""
     parser = build_parser()
@@ -146,6 +200,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _run(args)
         if args.command == "analyse":
             return run_analyse(args)
+        if args.command == "replay":
+            return _replay(args)
     except (ValueError, TypeError, OSError) as exc:
         print(f"qdmod: error: {exc}", file=sys.stderr)
         return 2

@@ -1,1 +1,23 @@
-"""The modular-robot benchmark: morphology trees, wave controllers, PyBullet simulation."""
+"""The modular-robot benchmark: morphology trees, wave controllers, PyBullet simulation.
+
+``qdmod.robots.Locomotion`` is the paper's task; ``qdmod.robots.evaluate`` simulates
+one robot; ``gymnasium.make("qdmod/ModularRobot-v0")`` gives the environment. The
+simulator (PyBullet) is imported only when one of these is first used.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+__all__ = ["Locomotion", "Module", "Morphology", "WaveController", "evaluate"]
+
+from qdmod.robots.controller import WaveController
+from qdmod.robots.morphology import Module, Morphology
+
+
+def __getattr__(name: str) -> Any:
+    if name in ("Locomotion", "evaluate"):
+        from qdmod.robots import locomotion
+
+        return getattr(locomotion, name)
+    raise AttributeError(f"module 'qdmod.robots' has no attribute {name!r}")

@@ -1,0 +1,74 @@
+"""Replaying a robot's evaluation as images: a PNG sequence or an animated GIF.
+
+The replay re-runs the evaluation (the simulation is deterministic, so it is the same
+run as the recorded one) and renders every ``frame_every``-th physics step through
+PyBullet's software renderer, with a camera that follows the root.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pybullet as p
+from PIL import Image
+
+from qdmod.robots.morphology import Morphology
+from qdmod.robots.simulation import Robot, SimulationResult, World, simulate
+
+
+def camera_frame(robot: Robot, width: int = 480, height: int = 360,
+                 distance: float = 0.9, yaw: float = 35.0, pitch: float = -30.0) -> np.ndarray:
+    """An ``(height, width, 3)`` uint8 view of ``robot``'s world, centred on its root."""
+    client = robot.world.client
+    view = p.computeViewMatrixFromYawPitchRoll(
+        cameraTargetPosition=robot.root_pose()[0].tolist(), distance=distance, yaw=yaw,
+        pitch=pitch, roll=0.0, upAxisIndex=2, physicsClientId=client)
+    projection = p.computeProjectionMatrixFOV(
+        fov=60.0, aspect=width / height, nearVal=0.01, farVal=50.0, physicsClientId=client)
+    _, _, rgba, _, _ = p.getCameraImage(width, height, view, projection,
+                                        renderer=p.ER_TINY_RENDERER, physicsClientId=client)
+    return np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)[..., :3]
+
+
+def render_frames(
+    morphology: Morphology,
+    terrain: str = "flat",
+    sim_seconds: float = 20.0,
+    warmup_seconds: float = 2.0,
+    fps: int = 15,
+    width: int = 480,
+    height: int = 360,
+    terrain_params: dict[str, float] | None = None,
+) -> tuple[list[np.ndarray], SimulationResult]:
+    """Frames of the robot's evaluation at ``fps`` frames per simulated second."""
+    if not (isinstance(fps, int) and 1 <= fps <= 240):
+        raise ValueError(f"fps must be an int in [1, 240], got {fps!r}")
+    frames: list[np.ndarray] = []
+    with World(terrain, **(terrain_params or {})) as world:
+        every = max(1, round(1.0 / (world.timestep * fps)))
+
+        def grab(robot: Robot, k: int) -> None:
+            if k % every == 0:
+                frames.append(camera_frame(robot, width, height))
+
+        result = simulate(world, morphology, sim_seconds, warmup_seconds, on_step=grab,
+                          visuals=True)
+    return frames, result
+
+
+def save_frames(frames: list[np.ndarray], out: str | Path, fps: int = 15) -> Path:
+    """Writes ``out.gif`` as an animated GIF, or a directory of numbered PNGs."""
+    out = Path(out)
+    if not frames:
+        raise ValueError("no frames to save")
+    images = [Image.fromarray(f) for f in frames]
+    if out.suffix.lower() == ".gif":
+        out.parent.mkdir(parents=True, exist_ok=True)
+        images[0].save(out, save_all=True, append_images=images[1:],
+                       duration=round(1000 / fps), loop=0, optimize=True)
+    else:
+        out.mkdir(parents=True, exist_ok=True)
+        for i, image in enumerate(images):
+            image.save(out / f"frame_{i:05d}.png")
+    return out
