@@ -31,6 +31,17 @@ def camera_frame(robot: Robot, width: int = 480, height: int = 360,
     return np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)[..., :3]
 
 
+def terrain_picture(terrain: str = "flat", width: int = 800, height: int = 500,
+                    distance: float = 4.0, pitch: float = -40.0,
+                    terrain_params: dict[str, float] | None = None) -> np.ndarray:
+    """An overview of a terrain with the two-servo walker at the start, as a uint8 image."""
+    from qdmod.robots.examples import two_servo_walker
+
+    with World(terrain, **(terrain_params or {})) as world:
+        robot = world.add(two_servo_walker(), visuals=True)
+        return camera_frame(robot, width, height, distance=distance, yaw=30.0, pitch=pitch)
+
+
 def render_frames(
     morphology: Morphology,
     terrain: str = "flat",
