@@ -12,10 +12,12 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from qdmod.individuals import object_array
-from qdmod.robots.controller import BOUNDS, LOWER, PARAMETERS, UPPER, WaveController
+from qdmod.robots.controller import LOWER, UPPER, WaveController
 from qdmod.robots.encoding import MorphologyError, canonical_json, to_json, validate
 from qdmod.robots.morphology import Module, Morphology
 from qdmod.robots.operators import MorphologyRepresentation, bounce_back
+
+from morphology_strategies import morphologies
 
 SETTINGS = settings(max_examples=60, deadline=None,
                     suppress_health_check=[HealthCheck.too_slow])
@@ -30,31 +32,6 @@ def within(n: int, trials: int, p: float, k: float = 5.0) -> bool:
 
 
 # --------------------------------------------------------------------------- strategies
-
-controllers = st.builds(
-    WaveController,
-    *(st.floats(BOUNDS[p][0], BOUNDS[p][1], allow_nan=False) for p in PARAMETERS),
-)
-
-
-@st.composite
-def leaves(draw: st.DrawFn) -> Module:
-    kind = draw(st.sampled_from(["rect", "servo"]))
-    controller = draw(controllers) if kind == "servo" else None
-    return Module(kind, draw(st.integers(0, 3)), controller)
-
-
-@st.composite
-def morphologies(draw: st.DrawFn, max_modules: int = 20, max_depth: int = 4) -> Morphology:
-    """A random valid tree within the given limits."""
-    m = Morphology(Module("rect", draw(st.integers(0, 3))))
-    for _ in range(draw(st.integers(0, max_modules - 1))):
-        sites = m.sites(max_depth)
-        if not sites:
-            break
-        site = sites[draw(st.integers(0, len(sites) - 1))]
-        site.parent.children[site.face] = draw(leaves())
-    return m
 
 
 representations = st.builds(
