@@ -14,6 +14,14 @@ __version__ = "0.1.0.dev0"
 
 _register_env()  # gymnasium.make("qdmod/ModularRobot-v0") works after `import qdmod`
 
+def __getattr__(name: str) -> object:
+    if name == "RerunLogger":  # imports rerun only when asked for
+        from qdmod.logging import RerunLogger
+
+        return RerunLogger
+    raise AttributeError(f"module 'qdmod' has no attribute {name!r}")
+
+
 __all__ = [
     "Callback",
     "DescriptorSpace",
@@ -23,6 +31,7 @@ __all__ = [
     "Optimizer",
     "ProgressBar",
     "Representation",
+    "RerunLogger",
     "Result",
     "Task",
     "__version__",

@@ -106,6 +106,14 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     run.add_argument("--no-lineage", action="store_true",
                      help="do not record the lineage (OUT/lineage.sqlite)")
+    run.add_argument("--rerun", action="store_true",
+                     help="show the run live in a new Rerun viewer (needs a display)")
+    run.add_argument("--rerun-save", type=Path, default=None, metavar="PATH",
+                     help="save the Rerun recording to PATH (with any --rerun flag the "
+                          "default is OUT/recording.rrd)")
+    run.add_argument("--rerun-connect", default=None, metavar="URL",
+                     help="stream the run to a running Rerun viewer, e.g. "
+                          "rerun+http://127.0.0.1:9876/proxy")
     add_analyse_command(commands)
     replay = commands.add_parser(
         "replay", help="render a recorded robot's evaluation as a GIF or PNG frames")
@@ -121,11 +129,27 @@ def build_parser() -> argparse.ArgumentParser:
     replay.add_argument("--fps", type=_positive_int, default=15)
     replay.add_argument("--width", type=_positive_int, default=480)
     replay.add_argument("--height", type=_positive_int, default=360)
+    view = commands.add_parser("view", help="open a run's Rerun recording in the viewer")
+    view.add_argument("run_dir", type=Path,
+                      help="a run directory (its recording.rrd) or an .rrd file")
+    view.add_argument("--web", action="store_true",
+                      help="serve the web viewer instead of opening the native one")
     return parser
+
+
+def _rerun_logger(args: argparse.Namespace) -> qdmod.Callback | None:
+    """The RerunLogger that the --rerun flags ask for, or None."""
+    if not (args.rerun or args.rerun_save or args.rerun_connect):
+        return None
+    from qdmod.logging import RECORDING_NAME, RerunLogger
+
+    return RerunLogger(spawn=args.rerun, connect=args.rerun_connect,
+                       save=args.rerun_save or args.out / RECORDING_NAME)
 
 
 def _run(args: argparse.Namespace) -> int:
     task = TASKS[args.task](args)
+    logger = _rerun_logger(args)
     params = {
         name: value
         for name, value in (("batch_size", args.batch_size), ("init_size", args.init_size))
@@ -139,8 +163,13 @@ def _run(args: argparse.Namespace) -> int:
         strategy_params=params,
         run_dir=args.out,
         lineage=not args.no_lineage,
+        callbacks=[] if logger is None else [logger],
     ) as opt:
-        result = opt.run(args.evaluations, progress=not args.no_progress)
+        try:
+            result = opt.run(args.evaluations, progress=not args.no_progress)
+        finally:
+            if logger is not None:
+                logger.close()
         out = result.save(args.out)
     last = result.metrics.iloc[-1]
     print(
@@ -202,6 +231,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             return run_analyse(args)
         if args.command == "replay":
             return _replay(args)
+        if args.command == "view":
+            from qdmod.logging import open_viewer
+
+            return open_viewer(args.run_dir, web=args.web)
     except (ValueError, TypeError, OSError) as exc:
         print(f"qdmod: error: {exc}", file=sys.stderr)
         return 2

@@ -47,3 +47,25 @@ def test_bad_arguments_get_one_line(tmp_path, capsys) -> None:
         assert code == 2
         lines = capsys.readouterr().err.strip().splitlines()
         assert len(lines) == 1 and expected in lines[0], lines
+
+
+def test_run_saves_a_rerun_recording_that_rerun_verifies(tmp_path) -> None:
+    from pathlib import Path
+
+    out = tmp_path / "run"
+    proc = qdmod_cmd("run", "--task", "arm", "--dim", "4", "--evaluations", "1200",
+                     "--seed", "1", "--no-progress", "--rerun-save", str(out / "r.rrd"),
+                     "--out", str(out))
+    assert proc.returncode == 0, proc.stderr
+    rerun = Path(sys.executable).with_name("rerun")
+    verify = subprocess.run([str(rerun), "rrd", "verify", str(out / "r.rrd")],
+                            capture_output=True, text=True, timeout=120)
+    assert verify.returncode == 0, verify.stderr
+
+
+def test_view_of_a_directory_without_a_recording_is_one_line(tmp_path, capsys) -> None:
+    from qdmod.cli import main
+
+    assert main(["view", str(tmp_path)]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and "recording" in lines[0]
