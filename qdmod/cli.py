@@ -106,6 +106,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     run.add_argument("--no-lineage", action="store_true",
                      help="do not record the lineage (OUT/lineage.sqlite)")
+    run.add_argument("--checkpoint-every", type=_positive_int, default=10, metavar="K",
+                     help="write OUT/checkpoint.pkl every K batches and at the end "
+                          "(continue with `qdmod resume OUT`)")
     run.add_argument("--rerun", action="store_true",
                      help="show the run live in a new Rerun viewer (needs a display)")
     run.add_argument("--rerun-save", type=Path, default=None, metavar="PATH",
@@ -114,6 +117,12 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--rerun-connect", default=None, metavar="URL",
                      help="stream the run to a running Rerun viewer, e.g. "
                           "rerun+http://127.0.0.1:9876/proxy")
+    resume = commands.add_parser("resume", help="continue a run from its checkpoint")
+    resume.add_argument("run_dir", type=Path, help="the run's --out directory")
+    resume.add_argument("--evaluations", type=_positive_int, default=None,
+                        help="new total budget (default: the run's own)")
+    resume.add_argument("--workers", type=_positive_int, default=1)
+    resume.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     add_analyse_command(commands)
     replay = commands.add_parser(
         "replay", help="render a recorded robot's evaluation as a GIF or PNG frames")
@@ -164,6 +173,7 @@ def _run(args: argparse.Namespace) -> int:
         run_dir=args.out,
         lineage=not args.no_lineage,
         callbacks=[] if logger is None else [logger],
+        checkpoint_every=args.checkpoint_every,
     ) as opt:
         try:
             result = opt.run(args.evaluations, progress=not args.no_progress)
@@ -177,6 +187,21 @@ def _run(args: argparse.Namespace) -> int:
         f"best fitness {last.best_fitness:.4g}, coverage {last.coverage:.4f}, "
         f"QD-score {last.qd_score:.6g} -> {out}"
     )
+    return 0
+
+
+def _resume(args: argparse.Namespace) -> int:
+    from qdmod.checkpoint import read_checkpoint
+
+    budget = args.evaluations or read_checkpoint(args.run_dir).get("budget")
+    if budget is None:
+        raise ValueError(f"{args.run_dir}: give --evaluations, the checkpoint records no budget")
+    with qdmod.Optimizer.resume(args.run_dir, workers=args.workers) as opt:
+        result = opt.run(budget, progress=not args.no_progress)
+        out = result.save(args.run_dir)
+    last = result.metrics.iloc[-1]
+    print(f"{result.config['strategy']} resumed: {int(last.evaluations)} evaluations, "
+          f"best fitness {last.best_fitness:.4g}, coverage {last.coverage:.4f} -> {out}")
     return 0
 
 
@@ -231,6 +256,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return run_analyse(args)
         if args.command == "replay":
             return _replay(args)
+        if args.command == "resume":
+            return _resume(args)
         if args.command == "view":
             from qdmod.logging import open_viewer
 

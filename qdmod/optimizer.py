@@ -14,6 +14,7 @@ import numpy as np
 import pandas as pd
 
 from qdmod.callbacks import Callback, ProgressBar
+from qdmod.checkpoint import CHECKPOINT_NAME, read_checkpoint, write_checkpoint
 from qdmod.evaluation.evaluator import Evaluator
 from qdmod.evaluation.validate import validate_evaluations
 from qdmod.individuals import OK, Individuals
@@ -68,6 +69,9 @@ class Optimizer:
     lineage_genomes : bool, optional
         Store every genome in the lineage; None uses the representation's default
         (on for robots, off for cheap real vectors).
+    checkpoint_every : int, optional
+        Write ``run_dir/checkpoint.pkl`` every this many batches and at the end of
+        :meth:`run` (needs ``run_dir``); :meth:`resume` continues from it.
     """
 
     def __init__(
@@ -83,6 +87,7 @@ class Optimizer:
         run_dir: str | Path | None = None,
         lineage: bool | str | Path = True,
         lineage_genomes: bool | None = None,
+        checkpoint_every: int | None = None,
     ) -> None:
         if not isinstance(task, Task):
             raise TypeError(f"task must be a qdmod.Task, got {task!r}")
@@ -93,6 +98,16 @@ class Optimizer:
         self._seed_sequence = np.random.SeedSequence(seed)
         self.seed = int(self._seed_sequence.entropy)  # type: ignore[arg-type]
         self.run_dir = None if run_dir is None else Path(run_dir)
+        if checkpoint_every is not None:
+            if isinstance(checkpoint_every, bool) or not isinstance(checkpoint_every, int) \
+                    or checkpoint_every < 1:
+                raise ValueError(f"checkpoint_every must be a positive integer, got "
+                                 f"{checkpoint_every!r}")
+            if self.run_dir is None:
+                raise ValueError("checkpoint_every needs a run_dir to write checkpoints to")
+        self.checkpoint_every = checkpoint_every
+        #: The total evaluations of the current :meth:`run` (recorded in checkpoints).
+        self.budget: int | None = None
         self.lineage = self._lineage_recorder(lineage, lineage_genomes)
         self.callbacks = list(callbacks)
         self.strategy.setup(task, self._seed_sequence.spawn(1)[0])
@@ -193,6 +208,8 @@ class Optimizer:
         row = self._record(batch)
         if self.lineage is not None:
             self.lineage.on_batch(self, batch, row)
+        if self.checkpoint_every and len(self._metrics) % self.checkpoint_every == 0:
+            self.checkpoint()
         for callback in self.callbacks:
             callback.on_batch(self, batch, row)
         return row
@@ -224,6 +241,7 @@ class Optimizer:
         """
         if not isinstance(evaluations, int | np.integer) or evaluations < 1:
             raise ValueError(f"evaluations must be a positive integer, got {evaluations!r}")
+        self.budget = int(evaluations)
         callbacks = list(self.callbacks)
         if progress:
             callbacks.append(ProgressBar(total=int(evaluations)))
@@ -233,12 +251,74 @@ class Optimizer:
                 callback.on_start(self)
             while self.evaluations < evaluations:
                 self.step()
+            if self.checkpoint_every:
+                self.checkpoint()
             result = self.result()
             for callback in callbacks:
                 callback.on_end(self, result)
         finally:
             self.callbacks = saved
         return result
+
+    def checkpoint(self, path: str | Path | None = None) -> Path:
+        """Writes a checkpoint (default ``run_dir/checkpoint.pkl``) between two batches."""
+        if self._pending is not None:
+            raise RuntimeError("cannot checkpoint with a batch asked but not told")
+        if path is None:
+            if self.run_dir is None:
+                raise ValueError("checkpoint() needs a path or the Optimizer's run_dir")
+            path = self.run_dir / CHECKPOINT_NAME
+        state = {
+            "strategy": self.strategy,
+            "task": self.task,
+            "seed": self.seed,
+            "seed_sequence": self._seed_sequence,
+            "next_id": self._next_id,
+            "evaluations": self.evaluations,
+            "metrics": self._metrics,
+            "run_dir": None if self.run_dir is None else str(self.run_dir),
+            "checkpoint_every": self.checkpoint_every,
+            "budget": self.budget,
+            "lineage": None if self.lineage is None else self.lineage.state(),
+            "elapsed": time.perf_counter() - self._started if self._next_id else 0.0,
+        }
+        return write_checkpoint(path, state)
+
+    @classmethod
+    def resume(
+        cls,
+        run_dir: str | Path,
+        *,
+        workers: int = 1,
+        executor: Executor | None = None,
+        callbacks: Iterable[Callback] = (),
+    ) -> Optimizer:
+        """Continues the run whose checkpoint is in ``run_dir``.
+
+        Batches recorded in the lineage after the checkpoint (by a run that crashed)
+        are dropped and redone, so the resumed run ends exactly as an uninterrupted
+        run with the same seed would: same archive, same fitness values, same lineage.
+        Evaluation backend and callbacks are chosen anew.
+        """
+        state = read_checkpoint(run_dir)
+        opt = cls.__new__(cls)
+        opt.task = state["task"]
+        opt.strategy = state["strategy"]
+        opt.seed = state["seed"]
+        opt._seed_sequence = state["seed_sequence"]
+        opt.run_dir = Path(run_dir)
+        opt.checkpoint_every = state["checkpoint_every"]
+        opt.budget = state.get("budget")
+        opt._next_id = state["next_id"]
+        opt.evaluations = state["evaluations"]
+        opt._metrics = list(state["metrics"])
+        opt._pending = None
+        opt._started = time.perf_counter() - state["elapsed"]
+        opt.callbacks = list(callbacks)
+        opt.lineage = (None if state["lineage"] is None
+                       else LineageRecorder.resume(state["lineage"], len(opt._metrics)))
+        opt._evaluator = Evaluator(opt.task, workers=workers, executor=executor)
+        return opt
 
     @property
     def metrics(self) -> pd.DataFrame:

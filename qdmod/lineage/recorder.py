@@ -37,6 +37,22 @@ class LineageRecorder(Callback):
         self.store: LineageStore | None = None
         self._previous_ids = np.empty(0, dtype=np.int64)
 
+    def state(self) -> dict[str, Any]:
+        """What a checkpoint needs to continue recording (see :meth:`resume`)."""
+        return {"path": str(self.path), "genomes": self.genomes,
+                "previous_ids": self._previous_ids}
+
+    @classmethod
+    def resume(cls, state: dict[str, Any], batches: int) -> LineageRecorder:
+        """Reopens a recorder from :meth:`state`, dropping batches recorded after
+        ``batches`` (those a crash left beyond the checkpoint)."""
+        recorder = cls(state["path"], genomes=state["genomes"])
+        recorder._previous_ids = np.asarray(state["previous_ids"], dtype=np.int64)
+        if recorder.path.exists():
+            recorder.store = LineageStore(recorder.path)
+            recorder.store.truncate(batches)
+        return recorder
+
     def _open(self, optimizer: Optimizer) -> LineageStore:
         if self.path.exists() and self.path.stat().st_size > 0:
             raise FileExistsError(f"lineage store {self.path} already exists; "

@@ -323,6 +323,24 @@ class LineageStore:
                              (json.dumps(total),))
         return len(rows)
 
+    def truncate(self, batches: int) -> int:
+        """Forgets every batch from index ``batches`` on (a resumed run rewrites them).
+
+        Returns the number of batches removed. Materialised rows of those batches are
+        removed too, in the same transaction.
+        """
+        self._check_writable()
+        with self._conn:
+            removed = self._db.execute("DELETE FROM batches WHERE batch >= ?",
+                                       (int(batches),)).rowcount
+            self._db.execute("DELETE FROM individuals WHERE batch >= ?", (int(batches),))
+            self._db.execute("DELETE FROM events WHERE batch >= ?", (int(batches),))
+            done = int(json.loads(self._read_meta()["materialized_batches"]))
+            self._db.execute("UPDATE meta SET value = ? WHERE key = 'materialized_batches'",
+                             (json.dumps(min(done, int(batches))),))
+        self._cache = None
+        return removed
+
     def copy_to(self, path: str | Path) -> None:
         """A consistent copy of the store at ``path`` (SQLite's online backup).
 

@@ -1,0 +1,128 @@
+"""Checkpoint and resume: a killed and resumed run ends exactly as an uninterrupted one."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import qdmod
+from qdmod.checkpoint import CheckpointError, read_checkpoint
+from qdmod.lineage import LineageStore
+
+PARAMS = {"init_size": 40, "batch_size": 40}
+
+
+def comparable(result: qdmod.Result) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]:
+    archive = result.archive.data(return_type="pandas").sort_values("index")
+    return (
+        result.metrics.drop(columns="elapsed_s"),
+        archive.reset_index(drop=True),
+        result.lineage.individuals(),
+    )
+
+
+def assert_same(a: qdmod.Result, b: qdmod.Result) -> None:
+    for x, y in zip(comparable(a), comparable(b), strict=True):
+        pd.testing.assert_frame_equal(x, y)
+    pd.testing.assert_frame_equal(a.lineage.events(), b.lineage.events())
+
+
+@pytest.mark.parametrize("strategy", ["map-elites", "nsga2", "ga"])
+def test_resume_in_process_continues_bit_for_bit(strategy, tmp_path) -> None:
+    task = qdmod.tasks.Arm(dof=6)
+    whole = qdmod.Optimizer(strategy, task, seed=3, run_dir=tmp_path / "whole",
+                            strategy_params=PARAMS).run(800)
+    first = qdmod.Optimizer(strategy, task, seed=3, run_dir=tmp_path / "cut",
+                            strategy_params=PARAMS, checkpoint_every=3)
+    first.run(400)
+    first.close()
+    resumed = qdmod.Optimizer.resume(tmp_path / "cut")
+    assert resumed.evaluations == 400
+    assert_same(whole, resumed.run(800))
+
+
+@pytest.mark.parametrize("strategy", ["map-elites", "ga"])
+def test_a_run_killed_with_sigkill_resumes_to_the_uninterrupted_result(strategy,
+                                                                        tmp_path) -> None:
+    run_dir = tmp_path / "killed"
+    total = 40 * 400
+    script = textwrap.dedent(f"""
+        import qdmod
+        opt = qdmod.Optimizer({strategy!r}, qdmod.tasks.Sphere(dim=30), seed=5,
+                              run_dir={str(run_dir)!r}, checkpoint_every=7,
+                              strategy_params={PARAMS!r})
+        opt.run({total})
+    """)
+    proc = subprocess.Popen([sys.executable, "-c", script])
+    try:
+        deadline = time.time() + 120
+        while time.time() < deadline and proc.poll() is None:
+            time.sleep(0.2)
+            try:
+                if read_checkpoint(run_dir)["evaluations"] >= 40 * 30:
+                    break
+            except CheckpointError:
+                continue
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == -signal.SIGKILL, "the run finished before it could be killed"
+    checkpointed = read_checkpoint(run_dir)["evaluations"]
+    with LineageStore(run_dir / "lineage.sqlite", readonly=True) as store:
+        assert len(store) >= checkpointed  # possibly batches beyond the checkpoint
+    resumed = qdmod.Optimizer.resume(run_dir).run(total)
+    whole = qdmod.Optimizer(strategy, qdmod.tasks.Sphere(dim=30), seed=5,
+                            run_dir=tmp_path / "whole", strategy_params=PARAMS).run(total)
+    assert_same(whole, resumed)
+    ids = resumed.lineage.individuals()["id"]
+    assert ids.is_unique and ids.tolist() == list(range(total))
+
+
+def test_checkpoints_are_atomic_and_bad_ones_are_clear_errors(tmp_path) -> None:
+    opt = qdmod.Optimizer("map-elites", qdmod.tasks.Sphere(dim=4), seed=1, run_dir=tmp_path,
+                          checkpoint_every=1, strategy_params=PARAMS)
+    opt.run(120)
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".checkpoint")] == []
+    assert read_checkpoint(tmp_path)["evaluations"] == 120
+    (tmp_path / "checkpoint.pkl").write_bytes(b"\x80\x05garbage")
+    with pytest.raises(CheckpointError, match="corrupt"):
+        qdmod.Optimizer.resume(tmp_path)
+    with pytest.raises(CheckpointError, match="no checkpoint"):
+        qdmod.Optimizer.resume(tmp_path / "nowhere")
+    with pytest.raises(ValueError, match="checkpoint_every needs a run_dir"):
+        qdmod.Optimizer("ga", qdmod.tasks.Sphere(dim=4), checkpoint_every=2)
+    with pytest.raises(ValueError, match="checkpoint_every must be"):
+        qdmod.Optimizer("ga", qdmod.tasks.Sphere(dim=4), run_dir=tmp_path, checkpoint_every=0)
+    pending = qdmod.Optimizer("ga", qdmod.tasks.Sphere(dim=4), run_dir=tmp_path / "p")
+    pending.ask()
+    with pytest.raises(RuntimeError, match="asked but not told"):
+        pending.checkpoint()
+    assert np.isfinite(opt.metrics["qd_score"]).all()
+
+
+def test_resume_command_finishes_the_recorded_budget(tmp_path) -> None:
+    from qdmod.cli import main
+
+    out = tmp_path / "run"
+    opt = qdmod.Optimizer("map-elites", qdmod.tasks.Arm(dof=4), seed=2, run_dir=out,
+                          checkpoint_every=2, strategy_params=PARAMS)
+    opt.budget = 400  # as `qdmod run --evaluations 400` records it
+    for _ in range(4):
+        opt.step()
+    opt.close()
+    assert main(["resume", str(out), "--no-progress"]) == 0
+    assert pd.read_csv(out / "metrics.csv")["evaluations"].iloc[-1] == 400
+    whole = qdmod.Optimizer("map-elites", qdmod.tasks.Arm(dof=4), seed=2, lineage=False,
+                            strategy_params=PARAMS).run(400)
+    assert pd.read_csv(out / "metrics.csv")["qd_score"].tolist() == pytest.approx(
+        whole.metrics["qd_score"].tolist(), rel=0, abs=1e-9)
