@@ -63,3 +63,20 @@ def run_metrics(strategy: str, task: qdmod.Task, evaluations: int, seed: int, **
     """Runs the Optimizer and returns (result, optimizer)."""
     opt = qdmod.Optimizer(strategy=strategy, task=task, seed=seed, strategy_params=params)
     return opt.run(evaluations), opt
+
+
+class WorkerKillingSphere(qdmod.tasks.Sphere):
+    """A sphere whose evaluation kills its process for genomes with x[0] > 1.2 (as a
+    segfault in a simulator would), except in the main process."""
+
+    name = "worker-killing-sphere"
+
+    def __init__(self, dim: int, main_pid: int) -> None:
+        super().__init__(dim=dim)
+        self.main_pid = main_pid
+
+    def evaluate(self, genomes: np.ndarray) -> qdmod.Evaluations:
+        genomes = np.asarray(genomes, dtype=float)
+        if os.getpid() != self.main_pid and (genomes[:, 0] > 1.2).any():
+            os._exit(11)
+        return super().evaluate(genomes)

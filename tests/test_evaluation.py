@@ -92,3 +92,21 @@ def test_a_task_with_wrong_output_shapes_is_reported_per_genome() -> None:
     out = evaluate_safely(Broken(dim=4), np.zeros((3, 4)))
     assert (out.status == "failed").all()
     assert "fitness values for 1 genomes" in out.errors[0]
+
+
+def test_a_genome_that_kills_its_worker_is_recorded_failed_and_the_pool_recovers() -> None:
+    import os
+
+    from helpers import WorkerKillingSphere
+
+    task = WorkerKillingSphere(dim=4, main_pid=os.getpid())
+    genomes = np.zeros((12, 4))
+    genomes[[3, 8], 0] = 2.0  # these two kill whichever worker evaluates them
+    with Evaluator(task, workers=2, chunks_per_worker=2) as evaluator:
+        out = evaluator.evaluate(genomes)
+        assert out.status.tolist() == ["failed" if i in (3, 8) else "ok" for i in range(12)]
+        assert "worker process died" in out.errors[3]
+        assert np.array_equal(out.fitness[out.status == "ok"],
+                              task.evaluate(genomes[out.status == "ok"]).fitness)
+        again = evaluator.evaluate(np.zeros((4, 4)))  # the pool works after recovering
+        assert (again.status == "ok").all()

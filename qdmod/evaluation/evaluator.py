@@ -15,11 +15,12 @@ from __future__ import annotations
 import itertools
 import multiprocessing
 import uuid
-from concurrent.futures import Executor, ProcessPoolExecutor
+from concurrent.futures import BrokenExecutor, Executor, Future, ProcessPoolExecutor
 
 import numpy as np
 
 from qdmod.evaluation.safe import evaluate_safely
+from qdmod.evaluation.validate import failed_evaluations
 from qdmod.task import Evaluations, Task
 
 # Tasks as first received by this worker process, by token: later chunks reuse the
@@ -95,12 +96,49 @@ class Evaluator:
             return evaluate_safely(self.task, genomes)
         n_chunks = max(1, min(len(genomes), self.workers * self.chunks_per_worker))
         bounds = np.linspace(0, len(genomes), n_chunks + 1).astype(int)
-        futures = [
-            self._executor.submit(evaluate_chunk, self._token, self.task, genomes[a:b])
-            for a, b in itertools.pairwise(bounds)
-            if b > a
-        ]
-        return _concat([f.result() for f in futures])
+        chunks = [(a, b) for a, b in itertools.pairwise(bounds) if b > a]
+        futures = [self._submit(genomes[a:b]) for a, b in chunks]
+        parts = []
+        for (a, b), future in zip(chunks, futures, strict=True):
+            try:
+                parts.append(future.result())
+            except Exception:
+                # Not a genome's error (evaluate_safely records those): the worker died
+                # or the backend failed. Find the genomes responsible one at a time.
+                parts.append(self._isolate(genomes[a:b]))
+        return _concat(parts)
+
+    def _submit(self, genomes: np.ndarray) -> Future:
+        assert self._executor is not None
+        try:
+            return self._executor.submit(evaluate_chunk, self._token, self.task, genomes)
+        except BrokenExecutor:
+            self._restart_pool()
+            return self._executor.submit(evaluate_chunk, self._token, self.task, genomes)
+
+    def _restart_pool(self) -> None:
+        """Replaces a process pool broken by a dying worker (user executors are kept)."""
+        if self._owned is not None:
+            self._owned.shutdown(wait=False, cancel_futures=True)
+            self._owned = ProcessPoolExecutor(
+                max_workers=self.workers, mp_context=multiprocessing.get_context("spawn")
+            )
+            self._executor = self._owned
+
+    def _isolate(self, genomes: np.ndarray) -> Evaluations:
+        """Evaluates each genome alone; one that kills its worker is recorded failed."""
+        d = self.task.descriptor_space.dim
+        parts = []
+        for i in range(len(genomes)):
+            try:
+                parts.append(self._submit(genomes[i : i + 1]).result())
+            except Exception as exc:
+                if isinstance(exc, BrokenExecutor):
+                    self._restart_pool()
+                parts.append(failed_evaluations(
+                    1, d, f"the evaluation's worker process died or failed: "
+                          f"{type(exc).__name__}: {exc}"))
+        return _concat(parts)
 
     def close(self) -> None:
         """Shuts down the pool this evaluator started (not a user-supplied executor)."""
