@@ -6,7 +6,7 @@ import argparse
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import NoReturn
+from typing import Any, NoReturn
 
 import qdmod
 from qdmod.analysis.report import add_analyse_command, run_analyse
@@ -101,7 +101,10 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--batch-size", type=_positive_int, default=None)
     run.add_argument("--init-size", type=_positive_int, default=None)
     run.add_argument("--seed", type=_non_negative_int, default=None)
-    run.add_argument("--workers", type=_positive_int, default=1)
+    run.add_argument("--workers", type=_positive_int, default=1,
+                     help="local worker processes (with --scheduler: chunks per batch hint)")
+    run.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                     help="evaluate on an existing Dask cluster, e.g. tcp://127.0.0.1:8786")
     run.add_argument("--out", type=Path, required=True, help="output directory")
     run.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     run.add_argument("--no-lineage", action="store_true",
@@ -159,6 +162,24 @@ def _rerun_logger(args: argparse.Namespace) -> qdmod.Callback | None:
 def _run(args: argparse.Namespace) -> int:
     task = TASKS[args.task](args)
     logger = _rerun_logger(args)
+    client = None
+    if args.scheduler is not None:
+        from distributed import Client
+
+        try:
+            client = Client(args.scheduler, timeout=30)
+        except OSError as exc:
+            raise OSError(f"cannot reach the Dask scheduler at {args.scheduler}: {exc}") from exc
+    try:
+        return _optimise(args, task, logger, client)
+    finally:
+        if client is not None:
+            client.close()
+
+
+def _optimise(args: argparse.Namespace, task: Task, logger: qdmod.Callback | None,
+              client: Any) -> int:
+    """Runs, saves and summarises one ``qdmod run`` (``client``: a Dask client or None)."""
     params = {
         name: value
         for name, value in (("batch_size", args.batch_size), ("init_size", args.init_size))
@@ -169,6 +190,7 @@ def _run(args: argparse.Namespace) -> int:
         task=task,
         seed=args.seed,
         workers=args.workers,
+        executor=None if client is None else client.get_executor(),
         strategy_params=params,
         run_dir=args.out,
         lineage=not args.no_lineage,
