@@ -53,7 +53,7 @@ def test_resume_in_process_continues_bit_for_bit(strategy, tmp_path) -> None:
 def test_a_run_killed_with_sigkill_resumes_to_the_uninterrupted_result(strategy,
                                                                         tmp_path) -> None:
     run_dir = tmp_path / "killed"
-    total = 40 * 400
+    total = 40 * 800  # long enough (a few seconds) that the kill lands mid-run
     script = textwrap.dedent(f"""
         import qdmod
         opt = qdmod.Optimizer({strategy!r}, qdmod.tasks.Sphere(dim=30), seed=5,
