@@ -15,11 +15,14 @@ from __future__ import annotations
 import os
 import pickle
 import tempfile
+import warnings
 from pathlib import Path
 from typing import Any
 
 #: File name of a run's checkpoint inside its run directory.
 CHECKPOINT_NAME = "checkpoint.pkl"
+#: The checkpoint before the latest, kept so a damaged latest one costs K batches only.
+PREVIOUS_NAME = "checkpoint.previous.pkl"
 FORMAT = "qdmod.checkpoint"
 VERSION = 1
 
@@ -28,20 +31,39 @@ class CheckpointError(RuntimeError):
     """A checkpoint that is missing, unreadable or not a qdmod checkpoint."""
 
 
+def _previous(path: Path) -> Path:
+    return path.with_name(PREVIOUS_NAME) if path.name == CHECKPOINT_NAME else \
+        path.with_name(path.stem + ".previous" + path.suffix)
+
+
 def write_checkpoint(path: str | Path, state: dict[str, Any]) -> Path:
-    """Writes ``state`` to ``path`` atomically (temporary file, fsync, rename)."""
+    """Writes ``state`` to ``path`` atomically (temporary file, fsync, rename).
+
+    The checkpoint it replaces is kept beside it (:data:`PREVIOUS_NAME`). If writing
+    fails (disk full, read-only directory) a :class:`CheckpointError` names the file
+    and the existing checkpoints are left as they were.
+    """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     payload = {"format": FORMAT, "version": VERSION, **state}
-    fd, tmp = tempfile.mkstemp(prefix=".checkpoint-", dir=path.parent)
+    tmp: str | None = None
     try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=".checkpoint-", dir=path.parent)
         with os.fdopen(fd, "wb") as f:
             pickle.dump(payload, f, protocol=5)
             f.flush()
             os.fsync(f.fileno())
+        if path.exists():
+            os.replace(path, _previous(path))
         os.replace(tmp, path)
+    except OSError as exc:
+        if tmp is not None:
+            Path(tmp).unlink(missing_ok=True)
+        raise CheckpointError(f"could not write checkpoint {path}: {exc}; the previous "
+                              "checkpoint is intact") from exc
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        if tmp is not None:
+            Path(tmp).unlink(missing_ok=True)
         raise
     directory = os.open(path.parent, os.O_RDONLY)
     try:
@@ -51,11 +73,32 @@ def write_checkpoint(path: str | Path, state: dict[str, Any]) -> Path:
     return path
 
 
-def read_checkpoint(path: str | Path) -> dict[str, Any]:
-    """Reads a checkpoint written by :func:`write_checkpoint`; clear errors otherwise."""
+def read_checkpoint(path: str | Path, fall_back: bool = True) -> dict[str, Any]:
+    """Reads a checkpoint written by :func:`write_checkpoint`; clear errors otherwise.
+
+    With ``fall_back``, a missing, truncated or corrupt latest checkpoint is reported
+    as a warning naming it, and the previous checkpoint is read instead (if it is
+    good; otherwise the error names both files).
+    """
     path = Path(path)
     if path.is_dir():
         path = path / CHECKPOINT_NAME
+    try:
+        return _read(path)
+    except CheckpointError as latest:
+        previous = _previous(path)
+        if not fall_back or not previous.exists():
+            raise
+        try:
+            state = _read(previous)
+        except CheckpointError as older:
+            raise CheckpointError(f"{latest}; and {older}") from latest
+        warnings.warn(f"{latest}; resuming from the previous checkpoint {previous}",
+                      RuntimeWarning, stacklevel=2)
+        return state
+
+
+def _read(path: Path) -> dict[str, Any]:
     if not path.exists():
         raise CheckpointError(f"no checkpoint at {path}")
     try:

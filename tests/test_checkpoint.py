@@ -95,7 +95,8 @@ def test_checkpoints_are_atomic_and_bad_ones_are_clear_errors(tmp_path) -> None:
     assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".checkpoint")] == []
     assert read_checkpoint(tmp_path)["evaluations"] == 120
     (tmp_path / "checkpoint.pkl").write_bytes(b"\x80\x05garbage")
-    with pytest.raises(CheckpointError, match="corrupt"):
+    (tmp_path / "checkpoint.previous.pkl").write_bytes(b"not a pickle")
+    with pytest.raises(CheckpointError, match=r"checkpoint\.pkl is corrupt.*previous\.pkl"):
         qdmod.Optimizer.resume(tmp_path)
     with pytest.raises(CheckpointError, match="no checkpoint"):
         qdmod.Optimizer.resume(tmp_path / "nowhere")
@@ -126,3 +127,35 @@ def test_resume_command_finishes_the_recorded_budget(tmp_path) -> None:
                             strategy_params=PARAMS).run(400)
     assert pd.read_csv(out / "metrics.csv")["qd_score"].tolist() == pytest.approx(
         whole.metrics["qd_score"].tolist(), rel=0, abs=1e-9)
+
+
+def test_a_damaged_latest_checkpoint_falls_back_to_the_previous_one(tmp_path) -> None:
+    task = qdmod.tasks.Arm(dof=4)
+    opt = qdmod.Optimizer("ga", task, seed=8, run_dir=tmp_path, checkpoint_every=2,
+                          strategy_params=PARAMS)
+    opt.budget = 400
+    for _ in range(6):  # checkpoints after batches 2, 4 and 6
+        opt.step()
+    opt.close()
+    assert read_checkpoint(tmp_path)["evaluations"] == 240
+    latest = tmp_path / "checkpoint.pkl"
+    latest.write_bytes(latest.read_bytes()[:100])  # truncated, as by a full disk
+    with pytest.raises(CheckpointError, match="corrupt"):
+        read_checkpoint(tmp_path, fall_back=False)
+    with pytest.warns(RuntimeWarning, match=r"checkpoint\.pkl is corrupt.*previous"):
+        resumed = qdmod.Optimizer.resume(tmp_path)
+    assert resumed.evaluations == 160
+    whole = qdmod.Optimizer("ga", task, seed=8, run_dir=tmp_path / "whole",
+                            strategy_params=PARAMS).run(400)
+    assert_same(whole, resumed.run(400))
+
+
+def test_a_checkpoint_that_cannot_be_written_is_a_clear_error(tmp_path) -> None:
+    from qdmod.checkpoint import write_checkpoint
+
+    blocker = tmp_path / "not-a-directory"
+    blocker.write_text("a file where the run directory should be")
+    with pytest.raises(CheckpointError, match="could not write checkpoint"):
+        write_checkpoint(blocker / "checkpoint.pkl", {"evaluations": 1})
+    good = write_checkpoint(tmp_path / "checkpoint.pkl", {"evaluations": 2})
+    assert read_checkpoint(good)["evaluations"] == 2
