@@ -80,3 +80,28 @@ class WorkerKillingSphere(qdmod.tasks.Sphere):
         if os.getpid() != self.main_pid and (genomes[:, 0] > 1.2).any():
             os._exit(11)
         return super().evaluate(genomes)
+
+
+def kill_when_ready(script: str, ready, timeout: float = 120.0) -> int:
+    """Runs ``script`` in a new Python process, SIGKILLs it once ``ready()`` is true
+    (``ready`` may raise while the files it reads are not there yet), returns its code."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    proc = subprocess.Popen([sys.executable, "-c", script])
+    try:
+        deadline = time.time() + timeout
+        while time.time() < deadline and proc.poll() is None:
+            time.sleep(0.2)
+            try:
+                if ready():
+                    break
+            except Exception:
+                continue
+        os.kill(proc.pid, signal.SIGKILL)
+        return proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()

@@ -2,12 +2,8 @@
 
 from __future__ import annotations
 
-import os
 import signal
-import subprocess
-import sys
 import textwrap
-import time
 
 import numpy as np
 import pandas as pd
@@ -16,6 +12,8 @@ import pytest
 import qdmod
 from qdmod.checkpoint import CheckpointError, read_checkpoint
 from qdmod.lineage import LineageStore
+
+from helpers import kill_when_ready
 
 PARAMS = {"init_size": 40, "batch_size": 40}
 
@@ -61,22 +59,8 @@ def test_a_run_killed_with_sigkill_resumes_to_the_uninterrupted_result(strategy,
                               strategy_params={PARAMS!r})
         opt.run({total})
     """)
-    proc = subprocess.Popen([sys.executable, "-c", script])
-    try:
-        deadline = time.time() + 120
-        while time.time() < deadline and proc.poll() is None:
-            time.sleep(0.2)
-            try:
-                if read_checkpoint(run_dir)["evaluations"] >= 40 * 30:
-                    break
-            except CheckpointError:
-                continue
-        os.kill(proc.pid, signal.SIGKILL)
-        proc.wait(timeout=30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    assert proc.returncode == -signal.SIGKILL, "the run finished before it could be killed"
+    code = kill_when_ready(script, lambda: read_checkpoint(run_dir)["evaluations"] >= 40 * 30)
+    assert code == -signal.SIGKILL, "the run finished before it could be killed"
     checkpointed = read_checkpoint(run_dir)["evaluations"]
     with LineageStore(run_dir / "lineage.sqlite", readonly=True) as store:
         assert len(store) >= checkpointed  # possibly batches beyond the checkpoint

@@ -2,12 +2,8 @@
 
 from __future__ import annotations
 
-import os
 import signal
-import subprocess
-import sys
 import textwrap
-import time
 
 import numpy as np
 import pandas as pd
@@ -16,7 +12,7 @@ import pytest
 import qdmod
 from qdmod.lineage import LineageError, LineageStore
 
-from helpers import FlakySphere
+from helpers import FlakySphere, kill_when_ready
 
 
 class PopulationSnapshots(qdmod.Callback):
@@ -115,24 +111,13 @@ def test_a_run_killed_with_sigkill_leaves_a_readable_store(tmp_path) -> None:
                               strategy_params={{"init_size": 500, "batch_size": 500}})
         opt.run(10_000_000)
     """)
-    proc = subprocess.Popen([sys.executable, "-c", script])
-    try:
-        deadline = time.time() + 120
-        while time.time() < deadline:
-            time.sleep(0.5)
-            if path.exists():
-                try:
-                    with LineageStore(path, readonly=True) as probe:
-                        if len(probe) >= 20_000:
-                            break
-                except LineageError:
-                    continue
-        os.kill(proc.pid, signal.SIGKILL)
-        proc.wait(timeout=30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    assert proc.returncode == -signal.SIGKILL
+
+    def enough() -> bool:
+        with LineageStore(path, readonly=True) as probe:
+            return len(probe) >= 20_000
+
+    code = kill_when_ready(script, enough)
+    assert code == -signal.SIGKILL
     store = LineageStore(path, readonly=True)
     n = len(store)
     assert n >= 20_000 and n % 500 == 0  # whole batches only
