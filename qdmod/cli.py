@@ -190,7 +190,7 @@ def _optimise(args: argparse.Namespace, task: Task, logger: qdmod.Callback | Non
         task=task,
         seed=args.seed,
         workers=args.workers,
-        executor=None if client is None else client.get_executor(),
+        executor=client,
         strategy_params=params,
         run_dir=args.out,
         lineage=not args.no_lineage,

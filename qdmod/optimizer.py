@@ -54,8 +54,8 @@ class Optimizer:
         :attr:`config`, so the run can still be repeated).
     workers : int
         1: evaluate in this process; N > 1: a local pool of N processes.
-    executor : concurrent.futures.Executor, optional
-        Evaluate on this executor instead (e.g. ``dask.distributed.Client.get_executor()``).
+    executor : concurrent.futures.Executor or dask.distributed.Client, optional
+        Evaluate on this executor instead, e.g. ``executor=client`` with a Dask client.
     strategy_params : dict, optional
         Constructor parameters when ``strategy`` is a name.
     callbacks : iterable of Callback
@@ -81,7 +81,7 @@ class Optimizer:
         *,
         seed: int | None = None,
         workers: int = 1,
-        executor: Executor | None = None,
+        executor: Executor | Any | None = None,
         strategy_params: dict[str, Any] | None = None,
         callbacks: Iterable[Callback] = (),
         run_dir: str | Path | None = None,
@@ -290,7 +290,7 @@ class Optimizer:
         run_dir: str | Path,
         *,
         workers: int = 1,
-        executor: Executor | None = None,
+        executor: Executor | Any | None = None,
         callbacks: Iterable[Callback] = (),
     ) -> Optimizer:
         """Continues the run whose checkpoint is in ``run_dir``.

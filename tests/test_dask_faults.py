@@ -52,7 +52,7 @@ def cluster(tmp_path):
 def test_a_killed_worker_costs_nothing(cluster, tmp_path) -> None:
     client, workers = cluster
     task = qdmod.robots.Locomotion(sim_seconds=2.0, warmup_seconds=0.25)
-    opt = qdmod.Optimizer("map-elites", task, seed=4, executor=client.get_executor(),
+    opt = qdmod.Optimizer("map-elites", task, seed=4, executor=client,
                           run_dir=tmp_path / "dask", strategy_params=PARAMS)
     killer = threading.Timer(2.0, os.kill, (workers[0].pid, signal.SIGKILL))
     killer.start()

@@ -5,7 +5,12 @@ Backends:
 * in-process (``workers=1``, the default);
 * a local process pool (``workers=N``), each worker keeping its task, and so any
   expensive state the task builds lazily (a simulator, a terrain), across batches;
-* any ``concurrent.futures.Executor``, e.g. ``dask.distributed.Client(...).get_executor()``.
+* any ``concurrent.futures.Executor``, or a ``dask.distributed.Client`` (its
+  ``get_executor()`` is used).
+
+Each batch is cut into many small chunks (``chunks_per_worker`` per worker), so that
+workers pull work as they free up: robot evaluations vary about tenfold in cost, and a
+few large fixed chunks leave one worker idle at the end of every batch.
 
 Batches are order-preserving: row ``i`` of the result belongs to genome ``i``.
 """
@@ -53,11 +58,13 @@ class Evaluator:
     workers : int
         1 evaluates in this process; N > 1 starts a local pool of N processes (unless
         ``executor`` is given).
-    executor : concurrent.futures.Executor, optional
-        Any executor (for example a Dask client's ``get_executor()``); takes precedence
-        over ``workers``. It is not shut down by :meth:`close`.
+    executor : concurrent.futures.Executor or dask.distributed.Client, optional
+        Any executor, or a Dask client; takes precedence over ``workers``. It is not
+        shut down by :meth:`close`.
     chunks_per_worker : int
-        Each batch is cut into about ``workers * chunks_per_worker`` chunks.
+        Each batch is cut into about ``n * chunks_per_worker`` chunks, ``n`` being the
+        executor's worker count (a Dask cluster's total threads, asked at every batch
+        as workers come and go) or ``workers``.
     """
 
     def __init__(
@@ -65,7 +72,7 @@ class Evaluator:
         task: Task,
         workers: int = 1,
         executor: Executor | None = None,
-        chunks_per_worker: int = 4,
+        chunks_per_worker: int = 16,
     ) -> None:
         if not isinstance(workers, int | np.integer) or workers < 1:
             raise ValueError(f"workers must be a positive integer, got {workers!r}")
@@ -76,6 +83,12 @@ class Evaluator:
         self.chunks_per_worker = int(chunks_per_worker)
         self._token = uuid.uuid4().hex
         self._owned: Executor | None = None
+        if executor is not None and not isinstance(executor, Executor):
+            if not callable(getattr(executor, "get_executor", None)):
+                raise TypeError(
+                    "executor must be a concurrent.futures.Executor or a "
+                    f"dask.distributed.Client, got {type(executor).__name__}")
+            executor = executor.get_executor()
         self._executor = executor
         if executor is None and self.workers > 1:
             self._owned = ProcessPoolExecutor(
@@ -94,7 +107,7 @@ class Evaluator:
         """Evaluates a batch, in order; failed genomes come back as failed rows."""
         if self._executor is None:
             return evaluate_safely(self.task, genomes)
-        n_chunks = max(1, min(len(genomes), self.workers * self.chunks_per_worker))
+        n_chunks = max(1, min(len(genomes), self._worker_count() * self.chunks_per_worker))
         bounds = np.linspace(0, len(genomes), n_chunks + 1).astype(int)
         chunks = [(a, b) for a, b in itertools.pairwise(bounds) if b > a]
         futures = [self._submit(genomes[a:b]) for a, b in chunks]
@@ -107,6 +120,20 @@ class Evaluator:
                 # or the backend failed. Find the genomes responsible one at a time.
                 parts.append(self._isolate(genomes[a:b]))
         return _concat(parts)
+
+    def _worker_count(self) -> int:
+        """How many workers the executor has (at least ``workers``)."""
+        count = self.workers
+        client = getattr(self._executor, "_client", None)  # dask's ClientExecutor
+        if client is not None:
+            try:
+                count = max(count, sum(client.nthreads().values()))
+            except Exception:  # a scheduler that cannot answer: keep the hint
+                pass
+        max_workers = getattr(self._executor, "_max_workers", None)  # stdlib pools
+        if isinstance(max_workers, int):
+            count = max(count, max_workers)
+        return count
 
     def _submit(self, genomes: np.ndarray) -> Future:
         assert self._executor is not None
