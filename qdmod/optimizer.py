@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import tempfile
 import time
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from concurrent.futures import Executor
 from importlib.metadata import version
 from pathlib import Path
@@ -17,13 +17,22 @@ from qdmod.callbacks import Callback, ProgressBar
 from qdmod.checkpoint import CHECKPOINT_NAME, read_checkpoint, write_checkpoint
 from qdmod.evaluation.evaluator import Evaluator
 from qdmod.evaluation.validate import validate_evaluations
-from qdmod.individuals import OK, Individuals
+from qdmod.individuals import OK, Individuals, object_array
 from qdmod.lineage import LineageRecorder, LineageStore
 from qdmod.metrics import METRIC_COLUMNS, archive_metrics
 from qdmod.result import Result
 from qdmod.strategies.base import Strategy
 from qdmod.strategies.registry import make_strategy
 from qdmod.task import Evaluations, Task
+
+
+def _genome_batch(task: Task, genomes: Sequence[Any] | np.ndarray) -> np.ndarray:
+    """``genomes`` as the ``(n, ...)`` batch array of the task's representation."""
+    if isinstance(genomes, np.ndarray):
+        return genomes
+    if np.dtype(task.representation.solution_dtype) == np.dtype(object):
+        return object_array(list(genomes))
+    return np.asarray(list(genomes), dtype=task.representation.solution_dtype)
 
 
 class Optimizer:
@@ -72,6 +81,10 @@ class Optimizer:
     checkpoint_every : int, optional
         Write ``run_dir/checkpoint.pkl`` every this many batches and at the end of
         :meth:`run` (needs ``run_dir``); :meth:`resume` continues from it.
+    initial_genomes : sequence or numpy.ndarray, optional
+        Start from these genomes instead of random ones (e.g. a finished run's
+        population, to continue it on another terrain); see
+        :meth:`Strategy.seed_population <qdmod.strategies.Strategy.seed_population>`.
     """
 
     def __init__(
@@ -88,6 +101,7 @@ class Optimizer:
         lineage: bool | str | Path = True,
         lineage_genomes: bool | None = None,
         checkpoint_every: int | None = None,
+        initial_genomes: Sequence[Any] | np.ndarray | None = None,
     ) -> None:
         if not isinstance(task, Task):
             raise TypeError(f"task must be a qdmod.Task, got {task!r}")
@@ -95,6 +109,10 @@ class Optimizer:
             raise ValueError(f"seed must be a non-negative integer or None, got {seed!r}")
         self.task = task
         self.strategy = make_strategy(strategy, **(strategy_params or {}))
+        #: How many genomes the run was seeded with (0: a random initial population).
+        self.initial_genomes = 0 if initial_genomes is None else len(initial_genomes)
+        if initial_genomes is not None:
+            self.strategy.seed_population(_genome_batch(task, initial_genomes))
         self._seed_sequence = np.random.SeedSequence(seed)
         self.seed = int(self._seed_sequence.entropy)  # type: ignore[arg-type]
         self.run_dir = None if run_dir is None else Path(run_dir)
@@ -146,6 +164,7 @@ class Optimizer:
             "task": self.task.config(),
             "representation": self.task.representation.config(),
             "seed": self.seed,
+            "initial_genomes": self.initial_genomes,
             "workers": self._evaluator.workers,
             "backend": self._evaluator.backend,
             "versions": {
@@ -278,6 +297,7 @@ class Optimizer:
             "metrics": self._metrics,
             "run_dir": None if self.run_dir is None else str(self.run_dir),
             "checkpoint_every": self.checkpoint_every,
+            "initial_genomes": self.initial_genomes,
             "budget": self.budget,
             "lineage": None if self.lineage is None else self.lineage.state(),
             "elapsed": time.perf_counter() - self._started if self._next_id else 0.0,
@@ -308,6 +328,7 @@ class Optimizer:
         opt._seed_sequence = state["seed_sequence"]
         opt.run_dir = Path(run_dir)
         opt.checkpoint_every = state["checkpoint_every"]
+        opt.initial_genomes = state.get("initial_genomes", 0)
         opt.budget = state.get("budget")
         opt._next_id = state["next_id"]
         opt.evaluations = state["evaluations"]

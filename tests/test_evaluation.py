@@ -113,5 +113,5 @@ def test_a_genome_that_kills_its_worker_is_recorded_failed_and_the_pool_recovers
 
 
 def test_an_executor_that_is_neither_an_executor_nor_a_client_is_named() -> None:
-    with pytest.raises(TypeError, match="executor must be a concurrent.futures.Executor"):
+    with pytest.raises(TypeError, match=r"executor must be a concurrent\.futures\.Executor"):
         Evaluator(qdmod.tasks.Sphere(dim=2), executor="tcp://127.0.0.1:8786")

@@ -40,6 +40,8 @@ class Strategy(ABC):
     #: "archive" (members enter by insertion, leave when replaced) or "population"
     #: (members survive selection or are removed); names the lineage events.
     membership: ClassVar[str] = "population"
+    #: Genomes the first batch is drawn from instead of random ones (:meth:`seed_population`).
+    _initial_genomes: np.ndarray | None = None
 
     def __init__(self, *, batch_size: int, init_size: int) -> None:
         self.batch_size = batch_size
@@ -81,6 +83,29 @@ class Strategy(ABC):
     def population(self) -> Individuals:
         """The current population (the archive's elites for archive-based strategies)."""
 
+    def seed_population(self, genomes: np.ndarray) -> None:
+        """Starts the run from ``genomes`` instead of random ones, e.g. to continue a
+        finished population on a new terrain (the paper's transfer runs).
+
+        The first batch takes ``init_size`` genomes from ``genomes`` in order, cycling
+        when there are fewer (so put the best first); they have no parents in the new
+        run. Call before the first :meth:`ask`.
+
+        Parameters
+        ----------
+        genomes : numpy.ndarray, shape (n, ...)
+            At least one genome of the task's representation.
+        """
+        genomes = np.asarray(genomes) if not isinstance(genomes, np.ndarray) else genomes
+        if len(genomes) == 0:
+            raise ValueError("seed_population needs at least one genome")
+        self._initial_genomes = genomes
+
+    def _first_genomes(self, task: Task, n: int, rng: np.random.Generator) -> np.ndarray:
+        """``n`` genomes of an initial batch: the seeded ones (once), else random."""
+        seeds, self._initial_genomes = self._initial_genomes, None
+        return initial_genomes(seeds, task.representation, n, rng)
+
     def membership_changes(self) -> tuple[np.ndarray, np.ndarray] | None:
         """Ids that entered and left the population at the last :meth:`tell`.
 
@@ -99,3 +124,11 @@ class Strategy(ABC):
     def __repr__(self) -> str:
         args = ", ".join(f"{k}={v!r}" for k, v in self.params().items())
         return f"{type(self).__name__}({args})"
+
+
+def initial_genomes(seeds: np.ndarray | None, representation: Any, n: int,
+                    rng: np.random.Generator) -> np.ndarray:
+    """``n`` initial genomes: ``seeds`` in order, cycling, or random ones if None."""
+    if seeds is None:
+        return representation.random(n, rng)
+    return seeds[np.arange(n) % len(seeds)]

@@ -8,6 +8,7 @@ from ribs.emitters import EmitterBase
 
 from qdmod.individuals import NO_PARENT, Individuals
 from qdmod.representation import Representation
+from qdmod.strategies.base import initial_genomes
 
 SELECTIONS = ("curiosity", "uniform")
 
@@ -47,6 +48,8 @@ class CuriosityEmitter(EmitterBase):
     reward, penalty : float
         Curiosity change of a parent whose child is / is not inserted.
     seed : numpy.random.SeedSequence or int, optional
+    initial_genomes : numpy.ndarray, optional
+        Genomes of the first batch instead of random ones (cycled to ``init_size``).
     """
 
     def __init__(
@@ -62,6 +65,7 @@ class CuriosityEmitter(EmitterBase):
         reward: float = 1.0,
         penalty: float = -0.5,
         seed: np.random.SeedSequence | int | None = None,
+        initial_genomes: np.ndarray | None = None,
     ) -> None:
         super().__init__(
             archive,
@@ -85,6 +89,7 @@ class CuriosityEmitter(EmitterBase):
         self._occupant = np.full(archive.cells, NO_PARENT, dtype=np.int64)
         self._pending_parent_cells: np.ndarray | None = None
         self._initialised = False
+        self._initial_genomes = initial_genomes
         #: Ids that entered and left the archive in the last told batch.
         self.last_entered = np.empty(0, dtype=np.int64)
         self.last_left = np.empty(0, dtype=np.int64)
@@ -102,14 +107,16 @@ class CuriosityEmitter(EmitterBase):
     def ask_offspring(self) -> Individuals:
         """The next batch as :class:`~qdmod.individuals.Individuals` (no ids yet).
 
-        The first call returns ``init_size`` random genomes; so does any call while the
+        The first call returns ``init_size`` random genomes (or the ``initial_genomes``
+        given, cycled to ``init_size``); so does any call while the
         archive is still empty (with ``batch_size`` rows).
         """
         if self.archive.empty:
             n = self.batch_size if self._initialised else self.init_size
             self._initialised = True
             self._pending_parent_cells = np.full((n, 2), NO_PARENT, dtype=np.int64)
-            return Individuals.offspring(self.representation.random(n, self._rng))
+            seeds, self._initial_genomes = self._initial_genomes, None
+            return Individuals.offspring(initial_genomes(seeds, self.representation, n, self._rng))
         self._initialised = True
         n = self.batch_size
         first = self._select(n)

@@ -246,7 +246,7 @@ class GA(Strategy):
                 "individuals from the previous ask() first"
             )
         if self._population is None:
-            genomes = task.representation.random(self.init_size, self._rng)
+            genomes = self._first_genomes(task, self.init_size, self._rng)
             batch = Individuals.offspring(genomes, operators="init")
         else:
             batch = self._offspring(task)

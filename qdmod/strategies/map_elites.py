@@ -94,7 +94,9 @@ class MapElites(Strategy):
             reward=self.curiosity_reward,
             penalty=self.curiosity_penalty,
             seed=emitter_seed,
+            initial_genomes=self._initial_genomes,
         )
+        self._initial_genomes = None
 
     @property
     def emitter(self) -> CuriosityEmitter:

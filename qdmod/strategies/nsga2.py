@@ -35,7 +35,7 @@ from ribs.archives import GridArchive
 
 from qdmod.individuals import NO_PARENT, Individuals, object_array
 from qdmod.representation import Representation
-from qdmod.strategies.base import Strategy
+from qdmod.strategies.base import Strategy, initial_genomes
 from qdmod.strategies.projection import project_population
 from qdmod.strategies.registry import register_strategy
 from qdmod.task import Task
@@ -128,14 +128,18 @@ class _Variation:
 
 
 class _Sampling(Sampling):
-    """Initial genomes from ``representation.random``."""
+    """Initial genomes: the seeded ones on the first draw, else ``representation.random``."""
 
-    def __init__(self, variation: _Variation) -> None:
+    def __init__(self, variation: _Variation, seeds: np.ndarray | None = None) -> None:
         super().__init__()
         self.variation = variation
+        #: Genomes of the first draw (a seeded run); later draws are random.
+        self.seeds = seeds
 
     def _do(self, problem: Problem, n_samples: int, *args: Any, **kwargs: Any) -> np.ndarray:
-        genomes = self.variation.representation.random(n_samples, self.variation.rng)
+        seeds, self.seeds = self.seeds, None
+        genomes = initial_genomes(seeds, self.variation.representation, n_samples,
+                                  self.variation.rng)
         return _variables(
             [_Member(g, (NO_PARENT, NO_PARENT), "init") for g in genomes]
         )
@@ -392,7 +396,7 @@ class NSGA2(Strategy):
         self._algorithm = _Algorithm(
             pop_size=int(self.init_size),
             n_offsprings=int(self.batch_size),
-            sampling=_Sampling(self._variation),
+            sampling=_Sampling(self._variation, self._initial_genomes),
             selection=TournamentSelection(func_comp=binary_tournament),
             crossover=_Crossover(self._variation, float(self.p_crossover)),
             mutation=_Mutation(self._variation),
