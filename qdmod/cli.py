@@ -10,6 +10,7 @@ from typing import Any, NoReturn
 
 import qdmod
 from qdmod.analysis.report import add_analyse_command, run_analyse
+from qdmod.bench.cli import add_bench_command, run_bench
 from qdmod.strategies.registry import available_strategies
 from qdmod.task import Task
 
@@ -127,6 +128,7 @@ def build_parser() -> argparse.ArgumentParser:
     resume.add_argument("--workers", type=_positive_int, default=1)
     resume.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     add_analyse_command(commands)
+    add_bench_command(commands)
     replay = commands.add_parser(
         "replay", help="render a recorded robot's evaluation as a GIF or PNG frames")
     replay.add_argument("source", type=Path,
@@ -276,6 +278,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _run(args)
         if args.command == "analyse":
             return run_analyse(args)
+        if args.command == "bench":
+            return run_bench(args)
         if args.command == "replay":
             return _replay(args)
         if args.command == "resume":

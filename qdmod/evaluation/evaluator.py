@@ -20,6 +20,7 @@ from __future__ import annotations
 import itertools
 import multiprocessing
 import uuid
+from collections import OrderedDict
 from concurrent.futures import BrokenExecutor, Executor, Future, ProcessPoolExecutor
 
 import numpy as np
@@ -28,14 +29,23 @@ from qdmod.evaluation.safe import evaluate_safely
 from qdmod.evaluation.validate import failed_evaluations
 from qdmod.task import Evaluations, Task
 
-# Tasks as first received by this worker process, by token: later chunks reuse the
-# cached object so that the state it built lazily survives between batches.
-_WORKER_TASKS: dict[str, Task] = {}
+# Tasks as first received by this worker process, by token (one per Evaluator): later
+# chunks reuse the cached object so that the state it built lazily (a simulator, a
+# terrain) survives between batches. A worker shared by many runs in turn (a benchmark
+# suite on one pool or cluster) keeps only the most recent few, closing the others.
+_WORKER_TASKS: OrderedDict[str, Task] = OrderedDict()
+_WORKER_TASKS_KEPT = 4
 
 
 def evaluate_chunk(token: str, task: Task, genomes: np.ndarray) -> Evaluations:
     """Worker-side entry point: evaluates ``genomes`` with this process's copy of the task."""
     cached = _WORKER_TASKS.setdefault(token, task)
+    _WORKER_TASKS.move_to_end(token)
+    while len(_WORKER_TASKS) > _WORKER_TASKS_KEPT:
+        _, evicted = _WORKER_TASKS.popitem(last=False)
+        close = getattr(evicted, "close", None)
+        if callable(close):
+            close()
     return evaluate_safely(cached, genomes)
 
 

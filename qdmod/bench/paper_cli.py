@@ -1,0 +1,116 @@
+"""``qdmod bench paper``: runs the paper's experiments at one scale and writes the report.
+
+Resumable: re-running the same command skips finished runs, resumes interrupted ones
+from their checkpoints and rewrites the report. A run that fails is reported and the
+others go on; the exit status is then 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from qdmod.bench.plan import EXPERIMENTS, plan
+from qdmod.bench.scales import SCALES, get_scale
+
+#: Records the scale an output directory was run at.
+SUITE_FILE = "suite.json"
+
+
+def _experiments(text: str) -> tuple[str, ...]:
+    names = tuple(name.strip() for name in text.split(",") if name.strip())
+    unknown = [n for n in names if n not in EXPERIMENTS]
+    if unknown or not names:
+        raise argparse.ArgumentTypeError(
+            f"unknown experiment(s) {', '.join(map(repr, unknown)) or repr(text)} "
+            f"(valid: {', '.join(EXPERIMENTS)})")
+    return names
+
+
+def add_paper_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``qdmod bench paper``."""
+    parser.add_argument("--scale", choices=tuple(SCALES), default="smoke",
+                        help="smoke (minutes, CI), small (hours on a laptop) or paper "
+                             "(the paper's budgets, for a cluster)")
+    parser.add_argument("--out", type=Path, required=True,
+                        help="output directory: runs/, report.md, figures")
+    parser.add_argument("--experiments", type=_experiments, default=tuple(EXPERIMENTS),
+                        help=f"comma-separated subset of {','.join(EXPERIMENTS)}")
+    parser.add_argument("--workers", type=int, default=1,
+                        help="local worker processes evaluating each run's batches")
+    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                        help="evaluate on the Dask cluster at ADDRESS (tcp://HOST:PORT)")
+    parser.add_argument("--report-only", action="store_true",
+                        help="write the report from the finished runs, run nothing")
+    parser.add_argument("--formats", default="png,pdf",
+                        help="figure formats, comma-separated (default png,pdf)")
+
+
+def _check_suite(out: Path, scale: str) -> None:
+    """Refuses to mix scales in one output directory."""
+    path = out / SUITE_FILE
+    if path.is_file():
+        recorded = json.loads(path.read_text()).get("scale")
+        if recorded != scale:
+            raise ValueError(f"{out} holds a run of the suite at scale {recorded!r}; "
+                             f"use another --out for scale {scale!r}")
+    else:
+        out.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps({"scale": scale}) + "\n")
+
+
+def _client(address: str | None) -> Any:
+    if address is None:
+        return None
+    from distributed import Client
+
+    try:
+        return Client(address, timeout=30)
+    except OSError as exc:
+        raise OSError(f"cannot reach the Dask scheduler at {address}: {exc}") from exc
+
+
+def run_paper(args: argparse.Namespace) -> int:
+    """Runs (or resumes) every planned run, then writes the report; the exit status."""
+    from qdmod.bench.paper_report import write_report
+    from qdmod.bench.runner import execute
+
+    if args.workers < 1:
+        raise ValueError(f"--workers must be a positive integer, got {args.workers}")
+    scale = get_scale(args.scale)
+    specs = plan(scale, args.experiments)
+    _check_suite(args.out, scale.name)
+    formats = tuple(f.strip() for f in args.formats.split(",") if f.strip())
+    start = time.perf_counter()
+    failed = []
+    if not args.report_only:
+        client = _client(args.scheduler)
+        try:
+            for i, spec in enumerate(specs, 1):
+                try:
+                    done = execute(spec, args.out, workers=args.workers, executor=client)
+                except (ValueError, TypeError, OSError, RuntimeError) as exc:
+                    failed.append(spec.key)
+                    print(f"[{i}/{len(specs)}] {spec.key}: FAILED: {exc}", file=sys.stderr)
+                    continue
+                print(f"[{i}/{len(specs)}] {spec.key}: {done['status']}, "
+                      f"{done['evaluations']} evaluations, best fitness "
+                      f"{done['best_fitness']:.4g}, {done['seconds']:.0f} s", flush=True)
+        finally:
+            if client is not None:
+                client.close()
+    command = "qdmod " + shlex.join(sys.argv[1:]) if sys.argv[1:2] == ["bench"] else \
+        f"qdmod bench paper --scale {scale.name} --out {args.out}"
+    report = write_report(args.out, scale, specs, command=command,
+                          wall_seconds=time.perf_counter() - start, formats=formats)
+    print(f"report: {report}")
+    if failed:
+        print(f"{len(failed)} run(s) failed: {', '.join(failed)}; re-run the same command "
+              "to retry them", file=sys.stderr)
+        return 1
+    return 0

@@ -1,0 +1,151 @@
+"""Every run of the paper's experiments at one scale, as plain specifications.
+
+Four experiments (the paper's sections):
+
+* ``performance``: SOFO, MOFD and QDSA with the paper's parameters on flat ground;
+* ``transfer``: the final population of each of the first performance runs continued on
+  the wall and on the ripple terrain by the same strategy, and the QDSA population
+  continued by SOFO and by MOFD (the paper's dagger runs);
+* ``genealogy``: the stepping-stone analysis of the performance runs (no runs of its own);
+* ``sweep``: morphological mutation probability x controller sigma, per strategy.
+
+A run is identified by its ``key``, which is also its directory under ``OUT/runs/``; seeds
+are derived from the key, so a run's result does not depend on which other runs exist.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass, field
+from typing import Any
+
+from qdmod.bench.scales import PAPER_STRATEGIES, Scale
+from qdmod.robots.locomotion import PAPER_REPRESENTATION
+
+TERRAINS_TRANSFER = ("wall", "ripple")
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run of an experiment.
+
+    Attributes
+    ----------
+    key : str
+        Unique name, e.g. ``performance/map-elites-flat-r0``; the run's directory.
+    experiment : str
+        ``performance``, ``transfer`` or ``sweep``.
+    strategy : str
+        Registered strategy name.
+    terrain : str
+    repetition : int
+    evaluations : int
+        The run's budget.
+    strategy_params : dict
+    task_params : dict
+        Keyword arguments of :class:`~qdmod.robots.Locomotion` besides the terrain.
+    source : str or None
+        Key of the run whose final population this one starts from (transfer runs).
+    source_strategy : str or None
+        The strategy of that run.
+    """
+
+    key: str
+    experiment: str
+    strategy: str
+    terrain: str
+    repetition: int
+    evaluations: int
+    strategy_params: dict[str, Any] = field(default_factory=dict)
+    task_params: dict[str, Any] = field(default_factory=dict)
+    source: str | None = None
+    source_strategy: str | None = None
+
+    @property
+    def seed(self) -> int:
+        """A seed derived from the key alone (stable across scales' run lists)."""
+        return int.from_bytes(hashlib.sha256(self.key.encode()).digest()[:4], "little")
+
+    @property
+    def label(self) -> str:
+        """The paper's name of the strategy (SOFO, MOFD, QDSA)."""
+        return PAPER_STRATEGIES.get(self.strategy, self.strategy)
+
+
+def _task_params(scale: Scale, strategy: str, **overrides: float) -> dict[str, Any]:
+    return {"sim_seconds": scale.sim_seconds, "warmup_seconds": scale.warmup_seconds,
+            **PAPER_REPRESENTATION[strategy], **overrides}
+
+
+def performance_runs(scale: Scale) -> list[RunSpec]:
+    """The performance experiment: each strategy ``repetitions`` times on flat ground."""
+    return [
+        RunSpec(key=f"performance/{strategy}-flat-r{rep}", experiment="performance",
+                strategy=strategy, terrain="flat", repetition=rep,
+                evaluations=scale.evaluations,
+                strategy_params=scale.strategy_params(strategy),
+                task_params=_task_params(scale, strategy))
+        for strategy in PAPER_STRATEGIES for rep in range(scale.repetitions)
+    ]
+
+
+def transfer_runs(scale: Scale) -> list[RunSpec]:
+    """Transfer runs: each strategy continues its own population, and SOFO and MOFD
+    continue QDSA's, on each new terrain.
+
+    A MAP-Elites transfer starts from every elite of its source (its first batch is the
+    whole archive); SOFO and MOFD start from their usual population size, filled with
+    the source's best individuals first.
+    """
+    runs = []
+    n = min(scale.transfer_repetitions, scale.repetitions)
+    for terrain in TERRAINS_TRANSFER:
+        for rep in range(n):
+            pairs = [(s, s) for s in PAPER_STRATEGIES]
+            pairs += [(s, "map-elites") for s in PAPER_STRATEGIES if s != "map-elites"]
+            for strategy, source in pairs:
+                seeded = "" if strategy == source else f"-from-{source}"
+                runs.append(RunSpec(
+                    key=f"transfer/{strategy}{seeded}-{terrain}-r{rep}",
+                    experiment="transfer", strategy=strategy, terrain=terrain,
+                    repetition=rep, evaluations=scale.transfer_evaluations,
+                    strategy_params=scale.strategy_params(strategy),
+                    task_params=_task_params(scale, strategy),
+                    source=f"performance/{source}-flat-r{rep}", source_strategy=source,
+                ))
+    return runs
+
+
+def sweep_runs(scale: Scale) -> list[RunSpec]:
+    """The parameter sweep: every (p_morph, sigma) pair, per strategy, on flat ground."""
+    return [
+        RunSpec(key=f"sweep/{strategy}-pm{p_morph:g}-s{sigma:g}-r{rep}",
+                experiment="sweep", strategy=strategy, terrain="flat", repetition=rep,
+                evaluations=scale.sweep_evaluations,
+                strategy_params=scale.strategy_params(strategy),
+                task_params=_task_params(scale, strategy, p_morph=p_morph, sigma=sigma))
+        for strategy in PAPER_STRATEGIES
+        for p_morph in scale.sweep_p_morph for sigma in scale.sweep_sigma
+        for rep in range(scale.sweep_repetitions)
+    ]
+
+
+#: Experiment name -> its runs; ``genealogy`` analyses the performance runs.
+EXPERIMENTS = {
+    "performance": performance_runs,
+    "transfer": transfer_runs,
+    "genealogy": lambda scale: [],
+    "sweep": sweep_runs,
+}
+
+
+def plan(scale: Scale, experiments: tuple[str, ...] = tuple(EXPERIMENTS)) -> list[RunSpec]:
+    """Every run of ``experiments`` at ``scale``, sources before the runs they seed."""
+    unknown = [e for e in experiments if e not in EXPERIMENTS]
+    if unknown:
+        raise ValueError(f"unknown experiment(s) {', '.join(map(repr, unknown))} "
+                         f"(valid: {', '.join(EXPERIMENTS)})")
+    wanted = set(experiments)
+    if "transfer" in wanted or "genealogy" in wanted:
+        wanted.add("performance")
+    return [spec for name in EXPERIMENTS if name in wanted for spec in EXPERIMENTS[name](scale)]

@@ -1,0 +1,131 @@
+"""Runs one :class:`~qdmod.bench.plan.RunSpec`, resumably.
+
+A run's directory holds its checkpoint while it runs and ``complete.json`` once its
+result is saved. Running a spec again skips a complete run, resumes one with a
+checkpoint (bit for bit as if it had never stopped) and restarts one that died before
+its first checkpoint.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import time
+from concurrent.futures import Executor
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from qdmod.bench.plan import RunSpec
+from qdmod.checkpoint import CHECKPOINT_NAME
+from qdmod.individuals import object_array
+from qdmod.optimizer import Optimizer
+from qdmod.robots.locomotion import Locomotion
+
+#: Written into a run's directory once its result is saved.
+COMPLETE = "complete.json"
+#: Batches between checkpoints of a benchmark run.
+CHECKPOINT_EVERY = 5
+
+
+def run_directory(root: str | Path, spec: RunSpec | str) -> Path:
+    """Where the run ``spec`` (or the run keyed so) lives under the suite's ``root``."""
+    return Path(root) / "runs" / (spec if isinstance(spec, str) else spec.key)
+
+
+def is_complete(root: str | Path, spec: RunSpec) -> bool:
+    """Whether ``spec``'s run finished and saved its result."""
+    return (run_directory(root, spec) / COMPLETE).is_file()
+
+
+def final_genomes(directory: str | Path, task: Locomotion) -> np.ndarray:
+    """A finished run's final population, best fitness first, as a genome batch.
+
+    Raises
+    ------
+    ValueError
+        The directory holds no saved population with genomes.
+    """
+    directory = Path(directory)
+    genomes_file = directory / "population_genomes.jsonl"
+    population_file = directory / "population.csv"
+    if not genomes_file.is_file() or not population_file.is_file():
+        raise ValueError(f"{directory} holds no saved population with genomes "
+                         "(population.csv and population_genomes.jsonl)")
+    lines = [line for line in genomes_file.read_text().splitlines() if line.strip()]
+    fitness = pd.read_csv(population_file)["fitness"].to_numpy(np.float64)
+    if len(lines) != len(fitness):
+        raise ValueError(f"{genomes_file} has {len(lines)} genomes for {len(fitness)} "
+                         "population rows")
+    order = np.argsort(-np.nan_to_num(fitness, nan=-np.inf), kind="stable")
+    return object_array([task.representation.deserialize(lines[i]) for i in order])
+
+
+def make_task(spec: RunSpec) -> Locomotion:
+    """The robot task of ``spec``."""
+    return Locomotion(spec.terrain, **spec.task_params)
+
+
+def execute(
+    spec: RunSpec,
+    root: str | Path,
+    *,
+    workers: int = 1,
+    executor: Executor | Any | None = None,
+) -> dict[str, Any]:
+    """Runs ``spec`` to completion (or skips it if complete); returns its summary.
+
+    Parameters
+    ----------
+    spec : RunSpec
+    root : str or Path
+        The suite's output directory; the run goes to :func:`run_directory`.
+    workers : int
+        Local worker processes (ignored with ``executor``).
+    executor : concurrent.futures.Executor or dask.distributed.Client, optional
+
+    Returns
+    -------
+    dict
+        ``key``, ``status`` ("skipped", "resumed" or "ran"), ``evaluations``,
+        ``best_fitness`` and ``seconds`` (wall time of this call).
+    """
+    directory = run_directory(root, spec)
+    if is_complete(root, spec):
+        summary = json.loads((directory / COMPLETE).read_text())
+        return {**summary, "status": "skipped", "seconds": 0.0}
+    start = time.perf_counter()
+    if (directory / CHECKPOINT_NAME).is_file():
+        status = "resumed"
+        optimizer = Optimizer.resume(directory, workers=workers, executor=executor)
+    else:
+        status = "ran"
+        if directory.exists():  # died before its first checkpoint: nothing to keep
+            shutil.rmtree(directory)
+        task = make_task(spec)
+        params = dict(spec.strategy_params)
+        seeds = None
+        if spec.source is not None:
+            seeds = final_genomes(run_directory(root, spec.source), task)
+            if spec.strategy == "map-elites":
+                params["init_size"] = len(seeds)
+        optimizer = Optimizer(
+            spec.strategy, task, seed=spec.seed, workers=workers, executor=executor,
+            strategy_params=params, run_dir=directory, checkpoint_every=CHECKPOINT_EVERY,
+            initial_genomes=seeds,
+        )
+    with optimizer:
+        result = optimizer.run(spec.evaluations)
+    result.save(directory)
+    last = result.metrics.iloc[-1]
+    summary = {
+        "key": spec.key,
+        "evaluations": int(last["evaluations"]),
+        "best_fitness": float(last["best_fitness"]),
+        "run_seconds": float(last["elapsed_s"]),
+        "source": spec.source,
+    }
+    (directory / COMPLETE).write_text(json.dumps(summary, indent=2) + "\n")
+    return {**summary, "status": status, "seconds": time.perf_counter() - start}
