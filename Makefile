@@ -25,10 +25,8 @@ test: $(STAMP)  ## the test suite
 lint: $(STAMP)
 	$(BIN)/ruff check .
 
-bench: $(STAMP)  ## performance benchmarks (print their figures)
-	$(BIN)/python benchmarks/bench_sphere_overhead.py
-	$(BIN)/python benchmarks/bench_robot_eval.py
-	$(BIN)/python benchmarks/bench_ancestry.py
+bench: $(STAMP)  ## the performance suite: one table of the library's costs
+	$(BIN)/qdmod bench perf
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache

@@ -11,36 +11,18 @@ bit: checked); each repeat draws new robots, so that Dask cannot answer from its
 of identical tasks. The machine is shared, so the backends are interleaved and the
 speed-up is the median over repeats of the ratio measured within one repeat.
 Target: at least 1.8x the in-process rate with 2 workers.
+
+The measuring code is ``qdmod.bench.perf.parallel``; ``qdmod bench perf --only
+parallel`` measures the same in the suite's table.
 """
 
 from __future__ import annotations
 
 import argparse
-import time
-from concurrent.futures import ProcessPoolExecutor
-from contextlib import ExitStack
-from multiprocessing import get_context
 
 import numpy as np
-from distributed import Client, LocalCluster
 
-import qdmod
-from qdmod.evaluation import Evaluator
-from qdmod.individuals import object_array
-
-
-def rate(evaluator: Evaluator, genomes: np.ndarray) -> tuple[float, np.ndarray]:
-    """Evaluations per second of one batch, and its fitness."""
-    start = time.perf_counter()
-    out = evaluator.evaluate(genomes)
-    return len(genomes) / (time.perf_counter() - start), out.fitness
-
-
-def dask_task_overhead(client: Client, n: int = 200) -> float:
-    """Milliseconds per no-op task submitted and gathered through ``client``."""
-    start = time.perf_counter()
-    client.gather(client.map(lambda x: x, range(n), pure=False))
-    return (time.perf_counter() - start) / n * 1e3
+from qdmod.bench.perf.parallel import SPEEDUP_TARGET, parallel_runs, parallel_summary
 
 
 def main() -> None:
@@ -52,48 +34,15 @@ def main() -> None:
     parser.add_argument("--chunks-per-worker", type=int, default=None,
                         help="override the Evaluator's default")
     args = parser.parse_args()
-    task = qdmod.robots.Locomotion(sim_seconds=args.sim_seconds)
-    rng = np.random.default_rng(0)
-
-    def robots(n: int) -> np.ndarray:
-        return object_array([task.representation.random_one(rng) for _ in range(n)])
-
-    extra = {} if args.chunks_per_worker is None else {"chunks_per_worker": args.chunks_per_worker}
-    with ExitStack() as stack:
-        one = stack.enter_context(ProcessPoolExecutor(1, mp_context=get_context("spawn")))
-        cluster = stack.enter_context(LocalCluster(
-            n_workers=2, threads_per_worker=1, host="127.0.0.1", dashboard_address=None))
-        client = stack.enter_context(Client(cluster))
-        backends = {
-            "in-process": Evaluator(task),
-            "1 local process": stack.enter_context(Evaluator(task, executor=one, **extra)),
-            "2 local processes": stack.enter_context(Evaluator(task, workers=2, **extra)),
-            "Dask, 2 workers": stack.enter_context(Evaluator(task, executor=client, **extra)),
-        }
-        warmup = robots(8)  # starts every worker and builds its world
-        for evaluator in backends.values():
-            evaluator.evaluate(warmup)
-        rates: dict[str, list[float]] = {name: [] for name in backends}
-        for _ in range(args.repeats):
-            genomes = robots(args.robots)
-            reference = None
-            for name, evaluator in backends.items():
-                value, fitness = rate(evaluator, genomes)
-                if reference is None:
-                    reference = fitness
-                assert np.array_equal(fitness, reference, equal_nan=True), name
-                rates[name].append(value)
-        overhead = float(np.median([dask_task_overhead(client) for _ in range(3)]))
-    serial = np.asarray(rates["in-process"])
+    runs = parallel_runs(args.robots, args.sim_seconds, args.repeats, args.chunks_per_worker)
     print(f"{args.robots} random robots x {args.repeats} repeats, "
           f"{args.sim_seconds} s + 2 s each")
     print(f"{'backend':20} {'evals/s':>8} {'speed-up':>9} {'range':>13}")
-    for name, values in rates.items():
-        ratios = np.asarray(values) / serial
-        print(f"{name:20} {np.median(values):8.2f} {np.median(ratios):8.2f}x "
-              f"{ratios.min():6.2f}-{ratios.max():.2f}x")
-    print(f"Dask per-task overhead (no-op tasks): {overhead:.2f} ms; "
-          "target speed-up >= 1.8x at 2 workers")
+    for name, row in parallel_summary(runs).iterrows():
+        print(f"{name:20} {row.evals_per_s:8.2f} {row.speedup:8.2f}x "
+              f"{row.speedup_min:6.2f}-{row.speedup_max:.2f}x")
+    print(f"Dask per-task overhead (no-op tasks): {np.median(runs.dask_task_ms):.2f} ms; "
+          f"target speed-up >= {SPEEDUP_TARGET:g}x at 2 workers")
 
 
 if __name__ == "__main__":

@@ -18,49 +18,22 @@ Usage::
         [--sim-seconds 5] [--warmup-seconds 1] [--repeats 3] [--seed 1]
 
 Target: ratio at most 1.05.
+
+The measuring code is ``qdmod.bench.perf.rerun_overhead``; ``qdmod bench perf --only
+rerun`` measures the same in the suite's table.
 """
 
 from __future__ import annotations
 
 import argparse
-import statistics
-import tempfile
-import time
-from pathlib import Path
 
-import qdmod
-from qdmod.logging import RerunLogger
-from qdmod.robots import Locomotion
+import pandas as pd
 
-
-def timed_run(args: argparse.Namespace, directory: Path, rrd: Path | None
-              ) -> tuple[float, float, float]:
-    """One run; returns (wall seconds, CPU seconds, logger's own seconds).
-
-    The logger's own time is its setup (``on_start``, timed here), the time it spent
-    on the batches and the final state (:attr:`RerunLogger.spent`) and its ``close``.
-    """
-    task = Locomotion("flat", sim_seconds=args.sim_seconds, warmup_seconds=args.warmup_seconds)
-    log = None if rrd is None else RerunLogger(save=rrd)
-    wall, cpu = time.perf_counter(), time.process_time()
-    opt = qdmod.Optimizer("map-elites", task, seed=args.seed, run_dir=directory,
-                          callbacks=[] if log is None else [log],
-                          strategy_params={"batch_size": args.batch_size,
-                                           "init_size": args.batch_size})
-    own = 0.0
-    if log is not None:
-        started = time.perf_counter()
-        log.on_start(opt)  # the recording's setup; run() finds it made
-        own = time.perf_counter() - started
-    opt.run(args.evaluations)
-    if log is not None:
-        started = time.perf_counter()
-        log.close()
-        own += time.perf_counter() - started + log.spent
-    opt.close()
-    wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
-    task.close()
-    return wall, cpu, own
+from qdmod.bench.perf.rerun_overhead import (
+    OWN_SHARE_TARGET,
+    rerun_overhead_rows,
+    rerun_overhead_summary,
+)
 
 
 def main() -> None:
@@ -73,29 +46,26 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--seed", type=int, default=1)
     args = parser.parse_args()
-    plain, logged = [], []
-    with tempfile.TemporaryDirectory() as tmp:
-        for repeat in range(args.repeats):
-            plain.append(timed_run(args, Path(tmp) / f"plain-{repeat}", None))
-            rrd = Path(tmp) / f"run-{repeat}.rrd"
-            logged.append(timed_run(args, Path(tmp) / f"logged-{repeat}", rrd))
-            (pw, pc, _), (lw, lc, own) = plain[-1], logged[-1]
-            print(f"repeat {repeat}: without {pw:.2f} s wall / {pc:.2f} s CPU, with "
-                  f"RerunLogger {lw:.2f} s / {lc:.2f} s (logger's own account {own:.2f} s), "
-                  f".rrd {rrd.stat().st_size / 1e6:.2f} MB", flush=True)
-
-    def median(runs: list[tuple[float, float, float]], k: int) -> float:
-        return statistics.median(run[k] for run in runs)
-
+    rows = []
+    for row in rerun_overhead_rows(args.evaluations, args.batch_size, args.sim_seconds,
+                                   args.warmup_seconds, args.repeats, args.seed):
+        rows.append(row)
+        if row["logger"]:
+            plain = rows[-2]
+            print(f"repeat {row['repeat']}: without {plain['wall_s']:.2f} s wall / "
+                  f"{plain['cpu_s']:.2f} s CPU, with RerunLogger {row['wall_s']:.2f} s / "
+                  f"{row['cpu_s']:.2f} s (logger's own account {row['own_s']:.2f} s), "
+                  f".rrd {row['rrd_bytes'] / 1e6:.2f} MB", flush=True)
+    s = rerun_overhead_summary(pd.DataFrame(rows))
     print(f"{args.evaluations} evaluations of {args.sim_seconds + args.warmup_seconds:g} s "
           f"simulated, batches of {args.batch_size}, medians of {args.repeats}")
-    print(f"wall: {median(plain, 0):.2f} s without, {median(logged, 0):.2f} s with "
-          f"RerunLogger(save=...): ratio {median(logged, 0) / median(plain, 0):.3f}")
-    print(f"CPU:  {median(plain, 1):.2f} s without, {median(logged, 1):.2f} s with: "
-          f"ratio {median(logged, 1) / median(plain, 1):.3f}")
+    print(f"wall: {s['wall_without']:.2f} s without, {s['wall_with']:.2f} s with "
+          f"RerunLogger(save=...): ratio {s['wall_ratio']:.3f}")
+    print(f"CPU:  {s['cpu_without']:.2f} s without, {s['cpu_with']:.2f} s with: "
+          f"ratio {s['cpu_ratio']:.3f}")
     print(f"logger's own account (setup + batches + close): "
-          f"{median(logged, 2):.2f} s = {median(logged, 2) / median(logged, 0):.1%} of the run "
-          "(target: <= 5 %)")
+          f"{s['own']:.2f} s = {s['own_share']:.1%} of the run "
+          f"(target: <= {OWN_SHARE_TARGET:.0%})")
 
 
 if __name__ == "__main__":

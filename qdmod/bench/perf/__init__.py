@@ -1,32 +1,15 @@
-"""The performance suite, ``qdmod bench perf`` (being written)."""
+"""The performance suite, ``qdmod bench perf``.
 
-from __future__ import annotations
+One module per benchmark, each measuring and returning plain rows (no printing):
+:mod:`~qdmod.bench.perf.robot_eval` (robot evaluation cost per size and terrain, with
+:mod:`~qdmod.bench.perf.solver_study`), :mod:`~qdmod.bench.perf.sphere_overhead`
+(qdmod against a raw pyribs loop), :mod:`~qdmod.bench.perf.lineage_overhead`,
+:mod:`~qdmod.bench.perf.rerun_overhead`, :mod:`~qdmod.bench.perf.parallel` and
+:mod:`~qdmod.bench.perf.ancestry`. :mod:`~qdmod.bench.perf.parts` names them and their
+sizes, :mod:`~qdmod.bench.perf.command` runs them and prints one table. The scripts in
+``benchmarks/`` are command lines over the same functions.
+"""
 
-import argparse
+from qdmod.bench.perf.command import add_perf_arguments, run_perf
 
-
-def add_perf_arguments(parser: argparse.ArgumentParser) -> None:
-    """Adds the options of ``qdmod bench perf`` to ``parser``.
-
-    Parameters
-    ----------
-    parser : argparse.ArgumentParser
-        The ``perf`` subcommand's parser.
-    """
-
-
-def run_perf(args: argparse.Namespace) -> int:
-    """Runs ``qdmod bench perf``; returns the exit status.
-
-    Parameters
-    ----------
-    args : argparse.Namespace
-        The parsed options.
-
-    Returns
-    -------
-    int
-        The exit status.
-    """
-    print("qdmod bench perf: not available yet")
-    return 1
+__all__ = ["add_perf_arguments", "run_perf"]
