@@ -186,9 +186,9 @@ def parallel_measurements(runs: ParallelRuns) -> list[Measurement]:
     Returns
     -------
     list of Measurement
-        Evaluations per second of every backend; speed-up over in-process and parallel
-        efficiency (speed-up / workers) of the others, judged for 2 workers; Dask's
-        per-task overhead.
+        Evaluations per second of every backend; speed-up over in-process of the
+        others and parallel efficiency (speed-up / workers) of those with several
+        workers, judged for 2 workers; Dask's per-task overhead.
     """
     summary = parallel_summary(runs)
     repeats = runs.rates["repeat"].nunique()
@@ -200,9 +200,10 @@ def parallel_measurements(runs: ParallelRuns) -> list[Measurement]:
         two = row.workers == 2
         out.append(Measurement("parallel", f"speed-up over in-process, {name}: {conditions}",
                                row.speedup, "x", at_least(SPEEDUP_TARGET) if two else None))
-        out.append(Measurement(
-            "parallel", f"parallel efficiency (speed-up / workers), {name}: {conditions}",
-            100 * row.efficiency, "%", at_least(100 * SPEEDUP_TARGET / 2) if two else None))
+        if row.workers > 1:
+            out.append(Measurement(
+                "parallel", f"parallel efficiency (speed-up / workers), {name}: {conditions}",
+                100 * row.efficiency, "%", at_least(100 * SPEEDUP_TARGET / 2) if two else None))
     out.append(Measurement(
         "parallel", f"Dask per-task overhead: 200 no-op tasks, 2 workers, median of "
                     f"{len(runs.dask_task_ms)}", float(np.median(runs.dask_task_ms)), "ms"))
