@@ -98,6 +98,7 @@ def test_markdown_out_file(tmp_path) -> None:
     ("--only", "nonsense", "unknown part 'nonsense'"),
     ("--only", "sphere,robots", "unknown part 'robots'"),
     ("--out", "table.txt", "FILE.csv or FILE.md"),
+    ("--repeats", "0", "positive integer"),
 ])
 def test_bad_options_are_a_one_line_error(capsys, option, value, expected) -> None:
     with pytest.raises(SystemExit) as exit_:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from pathlib import Path
@@ -13,23 +14,51 @@ from qdmod.bench.perf.measurement import Measurement
 from qdmod.bench.perf.parts import PARTS, parse_parts
 from qdmod.bench.perf.table import SUFFIXES, markdown, measurements_frame, write_table
 
+
+def _positive_int(text: str) -> int:
+    """argparse type: an integer >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return value
+
+
+def _positive_seconds(text: str) -> float:
+    """argparse type: a finite number of seconds > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not 0 < value < math.inf:
+        raise argparse.ArgumentTypeError(f"expected a positive number of seconds, got {text!r}")
+    return value
+
+
 #: The size options: destination -> (flag, argparse keywords). Each applies to every
 #: selected part that has a size of that name.
 SIZE_OPTIONS: dict[str, tuple[str, dict[str, Any]]] = {
-    "iterations": ("--iterations", {"type": int, "help": "sphere: iterations of 540 solutions"}),
-    "robots": ("--robots", {"type": int, "help": "robot: random robots per size and "
-                                                 "terrain; parallel: robots per batch"}),
-    "sim_seconds": ("--sim-seconds", {"type": float, "help": "robot, lineage, rerun, "
-                                      "parallel: measured seconds of each evaluation"}),
-    "evaluations": ("--evaluations", {"type": int, "help": "lineage, rerun: robots per run; "
-                                      "ancestry: evaluations of the arm run"}),
-    "repeats": ("--repeats", {"type": int, "help": "every part: repeats (robot: each "
-                                                   "robot's best of this many)"}),
-    "terrains": ("--terrains", {"nargs": "+", "choices": ("flat", "wall", "ripple"),
-                                "help": "robot: terrains"}),
-    "cases": ("--cases", {"nargs": "+", "choices": ("2", "5", "10", "20", "10/5"),
-                          "help": "robot: robots of this many modules (10/5: 10 modules, "
-                                  "5 servos)"}),
+    "iterations": ("--iterations", {
+        "type": _positive_int, "help": "sphere: iterations of 540 solutions"}),
+    "robots": ("--robots", {
+        "type": _positive_int,
+        "help": "robot: random robots per size and terrain; parallel: robots per batch"}),
+    "sim_seconds": ("--sim-seconds", {
+        "type": _positive_seconds,
+        "help": "robot, lineage, rerun, parallel: measured seconds of each evaluation"}),
+    "evaluations": ("--evaluations", {
+        "type": _positive_int,
+        "help": "lineage, rerun: robots per run; ancestry: evaluations of the arm run"}),
+    "repeats": ("--repeats", {
+        "type": _positive_int,
+        "help": "every part: repeats (robot: each robot's best of this many)"}),
+    "terrains": ("--terrains", {
+        "nargs": "+", "choices": ("flat", "wall", "ripple"), "help": "robot: terrains"}),
+    "cases": ("--cases", {
+        "nargs": "+", "choices": ("2", "5", "10", "20", "10/5"),
+        "help": "robot: robots of this many modules (10/5: 10 modules, 5 servos)"}),
 }
 
 
