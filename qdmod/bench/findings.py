@@ -4,11 +4,14 @@ Every check returns a :class:`Finding`: the paper's claim, a verdict
 ("reproduced", "not significant", "not reproduced" or "not measured") and the numbers
 behind it. A claim that one strategy is better is reproduced when its mean is the
 highest *and* every pairwise Mann-Whitney U test against it is significant after Holm
-correction (alpha 0.05); "not significant" when the mean is highest but a test is not.
+correction (alpha 0.05); "not significant" when the mean is highest but a test is not;
+"too few runs" when the repetitions are too few for any test to reach significance
+(see :func:`smallest_p`), whatever the data.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -17,8 +20,23 @@ import pandas as pd
 
 from qdmod.analysis.statistics import pairwise_mannwhitney
 
-REPRODUCED, NOT_SIGNIFICANT, NOT_REPRODUCED, NOT_MEASURED = (
-    "reproduced", "not significant", "not reproduced", "not measured")
+REPRODUCED, NOT_SIGNIFICANT, NOT_REPRODUCED, NOT_MEASURED, TOO_FEW_RUNS = (
+    "reproduced", "not significant", "not reproduced", "not measured", "too few runs")
+#: Every verdict a finding can have.
+VERDICTS = (REPRODUCED, NOT_SIGNIFICANT, NOT_REPRODUCED, NOT_MEASURED, TOO_FEW_RUNS)
+ALPHA = 0.05
+
+
+def smallest_p(n_a: int, n_b: int, comparisons: int = 1) -> float:
+    """The smallest Holm-corrected two-sided Mann-Whitney U p-value samples of sizes
+    ``n_a`` and ``n_b`` can reach (exact test, no ties) among ``comparisons`` tests.
+
+    Below ``alpha`` or not, it says whether a test can detect a difference at all: two
+    runs against two can never give p < 0.05 (the smallest p is 1/3).
+    """
+    if n_a < 1 or n_b < 1:
+        return 1.0
+    return min(1.0, comparisons * 2.0 / math.comb(n_a + n_b, n_a))
 
 
 @dataclass(frozen=True)
@@ -29,8 +47,7 @@ class Finding:
     ----------
     claim : str
     verdict : str
-        :data:`REPRODUCED`, :data:`NOT_SIGNIFICANT`, :data:`NOT_REPRODUCED` or
-        :data:`NOT_MEASURED`.
+        One of :data:`VERDICTS`.
     evidence : str
         The numbers: means per group and Holm-corrected p-values.
     """
@@ -55,6 +72,12 @@ def _means_text(means: dict[str, float]) -> str:
 
 def _p_text(tests: pd.DataFrame) -> str:
     return ", ".join(f"p({r.a}-{r.b}) = {r.p_holm:.3g}" for r in tests.itertuples())
+
+
+def _powered(tests: pd.DataFrame, pairs: pd.DataFrame) -> bool:
+    """Whether every test in ``pairs`` could reach significance among all ``tests``."""
+    m = int(tests["p"].notna().sum())
+    return all(smallest_p(int(r.n_a), int(r.n_b), m) < ALPHA for r in pairs.itertuples())
 
 
 def best_of(claim: str, frame: pd.DataFrame, column: str, winner: str,
@@ -86,6 +109,8 @@ def best_of(claim: str, frame: pd.DataFrame, column: str, winner: str,
     evidence = f"means: {_means_text(means)}; Holm: {_p_text(against)}"
     if not ahead:
         return Finding(claim, NOT_REPRODUCED, evidence)
+    if not _powered(tests, against):
+        return Finding(claim, TOO_FEW_RUNS, evidence + " (mean highest, as in the paper)")
     verdict = REPRODUCED if bool(against["significant"].all()) else NOT_SIGNIFICANT
     return Finding(claim, verdict, evidence)
 
@@ -98,6 +123,8 @@ def all_differ(claim: str, frame: pd.DataFrame, column: str,
         return Finding(claim, NOT_MEASURED, f"runs of {', '.join(present) or 'none'} only")
     tests = pairwise_mannwhitney(_samples(frame, column, present))
     evidence = f"means: {_means_text(_means(frame, column, present))}; Holm: {_p_text(tests)}"
+    if not _powered(tests, tests):
+        return Finding(claim, TOO_FEW_RUNS, evidence)
     return Finding(claim, REPRODUCED if bool(tests["significant"].all()) else NOT_SIGNIFICANT,
                    evidence)
 
@@ -106,8 +133,9 @@ def none_differ(claim: str, frame: pd.DataFrame, column: str,
                 groups: Sequence[str]) -> Finding:
     """Checks that no pair of groups differs significantly in ``column``.
 
-    With few repetitions a test has little power, so "reproduced" here is weak
-    evidence; the evidence line gives the sample sizes.
+    Absence of a difference is only evidence when a difference could have been
+    detected: with too few runs the verdict is "too few runs". Even then, with few
+    repetitions the tests have little power; the evidence line gives the sample sizes.
     """
     present = [g for g in groups if (frame["group"] == g).any()]
     if len(present) < 2:
@@ -116,6 +144,8 @@ def none_differ(claim: str, frame: pd.DataFrame, column: str,
     sizes = ", ".join(f"{g} n={int((frame['group'] == g).sum())}" for g in present)
     evidence = (f"means: {_means_text(_means(frame, column, present))}; "
                 f"Holm: {_p_text(tests)}; {sizes}")
+    if not _powered(tests, tests):
+        return Finding(claim, TOO_FEW_RUNS, evidence)
     return Finding(claim, NOT_REPRODUCED if bool(tests["significant"].any()) else REPRODUCED,
                    evidence)
 

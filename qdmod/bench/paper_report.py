@@ -334,7 +334,10 @@ def write_report(root: str | Path, scale: Scale, specs: Sequence[RunSpec], *,
               f"{(frame['verdict'] == check.REPRODUCED).sum()} of {len(frame)} reproduced. "
               "A claim that a strategy is best is *reproduced* when its mean is highest and "
               "every Holm-corrected Mann-Whitney U test against it has p < 0.05, *not "
-              "significant* when its mean is highest but a test is not.", ""]
+              "significant* when its mean is highest but a test is not, *too few runs* when no "
+              "test could reach p < 0.05 with this many repetitions (e.g. 2 runs against 2: "
+              "the smallest possible p is 1/3). A claim of no difference is *reproduced* "
+              "when no test is significant and the tests could have been.", ""]
     lines += [f"- **{f.verdict}**: {f.claim}. {f.evidence}" for f in found] + [""]
     lines += sections
     path = root / "report.md"
