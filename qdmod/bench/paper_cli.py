@@ -51,17 +51,19 @@ def add_paper_arguments(parser: argparse.ArgumentParser) -> None:
                         help="figure formats, comma-separated (default png,pdf)")
 
 
-def _check_suite(out: Path, scale: str) -> None:
-    """Refuses to mix scales in one output directory."""
+def _check_suite(out: Path, scale: str) -> dict[str, Any]:
+    """The output directory's record (scale, commands, wall time); refuses to mix scales."""
     path = out / SUITE_FILE
     if path.is_file():
-        recorded = json.loads(path.read_text()).get("scale")
-        if recorded != scale:
-            raise ValueError(f"{out} holds a run of the suite at scale {recorded!r}; "
-                             f"use another --out for scale {scale!r}")
-    else:
-        out.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps({"scale": scale}) + "\n")
+        record = json.loads(path.read_text())
+        if record.get("scale") != scale:
+            raise ValueError(f"{out} holds a run of the suite at scale "
+                             f"{record.get('scale')!r}; use another --out for scale {scale!r}")
+        return record
+    out.mkdir(parents=True, exist_ok=True)
+    record = {"scale": scale, "commands": [], "wall_seconds": 0.0}
+    path.write_text(json.dumps(record, indent=2) + "\n")
+    return record
 
 
 def _client(address: str | None) -> Any:
@@ -84,7 +86,7 @@ def run_paper(args: argparse.Namespace) -> int:
         raise ValueError(f"--workers must be a positive integer, got {args.workers}")
     scale = get_scale(args.scale)
     specs = plan(scale, args.experiments)
-    _check_suite(args.out, scale.name)
+    record = _check_suite(args.out, scale.name)
     formats = tuple(f.strip() for f in args.formats.split(",") if f.strip())
     start = time.perf_counter()
     failed = []
@@ -104,10 +106,14 @@ def run_paper(args: argparse.Namespace) -> int:
         finally:
             if client is not None:
                 client.close()
-    command = "qdmod " + shlex.join(sys.argv[1:]) if sys.argv[1:2] == ["bench"] else \
-        f"qdmod bench paper --scale {scale.name} --out {args.out}"
-    report = write_report(args.out, scale, specs, command=command,
-                          wall_seconds=time.perf_counter() - start, formats=formats)
+    command = ("qdmod " + shlex.join(sys.argv[1:]) if sys.argv[1:2] == ["bench"]
+               else f"qdmod bench paper --scale {scale.name} --out {args.out}")
+    if not args.report_only:
+        record["commands"] = [*record.get("commands", []), command]
+        record["wall_seconds"] = record.get("wall_seconds", 0.0) + time.perf_counter() - start
+        (args.out / SUITE_FILE).write_text(json.dumps(record, indent=2) + "\n")
+    report = write_report(args.out, scale, specs, commands=record.get("commands") or [command],
+                          wall_seconds=record.get("wall_seconds", 0.0), formats=formats)
     print(f"report: {report}")
     if failed:
         print(f"{len(failed)} run(s) failed: {', '.join(failed)}; re-run the same command "

@@ -268,7 +268,7 @@ def _sweep(table: pd.DataFrame, out: Path, formats: Sequence[str]
     return lines, found
 
 
-def _header(scale: Scale, command: str, table: pd.DataFrame, wall_seconds: float,
+def _header(scale: Scale, commands: Sequence[str], table: pd.DataFrame, wall_seconds: float,
             specs: Sequence[RunSpec], root: Path) -> list[str]:
     done = sum(is_complete(root, s) for s in specs)
     versions = ", ".join(f"{pkg} {version(pkg)}" for pkg in
@@ -277,10 +277,10 @@ def _header(scale: Scale, command: str, table: pd.DataFrame, wall_seconds: float
     evaluations = int(table["evaluations"].sum()) if len(table) else 0
     return [
         f"# qdmod benchmark suite: the paper's experiments at {scale.name} scale", "",
-        f"- Command: `{command}`",
+        *(f"- Command: `{command}`" for command in commands),
         f"- Runs complete: {done} of {len(specs)}; {evaluations} evaluations",
-        f"- Wall time of this invocation: {wall_seconds / 60:.1f} min; run time of all "
-        f"complete runs (including earlier invocations): {compute / 60:.1f} min",
+        f"- Wall time of the commands: {wall_seconds / 60:.1f} min; run time of the "
+        f"complete runs, summed: {compute / 60:.1f} min",
         f"- Machine: {platform.platform()}, {os.cpu_count()} CPUs, Python "
         f"{platform.python_version()}",
         f"- Versions: {versions}",
@@ -292,9 +292,10 @@ def _header(scale: Scale, command: str, table: pd.DataFrame, wall_seconds: float
 
 
 def write_report(root: str | Path, scale: Scale, specs: Sequence[RunSpec], *,
-                 command: str = "", wall_seconds: float = 0.0,
+                 commands: Sequence[str] = (), wall_seconds: float = 0.0,
                  formats: Sequence[str] = ("png", "pdf")) -> Path:
-    """Writes ``root/report.md``, its figures, ``runs.csv`` and ``findings.csv``.
+    """Writes ``root/report.md``, its figures, ``runs.csv``, ``findings.csv`` and
+    ``summary.md`` (the report's header and findings, without figures).
 
     Parameters
     ----------
@@ -303,10 +304,10 @@ def write_report(root: str | Path, scale: Scale, specs: Sequence[RunSpec], *,
     scale : Scale
     specs : sequence of RunSpec
         The planned runs; incomplete ones are left out of the analysis.
-    command : str
-        The command line, recorded in the report.
+    commands : sequence of str
+        The command lines that ran the suite (one per invocation), recorded in the report.
     wall_seconds : float
-        Wall time of the invocation that writes the report.
+        Their wall time, summed.
     formats : sequence of str
         Figure formats.
 
@@ -318,7 +319,7 @@ def write_report(root: str | Path, scale: Scale, specs: Sequence[RunSpec], *,
     root = Path(root)
     table = run_table(root, specs)
     table.to_csv(root / "runs.csv", index=False)
-    lines = _header(scale, command, table, wall_seconds, specs, root)
+    lines = _header(scale, commands, table, wall_seconds, specs, root)
     found: list[check.Finding] = []
     sections = []
     if len(table):
@@ -339,6 +340,8 @@ def write_report(root: str | Path, scale: Scale, specs: Sequence[RunSpec], *,
               "the smallest possible p is 1/3). A claim of no difference is *reproduced* "
               "when no test is significant and the tests could have been.", ""]
     lines += [f"- **{f.verdict}**: {f.claim}. {f.evidence}" for f in found] + [""]
+    # The header and findings alone (no figures), for pages that include the results.
+    (root / "summary.md").write_text("\n".join(lines[1:]))
     lines += sections
     path = root / "report.md"
     path.write_text("\n".join(lines))
