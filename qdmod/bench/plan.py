@@ -139,8 +139,13 @@ EXPERIMENTS = {
 }
 
 
+#: The order runs are executed in: sources first, then the cheaper experiment, so that
+#: a suite stopped early has as many complete experiments as possible.
+EXECUTION_ORDER = ("performance", "genealogy", "sweep", "transfer")
+
+
 def plan(scale: Scale, experiments: tuple[str, ...] = tuple(EXPERIMENTS)) -> list[RunSpec]:
-    """Every run of ``experiments`` at ``scale``, sources before the runs they seed."""
+    """Every run of ``experiments`` at ``scale``, in :data:`EXECUTION_ORDER`."""
     unknown = [e for e in experiments if e not in EXPERIMENTS]
     if unknown:
         raise ValueError(f"unknown experiment(s) {', '.join(map(repr, unknown))} "
@@ -148,4 +153,5 @@ def plan(scale: Scale, experiments: tuple[str, ...] = tuple(EXPERIMENTS)) -> lis
     wanted = set(experiments)
     if "transfer" in wanted or "genealogy" in wanted:
         wanted.add("performance")
-    return [spec for name in EXPERIMENTS if name in wanted for spec in EXPERIMENTS[name](scale)]
+    return [spec for name in EXECUTION_ORDER if name in wanted
+            for spec in EXPERIMENTS[name](scale)]
