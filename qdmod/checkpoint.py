@@ -16,6 +16,7 @@ import os
 import pickle
 import tempfile
 import warnings
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +30,17 @@ VERSION = 1
 
 class CheckpointError(RuntimeError):
     """A checkpoint that is missing, unreadable or not a qdmod checkpoint."""
+
+
+def _show(value: Any) -> str:
+    """A short ``repr`` (huge ints and long texts cut), safe for an error message."""
+    if isinstance(value, int) and value.bit_length() > 64:
+        return f"an integer of {value.bit_length()} bits"
+    try:
+        text = repr(value)
+    except Exception:
+        text = f"<{type(value).__name__}>"
+    return text if len(text) <= 80 else text[:77] + "..."
 
 
 def _previous(path: Path) -> Path:
@@ -73,24 +85,46 @@ def write_checkpoint(path: str | Path, state: dict[str, Any]) -> Path:
     return path
 
 
-def read_checkpoint(path: str | Path, fall_back: bool = True) -> dict[str, Any]:
+def read_checkpoint(
+    path: str | Path,
+    fall_back: bool = True,
+    check: Callable[[dict[str, Any]], None] | None = None,
+) -> dict[str, Any]:
     """Reads a checkpoint written by :func:`write_checkpoint`; clear errors otherwise.
 
     With ``fall_back``, a missing, truncated or corrupt latest checkpoint is reported
     as a warning naming it, and the previous checkpoint is read instead (if it is
     good; otherwise the error names both files).
+
+    Parameters
+    ----------
+    path : str or Path
+        The checkpoint file, or the run directory holding :data:`CHECKPOINT_NAME`.
+    fall_back : bool
+        Read the previous checkpoint when the latest one is bad.
+    check : callable, optional
+        Called with each state read; it raises ``ValueError`` or ``TypeError`` for one
+        whose content is wrong (missing keys, wrong types), which then counts as a
+        corrupt checkpoint.
+
+    Raises
+    ------
+    CheckpointError
+        Naming the file(s) and the problem.
     """
+    if not isinstance(path, str | os.PathLike):
+        raise TypeError(f"path must be a str or os.PathLike, got {path!r}")
     path = Path(path)
     if path.is_dir():
         path = path / CHECKPOINT_NAME
     try:
-        return _read(path)
+        return _read(path, check)
     except CheckpointError as latest:
         previous = _previous(path)
         if not fall_back or not previous.exists():
             raise
         try:
-            state = _read(previous)
+            state = _read(previous, check)
         except CheckpointError as older:
             raise CheckpointError(f"{latest}; and {older}") from latest
         warnings.warn(f"{latest}; resuming from the previous checkpoint {previous}",
@@ -98,7 +132,7 @@ def read_checkpoint(path: str | Path, fall_back: bool = True) -> dict[str, Any]:
         return state
 
 
-def _read(path: Path) -> dict[str, Any]:
+def _read(path: Path, check: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
     if not path.exists():
         raise CheckpointError(f"no checkpoint at {path}")
     try:
@@ -110,6 +144,12 @@ def _read(path: Path) -> dict[str, Any]:
     if not isinstance(state, dict) or state.get("format") != FORMAT:
         raise CheckpointError(f"{path} is not a qdmod checkpoint")
     if state.get("version") != VERSION:
-        raise CheckpointError(f"checkpoint {path} has version {state.get('version')}, "
+        raise CheckpointError(f"checkpoint {path} has version {_show(state.get('version'))}, "
                               f"this qdmod reads version {VERSION}")
+    if check is not None:
+        try:
+            check(state)
+        except (ValueError, TypeError) as exc:
+            raise CheckpointError(f"checkpoint {path} is not a usable qdmod checkpoint: "
+                                  f"{exc}") from None
     return state

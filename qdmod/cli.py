@@ -11,6 +11,8 @@ from typing import Any, NoReturn
 import qdmod
 from qdmod.analysis.report import add_analyse_command, run_analyse
 from qdmod.bench.cli import add_bench_command, run_bench
+from qdmod.checkpoint import CheckpointError
+from qdmod.lineage import LineageError
 from qdmod.strategies.registry import available_strategies
 from qdmod.task import Task
 
@@ -59,8 +61,26 @@ def _seconds(text: str) -> float:
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected seconds, got {text!r}") from None
     if not value >= 0 or value == float("inf"):
-        raise argparse.ArgumentTypeError(f"expected a finite number of seconds >= 0, got {text}")
+        raise argparse.ArgumentTypeError(f"expected a finite number of seconds >= 0, "
+                                         f"got {text.strip()}")
     return value
+
+
+def _path(text: str) -> Path:
+    """An argparse type: a non-empty path ("" would silently mean the current directory)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError(f"expected a path, got {text!r}")
+    if "\0" in text:
+        raise argparse.ArgumentTypeError(f"expected a path, got {text!r} (a NUL character)")
+    return Path(text)
+
+
+def _out_dir(text: str) -> Path:
+    """An argparse type: a directory to write to, that is not an existing file."""
+    path = _path(text)
+    if path.exists() and not path.is_dir():
+        raise argparse.ArgumentTypeError(f"{text} exists and is not a directory")
+    return path
 
 
 def _strategy_name(text: str) -> str:
@@ -72,11 +92,25 @@ def _strategy_name(text: str) -> str:
     return text
 
 
+def _one_line(text: str) -> str:
+    """``text`` with newlines and other unprintable characters escaped, so an error
+    message stays on one line whatever the argument that caused it."""
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+
+
 class _Parser(argparse.ArgumentParser):
     """An argument parser whose errors are one line, not a usage block."""
 
     def error(self, message: str) -> NoReturn:
-        self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+        self.exit(2, f"{self.prog}: error: {_one_line(message)} (see '{self.prog} --help')\n")
+
+    def _get_values(self, action: argparse.Action, arg_strings: list[str]) -> Any:
+        # argparse drops a lone "--" given as a value ("--dim=--") and hands the
+        # action an empty list, unconverted and unchecked: make that an error.
+        if action.nargs is None and arg_strings == ["--"]:
+            name = "/".join(action.option_strings) or action.dest
+            self.error(f"argument {name}: expected a value, got '--'")
+        return super()._get_values(action, arg_strings)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -106,7 +140,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="local worker processes (with --scheduler: chunks per batch hint)")
     run.add_argument("--scheduler", default=None, metavar="ADDRESS",
                      help="evaluate on an existing Dask cluster, e.g. tcp://127.0.0.1:8786")
-    run.add_argument("--out", type=Path, required=True, help="output directory")
+    run.add_argument("--out", type=_out_dir, required=True, help="output directory")
     run.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     run.add_argument("--no-lineage", action="store_true",
                      help="do not record the lineage (OUT/lineage.sqlite)")
@@ -115,14 +149,14 @@ def build_parser() -> argparse.ArgumentParser:
                           "(continue with `qdmod resume OUT`)")
     run.add_argument("--rerun", action="store_true",
                      help="show the run live in a new Rerun viewer (needs a display)")
-    run.add_argument("--rerun-save", type=Path, default=None, metavar="PATH",
+    run.add_argument("--rerun-save", type=_path, default=None, metavar="PATH",
                      help="save the Rerun recording to PATH (with any --rerun flag the "
                           "default is OUT/recording.rrd)")
     run.add_argument("--rerun-connect", default=None, metavar="URL",
                      help="stream the run to a running Rerun viewer, e.g. "
                           "rerun+http://127.0.0.1:9876/proxy")
     resume = commands.add_parser("resume", help="continue a run from its checkpoint")
-    resume.add_argument("run_dir", type=Path, help="the run's --out directory")
+    resume.add_argument("run_dir", type=_path, help="the run's --out directory")
     resume.add_argument("--evaluations", type=_positive_int, default=None,
                         help="new total budget (default: the run's own)")
     resume.add_argument("--workers", type=_positive_int, default=1)
@@ -131,11 +165,11 @@ def build_parser() -> argparse.ArgumentParser:
     add_bench_command(commands)
     replay = commands.add_parser(
         "replay", help="render a recorded robot's evaluation as a GIF or PNG frames")
-    replay.add_argument("source", type=Path,
+    replay.add_argument("source", type=_path,
                         help="a run directory (robot task) or a morphology JSON file")
     replay.add_argument("--id", type=_non_negative_int, default=None,
                         help="individual to replay (default: the best of the final population)")
-    replay.add_argument("--out", type=Path, default=None,
+    replay.add_argument("--out", type=_path, default=None,
                         help="OUT.gif or a directory of PNG frames "
                              "(default: SOURCE/replay-ID.gif)")
     replay.add_argument("--terrain", choices=("flat", "wall", "ripple"), default=None,
@@ -144,7 +178,7 @@ def build_parser() -> argparse.ArgumentParser:
     replay.add_argument("--width", type=_positive_int, default=480)
     replay.add_argument("--height", type=_positive_int, default=360)
     view = commands.add_parser("view", help="open a run's Rerun recording in the viewer")
-    view.add_argument("run_dir", type=Path,
+    view.add_argument("run_dir", type=_path,
                       help="a run directory (its recording.rrd) or an .rrd file")
     view.add_argument("--web", action="store_true",
                       help="serve the web viewer instead of opening the native one")
@@ -215,12 +249,11 @@ def _optimise(args: argparse.Namespace, task: Task, logger: qdmod.Callback | Non
 
 
 def _resume(args: argparse.Namespace) -> int:
-    from qdmod.checkpoint import read_checkpoint
-
-    budget = args.evaluations or read_checkpoint(args.run_dir).get("budget")
-    if budget is None:
-        raise ValueError(f"{args.run_dir}: give --evaluations, the checkpoint records no budget")
     with qdmod.Optimizer.resume(args.run_dir, workers=args.workers) as opt:
+        budget = args.evaluations or opt.budget
+        if budget is None:
+            raise ValueError(f"{args.run_dir}: give --evaluations, the checkpoint records "
+                             "no budget")
         result = opt.run(budget, progress=not args.no_progress)
         out = result.save(args.run_dir)
     last = result.metrics.iloc[-1]
@@ -246,7 +279,11 @@ def _replay(args: argparse.Namespace) -> int:
         ident = args.id
         if ident is None:
             ident = int(run.population.loc[run.population["fitness"].idxmax(), "id"])
-        genome_text = run.lineage.individual(ident, genomes=True)["genome"]
+        try:
+            genome_text = run.lineage.individual(ident, genomes=True)["genome"]
+        except KeyError:
+            raise ValueError(f"--id {ident}: no such individual in the lineage of "
+                             f"{args.source}") from None
         if genome_text is None:
             raise ValueError(f"the lineage of {args.source} holds no genomes")
         label = f"replay-{ident}"
@@ -288,8 +325,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             from qdmod.logging import open_viewer
 
             return open_viewer(args.run_dir, web=args.web)
-    except (ValueError, TypeError, OSError) as exc:
-        print(f"qdmod: error: {exc}", file=sys.stderr)
+    except (ValueError, TypeError, OSError, CheckpointError, LineageError) as exc:
+        print(f"qdmod: error: {_one_line(str(exc))}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("qdmod: interrupted", file=sys.stderr)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import tempfile
 import time
 from collections.abc import Iterable, Sequence
@@ -33,6 +34,88 @@ def _genome_batch(task: Task, genomes: Sequence[Any] | np.ndarray) -> np.ndarray
     if np.dtype(task.representation.solution_dtype) == np.dtype(object):
         return object_array(list(genomes))
     return np.asarray(list(genomes), dtype=task.representation.solution_dtype)
+
+
+def _is_int(value: Any) -> bool:
+    """An integer (numpy's included), not a bool."""
+    return isinstance(value, int | np.integer) and not isinstance(value, bool | np.bool_)
+
+
+#: What :meth:`Optimizer.resume` needs of a checkpoint: key, accepted types, description.
+_STATE_KEYS: tuple[tuple[str, Any, str], ...] = (
+    ("strategy", Strategy, "a qdmod Strategy"),
+    ("task", Task, "a qdmod Task"),
+    ("seed", int, "an int"),
+    ("seed_sequence", np.random.SeedSequence, "a numpy SeedSequence"),
+    ("next_id", int, "an int"),
+    ("evaluations", int, "an int"),
+    ("metrics", list, "a list of metrics rows"),
+    ("checkpoint_every", int | None, "an int or None"),
+    ("lineage", dict | None, "a dict or None"),
+    ("elapsed", float | int, "a number of seconds"),
+)
+
+
+def _check_state(state: dict[str, Any]) -> None:
+    """Raises ``ValueError`` naming the first missing or wrongly typed checkpoint entry."""
+    for key, types, what in _STATE_KEYS:
+        if key not in state:
+            raise ValueError(f"it has no {key!r}")
+        value = state[key]
+        if not isinstance(value, types) or isinstance(value, bool):
+            raise ValueError(f"its {key!r} must be {what}, got {type(value).__name__}")
+    for key in ("seed", "next_id", "evaluations"):
+        if state[key] < 0:
+            raise ValueError(f"its {key!r} must be >= 0, got {state[key]}")
+    if state["checkpoint_every"] is not None and state["checkpoint_every"] < 1:
+        raise ValueError(f"its 'checkpoint_every' must be >= 1 or None, "
+                         f"got {state['checkpoint_every']}")
+    missing = {"path", "genomes", "previous_ids"} - set(state["lineage"] or ())
+    if state["lineage"] is not None and missing:
+        raise ValueError(f"its 'lineage' lacks {sorted(missing)}")
+    budget = state.get("budget")
+    if budget is not None and (not _is_int(budget) or budget < 1):
+        raise ValueError(f"its 'budget' must be a positive int or None, got {budget!r}")
+    if not all(isinstance(row, dict) for row in state["metrics"]):
+        raise ValueError("its 'metrics' must be a list of dicts")
+
+
+def _check_callbacks(callbacks: Any) -> list[Callback]:
+    """``callbacks`` as a list, each with the three hooks of :class:`Callback`."""
+    if isinstance(callbacks, str | bytes | Callback) or not isinstance(callbacks, Iterable):
+        raise TypeError(f"callbacks must be an iterable of qdmod.Callback, got {callbacks!r}")
+    out = list(callbacks)
+    for callback in out:
+        if not all(callable(getattr(callback, hook, None))
+                   for hook in ("on_start", "on_batch", "on_end")):
+            raise TypeError(f"callbacks must be qdmod.Callback objects (with on_start, "
+                            f"on_batch and on_end), got {callback!r}")
+    return out
+
+
+def _check_genomes(task: Task, genomes: Any) -> np.ndarray:
+    """``initial_genomes`` as a batch array of the task's representation, or a clear error.
+
+    Only the container is checked (a sequence or array of at least one genome, of the
+    representation's shape for real vectors); a broken genome inside it is evaluated
+    and recorded as failed like any other.
+    """
+    sized = hasattr(genomes, "__len__") and hasattr(genomes, "__iter__")
+    if isinstance(genomes, str | bytes | dict) or not sized:
+        raise TypeError(f"initial_genomes must be a sequence or array of genomes, "
+                        f"got {type(genomes).__name__}")
+    if len(genomes) == 0:
+        raise ValueError("initial_genomes must hold at least one genome, got none")
+    try:
+        batch = _genome_batch(task, genomes)
+    except (ValueError, TypeError) as exc:
+        raise ValueError(f"initial_genomes are not genomes of {task!r}: {exc}") from None
+    dim = task.representation.solution_dim
+    if isinstance(dim, int) and np.dtype(task.representation.solution_dtype) != object \
+            and (batch.ndim != 2 or batch.shape[1] != dim):
+        raise ValueError(f"initial_genomes must have shape (n, {dim}) for {task!r}, "
+                         f"got {batch.shape}")
+    return batch
 
 
 class Optimizer:
@@ -103,33 +186,50 @@ class Optimizer:
         checkpoint_every: int | None = None,
         initial_genomes: Sequence[Any] | np.ndarray | None = None,
     ) -> None:
+        # Every argument is checked before anything is built (a process pool, a
+        # temporary lineage directory), so a bad one leaves nothing behind.
         if not isinstance(task, Task):
             raise TypeError(f"task must be a qdmod.Task, got {task!r}")
-        if seed is not None and (not isinstance(seed, int | np.integer) or seed < 0):
+        if seed is not None and (not _is_int(seed) or seed < 0):
             raise ValueError(f"seed must be a non-negative integer or None, got {seed!r}")
+        if not _is_int(workers) or workers < 1:
+            raise ValueError(f"workers must be a positive integer, got {workers!r}")
+        if strategy_params is not None and not (
+                isinstance(strategy_params, dict)
+                and all(isinstance(k, str) for k in strategy_params)):
+            raise TypeError(f"strategy_params must be a dict of parameter name to value, "
+                            f"got {strategy_params!r}")
+        callbacks = _check_callbacks(callbacks)
+        if run_dir is not None and not isinstance(run_dir, str | os.PathLike):
+            raise TypeError(f"run_dir must be a path (str or os.PathLike) or None, "
+                            f"got {run_dir!r}")
+        if not isinstance(lineage, bool | str | os.PathLike):
+            raise TypeError(f"lineage must be a bool or a path, got {lineage!r}")
+        if lineage_genomes is not None and not isinstance(lineage_genomes, bool):
+            raise TypeError(f"lineage_genomes must be a bool or None, got {lineage_genomes!r}")
+        if checkpoint_every is not None:
+            if not _is_int(checkpoint_every) or checkpoint_every < 1:
+                raise ValueError(f"checkpoint_every must be a positive integer, got "
+                                 f"{checkpoint_every!r}")
+            if run_dir is None:
+                raise ValueError("checkpoint_every needs a run_dir to write checkpoints to")
+        seeds = None if initial_genomes is None else _check_genomes(task, initial_genomes)
         self.task = task
         self.strategy = make_strategy(strategy, **(strategy_params or {}))
         #: How many genomes the run was seeded with (0: a random initial population).
-        self.initial_genomes = 0 if initial_genomes is None else len(initial_genomes)
-        if initial_genomes is not None:
-            self.strategy.seed_population(_genome_batch(task, initial_genomes))
+        self.initial_genomes = 0 if seeds is None else len(seeds)
+        if seeds is not None:
+            self.strategy.seed_population(seeds)
         self._seed_sequence = np.random.SeedSequence(seed)
         self.seed = int(self._seed_sequence.entropy)  # type: ignore[arg-type]
         self.run_dir = None if run_dir is None else Path(run_dir)
-        if checkpoint_every is not None:
-            if isinstance(checkpoint_every, bool) or not isinstance(checkpoint_every, int) \
-                    or checkpoint_every < 1:
-                raise ValueError(f"checkpoint_every must be a positive integer, got "
-                                 f"{checkpoint_every!r}")
-            if self.run_dir is None:
-                raise ValueError("checkpoint_every needs a run_dir to write checkpoints to")
-        self.checkpoint_every = checkpoint_every
+        self.checkpoint_every = None if checkpoint_every is None else int(checkpoint_every)
         #: The total evaluations of the current :meth:`run` (recorded in checkpoints).
         self.budget: int | None = None
-        self.lineage = self._lineage_recorder(lineage, lineage_genomes)
-        self.callbacks = list(callbacks)
+        self.callbacks = callbacks
         self.strategy.setup(task, self._seed_sequence.spawn(1)[0])
         self._evaluator = Evaluator(task, workers=workers, executor=executor)
+        self.lineage = self._lineage_recorder(lineage, lineage_genomes)
         self._next_id = 0
         self.evaluations = 0
         self._pending: Individuals | None = None
@@ -319,8 +419,22 @@ class Optimizer:
         are dropped and redone, so the resumed run ends exactly as an uninterrupted
         run with the same seed would: same archive, same fitness values, same lineage.
         Evaluation backend and callbacks are chosen anew.
+
+        Raises
+        ------
+        qdmod.checkpoint.CheckpointError
+            If there is no checkpoint, or it (and the previous one) is corrupt, not a
+            qdmod checkpoint, or lacks an entry or has one of the wrong type; the
+            message names the file. Nothing in ``run_dir`` is changed then.
+        TypeError, ValueError
+            For a ``run_dir``, ``workers`` or ``callbacks`` of the wrong type or value.
         """
-        state = read_checkpoint(run_dir)
+        if not isinstance(run_dir, str | os.PathLike):
+            raise TypeError(f"run_dir must be a path (str or os.PathLike), got {run_dir!r}")
+        if not _is_int(workers) or workers < 1:
+            raise ValueError(f"workers must be a positive integer, got {workers!r}")
+        callbacks = _check_callbacks(callbacks)
+        state = read_checkpoint(run_dir, check=_check_state)
         opt = cls.__new__(cls)
         opt.task = state["task"]
         opt.strategy = state["strategy"]

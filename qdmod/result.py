@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import json
+import os
+import sqlite3
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -53,28 +56,62 @@ class Result:
         (line ``i``: the representation's text form); ``population.csv`` leaves the
         genome out.
         The lineage store is copied to ``lineage.sqlite`` unless it is already there.
+
+        Each file is written to a temporary file beside it and renamed over it, so a
+        full disk or a read-only directory leaves every file either as it was or
+        complete; the ``OSError`` then names the file that could not be written.
         """
         out = Path(directory)
         out.mkdir(parents=True, exist_ok=True)
         if self.lineage is not None:
             target = out / "lineage.sqlite"
             if not target.exists() or not target.samefile(self.lineage.path):
-                self.lineage.copy_to(target)
-        self.archive.data(return_type="pandas").to_csv(out / "archive.csv", index=False)
-        self.metrics.to_csv(out / "metrics.csv", index=False)
+                _write_atomically(target, self.lineage.copy_to)
+        archive = self.archive.data(return_type="pandas")
+        _write_atomically(out / "archive.csv", lambda p: archive.to_csv(p, index=False))
+        _write_atomically(out / "metrics.csv", lambda p: self.metrics.to_csv(p, index=False))
         population = self.population.drop(columns=["genome"], errors="ignore")
-        population.to_csv(out / "population.csv", index=False)
+        _write_atomically(out / "population.csv", lambda p: population.to_csv(p, index=False))
         if "genome" in self.population and len(self.population):
             genomes = self.population["genome"].to_list()
             if isinstance(genomes[0], np.ndarray) and genomes[0].dtype != object:
-                np.save(out / "population_genomes.npy", np.stack(genomes))
+                stacked = np.stack(genomes)
+
+                def write_npy(path: Path) -> None:
+                    with open(path, "wb") as f:
+                        np.save(f, stacked)
+
+                _write_atomically(out / "population_genomes.npy", write_npy)
             elif self.representation is not None:
                 lines = [self.representation.serialize(g).replace("\n", " ") for g in genomes]
-                (out / "population_genomes.jsonl").write_text("\n".join(lines) + "\n")
-        with open(out / "config.json", "w") as f:
-            json.dump(self.config, f, indent=2, default=_json_default)
-            f.write("\n")
+                _write_atomically(out / "population_genomes.jsonl",
+                                  lambda p: p.write_text("\n".join(lines) + "\n"))
+
+        def write_config(path: Path) -> None:
+            with open(path, "w") as f:
+                json.dump(self.config, f, indent=2, default=_json_default)
+                f.write("\n")
+
+        _write_atomically(out / "config.json", write_config)
         return out
+
+
+def _write_atomically(path: Path, write: Callable[[Path], Any]) -> None:
+    """Runs ``write(temporary path)``, then renames the file over ``path``.
+
+    On failure (disk full, read-only directory) the temporary file is removed, ``path``
+    is left as it was, and the ``OSError`` names ``path``.
+    """
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except (OSError, sqlite3.Error) as exc:
+        tmp.unlink(missing_ok=True)
+        errno = getattr(exc, "errno", None)
+        reason = getattr(exc, "strerror", None) or str(exc)
+        raise OSError(errno, f"could not write {path}: {reason}; it is left as it "
+                             "was") from exc
 
 
 def _json_default(value: Any) -> Any:

@@ -269,16 +269,22 @@ class LineageStore:
             None if genomes is None else json.dumps(list(genomes)),
             _pack(entered, np.int64), _pack(left, np.int64),
         )
-        with self._conn:
-            if membership != self._membership:
-                self._db.execute("INSERT OR REPLACE INTO meta VALUES ('membership', ?)",
-                                 (json.dumps(membership),))
-                self._membership = membership
-            self._db.execute(
-                f"INSERT INTO batches ({', '.join(_BATCH_COLUMNS)}) "
-                f"VALUES ({', '.join('?' * len(_BATCH_COLUMNS))})",
-                row,
-            )
+        try:
+            with self._conn:
+                if membership != self._membership:
+                    self._db.execute("INSERT OR REPLACE INTO meta VALUES ('membership', ?)",
+                                     (json.dumps(membership),))
+                    self._membership = membership
+                self._db.execute(
+                    f"INSERT INTO batches ({', '.join(_BATCH_COLUMNS)}) "
+                    f"VALUES ({', '.join('?' * len(_BATCH_COLUMNS))})",
+                    row,
+                )
+        except sqlite3.Error as exc:  # disk full, read-only or vanished file ...
+            raise LineageError(
+                f"could not write batch {batch_index} to lineage store {self.path}: {exc} "
+                "(is the disk full or the directory read-only?); the batches before it "
+                "are intact") from exc
 
     def materialize(self) -> int:
         """Unpacks every batch not yet unpacked into ``individuals`` and ``events``.

@@ -40,6 +40,10 @@ class WaveController:
             lo, hi = BOUNDS[name]
             if not isinstance(value, int | float | np.floating | np.integer):
                 raise ValueError(f"controller {name} must be a number, got {value!r}")
+            if isinstance(value, int) and not -2**53 <= value <= 2**53:
+                # too large for numpy (and for a float, past 1e308): out of bounds anyway
+                raise ValueError(f"controller {name} = an integer of {value.bit_length()} "
+                                 f"bits is outside [{lo}, {hi}]")
             if not np.isfinite(value):
                 raise ValueError(f"controller {name} is {value}, must be finite")
             if not lo <= value <= hi:

@@ -44,7 +44,11 @@ Validation
 :func:`validate` checks a tree in memory and raises :class:`MorphologyError` naming the
 problem and where it is, as the path of faces from the root (``"root.front.left"``).
 :func:`from_dict` and :func:`from_json` check the document's shape, then run
-:func:`validate` (size and depth limits only when asked for).
+:func:`validate` (size and depth limits only when asked for). Whatever the limits, a
+document nesting modules deeper than :data:`MAX_DOCUMENT_DEPTH` is rejected. Every
+problem with the input, whatever it is (text that is not JSON, wrong types, NaN,
+numbers too large for a float, cycles in a tree in memory), is a
+:class:`MorphologyError`; :func:`to_json` raises one too for a tree it cannot write.
 """
 
 from __future__ import annotations
@@ -64,6 +68,11 @@ FORMAT = "qdmod.morphology"
 #: The schema version this module writes and reads.
 VERSION = 1
 
+#: Deepest module a document may hold, whatever ``max_depth`` (the paper's limit is 4):
+#: deeper documents are rejected before they can exhaust Python's recursion limit in
+#: the code that reads, writes and copies trees.
+MAX_DOCUMENT_DEPTH = 100
+
 _DOCUMENT_KEYS = frozenset({"format", "version", "root"})
 _NODE_KEYS = frozenset({"type", "rotation", "children", "controller"})
 _REQUIRED_NODE_KEYS = ("type", "rotation", "children")
@@ -80,8 +89,31 @@ class MorphologyError(ValueError):
 # --------------------------------------------------------------------------- writing
 
 
-def _controller_dict(controller: WaveController) -> dict[str, float]:
-    return {name: getattr(controller, name) for name in PARAMETERS}
+def _json_value(value: Any, path: str, field: str) -> Any:
+    """A node's value as JSON can hold it (numpy numbers as Python ones), or an error."""
+    if _is_integer(value):
+        return int(value)
+    if isinstance(value, Real) and not isinstance(value, bool | int):
+        value = float(value)
+        if not math.isfinite(value):
+            raise MorphologyError(f"{path}: {field} is {value}, which JSON cannot hold")
+        return value
+    if value is None or isinstance(value, str | bool):
+        return value
+    raise MorphologyError(
+        f"{path}: {field} {_show(value)} (a {type(value).__name__}) cannot be written as JSON"
+    )
+
+
+def _controller_dict(controller: Any, path: str) -> dict[str, float]:
+    if not isinstance(controller, WaveController):
+        raise MorphologyError(
+            f"{path}: controller must be a WaveController, got {type(controller).__name__}"
+        )
+    return {
+        name: _json_value(getattr(controller, name), path, f"controller {name}")
+        for name in PARAMETERS
+    }
 
 
 def _face_order(module: Module, is_root: bool) -> list[Any]:
@@ -94,18 +126,31 @@ def _face_order(module: Module, is_root: bool) -> list[Any]:
     return valid + rest
 
 
-def _plain_int(value: Any) -> Any:
-    """numpy integers as Python ints; anything else (even invalid) written as it is."""
-    return int(value) if _is_integer(value) else value
-
-
-def _node_dict(module: Module, is_root: bool) -> dict[str, Any]:
-    node: dict[str, Any] = {"type": module.kind, "rotation": _plain_int(module.rotation)}
-    if module.controller is not None:
-        node["controller"] = _controller_dict(module.controller)
-    node["children"] = {
-        face: _node_dict(module.children[face], False) for face in _face_order(module, is_root)
+def _node_dict(module: Any, is_root: bool, path: str, ancestors: set[int]) -> dict[str, Any]:
+    if not isinstance(module, Module):
+        raise MorphologyError(f"{path}: expected a Module, got {type(module).__name__}")
+    if id(module) in ancestors:
+        raise MorphologyError(f"{path}: the tree is cyclic (a module contains itself)")
+    if not isinstance(module.children, dict):
+        raise MorphologyError(
+            f"{path}: children must be a dict of face name to Module, "
+            f"got {type(module.children).__name__}"
+        )
+    for face in module.children:
+        if not isinstance(face, str):
+            raise MorphologyError(f"{path}: face names must be strings, got {_show(face)}")
+    node: dict[str, Any] = {
+        "type": _json_value(module.kind, path, "type"),
+        "rotation": _json_value(module.rotation, path, "rotation"),
     }
+    if module.controller is not None:
+        node["controller"] = _controller_dict(module.controller, path)
+    ancestors.add(id(module))
+    node["children"] = {
+        face: _node_dict(module.children[face], False, f"{path}.{face}", ancestors)
+        for face in _face_order(module, is_root)
+    }
+    ancestors.discard(id(module))
     return node
 
 
@@ -125,8 +170,32 @@ def to_dict(m: Morphology) -> dict[str, Any]:
     dict
         ``{"format": "qdmod.morphology", "version": 1, "root": {...}}``, see the
         module docstring.
+
+    Raises
+    ------
+    MorphologyError
+        If ``m`` cannot be written at all, naming the path: not a Morphology, a node
+        that is not a :class:`~qdmod.robots.morphology.Module`, a controller that is
+        not a :class:`~qdmod.robots.controller.WaveController`, a NaN or infinite
+        value or one of a type JSON cannot hold, a face name that is not a string, a
+        cycle, or a tree nested too deeply for Python's recursion limit.
     """
-    return {"format": FORMAT, "version": VERSION, "root": _node_dict(m.root, True)}
+    if not isinstance(m, Morphology):
+        raise MorphologyError(f"expected a Morphology, got {type(m).__name__}")
+    try:
+        root = _node_dict(m.root, True, "root", set())
+    except RecursionError:
+        raise MorphologyError("root: the tree is nested too deeply to be written") from None
+    return {"format": FORMAT, "version": VERSION, "root": root}
+
+
+def _dumps(m: Morphology, **kwargs: Any) -> str:
+    """``json.dumps`` of :func:`to_dict` (which leaves nothing JSON cannot hold)."""
+    document = to_dict(m)
+    try:
+        return json.dumps(document, allow_nan=False, **kwargs)
+    except RecursionError:
+        raise MorphologyError("root: the tree is nested too deeply to be written") from None
 
 
 def to_json(m: Morphology, indent: int | None = None) -> str:
@@ -143,8 +212,14 @@ def to_json(m: Morphology, indent: int | None = None) -> str:
     -------
     str
         JSON text; floats round-trip exactly.
+
+    Raises
+    ------
+    MorphologyError
+        For what :func:`to_dict` rejects (a NaN controller value, a cycle ...),
+        naming its path.
     """
-    return json.dumps(to_dict(m), indent=indent, allow_nan=False)
+    return _dumps(m, indent=indent)
 
 
 def canonical_json(m: Morphology) -> str:
@@ -163,8 +238,13 @@ def canonical_json(m: Morphology) -> str:
     -------
     str
         Compact JSON text.
+
+    Raises
+    ------
+    MorphologyError
+        As :func:`to_json`.
     """
-    return json.dumps(to_dict(m), sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return _dumps(m, sort_keys=True, separators=(",", ":"))
 
 
 def body_json(m: Morphology) -> str:
@@ -210,10 +290,44 @@ def _is_real(value: Any) -> bool:
     return isinstance(value, Real) and not isinstance(value, bool)
 
 
+def _show(value: Any) -> str:
+    """``repr(value)`` cut to 80 characters (an int of thousands of digits included)."""
+    if isinstance(value, int) and value.bit_length() > 256:
+        return f"an integer of {value.bit_length()} bits"
+    try:
+        text = repr(value)
+    except Exception:  # a repr that fails must not hide the real problem
+        text = f"<{type(value).__name__}>"
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+def _as_float(value: Any) -> float:
+    """A real number as a float; ints too large for a float become +-inf."""
+    try:
+        return float(value)
+    except OverflowError:
+        return math.inf if value > 0 else -math.inf
+
+
+def _check_value(name: str, value: Any, path: str, number: str) -> float:
+    """One controller value: a real number, not NaN, within :data:`BOUNDS`."""
+    if not _is_real(value):
+        raise MorphologyError(f"{path}: controller {name} must be a number, got {number}")
+    as_float = _as_float(value)
+    if math.isnan(as_float):
+        raise MorphologyError(f"{path}: controller {name} is NaN")
+    lo, hi = BOUNDS[name]
+    if not lo <= as_float <= hi:
+        raise MorphologyError(
+            f"{path}: controller {name} = {_show(value)} is out of bounds [{lo}, {hi}]"
+        )
+    return as_float
+
+
 def _check_kind(module: Module, path: str, is_root: bool) -> None:
     if not isinstance(module.kind, str) or module.kind not in MODULE_TYPES:
         raise MorphologyError(
-            f"{path}: unknown module type {module.kind!r} (valid types: "
+            f"{path}: unknown module type {_show(module.kind)} (valid types: "
             f"{', '.join(MODULE_TYPES)})"
         )
     if is_root and module.kind != RECT:
@@ -224,7 +338,7 @@ def _check_rotation(module: Module, path: str) -> None:
     rotation = module.rotation
     if not _is_integer(rotation) or not 0 <= rotation <= 3:
         raise MorphologyError(
-            f"{path}: rotation must be an int in 0..3 (quarter turns), got {rotation!r}"
+            f"{path}: rotation must be an int in 0..3 (quarter turns), got {_show(rotation)}"
         )
 
 
@@ -242,15 +356,7 @@ def _check_controller(module: Module, path: str) -> None:
         )
     for name in PARAMETERS:
         value = getattr(controller, name)
-        lo, hi = BOUNDS[name]
-        if not _is_real(value):
-            raise MorphologyError(f"{path}: controller {name} must be a number, got {value!r}")
-        if math.isnan(value):
-            raise MorphologyError(f"{path}: controller {name} is NaN")
-        if not lo <= value <= hi:
-            raise MorphologyError(
-                f"{path}: controller {name} = {value!r} is out of bounds [{lo}, {hi}]"
-            )
+        _check_value(name, value, path, _show(value))
 
 
 def _owner(kind: str, is_root: bool) -> str:
@@ -268,10 +374,11 @@ def _check_children(module: Module, path: str, is_root: bool) -> None:
     offered = free_face_names(module.kind, is_root)
     for face, child in module.children.items():
         if not isinstance(face, str):
-            raise MorphologyError(f"{path}: face names must be strings, got {face!r}")
+            raise MorphologyError(f"{path}: face names must be strings, got {_show(face)}")
         if face not in offered:
             raise MorphologyError(
-                f"{path}.{face}: face {face!r} is not offered by {_owner(module.kind, is_root)} "
+                f"{path}.{face}: face {_show(face)} is not offered by "
+                f"{_owner(module.kind, is_root)} "
                 f"(faces: {', '.join(offered)})"
             )
         if not isinstance(child, Module):
@@ -357,7 +464,7 @@ def _check_keys(obj: dict[str, Any], allowed: frozenset[str], required: tuple[st
     missing = [k for k in required if k not in obj]
     if missing:
         raise MorphologyError(f"{what}: missing key {missing[0]!r}")
-    unknown = sorted(str(k) for k in obj if k not in allowed)
+    unknown = sorted(k if isinstance(k, str) else _show(k) for k in obj if k not in allowed)
     if unknown:
         raise MorphologyError(f"{what}: unknown key {unknown[0]!r}")
 
@@ -367,19 +474,27 @@ def _parse_controller(value: Any, path: str) -> WaveController:
     params = frozenset(PARAMETERS)
     _check_keys(obj, params, PARAMETERS, f"{path}: controller")
     for name in PARAMETERS:
-        if not _is_real(obj[name]):
-            raise MorphologyError(
-                f"{path}: controller {name} must be a number, got {_type_name(obj[name])}"
-            )
-        if math.isnan(obj[name]):
-            raise MorphologyError(f"{path}: controller {name} is NaN")
+        if isinstance(obj[name], float) and math.isinf(obj[name]):
+            raise MorphologyError(f"{path}: controller {name} is {_show(obj[name])}, "
+                                  "must be finite")
+        _check_value(name, obj[name], path, _type_name(obj[name]))
     try:
         return WaveController(*(obj[name] for name in PARAMETERS))
     except ValueError as error:
         raise MorphologyError(f"{path}: {error}") from None
 
 
-def _parse_node(value: Any, path: str) -> Module:
+def _short_path(path: str) -> str:
+    """A path of faces, its middle cut out when it is long."""
+    return path if len(path) <= 60 else f"{path[:25]}...{path[-25:]}"
+
+
+def _parse_node(value: Any, path: str, depth: int = 0) -> Module:
+    if depth > MAX_DOCUMENT_DEPTH:
+        raise MorphologyError(
+            f"{_short_path(path)}: module at depth {depth} is nested deeper than a "
+            f"morphology document may be ({MAX_DOCUMENT_DEPTH})"
+        )
     node = _require_object(value, path)
     _check_keys(node, _NODE_KEYS, _REQUIRED_NODE_KEYS, path)
     kind, rotation = node["type"], node["rotation"]
@@ -387,7 +502,8 @@ def _parse_node(value: Any, path: str) -> Module:
         raise MorphologyError(f"{path}: type must be a string, got {_type_name(kind)}")
     if not _is_integer(rotation):
         raise MorphologyError(
-            f"{path}: rotation must be an int in 0..3, got {_type_name(rotation)} {rotation!r}"
+            f"{path}: rotation must be an int in 0..3, got {_type_name(rotation)} "
+            f"{_show(rotation)}"
         )
     children = _require_object(node["children"], f"{path}: children")
     controller = None
@@ -397,7 +513,8 @@ def _parse_node(value: Any, path: str) -> Module:
         kind,
         int(rotation),
         controller,
-        {face: _parse_node(child, f"{path}.{face}") for face, child in children.items()},
+        {face: _parse_node(child, f"{path}.{face}", depth + 1)
+         for face, child in children.items()},
     )
 
 
@@ -432,11 +549,11 @@ def from_dict(
         if "format" not in doc:
             raise MorphologyError(f"morphology document: missing key 'format' ({FORMAT!r})")
         raise MorphologyError(
-            f"not a morphology document: format is {doc['format']!r}, expected {FORMAT!r}"
+            f"not a morphology document: format is {_show(doc['format'])}, expected {FORMAT!r}"
         )
     version = doc.get("version")
     if not _is_integer(version) or version != VERSION:
-        what = "missing" if "version" not in doc else f"{version!r}"
+        what = "missing" if "version" not in doc else _show(version)
         raise MorphologyError(
             f"unsupported morphology version {what} (this reader reads version {VERSION})"
         )

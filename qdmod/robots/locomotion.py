@@ -3,17 +3,18 @@
 from __future__ import annotations
 
 import json
+from numbers import Real
 from typing import Any
 
 import numpy as np
 
 from qdmod.descriptor_space import DescriptorSpace
 from qdmod.individuals import FAILED
-from qdmod.robots.encoding import MorphologyError, from_json
+from qdmod.robots.encoding import MorphologyError, from_json, validate
 from qdmod.robots.morphology import MAX_DEPTH, MAX_MODULES, Morphology
 from qdmod.robots.operators import MorphologyRepresentation
 from qdmod.robots.simulation import TIMESTEP, SimulationResult, World, simulate
-from qdmod.robots.terrains import make_terrain
+from qdmod.robots.terrains import Terrain, make_terrain
 from qdmod.task import Evaluations, Task
 
 #: The paper's representation parameters per strategy (its table of experiment
@@ -23,6 +24,11 @@ PAPER_REPRESENTATION = {
     "nsga2": {"p_morph": 0.2, "p_ctrl": 1.0, "sigma": 0.01},
     "ga": {"p_morph": 0.2, "p_ctrl": 1.0, "sigma": 0.01},
 }
+
+
+def _is_real(value: Any) -> bool:
+    """A real number (numpy's included), not a bool."""
+    return isinstance(value, Real) and not isinstance(value, bool | np.bool_)
 
 
 def module_count_space(max_modules: int = MAX_MODULES) -> DescriptorSpace:
@@ -87,9 +93,20 @@ class Locomotion(Task):
         terrain_params: dict[str, float] | None = None,
     ) -> None:
         for label, value in (("sim_seconds", sim_seconds), ("warmup_seconds", warmup_seconds)):
-            if not (isinstance(value, int | float) and np.isfinite(value) and value >= 0):
+            if not (_is_real(value) and np.isfinite(value) and value >= 0):
                 raise ValueError(f"{label} must be a finite number of seconds >= 0, "
                                  f"got {value!r}")
+        if not (_is_real(timestep) and 0 < timestep <= 0.1):
+            raise ValueError(f"timestep must be a number of seconds in (0, 0.1], "
+                             f"got {timestep!r}")
+        if not isinstance(terrain, str | Terrain):
+            raise TypeError(f"terrain must be a terrain name ('flat', 'wall' or 'ripple') "
+                            f"or a Terrain, got {terrain!r}")
+        if terrain_params is not None and not (
+                isinstance(terrain_params, dict)
+                and all(isinstance(k, str) for k in terrain_params)):
+            raise TypeError(f"terrain_params must be a dict of parameter name to number, "
+                            f"got {terrain_params!r}")
         self.terrain = terrain
         self.sim_seconds = float(sim_seconds)
         self.warmup_seconds = float(warmup_seconds)
@@ -103,8 +120,6 @@ class Locomotion(Task):
         self._world: World | None = None
         # Fail now, not in a worker, on an unknown terrain or a bad parameter.
         make_terrain(terrain, **self.terrain_params)
-        if not 0 < self.timestep <= 0.1:
-            raise ValueError(f"timestep must be in (0, 0.1] s, got {timestep!r}")
 
     @classmethod
     def paper(cls, strategy: str, terrain: str = "flat", **kwargs: Any) -> Locomotion:
@@ -130,7 +145,14 @@ class Locomotion(Task):
                         record_every=record_every)
 
     def evaluate(self, genomes: np.ndarray) -> Evaluations:
-        """Simulates each genome in turn; unstable or invalid ones come back as such."""
+        """Simulates each genome in turn; unstable or invalid ones come back as such.
+
+        A genome that is not a valid tree within the representation's ``max_modules``
+        and ``max_depth`` (see :func:`~qdmod.robots.encoding.validate`: unknown module
+        types, bad faces or rotations, missing, NaN or out-of-range controller values,
+        shared or cyclic subtrees) is not simulated: its row is "failed", with the
+        problem and its path as the error.
+        """
         n = len(genomes)
         fitness = np.full(n, np.nan)
         descriptors = np.full((n, 2), np.nan)
@@ -140,6 +162,13 @@ class Locomotion(Task):
             if not isinstance(genome, Morphology):
                 status[i] = FAILED
                 errors[i] = f"genome is a {type(genome).__name__}, not a Morphology"
+                continue
+            try:
+                validate(genome, max_modules=self.representation.max_modules,
+                         max_depth=self.representation.max_depth)
+            except MorphologyError as error:
+                status[i] = FAILED
+                errors[i] = f"invalid genome: {error}"
                 continue
             result = self.simulate(genome)
             fitness[i] = result.fitness
@@ -208,6 +237,7 @@ def evaluate(
         morphology = from_json(morphology)
     if not isinstance(morphology, Morphology):
         raise MorphologyError(f"expected a Morphology or its JSON, got {type(morphology).__name__}")
+    validate(morphology, max_modules=None, max_depth=None)
     key = json.dumps([terrain, sorted(terrain_params.items())])
     if key not in _WORLDS:
         _WORLDS[key] = World(terrain, **terrain_params)

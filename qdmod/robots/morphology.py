@@ -140,13 +140,23 @@ class Morphology:
         return out
 
     def __eq__(self, other: object) -> bool:
+        """Same canonical form; a tree that has none (e.g. cyclic) equals only itself."""
         if not isinstance(other, Morphology):
             return NotImplemented
-        from qdmod.robots.encoding import canonical_json
+        if self is other:
+            return True
+        from qdmod.robots.encoding import MorphologyError, canonical_json
 
-        return canonical_json(self) == canonical_json(other)
+        try:
+            return canonical_json(self) == canonical_json(other)
+        except MorphologyError:
+            return False
 
     def __hash__(self) -> int:
-        from qdmod.robots.encoding import canonical_hash
+        """Hash of the canonical form (of the object's identity if it has none)."""
+        from qdmod.robots.encoding import MorphologyError, canonical_hash
 
-        return hash(canonical_hash(self))
+        try:
+            return hash(canonical_hash(self))
+        except MorphologyError:
+            return id(self)

@@ -25,6 +25,11 @@ Edge-case rules
 * **Crossover** replaces a uniformly chosen non-root subtree of ``first`` with a copy
   of a uniformly chosen non-root subtree of ``second``, attached at the same face with
   its own rotation. If either parent is a lone root the child is a copy of ``first``.
+* **Broken parents**: a parent that is not a valid tree (see
+  :func:`~qdmod.robots.encoding.validate`; possible only for a genome given from
+  outside, e.g. a seeded one whose evaluation was recorded as failed) is replaced by a
+  new random tree (:meth:`MorphologyRepresentation.random_one`) before the operation,
+  so a strategy that breeds from a failed individual never stops the run.
 * **Limits** (applied to crossover children, and to any input already over a limit):
   first every module deeper than ``max_depth`` is removed with its subtree; then, while
   the tree has more than ``max_modules`` modules, one leaf is removed, chosen uniformly
@@ -35,6 +40,7 @@ Edge-case rules
 
 from __future__ import annotations
 
+import json
 from numbers import Integral, Real
 from typing import Any
 
@@ -47,6 +53,10 @@ from qdmod.robots.modules import MODULE_TYPES, SERVO
 from qdmod.robots.morphology import MAX_DEPTH, MAX_MODULES, Module, Morphology
 
 _Branch = tuple[Module, Module, str]  # (module, parent, face)
+
+#: ``format`` of the text :meth:`MorphologyRepresentation.serialize` writes for a genome
+#: that has no JSON form (not a tree at all), so the lineage still records its batch.
+UNWRITABLE_FORMAT = "qdmod.unwritable-genome"
 
 
 def bounce_back(values: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
@@ -89,6 +99,15 @@ def _check_count(name: str, value: Any, minimum: int) -> int:
     if isinstance(value, bool) or not isinstance(value, Integral) or value < minimum:
         raise ValueError(f"{name} must be an int >= {minimum}, got {value!r}")
     return int(value)
+
+
+def _short_repr(value: Any, limit: int = 2000) -> str:
+    """``repr(value)``, cut to ``limit`` characters; never raises."""
+    try:
+        text = repr(value)
+    except Exception as exc:  # a repr that fails must not lose the batch
+        text = f"<{type(value).__name__}: repr failed: {type(exc).__name__}>"
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def _pick(items: list[Any], rng: np.random.Generator) -> Any:
@@ -198,7 +217,7 @@ class MorphologyRepresentation(ObjectRepresentation):
         Morphology
             A new tree within the limits.
         """
-        child = genome.copy()
+        child = self._usable(genome, rng).copy()
         self._enforce_limits(child, rng)
         if rng.random() < self.p_morph:
             self._mutate_body(child, rng)
@@ -226,6 +245,7 @@ class MorphologyRepresentation(ObjectRepresentation):
             A new tree within the limits; a copy of ``first`` if either parent is a
             lone root.
         """
+        first, second = self._usable(first, rng), self._usable(second, rng)
         child = first.copy()
         receivers, donors = _branches(child), _branches(second)
         if not receivers or not donors:
@@ -285,8 +305,20 @@ class MorphologyRepresentation(ObjectRepresentation):
         return encoding.from_json(text, max_modules=self.max_modules, max_depth=self.max_depth)
 
     def serialize(self, genome: Morphology) -> str:
-        """One genome as text for the lineage store (its JSON, see :meth:`to_json`)."""
-        return self.to_json(genome)
+        """One genome as text for the lineage store (its JSON, see :meth:`to_json`).
+
+        Never raises, so that a batch holding a broken genome (which its evaluation
+        records as failed) is still recorded: a genome with no JSON form (a NaN
+        controller value, a cycle, not a tree at all) is written as a document of
+        format :data:`UNWRITABLE_FORMAT` holding the error and the start of its
+        ``repr``, which :meth:`deserialize` rejects with a
+        :class:`~qdmod.robots.encoding.MorphologyError`.
+        """
+        try:
+            return self.to_json(genome)
+        except encoding.MorphologyError as error:
+            return json.dumps({"format": UNWRITABLE_FORMAT, "error": str(error),
+                               "genome": _short_repr(genome)})
 
     def deserialize(self, text: str) -> Morphology:
         """Inverse of :meth:`serialize`."""
@@ -299,6 +331,14 @@ class MorphologyRepresentation(ObjectRepresentation):
     def __repr__(self) -> str:
         args = ", ".join(f"{k}={v!r}" for k, v in self.config().items() if k != "name")
         return f"{type(self).__name__}({args})"
+
+    def _usable(self, genome: Morphology, rng: np.random.Generator) -> Morphology:
+        """``genome`` if it is a valid tree (limits aside), else a new random one."""
+        try:
+            encoding.validate(genome, max_modules=None, max_depth=None)
+        except encoding.MorphologyError:
+            return self.random_one(rng)
+        return genome
 
     # ------------------------------------------------------------------ body
 

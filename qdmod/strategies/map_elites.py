@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from numbers import Real
+from typing import Any
+
 import numpy as np
 from ribs.archives import GridArchive
 
@@ -11,6 +14,11 @@ from qdmod.strategies.base import Strategy
 from qdmod.strategies.curiosity_emitter import SELECTIONS, CuriosityEmitter
 from qdmod.strategies.registry import register_strategy
 from qdmod.task import Task
+
+
+def _is_real(value: Any) -> bool:
+    """A real number (numpy's included), not a bool."""
+    return isinstance(value, Real) and not isinstance(value, bool | np.bool_)
 
 
 @register_strategy("map-elites", aliases=("qdsa", "mapelites", "me"))
@@ -61,17 +69,20 @@ class MapElites(Strategy):
 
     def _validate(self) -> None:
         super()._validate()
-        if self.selection not in SELECTIONS:
+        if not isinstance(self.selection, str) or self.selection not in SELECTIONS:
             raise ValueError(f"selection must be one of {SELECTIONS}, got {self.selection!r}")
-        if not isinstance(self.tournament_size, int | np.integer) or self.tournament_size < 1:
+        if (isinstance(self.tournament_size, bool) or
+                not isinstance(self.tournament_size, int | np.integer) or self.tournament_size < 1):
             raise ValueError(
                 f"tournament_size must be a positive integer, got {self.tournament_size!r}"
             )
-        if not 0.0 <= self.p_crossover <= 1.0:
-            raise ValueError(f"p_crossover must be in [0, 1], got {self.p_crossover!r}")
+        p = self.p_crossover
+        if not _is_real(p) or not 0.0 <= p <= 1.0:
+            raise ValueError(f"p_crossover must be a probability in [0, 1], got {p!r}")
         for name in ("curiosity_reward", "curiosity_penalty"):
-            if not np.isfinite(getattr(self, name)):
-                raise ValueError(f"{name} must be finite, got {getattr(self, name)!r}")
+            value = getattr(self, name)
+            if not _is_real(value) or not np.isfinite(value):
+                raise ValueError(f"{name} must be a finite number, got {value!r}")
 
     def setup(self, task: Task, seed: np.random.SeedSequence) -> None:
         """Builds the archive and the emitter for ``task``."""

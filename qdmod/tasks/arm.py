@@ -9,6 +9,7 @@ import numpy as np
 from qdmod.descriptor_space import DescriptorSpace
 from qdmod.representations.gaussian_vector import GaussianVector
 from qdmod.task import Evaluations, Task
+from qdmod.tasks._checks import check_int, check_non_negative
 
 
 def arm(angles: np.ndarray, link_lengths: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -54,16 +55,21 @@ class Arm(Task):
         Cells along each axis of the grid.
     sigma : float
         Mutation standard deviation in radians.
+
+    Raises
+    ------
+    TypeError
+        If ``dof`` or ``resolution`` is not an integer, or ``sigma`` not a number.
+    ValueError
+        If one is out of range (NaN, negative ...).
     """
 
     name = "arm"
 
     def __init__(self, dof: int = 20, resolution: int = 50, sigma: float = 0.1) -> None:
-        if int(dof) < 1:
-            raise ValueError(f"dof must be at least 1, got {dof}")
-        self.dof = int(dof)
-        self.resolution = int(resolution)
-        self.sigma = float(sigma)
+        self.dof = check_int("dof", dof, 1)
+        self.resolution = check_int("resolution", resolution, 1)
+        self.sigma = check_non_negative("sigma", sigma)
         self.link_lengths = np.ones(self.dof)
         self.representation = GaussianVector(
             self.dof, sigma=self.sigma, x0=0.0, lower=-np.pi, upper=np.pi

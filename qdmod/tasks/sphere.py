@@ -9,6 +9,7 @@ import numpy as np
 from qdmod.descriptor_space import DescriptorSpace
 from qdmod.representations.gaussian_vector import GaussianVector
 from qdmod.task import Evaluations, Task
+from qdmod.tasks._checks import check_int, check_non_negative
 
 #: Half-width of the sphere's usual search box.
 BOUND = 5.12
@@ -67,16 +68,21 @@ class Sphere(Task):
         Cells along each measure.
     sigma : float
         Standard deviation of the default Gaussian representation.
+
+    Raises
+    ------
+    TypeError
+        If ``dim`` or ``resolution`` is not an integer, or ``sigma`` not a number.
+    ValueError
+        If one is out of range (NaN, negative ...).
     """
 
     name = "sphere"
 
     def __init__(self, dim: int = 100, resolution: int = 100, sigma: float = 0.5) -> None:
-        if int(dim) < 2:
-            raise ValueError(f"dim must be at least 2, got {dim}")
-        self.dim = int(dim)
-        self.resolution = int(resolution)
-        self.sigma = float(sigma)
+        self.dim = check_int("dim", dim, 2)
+        self.resolution = check_int("resolution", resolution, 1)
+        self.sigma = check_non_negative("sigma", sigma)
         self.representation = GaussianVector(self.dim, sigma=self.sigma, x0=0.0)
         bound = self.dim / 2 * BOUND
         self.descriptor_space = DescriptorSpace.uniform(

@@ -1,0 +1,392 @@
+"""Fuzzing wrong types and values in the configuration of runs, tasks and resumes.
+
+Every bad argument of ``qdmod.Optimizer``, the tasks and ``Optimizer.resume`` must be
+a ``ValueError`` or ``TypeError`` (or qdmod's ``CheckpointError``) raised by qdmod's
+own code at the boundary, naming the parameter, never an error from inside numpy,
+pyribs, pymoo or DEAP; and a failed construction leaves nothing behind (no run
+directory, no temporary lineage directory, no worker process, checkpoint files as they
+were).
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing
+import os
+import pickle
+import re
+import tempfile
+import warnings
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import qdmod
+from qdmod.checkpoint import CHECKPOINT_NAME, PREVIOUS_NAME, CheckpointError
+
+FUZZ = settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+FEW = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow,
+               HealthCheck.function_scoped_fixture])
+
+QDMOD_DIR = Path(qdmod.__file__).resolve().parent
+
+
+def raised_at_the_boundary(call: Callable[[], Any], parameter: str,
+                           errors: tuple[type[BaseException], ...] = (ValueError, TypeError)
+                           ) -> BaseException:
+    """Calls ``call``; asserts it raises one of ``errors`` from qdmod's own code, naming
+    the parameter (``parameter``, a regular expression) in its message. Returns it."""
+    with pytest.raises(errors) as info:
+        call()
+    error = info.value
+    assert not isinstance(error, LookupError | AttributeError | RecursionError)
+    last = Path(info.traceback[-1].path).resolve()
+    assert QDMOD_DIR in last.parents, f"raised inside {last}, not in qdmod: {error!r}"
+    assert re.search(parameter, str(error)), f"{parameter!r} not named in: {error}"
+    return error
+
+
+# --------------------------------------------------------------------------- bad values
+
+nans = st.sampled_from([math.nan, math.inf, -math.inf, np.float64("nan")])
+not_numbers = st.one_of(st.none(), st.text(max_size=4), st.just([1]), st.just({"a": 1}),
+                        st.just(b"1"), st.just(1j), st.just(object()))
+bools = st.sampled_from([True, False, np.True_])
+
+#: Never an integer >= 1 (fractional and integral floats, bools, text, NaN ...).
+not_positive_ints = st.one_of(st.integers(max_value=0), st.floats(allow_nan=True), nans,
+                              bools, not_numbers, st.just("10"), st.just(np.float64(3.0)))
+not_non_negative_ints = st.one_of(st.integers(max_value=-1), st.floats().filter(
+    lambda v: v != int(v) if math.isfinite(v) else True), nans, st.just(2.0), bools,
+    not_numbers)
+#: Never a probability in [0, 1].
+not_probabilities = st.one_of(st.floats().filter(lambda v: not 0 <= v <= 1), nans,
+                              st.integers().filter(lambda v: not 0 <= v <= 1),
+                              bools, not_numbers, st.just("0.5"))
+not_finite_numbers = st.one_of(nans, bools, not_numbers, st.just("1.0"))
+not_non_negative_numbers = st.one_of(st.floats(max_value=-1e-300), st.integers(max_value=-1),
+                                     not_finite_numbers)
+
+STRATEGY_PARAMETERS: dict[str, dict[str, st.SearchStrategy]] = {
+    "map-elites": {
+        "batch_size": not_positive_ints,
+        "init_size": not_positive_ints,
+        "selection": st.one_of(st.text(max_size=8).filter(
+            lambda s: s not in ("curiosity", "uniform")), not_numbers, bools, st.integers()),
+        "tournament_size": not_positive_ints,
+        "p_crossover": not_probabilities,
+        "curiosity_reward": not_finite_numbers,
+        "curiosity_penalty": not_finite_numbers,
+    },
+    "nsga2": {
+        "batch_size": not_positive_ints,
+        "init_size": not_positive_ints,
+        "p_crossover": not_probabilities,
+        "eliminate_duplicates": st.one_of(st.integers(), st.floats(), not_numbers),
+    },
+    "ga": {
+        "batch_size": not_positive_ints,
+        "init_size": not_positive_ints,
+        "tournament_size": not_positive_ints,
+        "elitism": st.one_of(st.integers(max_value=-1), st.integers(min_value=201),
+                             st.floats(), nans, bools, not_numbers),
+        "p_crossover": not_probabilities,
+    },
+}
+
+
+@st.composite
+def bad_strategy_params(draw: st.DrawFn) -> tuple[str, str, Any]:
+    """(strategy, parameter, bad value), one parameter wrong, the rest default."""
+    strategy = draw(st.sampled_from(sorted(STRATEGY_PARAMETERS)))
+    name = draw(st.sampled_from(sorted(STRATEGY_PARAMETERS[strategy])))
+    return strategy, name, draw(STRATEGY_PARAMETERS[strategy][name])
+
+
+def lineage_temp_dirs() -> set[str]:
+    """The temporary lineage directories Optimizers without a run_dir made so far."""
+    return {p for p in os.listdir(tempfile.gettempdir()) if p.startswith("qdmod-run-")}
+
+
+def assert_nothing_left(run_dir: Path, before: set[str]) -> None:
+    assert not run_dir.exists(), f"{run_dir} was created by a failed construction"
+    assert lineage_temp_dirs() == before, "a failed construction left a lineage directory"
+    assert multiprocessing.active_children() == []
+
+
+SPHERE = qdmod.tasks.Sphere(dim=2, resolution=4)
+
+
+@FUZZ
+@given(bad_strategy_params(), st.booleans())
+def test_a_bad_strategy_parameter_is_a_clear_error_naming_it(
+        case: tuple[str, str, Any], with_run_dir: bool) -> None:
+    strategy, name, value = case
+    before = lineage_temp_dirs()
+    with tempfile.TemporaryDirectory() as tmp:
+        run_dir = Path(tmp) / "run"
+        raised_at_the_boundary(lambda: qdmod.Optimizer(
+            strategy, SPHERE, seed=0, strategy_params={name: value},
+            run_dir=run_dir if with_run_dir else None, workers=2), name)
+        assert_nothing_left(run_dir, before)
+    # The strategy's own constructor defers to the same checks at setup.
+    cls = qdmod.strategies.strategy_class(strategy)
+    raised_at_the_boundary(lambda: qdmod.Optimizer(cls(**{name: value}), SPHERE), name)
+
+
+@FUZZ
+@given(st.sampled_from(["strategy", "seed", "workers", "strategy_params", "callbacks",
+                        "run_dir", "lineage", "lineage_genomes", "checkpoint_every",
+                        "initial_genomes", "task"]), st.data())
+def test_a_bad_optimizer_argument_is_a_clear_error_naming_it(name: str,
+                                                             data: st.DataObject) -> None:
+    bad: dict[str, st.SearchStrategy] = {
+        "strategy": st.one_of(st.text(max_size=10).filter(
+            lambda s: s.strip().lower().replace("_", "-") not in _known_strategies()),
+            st.integers(), st.none(), st.just(["ga"]), st.just(qdmod.strategies.GA)),
+        "seed": st.one_of(st.integers(max_value=-1), st.floats(), nans, bools,
+                          st.just("1"), st.just([1]), st.just(np.float64(1.0))),
+        "workers": not_positive_ints,
+        "strategy_params": st.one_of(st.lists(st.integers(), max_size=2), st.text(max_size=3),
+                                     st.integers(), st.just({1: 2}),
+                                     st.just({"no_such_parameter": 1})),
+        "callbacks": st.one_of(st.integers(), st.text(min_size=1, max_size=3),
+                               st.just([object()]), st.just([None]), st.just([1, 2]),
+                               st.just(qdmod.Callback())),
+        "run_dir": st.one_of(st.integers(), st.floats(), st.just([]), st.just(b"x")),
+        "lineage": st.one_of(st.integers(), st.floats(), st.none(), st.just([])),
+        "lineage_genomes": st.one_of(st.integers(), st.text(max_size=3), st.just([])),
+        "checkpoint_every": not_positive_ints.filter(lambda v: v is not None),
+        "initial_genomes": st.one_of(
+            st.integers(), st.just("12"), st.just(b"12"), st.just({"a": 1}), st.just([]),
+            st.just([[1.0, 2.0, 3.0]]), st.just([["a", "b"]]), st.just([[1.0], [1.0, 2.0]]),
+            st.just(np.zeros((3, 5))), st.just(np.zeros(2))),
+        "task": st.one_of(st.none(), st.text(max_size=5), st.just(qdmod.tasks.Sphere)),
+    }
+    value = data.draw(bad[name])
+    before = lineage_temp_dirs()
+    with tempfile.TemporaryDirectory() as tmp:
+        run_dir = Path(tmp) / "run"
+        kwargs: dict[str, Any] = {"seed": 1, "run_dir": run_dir, "workers": 2,
+                                  name: value}
+        task = kwargs.pop("task", SPHERE)
+        strategy = kwargs.pop("strategy", "map-elites")
+        named = {"strategy_params": r"strategy_params|'no_such_parameter'"}.get(name, name)
+        raised_at_the_boundary(lambda: qdmod.Optimizer(strategy, task, **kwargs), named)
+        assert_nothing_left(run_dir, before)
+
+
+def _known_strategies() -> set[str]:
+    known = qdmod.strategies.available_strategies()
+    return set(known) | {alias for aliases in known.values() for alias in aliases}
+
+
+def test_checkpoint_every_without_a_run_dir_leaves_nothing_behind() -> None:
+    before = lineage_temp_dirs()
+    raised_at_the_boundary(lambda: qdmod.Optimizer("ga", SPHERE, checkpoint_every=2),
+                           "checkpoint_every")
+    assert lineage_temp_dirs() == before
+
+
+# --------------------------------------------------------------------------- tasks
+
+LOCOMOTION_PARAMETERS: dict[str, st.SearchStrategy] = {
+    "terrain": st.one_of(st.text(max_size=8).filter(
+        lambda s: s not in ("flat", "wall", "ripple")), st.integers(), st.none(),
+        st.just(["flat"])),
+    "sim_seconds": not_non_negative_numbers,
+    "warmup_seconds": not_non_negative_numbers,
+    "timestep": st.one_of(st.floats(max_value=0.0), st.floats(min_value=0.1000001),
+                          not_finite_numbers, st.just(0)),
+    "p_morph": not_probabilities,
+    "p_ctrl": not_probabilities,
+    "sigma": not_non_negative_numbers,
+    "max_modules": not_positive_ints,
+    "max_depth": not_non_negative_ints,
+    "terrain_params": st.one_of(
+        st.lists(st.integers(), max_size=2), st.text(min_size=1, max_size=3), st.integers(),
+        st.just({1: 2.0}),
+        st.dictionaries(st.sampled_from(["extent", "no_such_dimension"]),
+                        st.one_of(not_non_negative_numbers, st.floats(-1e6, -1e-3)),
+                        min_size=1, max_size=1)),
+}
+
+
+@FUZZ
+@given(st.sampled_from(sorted(LOCOMOTION_PARAMETERS)), st.data())
+def test_a_bad_locomotion_parameter_is_a_clear_error_naming_it(name: str,
+                                                               data: st.DataObject) -> None:
+    value = data.draw(LOCOMOTION_PARAMETERS[name])
+    expected = name
+    if name == "terrain_params" and isinstance(value, dict) and value:
+        expected = next(iter(value)) if isinstance(next(iter(value)), str) else name
+    elif name == "terrain" and isinstance(value, str):
+        expected = "terrain"
+    kwargs = {name: value}
+    raised_at_the_boundary(lambda: qdmod.robots.Locomotion(**kwargs), expected)
+
+
+SPHERE_LIKE: dict[str, dict[str, st.SearchStrategy]] = {
+    "sphere": {"dim": st.one_of(st.integers(max_value=1), not_positive_ints),
+               "resolution": not_positive_ints, "sigma": not_non_negative_numbers},
+    "arm": {"dof": not_positive_ints, "resolution": not_positive_ints,
+            "sigma": not_non_negative_numbers},
+}
+
+
+@FUZZ
+@given(st.sampled_from(["sphere", "arm"]), st.data())
+def test_a_bad_sphere_or_arm_parameter_is_a_clear_error_naming_it(
+        task: str, data: st.DataObject) -> None:
+    name = data.draw(st.sampled_from(sorted(SPHERE_LIKE[task])))
+    value = data.draw(SPHERE_LIKE[task][name])
+    cls = {"sphere": qdmod.tasks.Sphere, "arm": qdmod.tasks.Arm}[task]
+    raised_at_the_boundary(lambda: cls(**{name: value}), name)
+
+
+def test_valid_numpy_and_integral_values_are_still_accepted() -> None:
+    task = qdmod.tasks.Sphere(dim=np.int64(3), resolution=np.int32(5), sigma=np.float32(0.5))
+    assert (task.dim, task.resolution, task.sigma) == (3, 5, 0.5)
+    robot = qdmod.robots.Locomotion(sim_seconds=np.float64(0.5), warmup_seconds=0,
+                                    timestep=np.float32(0.01), max_modules=np.int64(5))
+    assert robot.representation.max_modules == 5
+    opt = qdmod.Optimizer(qdmod.strategies.GA(init_size=4, batch_size=4, elitism=1), task,
+                          seed=np.uint32(3), workers=np.int64(1), lineage=False)
+    assert opt.run(8).metrics["evaluations"].iloc[-1] == 8
+
+
+# --------------------------------------------------------------------------- resume
+
+
+@pytest.fixture(scope="module")
+def finished_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any]]:
+    """A small run with checkpoints; returns its directory and its checkpoint's state."""
+    run_dir = tmp_path_factory.mktemp("finished") / "run"
+    opt = qdmod.Optimizer("map-elites", qdmod.tasks.Sphere(dim=2, resolution=5), seed=2,
+                          run_dir=run_dir, checkpoint_every=1,
+                          strategy_params={"init_size": 8, "batch_size": 8})
+    opt.run(24)
+    opt.close()
+    with open(run_dir / CHECKPOINT_NAME, "rb") as f:
+        state = pickle.load(f)
+    return run_dir, state
+
+
+def copy_run(source: Path, target: Path) -> Path:
+    """The run directory's files (lineage, checkpoints) copied to ``target``."""
+    target.mkdir(parents=True)
+    for path in source.iterdir():
+        (target / path.name).write_bytes(path.read_bytes())
+    return target
+
+
+junk = st.one_of(st.none(), st.booleans(), st.integers(-3, 3), st.floats(allow_nan=True),
+                 st.text(max_size=4), st.lists(st.integers(), max_size=2),
+                 st.dictionaries(st.text(max_size=3), st.integers(), max_size=2),
+                 st.just(object()), st.just(qdmod.tasks.Sphere(dim=2)))
+
+
+@st.composite
+def garbage_checkpoints(draw: st.DrawFn, state: dict[str, Any]) -> tuple[bytes, str]:
+    """The bytes of a bad checkpoint.pkl, and what its error must mention."""
+    kind = draw(st.sampled_from(["bytes", "truncated", "not a dict", "format", "version",
+                                 "missing", "wrong type", "wrong type", "wrong type"]))
+    if kind == "bytes":  # a few tiny byte strings are valid pickles, of something else
+        return draw(st.binary(max_size=64)), "corrupt|not a qdmod checkpoint"
+    good = pickle.dumps(state, protocol=5)
+    if kind == "truncated":
+        return good[:draw(st.integers(0, len(good) - 1))], "corrupt"
+    if kind == "not a dict":
+        return pickle.dumps(draw(junk)), "not a qdmod checkpoint"
+    changed = dict(state)
+    if kind == "format":
+        changed["format"] = draw(junk)
+        return pickle.dumps(changed), "not a qdmod checkpoint"
+    if kind == "version":
+        changed["version"] = draw(junk.filter(lambda v: v != 1))
+        return pickle.dumps(changed), "version"
+    key = draw(st.sampled_from(["strategy", "task", "seed", "seed_sequence", "next_id",
+                                "evaluations", "metrics", "checkpoint_every", "lineage",
+                                "elapsed"]))
+    if kind == "missing":
+        del changed[key]
+    else:
+        changed[key] = draw(junk.filter(lambda v: not _fits(key, v)))
+    return pickle.dumps(changed), key
+
+
+def _fits(key: str, value: Any) -> bool:
+    """Whether ``value`` has the right type for checkpoint entry ``key`` (then resume
+    legitimately succeeds)."""
+    if isinstance(value, bool):
+        return False
+    if key in ("seed", "next_id", "evaluations"):
+        return isinstance(value, int) and value >= 0
+    if key == "checkpoint_every":
+        return value is None or (isinstance(value, int) and value >= 1)
+    if key == "elapsed":
+        return isinstance(value, int | float)
+    if key == "lineage":
+        return value is None
+    if key == "metrics":
+        return isinstance(value, list) and all(isinstance(v, dict) for v in value)
+    if key == "task":
+        return isinstance(value, qdmod.Task)
+    return False
+
+
+@FEW
+@given(st.data())
+def test_resuming_from_a_garbage_checkpoint_is_a_checkpoint_error_and_changes_nothing(
+        finished_run: tuple[Path, dict[str, Any]], data: st.DataObject) -> None:
+    source, state = finished_run
+    payload, mentioned = data.draw(garbage_checkpoints(state))
+    with tempfile.TemporaryDirectory() as tmp:
+        run_dir = copy_run(source, Path(tmp) / "run")
+        (run_dir / PREVIOUS_NAME).unlink()  # nothing to fall back on
+        (run_dir / CHECKPOINT_NAME).write_bytes(payload)
+        files = {p.name: p.read_bytes() for p in run_dir.iterdir()}
+        error = raised_at_the_boundary(lambda: qdmod.Optimizer.resume(run_dir),
+                                       re.escape(CHECKPOINT_NAME), errors=(CheckpointError,))
+        assert re.search(mentioned, str(error)), str(error)
+        assert "\n" not in str(error)
+        # Nothing was truncated, rewritten or added.
+        assert {p.name: p.read_bytes() for p in run_dir.iterdir()} == files
+
+
+@FEW
+@given(st.data())
+def test_a_garbage_latest_checkpoint_falls_back_to_the_previous_one(
+        finished_run: tuple[Path, dict[str, Any]], data: st.DataObject) -> None:
+    source, state = finished_run
+    payload, _ = data.draw(garbage_checkpoints(state))
+    with tempfile.TemporaryDirectory() as tmp:
+        run_dir = copy_run(source, Path(tmp) / "run")
+        (run_dir / CHECKPOINT_NAME).write_bytes(payload)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            opt = qdmod.Optimizer.resume(run_dir)
+        assert any(CHECKPOINT_NAME in str(w.message) for w in caught)
+        with open(run_dir / PREVIOUS_NAME, "rb") as f:
+            assert opt.evaluations == pickle.load(f)["evaluations"] == 24
+        opt.close()
+
+
+@pytest.mark.parametrize("kwargs, parameter", [
+    ({"run_dir": 5}, "run_dir"), ({"run_dir": None}, "run_dir"),
+    ({"workers": 0}, "workers"), ({"workers": "2"}, "workers"), ({"workers": True}, "workers"),
+    ({"callbacks": 3}, "callbacks"), ({"callbacks": [object()]}, "callbacks"),
+])
+def test_bad_resume_arguments_are_clear_errors_and_change_nothing(
+        finished_run: tuple[Path, dict[str, Any]], tmp_path: Path, kwargs: dict[str, Any],
+        parameter: str) -> None:
+    run_dir = copy_run(finished_run[0], tmp_path / "run")
+    files = {p.name: p.read_bytes() for p in run_dir.iterdir()}
+    arguments = {"run_dir": run_dir, **kwargs}
+    raised_at_the_boundary(lambda: qdmod.Optimizer.resume(**arguments), parameter)
+    assert {p.name: p.read_bytes() for p in run_dir.iterdir()} == files
