@@ -4,7 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: setup run test lint bench clean
+.PHONY: setup run test lint docs bench clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -24,6 +24,9 @@ test: $(STAMP)  ## the test suite
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
+
+docs: $(STAMP)  ## the documentation site, warnings as errors (HTML in build/site/)
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict
 
 bench: $(STAMP)  ## the performance suite: one table of the library's costs
 	$(BIN)/qdmod bench perf

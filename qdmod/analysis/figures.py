@@ -315,6 +315,9 @@ def niche_heatmaps(groups: Groups, statistic: str,
                    space: DescriptorSpace | None = None) -> Figure:
     """One heatmap per strategy of a per-niche statistic over its runs' final archives.
 
+    All panels share one colour scale (colour bar on the right); empty niches are
+    white, unreachable ones grey.
+
     Parameters
     ----------
     groups : mapping of str to sequence of Run
@@ -322,9 +325,6 @@ def niche_heatmaps(groups: Groups, statistic: str,
         See :func:`niche_values`.
     space : DescriptorSpace, optional
         Default: rebuilt from the first run's config.
-
-    All panels share one colour scale (colour bar on the right); empty niches are
-    white, unreachable ones grey.
     """
     first = next(iter(groups.values()))[0]
     space = descriptor_space(first, space)
