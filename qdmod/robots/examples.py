@@ -12,7 +12,7 @@ def two_servo_walker() -> Morphology:
     """Two pitching servos, one at each end of the root, each with a Rect as a foot.
 
     Both wave at 2 rad/s with amplitude 0.5 and offset -0.5 (feet pressed down); the
-    back one lags by 3/2 pi, so the pair crawls along the root's +X: about 0.65 m in
+    back one lags by 3/2 pi, so the pair crawls along the root's +X: about 0.68 m in
     the benchmark's 20 s on flat ground.
     """
 
