@@ -83,4 +83,5 @@ nav:
       - Analysis: api/analysis.md
       - Rerun logging: api/logging.md
       - Evaluation: api/evaluation.md
+      - Benchmark suite: api/bench.md
   - Changelog: changelog.md

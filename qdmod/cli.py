@@ -160,6 +160,8 @@ def build_parser() -> argparse.ArgumentParser:
     resume.add_argument("--evaluations", type=_positive_int, default=None,
                         help="new total budget (default: the run's own)")
     resume.add_argument("--workers", type=_positive_int, default=1)
+    resume.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                        help="continue on the Dask cluster at ADDRESS (tcp://HOST:PORT)")
     resume.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     add_analyse_command(commands)
     add_bench_command(commands)
@@ -195,17 +197,22 @@ def _rerun_logger(args: argparse.Namespace) -> qdmod.Callback | None:
                        save=args.rerun_save or args.out / RECORDING_NAME)
 
 
+def _dask_client(address: str | None) -> Any:
+    """A client of the Dask scheduler at ``address`` (None: no client)."""
+    if address is None:
+        return None
+    from distributed import Client
+
+    try:
+        return Client(address, timeout=30)
+    except OSError as exc:
+        raise OSError(f"cannot reach the Dask scheduler at {address}: {exc}") from exc
+
+
 def _run(args: argparse.Namespace) -> int:
     task = TASKS[args.task](args)
     logger = _rerun_logger(args)
-    client = None
-    if args.scheduler is not None:
-        from distributed import Client
-
-        try:
-            client = Client(args.scheduler, timeout=30)
-        except OSError as exc:
-            raise OSError(f"cannot reach the Dask scheduler at {args.scheduler}: {exc}") from exc
+    client = _dask_client(args.scheduler)
     try:
         return _optimise(args, task, logger, client)
     finally:
@@ -249,13 +256,19 @@ def _optimise(args: argparse.Namespace, task: Task, logger: qdmod.Callback | Non
 
 
 def _resume(args: argparse.Namespace) -> int:
-    with qdmod.Optimizer.resume(args.run_dir, workers=args.workers) as opt:
-        budget = args.evaluations or opt.budget
-        if budget is None:
-            raise ValueError(f"{args.run_dir}: give --evaluations, the checkpoint records "
-                             "no budget")
-        result = opt.run(budget, progress=not args.no_progress)
-        out = result.save(args.run_dir)
+    client = _dask_client(args.scheduler)
+    try:
+        with qdmod.Optimizer.resume(args.run_dir, workers=args.workers,
+                                    executor=client) as opt:
+            budget = args.evaluations or opt.budget
+            if budget is None:
+                raise ValueError(f"{args.run_dir}: give --evaluations, the checkpoint "
+                                 "records no budget")
+            result = opt.run(budget, progress=not args.no_progress)
+            out = result.save(args.run_dir)
+    finally:
+        if client is not None:
+            client.close()
     last = result.metrics.iloc[-1]
     print(f"{result.config['strategy']} resumed: {int(last.evaluations)} evaluations, "
           f"best fitness {last.best_fitness:.4g}, coverage {last.coverage:.4f} -> {out}")

@@ -86,3 +86,20 @@ def test_cli_runs_on_an_existing_scheduler(cluster, tmp_path) -> None:
                             lineage=False).run(400)
     assert pd.read_csv(out / "metrics.csv")["qd_score"].tolist() == pytest.approx(
         local.metrics["qd_score"].tolist(), rel=0, abs=1e-9)
+
+
+def test_cli_resumes_a_run_on_an_existing_scheduler(cluster, tmp_path) -> None:
+    """A run started locally continues on the cluster to the uninterrupted result."""
+    from qdmod.cli import main
+
+    client, _ = cluster
+    out = tmp_path / "resumed"
+    common = ["--task", "arm", "--dim", "4", "--seed", "2", "--no-progress"]
+    assert main(["run", *common, "--evaluations", "200", "--checkpoint-every", "1",
+                 "--out", str(out)]) == 0
+    assert main(["resume", str(out), "--evaluations", "400", "--no-progress",
+                 "--scheduler", client.scheduler.address]) == 0
+    whole = qdmod.Optimizer("map-elites", qdmod.tasks.Arm(dof=4), seed=2,
+                            lineage=False).run(400)
+    assert pd.read_csv(out / "metrics.csv")["qd_score"].tolist() == pytest.approx(
+        whole.metrics["qd_score"].tolist(), rel=0, abs=1e-9)

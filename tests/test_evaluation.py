@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -115,3 +118,21 @@ def test_a_genome_that_kills_its_worker_is_recorded_failed_and_the_pool_recovers
 def test_an_executor_that_is_neither_an_executor_nor_a_client_is_named() -> None:
     with pytest.raises(TypeError, match=r"executor must be a concurrent\.futures\.Executor"):
         Evaluator(qdmod.tasks.Sphere(dim=2), executor="tcp://127.0.0.1:8786")
+
+
+def test_workers_dying_at_start_up_are_a_clear_error_not_failed_genomes(
+        tmp_path: Path) -> None:
+    """A script without a __main__ guard: its spawned workers cannot start."""
+    script = tmp_path / "unguarded.py"
+    script.write_text(
+        "import qdmod\n"
+        "opt = qdmod.Optimizer('map-elites', qdmod.tasks.Sphere(dim=3), seed=0, workers=2,\n"
+        "                      lineage=False, strategy_params={'init_size': 8,\n"
+        "                                                      'batch_size': 8})\n"
+        "opt.run(16)\n"
+    )
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                          timeout=300, cwd=tmp_path)
+    assert done.returncode != 0
+    assert 'if __name__ == "__main__":' in done.stderr
+    assert "die as they start" in done.stderr

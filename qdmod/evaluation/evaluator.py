@@ -58,6 +58,11 @@ def _concat(parts: list[Evaluations]) -> Evaluations:
     )
 
 
+def _alive() -> bool:
+    """A no-op task: a worker that can run it started up fine."""
+    return True
+
+
 class Evaluator:
     """Evaluates batches of genomes for a task, in-process or on an executor.
 
@@ -172,10 +177,29 @@ class Evaluator:
             except Exception as exc:
                 if isinstance(exc, BrokenExecutor):
                     self._restart_pool()
+                    self._check_workers_start()
                 parts.append(failed_evaluations(
                     1, d, f"the evaluation's worker process died or failed: "
                           f"{type(exc).__name__}: {exc}"))
         return _concat(parts)
+
+    def _check_workers_start(self) -> None:
+        """Raises if a fresh pool's workers die before running anything: then no genome
+        is to blame, and recording every genome as failed would only hide the cause."""
+        if self._owned is None:
+            return
+        try:
+            self._owned.submit(_alive).result()
+        except BrokenExecutor:
+            self.close()
+            raise RuntimeError(
+                "the local worker processes die as they start, before evaluating "
+                "anything. A script that starts workers (workers > 1) must run its code "
+                "under `if __name__ == \"__main__\":`, because each spawned worker "
+                "imports the script; the task must also be importable by the workers"
+            ) from None
+        except Exception:
+            return
 
     def close(self) -> None:
         """Shuts down the pool this evaluator started (not a user-supplied executor)."""
