@@ -269,7 +269,7 @@ def test_connect_and_save_at_once(tmp_path: Path) -> None:
     server = subprocess.Popen([*command, "--save", str(received), "--port", str(port)],
                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
-        for _ in range(100):  # until the server listens
+        for _ in range(600):  # until the server listens (up to a minute on a busy machine)
             with socket.socket() as probe:
                 if probe.connect_ex(("127.0.0.1", port)) == 0:
                     break
@@ -286,7 +286,11 @@ def test_connect_and_save_at_once(tmp_path: Path) -> None:
         opt.close()
     finally:
         server.send_signal(signal.SIGINT)
-        server.wait(timeout=30)
+        try:  # the server flushes received.rrd as it exits: slow on a busy machine
+            server.wait(timeout=180)
+        except subprocess.TimeoutExpired:
+            server.kill()
+            raise
     for path in (saved, received):
         rows = read_rows(path)
         assert len(rows["/metrics/best_fitness"]) == len(result.metrics)
