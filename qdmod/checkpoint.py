@@ -139,8 +139,9 @@ def _read(path: Path, check: Callable[[dict[str, Any]], None] | None = None) -> 
         with open(path, "rb") as f:
             state = pickle.load(f)
     except Exception as exc:
+        reason = " ".join(str(exc).split())  # one line, whatever pickle said
         raise CheckpointError(f"checkpoint {path} is corrupt or unreadable: "
-                              f"{type(exc).__name__}: {exc}") from exc
+                              f"{type(exc).__name__}: {reason}") from exc
     if not isinstance(state, dict) or state.get("format") != FORMAT:
         raise CheckpointError(f"{path} is not a qdmod checkpoint")
     if state.get("version") != VERSION:

@@ -12,6 +12,7 @@ import qdmod
 from qdmod.analysis.report import add_analyse_command, run_analyse
 from qdmod.bench.cli import add_bench_command, run_bench
 from qdmod.checkpoint import CheckpointError
+from qdmod.evaluation.cluster import connect_scheduler
 from qdmod.lineage import LineageError
 from qdmod.strategies.registry import available_strategies
 from qdmod.task import Task
@@ -197,22 +198,10 @@ def _rerun_logger(args: argparse.Namespace) -> qdmod.Callback | None:
                        save=args.rerun_save or args.out / RECORDING_NAME)
 
 
-def _dask_client(address: str | None) -> Any:
-    """A client of the Dask scheduler at ``address`` (None: no client)."""
-    if address is None:
-        return None
-    from distributed import Client
-
-    try:
-        return Client(address, timeout=30)
-    except OSError as exc:
-        raise OSError(f"cannot reach the Dask scheduler at {address}: {exc}") from exc
-
-
 def _run(args: argparse.Namespace) -> int:
     task = TASKS[args.task](args)
     logger = _rerun_logger(args)
-    client = _dask_client(args.scheduler)
+    client = connect_scheduler(args.scheduler)
     try:
         return _optimise(args, task, logger, client)
     finally:
@@ -256,7 +245,7 @@ def _optimise(args: argparse.Namespace, task: Task, logger: qdmod.Callback | Non
 
 
 def _resume(args: argparse.Namespace) -> int:
-    client = _dask_client(args.scheduler)
+    client = connect_scheduler(args.scheduler)
     try:
         with qdmod.Optimizer.resume(args.run_dir, workers=args.workers,
                                     executor=client) as opt:

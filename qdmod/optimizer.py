@@ -16,6 +16,7 @@ import pandas as pd
 
 from qdmod.callbacks import Callback, ProgressBar
 from qdmod.checkpoint import CHECKPOINT_NAME, read_checkpoint, write_checkpoint
+from qdmod.checks import is_integer
 from qdmod.evaluation.evaluator import Evaluator
 from qdmod.evaluation.validate import validate_evaluations
 from qdmod.individuals import OK, Individuals, object_array
@@ -34,11 +35,6 @@ def _genome_batch(task: Task, genomes: Sequence[Any] | np.ndarray) -> np.ndarray
     if np.dtype(task.representation.solution_dtype) == np.dtype(object):
         return object_array(list(genomes))
     return np.asarray(list(genomes), dtype=task.representation.solution_dtype)
-
-
-def _is_int(value: Any) -> bool:
-    """An integer (numpy's included), not a bool."""
-    return isinstance(value, int | np.integer) and not isinstance(value, bool | np.bool_)
 
 
 #: What :meth:`Optimizer.resume` needs of a checkpoint: key, accepted types, description.
@@ -74,7 +70,7 @@ def _check_state(state: dict[str, Any]) -> None:
     if state["lineage"] is not None and missing:
         raise ValueError(f"its 'lineage' lacks {sorted(missing)}")
     budget = state.get("budget")
-    if budget is not None and (not _is_int(budget) or budget < 1):
+    if budget is not None and (not is_integer(budget) or budget < 1):
         raise ValueError(f"its 'budget' must be a positive int or None, got {budget!r}")
     if not all(isinstance(row, dict) for row in state["metrics"]):
         raise ValueError("its 'metrics' must be a list of dicts")
@@ -190,9 +186,9 @@ class Optimizer:
         # temporary lineage directory), so a bad one leaves nothing behind.
         if not isinstance(task, Task):
             raise TypeError(f"task must be a qdmod.Task, got {task!r}")
-        if seed is not None and (not _is_int(seed) or seed < 0):
+        if seed is not None and (not is_integer(seed) or seed < 0):
             raise ValueError(f"seed must be a non-negative integer or None, got {seed!r}")
-        if not _is_int(workers) or workers < 1:
+        if not is_integer(workers) or workers < 1:
             raise ValueError(f"workers must be a positive integer, got {workers!r}")
         if strategy_params is not None and not (
                 isinstance(strategy_params, dict)
@@ -208,7 +204,7 @@ class Optimizer:
         if lineage_genomes is not None and not isinstance(lineage_genomes, bool):
             raise TypeError(f"lineage_genomes must be a bool or None, got {lineage_genomes!r}")
         if checkpoint_every is not None:
-            if not _is_int(checkpoint_every) or checkpoint_every < 1:
+            if not is_integer(checkpoint_every) or checkpoint_every < 1:
                 raise ValueError(f"checkpoint_every must be a positive integer, got "
                                  f"{checkpoint_every!r}")
             if run_dir is None:
@@ -431,7 +427,7 @@ class Optimizer:
         """
         if not isinstance(run_dir, str | os.PathLike):
             raise TypeError(f"run_dir must be a path (str or os.PathLike), got {run_dir!r}")
-        if not _is_int(workers) or workers < 1:
+        if not is_integer(workers) or workers < 1:
             raise ValueError(f"workers must be a positive integer, got {workers!r}")
         callbacks = _check_callbacks(callbacks)
         state = read_checkpoint(run_dir, check=_check_state)

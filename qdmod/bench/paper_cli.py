@@ -17,6 +17,7 @@ from typing import Any
 
 from qdmod.bench.plan import EXPERIMENTS, plan
 from qdmod.bench.scales import SCALES, get_scale
+from qdmod.evaluation.cluster import connect_scheduler
 
 #: Records the scale an output directory was run at.
 SUITE_FILE = "suite.json"
@@ -66,17 +67,6 @@ def _check_suite(out: Path, scale: str) -> dict[str, Any]:
     return record
 
 
-def _client(address: str | None) -> Any:
-    if address is None:
-        return None
-    from distributed import Client
-
-    try:
-        return Client(address, timeout=30)
-    except OSError as exc:
-        raise OSError(f"cannot reach the Dask scheduler at {address}: {exc}") from exc
-
-
 def run_paper(args: argparse.Namespace) -> int:
     """Runs (or resumes) every planned run, then writes the report; the exit status."""
     from qdmod.bench.paper_report import write_report
@@ -91,7 +81,7 @@ def run_paper(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     failed = []
     if not args.report_only:
-        client = _client(args.scheduler)
+        client = connect_scheduler(args.scheduler)
         try:
             for i, spec in enumerate(specs, 1):
                 try:

@@ -56,9 +56,10 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-from numbers import Integral, Real
+from numbers import Real
 from typing import Any
 
+from qdmod.checks import is_integer, is_real
 from qdmod.robots.controller import BOUNDS, PARAMETERS, WaveController
 from qdmod.robots.modules import MODULE_TYPES, RECT, free_face_names
 from qdmod.robots.morphology import MAX_DEPTH, MAX_MODULES, Module, Morphology
@@ -91,7 +92,7 @@ class MorphologyError(ValueError):
 
 def _json_value(value: Any, path: str, field: str) -> Any:
     """A node's value as JSON can hold it (numpy numbers as Python ones), or an error."""
-    if _is_integer(value):
+    if is_integer(value):
         return int(value)
     if isinstance(value, Real) and not isinstance(value, bool | int):
         value = float(value)
@@ -282,14 +283,6 @@ def canonical_hash(m: Morphology) -> str:
 # --------------------------------------------------------------------------- validation
 
 
-def _is_integer(value: Any) -> bool:
-    return isinstance(value, Integral) and not isinstance(value, bool)
-
-
-def _is_real(value: Any) -> bool:
-    return isinstance(value, Real) and not isinstance(value, bool)
-
-
 def _show(value: Any) -> str:
     """``repr(value)`` cut to 80 characters (an int of thousands of digits included)."""
     if isinstance(value, int) and value.bit_length() > 256:
@@ -311,7 +304,7 @@ def _as_float(value: Any) -> float:
 
 def _check_value(name: str, value: Any, path: str, number: str) -> float:
     """One controller value: a real number, not NaN, within :data:`BOUNDS`."""
-    if not _is_real(value):
+    if not is_real(value):
         raise MorphologyError(f"{path}: controller {name} must be a number, got {number}")
     as_float = _as_float(value)
     if math.isnan(as_float):
@@ -336,7 +329,7 @@ def _check_kind(module: Module, path: str, is_root: bool) -> None:
 
 def _check_rotation(module: Module, path: str) -> None:
     rotation = module.rotation
-    if not _is_integer(rotation) or not 0 <= rotation <= 3:
+    if not is_integer(rotation) or not 0 <= rotation <= 3:
         raise MorphologyError(
             f"{path}: rotation must be an int in 0..3 (quarter turns), got {_show(rotation)}"
         )
@@ -500,7 +493,7 @@ def _parse_node(value: Any, path: str, depth: int = 0) -> Module:
     kind, rotation = node["type"], node["rotation"]
     if not isinstance(kind, str):
         raise MorphologyError(f"{path}: type must be a string, got {_type_name(kind)}")
-    if not _is_integer(rotation):
+    if not is_integer(rotation):
         raise MorphologyError(
             f"{path}: rotation must be an int in 0..3, got {_type_name(rotation)} "
             f"{_show(rotation)}"
@@ -552,7 +545,7 @@ def from_dict(
             f"not a morphology document: format is {_show(doc['format'])}, expected {FORMAT!r}"
         )
     version = doc.get("version")
-    if not _is_integer(version) or version != VERSION:
+    if not is_integer(version) or version != VERSION:
         what = "missing" if "version" not in doc else _show(version)
         raise MorphologyError(
             f"unsupported morphology version {what} (this reader reads version {VERSION})"

@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import json
-from numbers import Real
 from typing import Any
 
 import numpy as np
 
+from qdmod.checks import is_real
 from qdmod.descriptor_space import DescriptorSpace
 from qdmod.individuals import FAILED
 from qdmod.robots.encoding import MorphologyError, from_json, validate
@@ -24,11 +24,6 @@ PAPER_REPRESENTATION = {
     "nsga2": {"p_morph": 0.2, "p_ctrl": 1.0, "sigma": 0.01},
     "ga": {"p_morph": 0.2, "p_ctrl": 1.0, "sigma": 0.01},
 }
-
-
-def _is_real(value: Any) -> bool:
-    """A real number (numpy's included), not a bool."""
-    return isinstance(value, Real) and not isinstance(value, bool | np.bool_)
 
 
 def module_count_space(max_modules: int = MAX_MODULES) -> DescriptorSpace:
@@ -93,10 +88,10 @@ class Locomotion(Task):
         terrain_params: dict[str, float] | None = None,
     ) -> None:
         for label, value in (("sim_seconds", sim_seconds), ("warmup_seconds", warmup_seconds)):
-            if not (_is_real(value) and np.isfinite(value) and value >= 0):
+            if not (is_real(value) and np.isfinite(value) and value >= 0):
                 raise ValueError(f"{label} must be a finite number of seconds >= 0, "
                                  f"got {value!r}")
-        if not (_is_real(timestep) and 0 < timestep <= 0.1):
+        if not (is_real(timestep) and 0 < timestep <= 0.1):
             raise ValueError(f"timestep must be a number of seconds in (0, 0.1], "
                              f"got {timestep!r}")
         if not isinstance(terrain, str | Terrain):

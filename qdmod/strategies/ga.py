@@ -19,6 +19,7 @@ import numpy as np
 from deap import base, tools
 from ribs.archives import GridArchive
 
+from qdmod.checks import is_integer
 from qdmod.individuals import NO_PARENT, Individuals
 from qdmod.strategies.base import Strategy
 from qdmod.strategies.projection import project_population
@@ -80,10 +81,6 @@ def _selection_fitness(batch: Individuals) -> np.ndarray:
     fitness = np.asarray(batch.fitness, dtype=np.float64)
     usable = batch.ok & ~np.isnan(fitness)
     return np.where(usable, fitness, -np.inf)
-
-
-def _is_int(value: object) -> bool:
-    return isinstance(value, int | np.integer) and not isinstance(value, bool | np.bool_)
 
 
 @register_strategy("ga", aliases=("sofo",))
@@ -173,11 +170,11 @@ class GA(Strategy):
     def _validate(self) -> None:
         """Checks every parameter, raising ``ValueError`` naming the bad one."""
         super()._validate()
-        if not _is_int(self.tournament_size) or self.tournament_size < 1:
+        if not is_integer(self.tournament_size) or self.tournament_size < 1:
             raise ValueError(
                 f"tournament_size must be a positive integer, got {self.tournament_size!r}"
             )
-        if not _is_int(self.elitism) or not 0 <= self.elitism <= self.init_size:
+        if not is_integer(self.elitism) or not 0 <= self.elitism <= self.init_size:
             raise ValueError(
                 f"elitism must be an integer between 0 and init_size={self.init_size}, "
                 f"got {self.elitism!r}"

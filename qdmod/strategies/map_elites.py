@@ -2,23 +2,16 @@
 
 from __future__ import annotations
 
-from numbers import Real
-from typing import Any
-
 import numpy as np
 from ribs.archives import GridArchive
 
+from qdmod.checks import is_real
 from qdmod.descriptor_space import archive_fields
 from qdmod.individuals import OK, Individuals
 from qdmod.strategies.base import Strategy
 from qdmod.strategies.curiosity_emitter import SELECTIONS, CuriosityEmitter
 from qdmod.strategies.registry import register_strategy
 from qdmod.task import Task
-
-
-def _is_real(value: Any) -> bool:
-    """A real number (numpy's included), not a bool."""
-    return isinstance(value, Real) and not isinstance(value, bool | np.bool_)
 
 
 @register_strategy("map-elites", aliases=("qdsa", "mapelites", "me"))
@@ -77,11 +70,11 @@ class MapElites(Strategy):
                 f"tournament_size must be a positive integer, got {self.tournament_size!r}"
             )
         p = self.p_crossover
-        if not _is_real(p) or not 0.0 <= p <= 1.0:
+        if not is_real(p) or not 0.0 <= p <= 1.0:
             raise ValueError(f"p_crossover must be a probability in [0, 1], got {p!r}")
         for name in ("curiosity_reward", "curiosity_penalty"):
             value = getattr(self, name)
-            if not _is_real(value) or not np.isfinite(value):
+            if not is_real(value) or not np.isfinite(value):
                 raise ValueError(f"{name} must be a finite number, got {value!r}")
 
     def setup(self, task: Task, seed: np.random.SeedSequence) -> None:

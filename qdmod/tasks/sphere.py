@@ -6,10 +6,10 @@ from typing import Any
 
 import numpy as np
 
+from qdmod.checks import check_int, check_non_negative
 from qdmod.descriptor_space import DescriptorSpace
 from qdmod.representations.gaussian_vector import GaussianVector
 from qdmod.task import Evaluations, Task
-from qdmod.tasks._checks import check_int, check_non_negative
 
 #: Half-width of the sphere's usual search box.
 BOUND = 5.12

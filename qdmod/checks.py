@@ -1,4 +1,5 @@
-"""Argument checks shared by the reference tasks (messages name the parameter and value)."""
+"""Argument checks shared across qdmod: type predicates that reject bools, and checks
+whose messages name the parameter and the value."""
 
 from __future__ import annotations
 
@@ -7,6 +8,16 @@ from numbers import Integral, Real
 from typing import Any
 
 import numpy as np
+
+
+def is_integer(value: Any) -> bool:
+    """An integer (numpy's included), not a bool."""
+    return isinstance(value, Integral) and not isinstance(value, bool | np.bool_)
+
+
+def is_real(value: Any) -> bool:
+    """A real number (numpy's included), not a bool."""
+    return isinstance(value, Real) and not isinstance(value, bool | np.bool_)
 
 
 def check_int(name: str, value: Any, minimum: int) -> int:
@@ -19,7 +30,7 @@ def check_int(name: str, value: Any, minimum: int) -> int:
     ValueError
         If it is below ``minimum``.
     """
-    if isinstance(value, bool | np.bool_) or not isinstance(value, Integral):
+    if not is_integer(value):
         raise TypeError(f"{name} must be an integer >= {minimum}, got {value!r}")
     if value < minimum:
         raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
@@ -36,7 +47,7 @@ def check_non_negative(name: str, value: Any) -> float:
     ValueError
         If it is NaN, infinite or negative.
     """
-    if isinstance(value, bool | np.bool_) or not isinstance(value, Real):
+    if not is_real(value):
         raise TypeError(f"{name} must be a finite number >= 0, got {value!r}")
     if not (math.isfinite(value) and value >= 0):
         raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")

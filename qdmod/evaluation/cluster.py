@@ -1,0 +1,24 @@
+"""Connecting to an existing Dask cluster by its scheduler's address."""
+
+from __future__ import annotations
+
+from typing import Any
+
+
+def connect_scheduler(address: str | None, timeout: float = 30) -> Any:
+    """A ``dask.distributed.Client`` of the scheduler at ``address``; None for None.
+
+    Raises
+    ------
+    OSError
+        The scheduler cannot be reached within ``timeout`` seconds (the message names
+        the address).
+    """
+    if address is None:
+        return None
+    from distributed import Client
+
+    try:
+        return Client(address, timeout=timeout)
+    except OSError as exc:
+        raise OSError(f"cannot reach the Dask scheduler at {address}: {exc}") from exc
