@@ -140,6 +140,30 @@ def _stars(p: float) -> str:
     return "***" if p < 0.001 else "**" if p < 0.01 else "*"
 
 
+def box_and_points(ax: Axes, samples: Sequence[np.ndarray], labels: Sequence[str],
+                   styles: Sequence[Mapping[str, str]]) -> None:
+    """Box plots of ``samples`` with every value drawn as a point, one per label.
+
+    Parameters
+    ----------
+    ax : matplotlib.axes.Axes
+    samples : sequence of numpy.ndarray
+        One sample per box (NaN values are left out of the box).
+    labels : sequence of str
+        The x tick label of each box.
+    styles : sequence of dict
+        ``color`` and ``marker`` of each box's points (see :func:`strategy_styles`).
+    """
+    rng = np.random.default_rng(0)  # the same jitter every time
+    ax.boxplot([np.asarray(y)[np.isfinite(y)] for y in samples],
+               positions=range(len(samples)), widths=0.5, showfliers=False,
+               medianprops={"color": "black"})
+    for i, (y, style) in enumerate(zip(samples, styles, strict=True)):
+        ax.scatter(i + rng.uniform(-0.12, 0.12, len(y)), y, color=style["color"],
+                   marker=style["marker"], s=22, zorder=3, edgecolor="white", linewidth=0.5)
+    ax.set_xticks(range(len(samples)), labels)
+
+
 def final_fitness(groups: Groups, tests: pd.DataFrame | None = None,
                   column: str = "best_fitness", ylabel: str = "final best fitness") -> Figure:
     """Final best fitness of every repetition, per strategy, with significance marks.
@@ -164,16 +188,7 @@ def final_fitness(groups: Groups, tests: pd.DataFrame | None = None,
     tests = pairwise_mannwhitney(samples) if tests is None else tests
     styles = strategy_styles(names)
     fig, (ax,) = _figure(width=max(3.5, 1.4 * len(names) + 1.5))
-    rng = np.random.default_rng(0)
-    ax.boxplot([samples[s][np.isfinite(samples[s])] for s in names],
-               positions=range(len(names)), widths=0.5, showfliers=False,
-               medianprops={"color": "black"})
-    for i, s in enumerate(names):
-        y = samples[s]
-        x = i + rng.uniform(-0.12, 0.12, len(y))
-        ax.scatter(x, y, color=styles[s]["color"], marker=styles[s]["marker"], s=22,
-                   zorder=3, edgecolor="white", linewidth=0.5)
-    ax.set_xticks(range(len(names)), names)
+    box_and_points(ax, [samples[s] for s in names], names, [styles[s] for s in names])
     ax.set_ylabel(ylabel)
     ax.grid(axis="y", alpha=0.3)
     _scientific(ax, "y")

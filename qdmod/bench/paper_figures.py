@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
-from qdmod.analysis.figures import strategy_styles
+from qdmod.analysis.figures import box_and_points, strategy_styles
 
 
 def transfer_fitness(frame: pd.DataFrame, terrains: Sequence[str],
@@ -29,19 +29,11 @@ def transfer_fitness(frame: pd.DataFrame, terrains: Sequence[str],
     fig = Figure(figsize=(1.0 + 1.3 * len(groups) * len(terrains), 3.6),
                  layout="constrained")
     axes = fig.subplots(1, len(terrains), squeeze=False, sharey=True)[0]
-    rng = np.random.default_rng(0)
     for ax, terrain in zip(axes, terrains, strict=True):
         part = frame[frame["terrain"] == terrain]
         samples = [part.loc[part["group"] == g, "best_fitness"].to_numpy(np.float64)
                    for g in groups]
-        ax.boxplot([s[np.isfinite(s)] for s in samples], positions=range(len(groups)),
-                   widths=0.5, showfliers=False, medianprops={"color": "black"})
-        for i, (group, values) in enumerate(zip(groups, samples, strict=True)):
-            style = styles[group.rstrip("†")]
-            ax.scatter(i + rng.uniform(-0.12, 0.12, len(values)), values, s=22, zorder=3,
-                       color=style["color"], marker=style["marker"], edgecolor="white",
-                       linewidth=0.5)
-        ax.set_xticks(range(len(groups)), groups)
+        box_and_points(ax, samples, groups, [styles[g.rstrip("†")] for g in groups])
         ax.set_title(f"{terrain} terrain")
         ax.grid(axis="y", alpha=0.3)
     axes[0].set_ylabel("final best fitness (m)")
