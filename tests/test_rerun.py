@@ -256,6 +256,7 @@ def test_ask_tell_by_hand_without_lineage_and_within_a_budget(tmp_path: Path) ->
 @pytest.mark.filterwarnings("ignore:RRD file has no footer")  # what `rerun --save` wrote
 def test_connect_and_save_at_once(tmp_path: Path) -> None:
     """Streams to a running Rerun server (``rerun --save``) and saves a file, together."""
+    import os
     import signal
     import socket
     import time
@@ -266,8 +267,11 @@ def test_connect_and_save_at_once(tmp_path: Path) -> None:
     received = tmp_path / "received.rrd"
     rerun = Path(sys.executable).with_name("rerun")
     command = [str(rerun)] if rerun.exists() else [sys.executable, "-m", "rerun"]
+    # A session of its own, so that SIGINT reaches the whole group as a Ctrl-C would:
+    # `.venv/bin/rerun` is a Python wrapper around the real binary, which must get it too.
     server = subprocess.Popen([*command, "--save", str(received), "--port", str(port)],
-                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                              start_new_session=True)
     try:
         for _ in range(600):  # until the server listens (up to a minute on a busy machine)
             with socket.socket() as probe:
@@ -285,11 +289,11 @@ def test_connect_and_save_at_once(tmp_path: Path) -> None:
         log.close()
         opt.close()
     finally:
-        server.send_signal(signal.SIGINT)
-        try:  # the server flushes received.rrd as it exits: slow on a busy machine
-            server.wait(timeout=180)
+        os.killpg(server.pid, signal.SIGINT)
+        try:  # the server flushes received.rrd as it exits
+            server.wait(timeout=60)
         except subprocess.TimeoutExpired:
-            server.kill()
+            os.killpg(server.pid, signal.SIGKILL)
             raise
     for path in (saved, received):
         rows = read_rows(path)
