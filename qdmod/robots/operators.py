@@ -46,6 +46,7 @@ from typing import Any
 
 import numpy as np
 
+from qdmod.checks import check_non_negative
 from qdmod.representation import ObjectRepresentation
 from qdmod.robots import encoding
 from qdmod.robots.controller import LOWER, UPPER, WaveController
@@ -173,10 +174,10 @@ class MorphologyRepresentation(ObjectRepresentation):
     ) -> None:
         self.p_morph = _check_probability("p_morph", p_morph)
         self.p_ctrl = _check_probability("p_ctrl", p_ctrl)
-        if (isinstance(sigma, bool) or not isinstance(sigma, Real)
-                or not np.isfinite(sigma) or sigma < 0):
-            raise ValueError(f"sigma must be a finite number >= 0, got {sigma!r}")
-        self.sigma = float(sigma)
+        try:
+            self.sigma = check_non_negative("sigma", sigma)
+        except TypeError as exc:  # this class reports every bad parameter as ValueError
+            raise ValueError(str(exc)) from None
         self.max_modules = _check_count("max_modules", max_modules, 1)
         self.max_depth = _check_count("max_depth", max_depth, 0)
 
