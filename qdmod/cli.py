@@ -180,6 +180,15 @@ def build_parser() -> argparse.ArgumentParser:
     replay.add_argument("--fps", type=_positive_int, default=15)
     replay.add_argument("--width", type=_positive_int, default=480)
     replay.add_argument("--height", type=_positive_int, default=360)
+    audit = commands.add_parser(
+        "audit", help="check that a robot run's best robots walk, not exploit the simulator")
+    audit.add_argument("run_dir", type=_path, help="a run directory of the robot task")
+    audit.add_argument("--top", type=_positive_int, default=10,
+                       help="audit the best TOP robots of the final population (default 10)")
+    audit.add_argument("--id", type=_non_negative_int, action="append", default=None,
+                       dest="ids", help="audit this individual instead (repeatable)")
+    audit.add_argument("--out", type=_path, default=None,
+                       help="write the table as CSV (default: RUN_DIR/audit.csv)")
     view = commands.add_parser("view", help="open a run's Rerun recording in the viewer")
     view.add_argument("run_dir", type=_path,
                       help="a run directory (its recording.rrd) or an .rrd file")
@@ -267,9 +276,11 @@ def _resume(args: argparse.Namespace) -> int:
 def _replay(args: argparse.Namespace) -> int:
     from qdmod.analysis.runs import load_run
     from qdmod.robots.encoding import from_json
+    from qdmod.robots.physics import physics_of_task
     from qdmod.robots.replay import render_frames, save_frames
 
     task_config: dict = {}
+    physics = None
     if args.source.is_dir():
         run = load_run(args.source)
         task_config = dict(run.config.get("task") or {})
@@ -290,6 +301,7 @@ def _replay(args: argparse.Namespace) -> int:
             raise ValueError(f"the lineage of {args.source} holds no genomes")
         label = f"replay-{ident}"
         default_out = args.source / f"{label}.gif"
+        physics = physics_of_task(task_config)
     else:
         genome_text = args.source.read_text()
         default_out = args.source.with_suffix(".gif")
@@ -300,12 +312,76 @@ def _replay(args: argparse.Namespace) -> int:
         sim_seconds=task_config.get("sim_seconds", 20.0),
         warmup_seconds=task_config.get("warmup_seconds", 2.0),
         fps=args.fps, width=args.width, height=args.height,
-        terrain_params=task_config.get("terrain_params") or None,
+        terrain_params=task_config.get("terrain_params") or None, physics=physics,
     )
     out = save_frames(frames, args.out or default_out, fps=args.fps)
     print(f"{len(frames)} frames, status {result.status}, fitness {result.fitness:.4g} m "
           f"-> {out}")
     return 0
+
+
+#: Columns of ``qdmod audit``'s table: (header, row key, format).
+AUDIT_COLUMNS = (("id", "id", "{:d}"), ("recorded m", "recorded", "{:.4f}"),
+                 ("replayed m", "fitness", "{:.4f}"), ("median m", "median_fitness", "{:.4f}"),
+                 ("strict m", "strict_fitness", "{:.4f}"),
+                 ("still mm", "still_fitness", "{:.1f}"),
+                 ("overlap mm", "penetration_mm", "{:.1f}"),
+                 ("limit+ rad", "joint_excess_rad", "{:.3f}"), ("verdict", "verdict", "{}"))
+
+
+def _audit_cell(row: dict[str, Any], key: str, fmt: str) -> str:
+    value = row[key]
+    if key == "still_fitness":
+        value = 1e3 * value
+    if key == "verdict" and not row["reproducible"]:
+        value = f"{value}; lucky start"
+    try:
+        return fmt.format(value)
+    except (TypeError, ValueError):
+        return str(value)
+
+
+def _audit(args: argparse.Namespace) -> int:
+    from qdmod.analysis.runs import load_run, run_physics
+    from qdmod.robots.audit import (
+        FITNESS_FLOOR,
+        FITNESS_TOLERANCE,
+        JOINT_TOLERANCE,
+        PENETRATION_TOLERANCE,
+        STILL_SECONDS,
+        STILL_TOLERANCE,
+        audit_run,
+    )
+
+    run = load_run(args.run_dir)
+    physics = run_physics(run)
+    run.close()
+    if physics is None:
+        raise ValueError(f"{args.run_dir} is not a run of the robot task 'locomotion'")
+    print(f"{args.run_dir}: physics {physics.describe()}")
+    print(f"checks: still < {1e3 * STILL_TOLERANCE:.0f} mm in {STILL_SECONDS:.0f} s with "
+          f"amplitudes 0; overlap <= {1e3 * PENETRATION_TOLERANCE:.0f} mm; joints within "
+          f"{JOINT_TOLERANCE} rad of the limit; median fitness over 5 starts 0.1 mm apart "
+          f"within {100 * FITNESS_TOLERANCE:.0f} % or {100 * FITNESS_FLOOR:.0f} cm of the "
+          f"same under the strict reference ({physics.strict().describe()}); 'lucky start': "
+          "the recorded fitness is not within that of the median")
+    widths = [max(len(h), 10) for h, _, _ in AUDIT_COLUMNS]
+    print("  ".join(h.rjust(w) for (h, _, _), w in zip(AUDIT_COLUMNS, widths, strict=True)))
+
+    def show(row: dict[str, Any]) -> None:
+        cells = [_audit_cell(row, key, fmt) for _, key, fmt in AUDIT_COLUMNS]
+        print("  ".join(c.rjust(w) for c, w in zip(cells, widths, strict=True)), flush=True)
+
+    table = audit_run(args.run_dir, top=args.top, ids=args.ids, on_robot=show)
+    out = args.out or args.run_dir / "audit.csv"
+    table.to_csv(out, index=False)
+    trusted = int((table["verdict"] == "trusted").sum())
+    differ = int((table["fitness"] != table["recorded"]).sum())
+    print(f"{trusted} of {len(table)} robots trusted -> {out}")
+    if differ:
+        print(f"note: {differ} replayed fitness(es) differ from the recorded ones (another "
+              "PyBullet build, or a changed genome file)")
+    return 0 if trusted == len(table) else 1
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -321,6 +397,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return run_bench(args)
         if args.command == "replay":
             return _replay(args)
+        if args.command == "audit":
+            return _audit(args)
         if args.command == "resume":
             return _resume(args)
         if args.command == "view":

@@ -18,7 +18,7 @@ from qdmod.cli import main
 #: A cheap subset: 3 sphere iterations, one 2-module robot on flat ground, a 2000-
 #: evaluation arm run for the ancestry metrics.
 CHEAP = ["bench", "perf", "--quick", "--only", "ancestry,sphere,robot", "--iterations", "3",
-         "--robots", "1", "--sim-seconds", "0.5", "--terrains", "flat", "--cases", "2",
+         "--robots", "1", "--sim-seconds", "0.5", "--terrains", "flat", "--cases", "2/1",
          "--evaluations", "2000", "--repeats", "1"]
 #: Rows whose value is a difference of two noisy times, so may be negative.
 SIGNED = ("lineage recording",)
@@ -48,7 +48,7 @@ def test_cheap_subset_has_the_expected_rows(cheap_run) -> None:
     counts = table["part"].value_counts()
     assert counts["robot"] == 4 and counts["sphere"] == 7 and counts["ancestry"] == 8
     robot = table.loc[table["part"] == "robot", "measurement"]
-    assert robot.str.contains(r"2 modules, flat \(1 robot, 0.5\+2 s simulated").all()
+    assert robot.str.contains(r"2 modules, 1 servo \(realised\), flat \(1 robot, 0.5\+2 s").all()
     assert {m.split(":")[0] for m in robot} == {
         "evaluation wall time", "physics step", "build + remove robot",
         "Python overhead over stepSimulation"}

@@ -201,8 +201,8 @@ LOCOMOTION_PARAMETERS: dict[str, st.SearchStrategy] = {
         st.just(["flat"])),
     "sim_seconds": not_non_negative_numbers,
     "warmup_seconds": not_non_negative_numbers,
-    "timestep": st.one_of(st.floats(max_value=0.0), st.floats(min_value=0.1000001),
-                          not_finite_numbers, st.just(0)),
+    "physics": st.one_of(st.integers(), st.text(max_size=5), st.floats(),
+                         st.just({"solver_iterations": 50}), st.just(["module-pairs"])),
     "p_morph": not_probabilities,
     "p_ctrl": not_probabilities,
     "sigma": not_non_negative_numbers,
@@ -231,6 +231,34 @@ def test_a_bad_locomotion_parameter_is_a_clear_error_naming_it(name: str,
     raised_at_the_boundary(lambda: qdmod.robots.Locomotion(**kwargs), expected)
 
 
+PHYSICS_PARAMETERS: dict[str, st.SearchStrategy] = {
+    "timestep": st.one_of(st.floats(max_value=0.0), st.floats(min_value=0.1000001),
+                          not_finite_numbers, st.just(0)),
+    "solver_iterations": not_positive_ints,
+    "residual_threshold": st.one_of(st.floats(max_value=-1e-300), nans, not_finite_numbers,
+                                    st.just(math.inf)),
+    "cone_friction": st.one_of(st.integers(), st.none(), st.text(max_size=3)),
+    "contact_erp": not_probabilities,
+    "self_collision": st.one_of(st.text(max_size=8), st.none(), st.integers()),
+}
+
+
+@FUZZ
+@given(st.sampled_from(sorted(PHYSICS_PARAMETERS)), st.data())
+def test_a_bad_physics_setting_is_a_clear_error_naming_it(name: str,
+                                                          data: st.DataObject) -> None:
+    value = data.draw(PHYSICS_PARAMETERS[name])
+    raised_at_the_boundary(lambda: qdmod.robots.Physics(**{name: value}), name)
+    config = {**qdmod.robots.DEFAULT_PHYSICS.config(), name: value}
+    raised_at_the_boundary(lambda: qdmod.robots.Physics.from_config(config), name)
+
+
+def test_recorded_physics_settings_with_unknown_keys_are_refused() -> None:
+    config = {**qdmod.robots.DEFAULT_PHYSICS.config(), "gravity": -9.81}
+    raised_at_the_boundary(lambda: qdmod.robots.Physics.from_config(config), "gravity")
+    raised_at_the_boundary(lambda: qdmod.robots.Physics.from_config([1]), "mapping")
+
+
 SPHERE_LIKE: dict[str, dict[str, st.SearchStrategy]] = {
     "sphere": {"dim": st.one_of(st.integers(max_value=1), not_positive_ints),
                "resolution": not_positive_ints, "sigma": not_non_negative_numbers},
@@ -252,9 +280,12 @@ def test_a_bad_sphere_or_arm_parameter_is_a_clear_error_naming_it(
 def test_valid_numpy_and_integral_values_are_still_accepted() -> None:
     task = qdmod.tasks.Sphere(dim=np.int64(3), resolution=np.int32(5), sigma=np.float32(0.5))
     assert (task.dim, task.resolution, task.sigma) == (3, 5, 0.5)
-    robot = qdmod.robots.Locomotion(sim_seconds=np.float64(0.5), warmup_seconds=0,
-                                    timestep=np.float32(0.01), max_modules=np.int64(5))
+    robot = qdmod.robots.Locomotion(
+        sim_seconds=np.float64(0.5), warmup_seconds=0, max_modules=np.int64(5),
+        physics=qdmod.robots.Physics(timestep=np.float32(0.01),
+                                     solver_iterations=np.int64(30)))
     assert robot.representation.max_modules == 5
+    assert robot.physics.solver_iterations == 30 and type(robot.timestep) is float
     opt = qdmod.Optimizer(qdmod.strategies.GA(init_size=4, batch_size=4, elitism=1), task,
                           seed=np.uint32(3), workers=np.int64(1), lineage=False)
     assert opt.run(8).metrics["evaluations"].iloc[-1] == 8

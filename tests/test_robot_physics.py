@@ -17,6 +17,7 @@ from qdmod.robots.examples import two_servo_walker
 from qdmod.robots.geometry import mass_properties
 from qdmod.robots.modules import FRICTION, JOINT_LIMIT, MAX_VELOCITY, RECT_SIZE
 from qdmod.robots.morphology import Module, Morphology
+from qdmod.robots.physics import Physics
 from qdmod.robots.simulation import MAX_ROOT_SPEED, World, simulate
 
 TERRAINS = ("flat", "wall", "ripple")
@@ -57,9 +58,12 @@ def test_builder_gives_pybullet_the_mass_properties_of_the_boxes(worlds):
     try:
         c = world.client
         assert robot.n_joints == len(robot.realisation.links) - 1 >= 2
-        for i, link in enumerate(robot.realisation.links):
-            mass, com, tensor = mass_properties(link.local_boxes())
-            info = p.getDynamicsInfo(robot.body, i - 1, physicsClientId=c)
+        pieces = robot.built.plan.pieces
+        assert len(pieces) == p.getNumJoints(robot.body, physicsClientId=c) + 1
+        assert sum(len(q.boxes) for q in pieces) == len(robot.realisation.boxes)
+        for piece in pieces:
+            mass, com, tensor = mass_properties(piece.local_boxes())
+            info = p.getDynamicsInfo(robot.body, piece.index - 1, physicsClientId=c)
             assert info[0] == pytest.approx(mass)
             assert info[1] == FRICTION                  # base link included
             np.testing.assert_allclose(info[3], com, atol=1e-12)
@@ -67,6 +71,10 @@ def test_builder_gives_pybullet_the_mass_properties_of_the_boxes(worlds):
             np.testing.assert_allclose(rot @ np.diag(info[2]) @ rot.T, tensor, atol=1e-12)
         for body in world.terrain_bodies:
             assert p.getDynamicsInfo(body, -1, physicsClientId=c)[1] == FRICTION
+            if piece.index:   # PyBullet's tree is the plan's, in the plan's order
+                joint = p.getJointInfo(robot.body, piece.index - 1, physicsClientId=c)
+                assert joint[16] == piece.parent - 1
+                assert joint[2] == (p.JOINT_REVOLUTE if piece.revolute else p.JOINT_FIXED)
         # Link frames at rest are the realisation's, moved to the spawn point.
         poses = robot.link_poses()
         for link, pose in zip(robot.realisation.links, poses, strict=True):
@@ -96,7 +104,7 @@ def test_visual_shapes_for_rendering(worlds):
     for morphology in (random_tree(9, 12), rects):
         robot = world.add(morphology, visuals=True)
         links = {v[1] for v in p.getVisualShapeData(robot.body, physicsClientId=world.client)}
-        assert links == set(range(-1, robot.n_joints))
+        assert links == {piece.index - 1 for piece in robot.built.plan.pieces}
         robot.remove()
 
 
@@ -172,14 +180,15 @@ def test_links_not_directly_joined_collide(worlds):
         "front": Module("servo", 0, children={"front": Module("rect")})})
     world = worlds["flat"]
     robot = world.add(Morphology(root))
+    group = {q.index - 1: q.group for q in robot.built.plan.pieces}
     try:
         for _ in range(480):
             robot.set_targets([1.57, 1.57])
             robot.step()
-        pairs = {(c[3], c[4]) for c in p.getContactPoints(robot.body, robot.body,
-                                                           physicsClientId=world.client)}
-        assert (-1, 1) in pairs                      # base against the second servo's link
-        assert not pairs & {(-1, 0), (0, -1), (0, 1), (1, 0)}
+        pairs = {tuple(sorted((group[c[3]], group[c[4]])))
+                 for c in p.getContactPoints(robot.body, robot.body,
+                                             physicsClientId=world.client)}
+        assert pairs == {(0, 2)}                     # the base against the second servo's side
         assert robot.joint_positions().max() < 1.56  # blocked before the targets
     finally:
         robot.remove()
@@ -300,7 +309,7 @@ def _advance(robot, k: int) -> None:
 def test_two_worlds_interleaved_match_separate_runs():
     a, b = random_tree(31, 10), random_tree(32, 10)
     # Different terrains and solver settings: nothing leaks from one client to the other.
-    with World("wall") as w1, World("ripple", solver_iterations=7) as w2:
+    with World("wall") as w1, World("ripple", physics=Physics(solver_iterations=7)) as w2:
         alone = []
         for world, morphology in ((w1, a), (w2, b)):
             robot = world.add(morphology)

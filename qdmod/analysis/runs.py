@@ -198,6 +198,7 @@ def load_runs(directories: Iterable[str | Path]) -> RunGroups:
     runs = [load_run(d) for d in directories]
     if not runs:
         raise ValueError("no run directories given")
+    check_same_physics(runs)
     names = [run.name for run in runs]
     for run in runs:
         if names.count(run.name) > 1:
@@ -206,6 +207,41 @@ def load_runs(directories: Iterable[str | Path]) -> RunGroups:
     for run in runs:
         groups.setdefault(run.strategy, []).append(run)
     return groups
+
+
+def run_physics(run: Run) -> Any:
+    """The robot physics settings (:class:`qdmod.robots.Physics`) a run was simulated
+    under, or None for a run of another task. Robot runs of qdmod 0.1 recorded none:
+    they used :data:`qdmod.robots.LEGACY_PHYSICS`."""
+    task = run.config.get("task") or {}
+    if task.get("name") != "locomotion":
+        return None
+    from qdmod.robots.physics import physics_of_task
+
+    try:
+        return physics_of_task(task)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{run.path / 'config.json'}: bad physics settings: {exc}") from None
+
+
+def check_same_physics(runs: Sequence[Run]) -> None:
+    """Refuses to pool robot runs simulated under different physics settings.
+
+    Raises
+    ------
+    ValueError
+        Naming each distinct setting and the runs made under it.
+    """
+    by_physics: dict[Any, list[str]] = {}
+    for run in runs:
+        physics = run_physics(run)
+        if physics is not None:
+            by_physics.setdefault(physics, []).append(str(run.path))
+    if len(by_physics) > 1:
+        parts = "; ".join(f"{', '.join(paths)}: {physics.describe()}"
+                          for physics, paths in by_physics.items())
+        raise ValueError(f"these runs were simulated under different physics settings and "
+                         f"cannot be pooled: {parts}")
 
 
 def descriptor_space(run: Run, space: DescriptorSpace | None = None) -> DescriptorSpace:

@@ -52,17 +52,28 @@ def add_paper_arguments(parser: argparse.ArgumentParser) -> None:
                         help="figure formats, comma-separated (default png,pdf)")
 
 
-def _check_suite(out: Path, scale: str) -> dict[str, Any]:
-    """The output directory's record (scale, commands, wall time); refuses to mix scales."""
+def _check_suite(out: Path, scale: str, running: bool = True) -> dict[str, Any]:
+    """The output directory's record (scale, physics, commands, wall time); refuses to
+    mix scales, or to add runs under other robot physics settings than the directory's
+    (a record without physics settings is from qdmod 0.1, whose physics was
+    :data:`~qdmod.robots.physics.LEGACY_PHYSICS`)."""
+    from qdmod.robots.physics import DEFAULT_PHYSICS, Physics
+
     path = out / SUITE_FILE
     if path.is_file():
         record = json.loads(path.read_text())
         if record.get("scale") != scale:
             raise ValueError(f"{out} holds a run of the suite at scale "
                              f"{record.get('scale')!r}; use another --out for scale {scale!r}")
+        recorded = Physics.from_config(record.get("physics"))
+        if running and recorded != DEFAULT_PHYSICS:
+            raise ValueError(f"{out} holds runs simulated under other physics settings "
+                             f"({recorded.describe()}) than this qdmod's "
+                             f"({DEFAULT_PHYSICS.describe()}); use another --out")
         return record
     out.mkdir(parents=True, exist_ok=True)
-    record = {"scale": scale, "commands": [], "wall_seconds": 0.0}
+    record = {"scale": scale, "physics": DEFAULT_PHYSICS.config(), "commands": [],
+              "wall_seconds": 0.0}
     path.write_text(json.dumps(record, indent=2) + "\n")
     return record
 
@@ -76,7 +87,7 @@ def run_paper(args: argparse.Namespace) -> int:
         raise ValueError(f"--workers must be a positive integer, got {args.workers}")
     scale = get_scale(args.scale)
     specs = plan(scale, args.experiments)
-    record = _check_suite(args.out, scale.name)
+    record = _check_suite(args.out, scale.name, running=not args.report_only)
     formats = tuple(f.strip() for f in args.formats.split(",") if f.strip())
     start = time.perf_counter()
     failed = []

@@ -1,18 +1,21 @@
 """The modular-robot benchmark: morphology trees, wave controllers, PyBullet simulation.
 
 ``qdmod.robots.Locomotion`` is the paper's task; ``qdmod.robots.evaluate`` simulates
-one robot; ``gymnasium.make("qdmod/ModularRobot-v0")`` gives the environment. The
-simulator (PyBullet) is imported only when one of these is first used.
+one robot; ``qdmod.robots.Physics`` holds the simulator settings;
+``gymnasium.make("qdmod/ModularRobot-v0")`` gives the environment. The simulator
+(PyBullet) is imported only when one of these is first used.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["Locomotion", "Module", "Morphology", "WaveController", "evaluate"]
+__all__ = ["DEFAULT_PHYSICS", "LEGACY_PHYSICS", "Locomotion", "Module", "Morphology", "Physics",
+           "WaveController", "evaluate"]
 
 from qdmod.robots.controller import WaveController
 from qdmod.robots.morphology import Module, Morphology
+from qdmod.robots.physics import DEFAULT_PHYSICS, LEGACY_PHYSICS, Physics
 
 
 def __getattr__(name: str) -> Any:

@@ -2,18 +2,21 @@
 
 Physics of a built robot
 ------------------------
-* One link per rigid group (:class:`~qdmod.robots.geometry.Link`): the base and one
-  link per servo, each with one compound collision shape: the link's boxes in the link
-  frame, merged where they share a whole face (the same solid, fewer contact points;
-  :func:`~qdmod.robots.geometry.merge_boxes`). Compound shapes are cached per
-  PyBullet client (:class:`ShapeCache`): a distinct link shape is made once per
-  client, and so once per process for a World that lives as long as the process.
+* One PyBullet link per *piece* of a rigid group (:mod:`qdmod.robots.collision`): the
+  base's Rects, each servo's base box, each servo's hinge piece (its moving box and
+  what may share its collision filter) and rest piece. Pieces of one group are joined
+  by fixed joints, which add no degree of freedom. Each piece has one compound
+  collision shape: its boxes in its frame, merged where they share a whole face (the
+  same solid, fewer contact points; :func:`~qdmod.robots.geometry.merge_boxes`).
+  Compound shapes are cached per PyBullet client (:class:`ShapeCache`): a distinct
+  shape is made once per client, and so once per process for a World that lives as
+  long as the process.
 * Mass properties come from the boxes (:func:`~qdmod.robots.geometry.mass_properties`):
-  each link gets its total mass, its centre of mass through the inertial frame position,
-  the principal axes of its compound inertia tensor through the inertial frame
-  orientation, and the principal moments through ``changeDynamics(localInertiaDiagonal)``.
-  PyBullet's own estimate for a compound shape (the inertia of its bounding box) is
-  never used.
+  each piece gets its total mass, its centre of mass through the inertial frame
+  position, the principal axes of its compound inertia tensor through the inertial
+  frame orientation, and the principal moments through
+  ``changeDynamics(localInertiaDiagonal)``. PyBullet's own estimate for a compound
+  shape (the inertia of its bounding box) is never used.
 * Servo joints are revolute about the joint frame's +Z. Their limits of
   ``+-JOINT_LIMIT`` are physical joint-limit constraints (``changeDynamics``
   ``jointLowerLimit``/``jointUpperLimit``; ``createMultiBody`` of PyBullet 3.2 has no
@@ -23,23 +26,29 @@ Physics of a built robot
   joint here and kept by the per-step ``setJointMotorControlArray`` calls.
 * Lateral friction ``FRICTION`` on every link, the base included. Bullet multiplies the
   friction of the two bodies in contact, so robot on terrain gets ``0.9 * 0.9``.
-* Self-collision between all links except a link and its parent
-  (``URDF_USE_SELF_COLLISION``); nothing else is filtered.
+* Self-collision (``URDF_USE_SELF_COLLISION_INCLUDE_PARENT``) between every pair of
+  pieces except the plan's disabled pairs, each turned off with
+  ``setCollisionFilterPair``: the pairs in contact by construction, the pairs inside a
+  rigid group and the pairs that can never touch. The legacy mode builds one link per
+  rigid group with ``URDF_USE_SELF_COLLISION`` (no link collides with its parent).
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import pybullet as p
 
+from qdmod.robots.collision import MODULE_PAIRS, CollisionPlan, Piece, plan
 from qdmod.robots.geometry import (
     GRID,
     MAX_LINK_BOXES,
     Frame,
-    Link,
     Realisation,
     mass_properties,
     matrix_to_quaternion,
+    merge_boxes,
 )
 from qdmod.robots.modules import FRICTION, JOINT_LIMIT, MAX_TORQUE, MAX_VELOCITY
 
@@ -48,9 +57,9 @@ JOINT_LIMIT_FORCE = 1000.0
 ShapeKey = tuple[tuple[tuple[int, int, int], tuple[int, int, int]], ...]
 
 
-def shape_key(link: Link) -> ShapeKey:
-    """The cache key of a link's collision shape: its merged boxes on the grid."""
-    return tuple(link.collision_boxes())
+def shape_key(piece: Piece) -> ShapeKey:
+    """The cache key of a piece's collision shape: its merged boxes on the grid."""
+    return tuple(merge_boxes(piece.local_boxes()))
 
 
 class ShapeCache:
@@ -98,9 +107,9 @@ class ShapeCache:
         return shape
 
 
-def _inertial(link: Link) -> tuple[float, np.ndarray, tuple[float, ...], np.ndarray]:
-    """Mass, CoM and principal-axes quaternion (link frame), principal moments."""
-    mass, com, tensor = mass_properties(link.local_boxes())
+def _inertial(piece: Piece) -> tuple[float, np.ndarray, tuple[float, ...], np.ndarray]:
+    """Mass, CoM and principal-axes quaternion (piece frame), principal moments."""
+    mass, com, tensor = mass_properties(piece.local_boxes())
     moments, axes = np.linalg.eigh(tensor)
     if np.linalg.det(axes) < 0:
         axes[:, 2] = -axes[:, 2]
@@ -112,17 +121,17 @@ COLOURS = {"rect": (0.2, 0.4, 0.8, 1.0), "servo_base": (0.9, 0.5, 0.1, 1.0),
            "servo_moving": (0.95, 0.75, 0.2, 1.0), "merged": (0.5, 0.5, 0.55, 1.0)}
 
 
-def _visual(client: int, link: Link) -> int:
-    """A visual shape of the link's boxes coloured by part (grey merged boxes when a
-    link has more boxes than a compound shape holds)."""
-    boxes = link.local_boxes()
+def _visual(client: int, piece: Piece) -> int:
+    """A visual shape of the piece's boxes coloured by part (grey merged boxes when a
+    piece has more boxes than a compound shape holds)."""
+    boxes = piece.local_boxes()
     if len(boxes) <= MAX_LINK_BOXES:
         half = [h.tolist() for _, h, _ in boxes]
         centres = [f.position.tolist() for f, _, _ in boxes]
         turns = [list(f.quaternion()) for f, _, _ in boxes]
-        colours = [COLOURS[b.part] for b in link.boxes]
+        colours = [COLOURS[b.part] for b in piece.boxes]
     else:
-        merged = np.array(link.collision_boxes(), dtype=np.float64) * GRID  # (n, 2, 3)
+        merged = np.array(merge_boxes(boxes), dtype=np.float64) * GRID  # (n, 2, 3)
         half = ((merged[:, 1] - merged[:, 0]) / 2).tolist()
         centres = ((merged[:, 1] + merged[:, 0]) / 2).tolist()
         turns = [[0.0, 0.0, 0.0, 1.0]] * len(half)
@@ -134,8 +143,31 @@ def _visual(client: int, link: Link) -> int:
                                     physicsClientId=client)
 
 
+@dataclass(frozen=True)
+class BuiltRobot:
+    """A robot's multibody and how its pieces map to PyBullet.
+
+    Attributes
+    ----------
+    body : int
+        The body unique id.
+    plan : CollisionPlan
+        Its pieces and disabled collision pairs.
+    joints : tuple of int
+        PyBullet joint index of each servo, in joint order.
+    group_links : tuple of int
+        PyBullet link index of each rigid group's frame (-1 for the base).
+    """
+
+    body: int
+    plan: CollisionPlan
+    joints: tuple[int, ...]
+    group_links: tuple[int, ...]
+
+
 def build(client: int, realisation: Realisation, offset: np.ndarray, cache: ShapeCache,
-          visuals: bool = False) -> int:
+          visuals: bool = False, self_collision: str = MODULE_PAIRS,
+          layout: CollisionPlan | None = None) -> BuiltRobot:
     """Creates the robot's multibody.
 
     Parameters
@@ -150,19 +182,24 @@ def build(client: int, realisation: Realisation, offset: np.ndarray, cache: Shap
         The client's shape cache.
     visuals : bool
         Also give the links coloured visual shapes (for rendering; off for speed).
+    self_collision : str
+        A mode of :data:`~qdmod.robots.collision.SELF_COLLISION_MODES`.
+    layout : CollisionPlan, optional
+        The pieces and filter to build (default: ``plan(realisation, self_collision)``).
 
     Returns
     -------
-    int
-        The body unique id.
+    BuiltRobot
     """
-    links = realisation.links
-    shapes = [cache.get(shape_key(link)) for link in links]
-    inertials = [_inertial(link) for link in links]
-    vis = [_visual(client, link) if visuals else -1 for link in links]
+    if layout is None:
+        layout = plan(realisation, self_collision)
+    pieces = layout.pieces
+    shapes = [cache.get(shape_key(piece)) for piece in pieces]
+    inertials = [_inertial(piece) for piece in pieces]
+    vis = [_visual(client, piece) if visuals else -1 for piece in pieces]
     base_mass, base_com, base_q, _ = inertials[0]
-    world = Frame.translation(offset).compose(links[0].frame)
-    relative = [links[link.parent].frame.inverse().compose(link.frame) for link in links[1:]]
+    world = Frame.translation(offset).compose(pieces[0].frame)
+    relative = [pieces[q.parent].frame.inverse().compose(q.frame) for q in pieces[1:]]
     body = p.createMultiBody(
         baseMass=base_mass,
         baseCollisionShapeIndex=shapes[0],
@@ -178,10 +215,11 @@ def build(client: int, realisation: Realisation, offset: np.ndarray, cache: Shap
         linkOrientations=[list(f.quaternion()) for f in relative],
         linkInertialFramePositions=[i[1].tolist() for i in inertials[1:]],
         linkInertialFrameOrientations=[list(i[2]) for i in inertials[1:]],
-        linkParentIndices=[link.parent for link in links[1:]],  # 0 = base, i = link i - 1
-        linkJointTypes=[p.JOINT_REVOLUTE] * (len(links) - 1),
-        linkJointAxis=[[0.0, 0.0, 1.0]] * (len(links) - 1),
-        flags=p.URDF_USE_SELF_COLLISION,
+        linkParentIndices=[q.parent for q in pieces[1:]],  # 0 = base, i = link i - 1
+        linkJointTypes=[p.JOINT_REVOLUTE if q.revolute else p.JOINT_FIXED
+                        for q in pieces[1:]],
+        linkJointAxis=[[0.0, 0.0, 1.0]] * (len(pieces) - 1),
+        flags=layout.pybullet_flags,
         physicsClientId=client,
     )
     if body < 0:
@@ -189,10 +227,25 @@ def build(client: int, realisation: Realisation, offset: np.ndarray, cache: Shap
     for i, (_, _, _, moments) in enumerate(inertials):
         p.changeDynamics(body, i - 1, lateralFriction=FRICTION,
                          localInertiaDiagonal=moments.tolist(), physicsClientId=client)
-    for j in range(len(links) - 1):
+    joints = tuple(q - 1 for q in layout.joint_pieces)
+    for j in joints:
         p.changeDynamics(body, j, jointLowerLimit=-JOINT_LIMIT, jointUpperLimit=JOINT_LIMIT,
                          jointLimitForce=JOINT_LIMIT_FORCE, physicsClientId=client)
         p.setJointMotorControl2(body, j, p.POSITION_CONTROL, targetPosition=0.0,
                                 force=MAX_TORQUE, maxVelocity=MAX_VELOCITY,
                                 physicsClientId=client)
-    return body
+    for a, b in layout.disabled:
+        p.setCollisionFilterPair(body, body, a - 1, b - 1, 0, physicsClientId=client)
+    return BuiltRobot(body, layout, joints, tuple(q - 1 for q in layout.group_pieces))
+
+
+def forget_filters(client: int, built: BuiltRobot) -> None:
+    """Turns the robot's disabled collision pairs back on, once it is removed.
+
+    PyBullet keeps collision-filter rules by body id and link indices after the body is
+    gone, and gives the next body the same id: without this, the next robot would
+    inherit the rules.
+    """
+    for a, b in built.plan.disabled:
+        p.setCollisionFilterPair(built.body, built.body, a - 1, b - 1, 1,
+                                 physicsClientId=client)

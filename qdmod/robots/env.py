@@ -14,6 +14,7 @@ from qdmod.robots.encoding import MorphologyError, from_json
 from qdmod.robots.examples import two_servo_walker
 from qdmod.robots.modules import JOINT_LIMIT
 from qdmod.robots.morphology import MAX_MODULES, Morphology
+from qdmod.robots.physics import Physics
 from qdmod.robots.registration import ENV_ID
 from qdmod.robots.simulation import Robot, World, instability
 
@@ -69,6 +70,8 @@ class ModularRobotEnv(gym.Env):
         Size of rendered frames.
     terrain_params : dict, optional
         Dimensions overriding the terrain's defaults.
+    physics : Physics, optional
+        Simulator settings (:data:`~qdmod.robots.physics.DEFAULT_PHYSICS` by default).
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 30}
@@ -83,6 +86,7 @@ class ModularRobotEnv(gym.Env):
         width: int = 320,
         height: int = 240,
         terrain_params: dict[str, float] | None = None,
+        physics: Physics | None = None,
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} "
@@ -94,7 +98,7 @@ class ModularRobotEnv(gym.Env):
         self.max_joints = int(max_joints)
         self.render_mode = render_mode
         self.width, self.height = int(width), int(height)
-        self.world = World(terrain, **(terrain_params or {}))
+        self.world = World(terrain, physics=physics, **(terrain_params or {}))
         self.metadata = {**self.metadata,
                          "render_fps": round(1.0 / (self.world.timestep * frame_skip))}
         n = self.max_joints

@@ -7,13 +7,14 @@ from typing import Any
 
 import numpy as np
 
-from qdmod.checks import is_real
+from qdmod.checks import check_non_negative
 from qdmod.descriptor_space import DescriptorSpace
 from qdmod.individuals import FAILED
 from qdmod.robots.encoding import MorphologyError, from_json, validate
 from qdmod.robots.morphology import MAX_DEPTH, MAX_MODULES, Morphology
 from qdmod.robots.operators import MorphologyRepresentation
-from qdmod.robots.simulation import TIMESTEP, SimulationResult, World, simulate
+from qdmod.robots.physics import DEFAULT_PHYSICS, LEGACY_PHYSICS, Physics, physics_of_task
+from qdmod.robots.simulation import SimulationResult, World, simulate
 from qdmod.robots.terrains import Terrain, make_terrain
 from qdmod.task import Evaluations, Task
 
@@ -62,8 +63,10 @@ class Locomotion(Task):
     terrain : {"flat", "wall", "ripple"}
     sim_seconds, warmup_seconds : float
         Measured and warm-up durations (s).
-    timestep : float
-        Physics step (s), 1/240 by default.
+    physics : Physics, optional
+        Simulator settings (time step, solver, self-collision);
+        :data:`~qdmod.robots.physics.DEFAULT_PHYSICS` by default. Recorded in the run's
+        config, so runs under different physics are never pooled.
     p_morph, p_ctrl, sigma, max_modules, max_depth
         The representation's parameters (see :class:`MorphologyRepresentation`); the
         paper's values per strategy are in :data:`PAPER_REPRESENTATION`.
@@ -78,7 +81,7 @@ class Locomotion(Task):
         terrain: str = "flat",
         sim_seconds: float = 20.0,
         warmup_seconds: float = 2.0,
-        timestep: float = TIMESTEP,
+        physics: Physics | None = None,
         *,
         p_morph: float = 0.2,
         p_ctrl: float = 1.0,
@@ -88,12 +91,11 @@ class Locomotion(Task):
         terrain_params: dict[str, float] | None = None,
     ) -> None:
         for label, value in (("sim_seconds", sim_seconds), ("warmup_seconds", warmup_seconds)):
-            if not (is_real(value) and np.isfinite(value) and value >= 0):
-                raise ValueError(f"{label} must be a finite number of seconds >= 0, "
-                                 f"got {value!r}")
-        if not (is_real(timestep) and 0 < timestep <= 0.1):
-            raise ValueError(f"timestep must be a number of seconds in (0, 0.1], "
-                             f"got {timestep!r}")
+            check_non_negative(f"{label} (seconds)", value)
+        if physics is None:
+            physics = DEFAULT_PHYSICS
+        if not isinstance(physics, Physics):
+            raise TypeError(f"physics must be a qdmod.robots.Physics, got {physics!r}")
         if not isinstance(terrain, str | Terrain):
             raise TypeError(f"terrain must be a terrain name ('flat', 'wall' or 'ripple') "
                             f"or a Terrain, got {terrain!r}")
@@ -105,7 +107,7 @@ class Locomotion(Task):
         self.terrain = terrain
         self.sim_seconds = float(sim_seconds)
         self.warmup_seconds = float(warmup_seconds)
-        self.timestep = float(timestep)
+        self.physics = physics
         self.terrain_params = dict(terrain_params or {})
         self.representation = MorphologyRepresentation(
             p_morph=p_morph, p_ctrl=p_ctrl, sigma=sigma, max_modules=max_modules,
@@ -128,10 +130,15 @@ class Locomotion(Task):
         return cls(terrain, **{**PAPER_REPRESENTATION[name], **kwargs})
 
     @property
+    def timestep(self) -> float:
+        """Physics step (s) of :attr:`physics`."""
+        return self.physics.timestep
+
+    @property
     def world(self) -> World:
         """This process's World (built on first use, then kept)."""
         if self._world is None:
-            self._world = World(self.terrain, timestep=self.timestep, **self.terrain_params)
+            self._world = World(self.terrain, physics=self.physics, **self.terrain_params)
         return self._world
 
     def simulate(self, genome: Morphology, record_every: int | None = None) -> SimulationResult:
@@ -180,7 +187,7 @@ class Locomotion(Task):
             "terrain_params": self.terrain_params,
             "sim_seconds": self.sim_seconds,
             "warmup_seconds": self.warmup_seconds,
-            "timestep": self.timestep,
+            "physics": self.physics.config(),
             "p_morph": self.representation.p_morph,
             "p_ctrl": self.representation.p_ctrl,
             "sigma": self.representation.sigma,
@@ -190,14 +197,26 @@ class Locomotion(Task):
 
     @classmethod
     def from_config(cls, config: dict[str, Any]) -> Locomotion:
-        """The task a run recorded with :meth:`config`."""
+        """The task a run recorded with :meth:`config`.
+
+        A config without ``physics`` is from qdmod 0.1, which recorded only the time
+        step: it gets :data:`~qdmod.robots.physics.LEGACY_PHYSICS` with that step.
+        """
         params = {k: v for k, v in config.items() if k != "name"}
+        params["physics"] = physics_of_task(params)
+        params.pop("timestep", None)
         return cls(params.pop("terrain", "flat"), **params)
 
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
         state["_world"] = None  # each process builds its own
         return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        if "physics" not in state:  # pickled by qdmod 0.1: it simulated the legacy way
+            timestep = state.pop("timestep", LEGACY_PHYSICS.timestep)
+            state["physics"] = Physics.from_config(None, timestep)
+        self.__dict__.update(state)
 
     def close(self) -> None:
         """Closes this process's World (a new one is made if the task is used again)."""
@@ -210,7 +229,7 @@ class Locomotion(Task):
                 f"warmup_seconds={self.warmup_seconds})")
 
 
-_WORLDS: dict[str, World] = {}
+_WORLDS: dict[tuple[str, Physics], World] = {}
 
 
 def evaluate(
@@ -219,12 +238,13 @@ def evaluate(
     sim_seconds: float = 20.0,
     warmup_seconds: float = 2.0,
     record_every: int | None = None,
+    physics: Physics | None = None,
     **terrain_params: float,
 ) -> SimulationResult:
     """Evaluates one robot (a Morphology, its JSON text or its JSON dict).
 
-    Worlds are kept per terrain configuration in this process, so repeated calls cost
-    only the simulation.
+    Worlds are kept per terrain configuration and physics in this process, so repeated
+    calls cost only the simulation.
     """
     if isinstance(morphology, dict):
         morphology = json.dumps(morphology)
@@ -233,8 +253,9 @@ def evaluate(
     if not isinstance(morphology, Morphology):
         raise MorphologyError(f"expected a Morphology or its JSON, got {type(morphology).__name__}")
     validate(morphology, max_modules=None, max_depth=None)
-    key = json.dumps([terrain, sorted(terrain_params.items())])
+    physics = DEFAULT_PHYSICS if physics is None else physics
+    key = (json.dumps([terrain, sorted(terrain_params.items())]), physics)
     if key not in _WORLDS:
-        _WORLDS[key] = World(terrain, **terrain_params)
+        _WORLDS[key] = World(terrain, physics=physics, **terrain_params)
     return simulate(_WORLDS[key], morphology, sim_seconds, warmup_seconds,
                     record_every=record_every)

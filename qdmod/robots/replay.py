@@ -14,6 +14,7 @@ import pybullet as p
 from PIL import Image
 
 from qdmod.robots.morphology import Morphology
+from qdmod.robots.physics import Physics
 from qdmod.robots.simulation import Robot, SimulationResult, World, simulate
 
 
@@ -51,12 +52,14 @@ def render_frames(
     width: int = 480,
     height: int = 360,
     terrain_params: dict[str, float] | None = None,
+    physics: Physics | None = None,
 ) -> tuple[list[np.ndarray], SimulationResult]:
-    """Frames of the robot's evaluation at ``fps`` frames per simulated second."""
+    """Frames of the robot's evaluation at ``fps`` frames per simulated second, under
+    ``physics`` (a run's own settings; the default ones if None)."""
     if not (isinstance(fps, int) and 1 <= fps <= 240):
         raise ValueError(f"fps must be an int in [1, 240], got {fps!r}")
     frames: list[np.ndarray] = []
-    with World(terrain, **(terrain_params or {})) as world:
+    with World(terrain, physics=physics, **(terrain_params or {})) as world:
         every = max(1, round(1.0 / (world.timestep * fps)))
 
         def grab(robot: Robot, k: int) -> None:

@@ -31,10 +31,10 @@ and in a fresh process, and two Worlds stepped in turn.
 
 Solver settings
 ---------------
-Time step 1/240 s and gravity -9.81 m/s^2 as in the paper. Contact ERP is
-:data:`CONTACT_ERP` (positive: penetrations are pushed out, nothing sinks).
-``numSolverIterations`` is :data:`SOLVER_ITERATIONS` (see there why) and cone friction
-is off (Bullet's plain two-direction friction, cheaper in the solver).
+Gravity -9.81 m/s^2; everything else that changes a result (time step, solver
+iterations and residual, friction model, contact ERP, self-collision mode) is the
+World's :class:`~qdmod.robots.physics.Physics`, recorded by every run. The defaults and
+the study behind them are in ``docs/robot-benchmark.md``.
 """
 
 from __future__ import annotations
@@ -48,38 +48,26 @@ from typing import Any
 import numpy as np
 import pybullet as p
 
-from qdmod.robots.builder import ShapeCache, build
+from qdmod.robots.builder import BuiltRobot, ShapeCache, build, forget_filters
 from qdmod.robots.controller import targets as wave_targets
 from qdmod.robots.geometry import Realisation, realise
 from qdmod.robots.modules import MAX_TORQUE, RECT_BOX
 from qdmod.robots.morphology import Morphology
+from qdmod.robots.physics import DEFAULT_PHYSICS, Physics
 from qdmod.robots.terrains import Terrain, make_terrain
 
-#: Physics time step (s).
-TIMESTEP = 1.0 / 240.0
 #: Gravity along Z (m/s^2).
 GRAVITY = -9.81
-#: Contact error reduction (PyBullet's default 0.08 made explicit; the original
-#: framework's 0 let robots sink into the ground).
-CONTACT_ERP = 0.08
-#: Constraint-solver iterations per step (PyBullet's default is 50). The solver is most
-#: of the cost of a step for these robots (PyBullet does not warm-start multibody
-#: contacts, so every step starts from zero impulses). Measured on two sets of 60 random
-#: robots of 5 to 20 modules, 20 s on flat ground (``benchmarks/bench_robot_eval.py
-#: --solver-study``): with 20 iterations the fitnesses rank against 50 iterations with
-#: Spearman 0.87 and 0.93, where 100 against 50 gives 0.93 and 0.96 (these robots are
-#: chaotic: any solver change reorders them a little); the mean fitness is 4-10 % above
-#: 50's (100 differs from 50 by 5-9 %); resting penetration (1e-5 m), joint-limit
-#: overshoot (0.005 rad) and the test walker (0.68 m against 0.69 m) are unchanged.
-#: With 10 iterations the mean fitness rises by 40 % (spurious motion from unconverged
-#: contacts), the rank correlation falls to 0.71 and the overshoot doubles. 20 costs
-#: about 30 % less per step than 50.
-SOLVER_ITERATIONS = 20
 #: Fastest plausible root speed (m/s). A servo turns at most 6.2 rad/s and a depth-4
 #: tree reaches at most about 0.6 m from any joint, so even four joints adding up move
 #: the root relative to the robot's centre of mass at under 4 * 6.2 * 0.6 = 15 m/s;
 #: gravity adds under 2 m/s over these terrains. Anything faster is an explosion.
 MAX_ROOT_SPEED = 20.0
+#: Deepest contact penetration (m) a robot may reach, against itself or the terrain.
+#: Resting contacts penetrate by well under a millimetre and a servo pressing a
+#: module against another by a few; deeper than this, boxes are inside each other
+#: and the contact solver would push them apart explosively.
+MAX_PENETRATION = 0.02
 #: Robots added between two rebuilds of a World (see :meth:`World.rebuild`).
 REBUILD_EVERY = 1000
 #: Steps between two explosion / escape checks (0.1 s).
@@ -98,10 +86,8 @@ class World:
     ----------
     terrain : str or Terrain
         A terrain or its kind name ("flat", "wall", "ripple").
-    timestep : float
-        Physics step (s).
-    solver_iterations : int
-        ``numSolverIterations`` of the constraint solver.
+    physics : Physics, optional
+        Simulator settings (:data:`~qdmod.robots.physics.DEFAULT_PHYSICS` if None).
     rebuild_every : int
         Rebuild the world (:meth:`rebuild`) before adding a robot once this many robots
         have been added since the last build and none is left in the world.
@@ -113,6 +99,7 @@ class World:
     client : int
         The PyBullet client id (-1 once closed).
     terrain : Terrain
+    physics : Physics
     terrain_bodies : list of int
         Static bodies of the terrain, the ground plane first.
     shapes : ShapeCache
@@ -125,18 +112,17 @@ class World:
         Times the world was rebuilt.
     """
 
-    def __init__(self, terrain: str | Terrain = "flat", timestep: float = TIMESTEP,
-                 solver_iterations: int = SOLVER_ITERATIONS, rebuild_every: int = REBUILD_EVERY,
-                 **terrain_params: float) -> None:
-        if not (isinstance(timestep, int | float) and 0 < timestep <= 0.1):
-            raise ValueError(f"timestep must be in (0, 0.1] s, got {timestep!r}")
-        for name, value in (("solver_iterations", solver_iterations),
-                            ("rebuild_every", rebuild_every)):
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"{name} must be a positive int, got {value!r}")
+    def __init__(self, terrain: str | Terrain = "flat", physics: Physics | None = None,
+                 rebuild_every: int = REBUILD_EVERY, **terrain_params: float) -> None:
+        if physics is None:
+            physics = DEFAULT_PHYSICS
+        if not isinstance(physics, Physics):
+            raise TypeError(f"physics must be a Physics, got {physics!r}")
+        if isinstance(rebuild_every, bool) or not isinstance(rebuild_every, int) \
+                or rebuild_every < 1:
+            raise ValueError(f"rebuild_every must be a positive int, got {rebuild_every!r}")
         self.terrain = make_terrain(terrain, **terrain_params)
-        self.timestep = float(timestep)
-        self.solver_iterations = solver_iterations
+        self.physics = physics
         self.rebuild_every = rebuild_every
         self.client = p.connect(p.DIRECT)
         if self.client < 0:
@@ -146,18 +132,17 @@ class World:
         self.rebuilds = 0
         self._setup()
 
+    @property
+    def timestep(self) -> float:
+        """Physics step (s)."""
+        return self.physics.timestep
+
     def _setup(self) -> None:
         """Configures the (empty) client and builds the terrain."""
         c = self.client
-        p.setTimeStep(self.timestep, physicsClientId=c)
         p.setGravity(0.0, 0.0, GRAVITY, physicsClientId=c)
-        p.setPhysicsEngineParameter(
-            numSolverIterations=self.solver_iterations,
-            contactERP=CONTACT_ERP,
-            enableConeFriction=0,
-            deterministicOverlappingPairs=1,
-            physicsClientId=c,
-        )
+        p.setPhysicsEngineParameter(**self.physics.engine_parameters(),
+                                    deterministicOverlappingPairs=1, physicsClientId=c)
         self.terrain_bodies = self.terrain.build(c)
         self.shapes = ShapeCache(c)
         self._added = 0
@@ -177,7 +162,8 @@ class World:
         self._setup()
         self.rebuilds += 1
 
-    def add(self, robot: Morphology | Realisation, visuals: bool = False) -> Robot:
+    def add(self, robot: Morphology | Realisation, visuals: bool = False,
+            shift: tuple[float, float] = (0.0, 0.0)) -> Robot:
         """Builds a robot at the terrain's spawn pose and returns its handle.
 
         Parameters
@@ -186,15 +172,19 @@ class World:
             A genome (realised here) or an existing realisation.
         visuals : bool
             Give the robot coloured visual shapes, for rendering.
+        shift : tuple of float
+            Horizontal offset (m) of the spawn point, to probe how much a result depends
+            on its exact start (:mod:`qdmod.robots.audit`).
         """
         self._check_open()
         realisation = robot if isinstance(robot, Realisation) else realise(robot)
         if not self.robots and self._added >= self.rebuild_every:
             self.rebuild()
-        body = build(self.client, realisation, self.terrain.spawn_offset(), self.shapes,
-                     visuals)
+        spawn = self.terrain.spawn_offset() + np.array([shift[0], shift[1], 0.0])
+        built = build(self.client, realisation, spawn, self.shapes, visuals,
+                      self.physics.self_collision)
         self._added += 1
-        handle = Robot(self, body, realisation)
+        handle = Robot(self, built, realisation)
         self.robots.append(handle)
         return handle
 
@@ -238,15 +228,19 @@ class Robot:
     body : int
         PyBullet body unique id.
     joints : list of int
-        PyBullet joint indices, in joint order (``range(n_joints)``).
+        PyBullet joint indices of the servos, in joint order.
     realisation : Realisation
+    built : BuiltRobot
+        The multibody's pieces (PyBullet links) and disabled collision pairs.
     """
 
-    def __init__(self, world: World, body: int, realisation: Realisation) -> None:
+    def __init__(self, world: World, built: BuiltRobot, realisation: Realisation) -> None:
         self.world = world
-        self.body = body
+        self.built = built
+        self.body = body = built.body
         self.realisation = realisation
-        self.joints = list(range(len(realisation.links) - 1))
+        self.joints = list(built.joints)
+        self._group_links = [i for i in built.group_links[1:]]
         self._client = world.client
         self._forces = [MAX_TORQUE] * len(self.joints)
         com = p.getDynamicsInfo(body, -1, physicsClientId=self._client)[3:5]
@@ -318,8 +312,9 @@ class Robot:
         pos, orn = p.getBasePositionAndOrientation(self.body, physicsClientId=self._client)
         pos, orn = p.multiplyTransforms(pos, orn, *self._link_in_com)
         out[0, :3], out[0, 3:] = pos, orn
-        if self.joints:
-            states = p.getLinkStates(self.body, self.joints, computeForwardKinematics=True,
+        if self._group_links:
+            states = p.getLinkStates(self.body, self._group_links,
+                                     computeForwardKinematics=True,
                                      physicsClientId=self._client)
             for i, s in enumerate(states, start=1):
                 out[i, :3], out[i, 3:] = s[4], s[5]
@@ -329,6 +324,7 @@ class Robot:
         """Removes the robot from its world (nothing happens if it is gone already)."""
         if self.body >= 0 and self.world.client >= 0:
             p.removeBody(self.body, physicsClientId=self._client)
+            forget_filters(self._client, self.built)
         if self in self.world.robots:
             self.world.robots.remove(self)
         self.body = -1
@@ -385,7 +381,8 @@ def instability(robot: Robot, terrain: Terrain) -> str | None:
 
     Checks, on the root: a non-finite position or velocity, a speed above
     :data:`MAX_ROOT_SPEED`, a position outside the terrain area
-    (:meth:`Terrain.contains`).
+    (:meth:`Terrain.contains`); and on the robot's contacts, a penetration deeper than
+    :data:`MAX_PENETRATION` (modules inside each other or inside the terrain).
     """
     pos, vel, ang = robot._root_state()
     if not math.isfinite(sum(pos) + sum(vel) + sum(ang)):   # NaN and inf propagate
@@ -398,6 +395,13 @@ def instability(robot: Robot, terrain: Terrain) -> str | None:
         return (f"root left the terrain area at ({pos[0]:.3g}, {pos[1]:.3g}, {pos[2]:.3g}) m "
                 f"(|x|, |y| <= {terrain.extent} m, z in [{terrain.floor:.3g} - margin, "
                 f"{terrain.top:.3g} + margin])")
+    contacts = p.getContactPoints(bodyA=robot.body, physicsClientId=robot._client)
+    if contacts:
+        deepest = min(contacts, key=lambda c: c[8])
+        if -deepest[8] > MAX_PENETRATION:
+            what = ("two of its links" if deepest[2] == robot.body else "the terrain")
+            return (f"the robot penetrates {what} by {-1e3 * deepest[8]:.0f} mm, more than "
+                    f"the {1e3 * MAX_PENETRATION:.0f} mm a contact can recover from")
     return None
 
 
@@ -410,7 +414,8 @@ def _steps(seconds: float, timestep: float, name: str) -> int:
 def simulate(world: World, morphology: Morphology | Realisation, sim_seconds: float = 20.0,
              warmup_seconds: float = 2.0, record_every: int | None = None,
              on_step: Callable[[Robot, int], None] | None = None,
-             visuals: bool = False) -> SimulationResult:
+             visuals: bool = False, shift: tuple[float, float] = (0.0, 0.0)
+             ) -> SimulationResult:
     """Evaluates one robot: warm-up, then the measured period, then removal.
 
     The controllers run from ``t = 0``: the target of step ``k`` is the wave at
@@ -432,6 +437,8 @@ def simulate(world: World, morphology: Morphology | Realisation, sim_seconds: fl
         change the state, for instance apply forces).
     visuals : bool
         Give the robot visual shapes (for rendering; they do not change the physics).
+    shift : tuple of float
+        Horizontal offset (m) of the spawn point (see :meth:`World.add`).
     """
     if record_every is not None and not (isinstance(record_every, int) and record_every > 0):
         raise ValueError(f"record_every must be a positive int or None, got {record_every!r}")
@@ -439,7 +446,7 @@ def simulate(world: World, morphology: Morphology | Realisation, sim_seconds: fl
     dt = world.timestep
     n_warm = _steps(warmup_seconds, dt, "warmup_seconds")
     n_total = n_warm + _steps(sim_seconds, dt, "sim_seconds")
-    robot = world.add(morphology, visuals=visuals)
+    robot = world.add(morphology, visuals=visuals, shift=shift)
     realisation = robot.realisation
     world.evaluations += 1
     t = np.arange(n_total, dtype=np.float64) * dt

@@ -44,21 +44,24 @@ SIZE_OPTIONS: dict[str, tuple[str, dict[str, Any]]] = {
         "type": _positive_int, "help": "sphere: iterations of 540 solutions"}),
     "robots": ("--robots", {
         "type": _positive_int,
-        "help": "robot: random robots per size and terrain; parallel: robots per batch"}),
+        "help": "robot: random robots per size and terrain; physics: random robots "
+                "audited; parallel: robots per batch"}),
     "sim_seconds": ("--sim-seconds", {
         "type": _positive_seconds,
-        "help": "robot, lineage, rerun, parallel: measured seconds of each evaluation"}),
+        "help": "robot, physics, lineage, rerun, parallel: measured seconds of each "
+                "evaluation (physics: of the evolved elites')"}),
     "evaluations": ("--evaluations", {
         "type": _positive_int,
-        "help": "lineage, rerun: robots per run; ancestry: evaluations of the arm run"}),
+        "help": "lineage, rerun: robots per run; physics: evaluations of the MAP-Elites "
+                "run; ancestry: evaluations of the arm run"}),
     "repeats": ("--repeats", {
         "type": _positive_int,
         "help": "every part: repeats (robot: each robot's best of this many)"}),
     "terrains": ("--terrains", {
         "nargs": "+", "choices": ("flat", "wall", "ripple"), "help": "robot: terrains"}),
     "cases": ("--cases", {
-        "nargs": "+", "choices": ("2", "5", "10", "20", "10/5"),
-        "help": "robot: robots of this many modules (10/5: 10 modules, 5 servos)"}),
+        "nargs": "+", "choices": ("2/1", "5/2", "10/5", "20/10"),
+        "help": "robot: robots realising MODULES/SERVOS modules and servos"}),
 }
 
 

@@ -101,6 +101,15 @@ def _parallel(s: Sizes) -> list[Measurement]:
     return parallel_measurements(parallel_runs(s["robots"], s["sim_seconds"], s["repeats"]))
 
 
+def _physics(s: Sizes) -> list[Measurement]:
+    from qdmod.bench.perf.exploits import exploit_measurements, exploit_table
+
+    return exploit_measurements(exploit_table(robots=s["robots"], evaluations=s["evaluations"],
+                                              sim_seconds=s["sim_seconds"], top=s["top"],
+                                              seed=s["seed"]),
+                                sim_seconds=s["sim_seconds"])
+
+
 def _ancestry(s: Sizes) -> list[Measurement]:
     from qdmod.bench.perf.ancestry import ancestry_figures, ancestry_measurements
 
@@ -111,9 +120,13 @@ def _ancestry(s: Sizes) -> list[Measurement]:
 #: The parts, in the order they run.
 PARTS: dict[str, Part] = {part.name: part for part in (
     Part("robot", "robot evaluation cost per robot size and terrain", _robot,
-         {"terrains": ["flat", "wall", "ripple"], "cases": ["2", "5", "10", "20", "10/5"],
-          "robots": 5, "sim_seconds": 20.0, "repeats": 2, "seed": 0},
-         {"robots": 2, "sim_seconds": 5.0, "repeats": 1}),
+         {"terrains": ["flat", "wall", "ripple"], "cases": ["2/1", "5/2", "10/5", "20/10"],
+          "robots": 10, "sim_seconds": 20.0, "repeats": 2, "seed": 0},
+         {"terrains": ["flat"], "cases": ["10/5"], "repeats": 1}),
+    Part("physics", "exploit checks (still robots, interpenetration, joint limits, "
+         "converged fitness) of random robots and of evolved elites", _physics,
+         {"robots": 12, "evaluations": 800, "sim_seconds": 8.0, "top": 10, "seed": 0},
+         {"robots": 3, "evaluations": 120, "sim_seconds": 3.0, "top": 3}),
     Part("sphere", "qdmod MAP-Elites against a raw pyribs loop on the 100-D sphere", _sphere,
          {"iterations": 1000, "repeats": 3, "seed": 1},
          {"iterations": 200, "repeats": 1}),

@@ -46,8 +46,51 @@ def random_tree(rng: np.random.Generator, size: int,
     return morphology
 
 
+def realised_robot(rng: np.random.Generator, modules: int, servos: int,
+                   attempts: int = 50) -> Morphology:
+    """A random robot whose realisation has exactly ``modules`` modules, ``servos`` servos.
+
+    The non-root modules' kinds are shuffled; each is added at a random free site, of
+    random rotation and (servos) random controller, and kept only if it is realised;
+    a module that finds no place in ``attempts`` tries restarts the robot.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        The source of randomness.
+    modules, servos : int
+        Realised module count (the root included) and how many of them are servos.
+
+    Returns
+    -------
+    Morphology
+    """
+    if not 0 <= servos < modules:
+        raise ValueError(f"need 0 <= servos < modules, got {servos} servos of {modules}")
+    while True:
+        kinds = ["servo"] * servos + ["rect"] * (modules - 1 - servos)
+        rng.shuffle(kinds)
+        morphology = Morphology()
+        for kind in kinds:
+            for _ in range(attempts):
+                sites = morphology.sites()
+                site = sites[rng.integers(len(sites))]
+                controller = None
+                if kind == "servo":
+                    controller = WaveController(*[rng.uniform(*BOUNDS[n]) for n in PARAMETERS])
+                site.parent.children[site.face] = Module(kind, int(rng.integers(4)), controller)
+                if not realise(morphology).unrealised:
+                    break
+                del site.parent.children[site.face]
+            else:
+                break
+        else:
+            return morphology
+
+
 def ten_five(rng: np.random.Generator) -> Morphology:
-    """A random 10-module robot whose realisation has exactly 5 Rects and 5 servos.
+    """A random robot that realises 10 modules, 5 of them servos (see
+    :func:`realised_robot`).
 
     Parameters
     ----------
@@ -57,23 +100,22 @@ def ten_five(rng: np.random.Generator) -> Morphology:
     Returns
     -------
     Morphology
-        The first grown tree whose realised counts are (5, 5).
     """
-    while True:
-        kinds = ["servo"] * 5 + ["rect"] * 4
-        rng.shuffle(kinds)
-        morphology = random_tree(rng, 10, kinds)
-        if realise(morphology).counts == (5, 5):
-            return morphology
+    return realised_robot(rng, 10, 5)
 
 
-#: The robot cases of the evaluation-cost benchmark: key -> (label, maker).
+def _case(modules: int, servos: int) -> tuple[str, Callable[[np.random.Generator], Morphology]]:
+    return (f"{modules} modules, {servos} servo{'s' if servos != 1 else ''} (realised)",
+            lambda rng: realised_robot(rng, modules, servos))
+
+
+#: The robot cases of the evaluation-cost benchmark, by *realised* module and servo
+#: counts: key "modules/servos" -> (label, maker).
 CASES: dict[str, tuple[str, Callable[[np.random.Generator], Morphology]]] = {
-    **{str(n): (f"{n} modules", lambda rng, n=n: random_tree(rng, n)) for n in (2, 5, 10, 20)},
-    "10/5": ("10 mod / 5 servos", ten_five),
+    key: _case(*map(int, key.split("/"))) for key in ("2/1", "5/2", "10/5", "20/10")
 }
-
-
+#: The case the physics-step target applies to.
+TARGET_CASE = "10/5"
 def case_robots(cases: list[str], robots: int, seed: int) -> dict[str, list[Morphology]]:
     """``robots`` random morphologies of each case, the same whichever cases are asked.
 

@@ -29,9 +29,10 @@ import pandas as pd
 import pybullet as p
 
 from qdmod.bench.perf.measurement import Measurement, at_most
-from qdmod.bench.perf.random_robots import CASES, case_robots
+from qdmod.bench.perf.random_robots import CASES, TARGET_CASE, case_robots
 from qdmod.robots.morphology import Morphology
-from qdmod.robots.simulation import SOLVER_ITERATIONS, SimulationResult, World, simulate
+from qdmod.robots.physics import DEFAULT_PHYSICS, Physics
+from qdmod.robots.simulation import SimulationResult, World, simulate
 
 #: Targets (one core): microseconds per physics step of 10-module / 5-servo robots
 #: per terrain, reset time (ms) and Python overhead (fraction).
@@ -161,9 +162,9 @@ def summarise(terrain: str, case: str, timings: Sequence[Timing]) -> dict:
 
 
 def robot_eval_rows(terrains: Sequence[str] = ("flat", "wall", "ripple"),
-                    cases: Sequence[str] = ("2", "5", "10", "20", "10/5"),
-                    robots: int = 5, sim_seconds: float = 20.0, repeat: int = 2,
-                    seed: int = 0, solver_iterations: int = SOLVER_ITERATIONS
+                    cases: Sequence[str] = tuple(CASES),
+                    robots: int = 10, sim_seconds: float = 20.0, repeat: int = 2,
+                    seed: int = 0, physics: Physics = DEFAULT_PHYSICS
                     ) -> Iterator[dict]:
     """The timing table, one row per terrain and robot case, as each is measured.
 
@@ -172,8 +173,8 @@ def robot_eval_rows(terrains: Sequence[str] = ("flat", "wall", "ripple"),
     terrains : sequence of str
         Terrains, one World each.
     cases : sequence of str
-        Keys of :data:`qdmod.bench.perf.random_robots.CASES` ("2", "5", "10", "20"
-        modules, or "10/5": 10 modules of which 5 realised servos).
+        Keys of :data:`qdmod.bench.perf.random_robots.CASES`: "modules/servos" as
+        realised ("2/1", "5/2", "10/5", "20/10").
     robots : int
         Random robots per case (the same on every terrain).
     sim_seconds : float
@@ -182,8 +183,8 @@ def robot_eval_rows(terrains: Sequence[str] = ("flat", "wall", "ripple"),
         Each robot's figures are from the fastest of this many evaluations.
     seed : int
         Seed of the random robots.
-    solver_iterations : int
-        ``numSolverIterations`` of the Worlds.
+    physics : Physics
+        The Worlds' simulator settings.
 
     Yields
     ------
@@ -193,12 +194,12 @@ def robot_eval_rows(terrains: Sequence[str] = ("flat", "wall", "ripple"),
     """
     robot_sets = case_robots(list(cases), robots, seed)
     for terrain in terrains:
-        world = World(terrain, solver_iterations=solver_iterations)
+        world = World(terrain, physics=physics)
         try:
             for case, morphologies in robot_sets.items():
                 timings = [time_robot(world, m, sim_seconds, repeat) for m in morphologies]
                 yield {**summarise(terrain, case, timings), "sim_seconds": sim_seconds,
-                       "repeat": repeat, "solver_iterations": solver_iterations}
+                       "repeat": repeat, "solver_iterations": physics.solver_iterations}
         finally:
             world.close()
 
@@ -230,7 +231,7 @@ def robot_eval_measurements(rows: Sequence[dict]) -> list[Measurement]:
         Evaluation wall time (s), physics step (µs/step), reset (ms) and Python overhead
         (%) of every row.
     """
-    target_case = CASES["10/5"][0]
+    target_case = CASES[TARGET_CASE][0]
     out = []
     for row in rows:
         judged = row["case"] == target_case

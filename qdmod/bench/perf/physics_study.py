@@ -1,0 +1,199 @@
+"""The study behind the default physics settings: cost and exploit checks per candidate.
+
+For each candidate :class:`~qdmod.robots.physics.Physics`:
+
+* its cost: microseconds inside ``stepSimulation`` per 1/240 s of simulated time, on
+  random robots that realise 10 modules with 5 servos, 20 + 2 s on flat ground, the
+  candidates timed in turn on each robot (so a noisy neighbour slows them alike);
+* its exploit checks (:mod:`qdmod.bench.perf.exploits`): random robots, and the best
+  robots of a MAP-Elites run *evolved under that candidate*, since evolution finds
+  exactly the robots a setting gets wrong.
+
+``python benchmarks/bench_physics_study.py`` prints the table that
+``docs/robot-benchmark.md`` quotes.
+"""
+
+from __future__ import annotations
+
+import statistics
+from collections.abc import Callable, Mapping
+
+import numpy as np
+import pandas as pd
+
+from qdmod.bench.perf.exploits import exploit_table
+from qdmod.bench.perf.random_robots import ten_five
+from qdmod.bench.perf.robot_eval import timed_simulate
+from qdmod.robots.audit import CHECKS
+from qdmod.robots.collision import LEGACY_LINKS, MODULE_PAIRS
+from qdmod.robots.physics import DEFAULT_PHYSICS, LEGACY_PHYSICS, Physics
+from qdmod.robots.simulation import World
+
+#: The candidates of the study, by label.
+CANDIDATES: dict[str, Physics] = {
+    "qdmod 0.1: 20 it, parent links excluded": LEGACY_PHYSICS,
+    "20 it": Physics(solver_iterations=20, self_collision=MODULE_PAIRS),
+    "50 it, cone (the original framework's solver)": Physics(solver_iterations=50,
+                                                             cone_friction=True),
+    "100 it": Physics(solver_iterations=100),
+    "150 it, cone": Physics(solver_iterations=150, cone_friction=True),
+    "200 it": Physics(solver_iterations=200),
+    "200 it, cone": Physics(solver_iterations=200, cone_friction=True),
+    "400 it": Physics(solver_iterations=400),
+    "100 it, 1/480 s": Physics(solver_iterations=100, timestep=1 / 480),
+    "200 it, 1/480 s": Physics(solver_iterations=200, timestep=1 / 480),
+}
+
+
+def step_costs(candidates: Mapping[str, Physics], robots: int = 10,
+               sim_seconds: float = 20.0, seed: int = 0) -> pd.DataFrame:
+    """Physics cost per candidate on 10-module / 5-servo robots, candidates interleaved.
+
+    Parameters
+    ----------
+    candidates : mapping of str to Physics
+    robots : int
+        Random robots realising 10 modules with 5 servos.
+    sim_seconds : float
+        Measured time of each evaluation (s), after a 2 s warm-up.
+    seed : int
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per candidate: ``label``, ``us_per_step`` (median over robots of the
+        time inside ``stepSimulation`` per 1/240 s simulated) and ``eval_s`` (median
+        evaluation wall time).
+    """
+    rng = np.random.default_rng([seed, 4])
+    bodies = [ten_five(rng) for _ in range(robots)]
+    worlds = {label: World("flat", physics=physics) for label, physics in candidates.items()}
+    per_step: dict[str, list[float]] = {label: [] for label in candidates}
+    wall: dict[str, list[float]] = {label: [] for label in candidates}
+    try:
+        for body in bodies:
+            for label, world in worlds.items():
+                seconds, inside, _ = timed_simulate(world, body, sim_seconds)
+                simulated_steps = (sim_seconds + 2.0) * 240
+                per_step[label].append(inside / simulated_steps * 1e6)
+                wall[label].append(seconds)
+    finally:
+        for world in worlds.values():
+            world.close()
+    return pd.DataFrame([{"label": label, "us_per_step": statistics.median(per_step[label]),
+                          "eval_s": statistics.median(wall[label])} for label in candidates])
+
+
+#: Collision plans compared by :func:`plan_costs`: label -> ``plan`` keyword arguments.
+PLANS: dict[str, dict] = {
+    "qdmod: pieces merged, pairs pruned": {},
+    "pairs not pruned": {"prune": False},
+    "one piece per box": {"merge": False},
+    "one piece per box, pairs not pruned": {"prune": False, "merge": False},
+    "qdmod 0.1: one link per rigid group, parent links excluded": {"mode": LEGACY_LINKS},
+}
+
+
+def _stepped_cost(world: World, morphology, layout, steps: int) -> float:
+    """Seconds inside ``stepSimulation`` over ``steps`` steps of the robot built from
+    ``layout``, its controllers running."""
+    import time
+
+    import pybullet as p
+
+    from qdmod.robots.builder import build, forget_filters
+    from qdmod.robots.controller import targets as wave_targets
+    from qdmod.robots.geometry import realise
+
+    realisation = realise(morphology)
+    built = build(world.client, realisation, world.terrain.spawn_offset(), world.shapes,
+                  layout=layout(realisation))
+    client, joints = world.client, list(built.joints)
+    forces = [1.8] * len(joints)
+    t = np.arange(steps, dtype=np.float64) * world.timestep
+    targets = wave_targets(realisation.controllers, t[:, None]).tolist()
+    inside = 0.0
+    try:
+        for k in range(steps):
+            if joints:
+                p.setJointMotorControlArray(built.body, joints, p.POSITION_CONTROL,
+                                            targetPositions=targets[k], forces=forces,
+                                            physicsClientId=client)
+            start = time.perf_counter()
+            p.stepSimulation(physicsClientId=client)
+            inside += time.perf_counter() - start
+    finally:
+        p.removeBody(built.body, physicsClientId=client)
+        forget_filters(client, built)
+    return inside
+
+
+def plan_costs(robots: int = 10, sim_seconds: float = 20.0, seed: int = 0,
+               physics: Physics = DEFAULT_PHYSICS) -> pd.DataFrame:
+    """Physics cost of the collision plans of :data:`PLANS`, interleaved per robot.
+
+    Pruning and merging change no contact (pruned pairs never come within Bullet's
+    contact distance; merged boxes are the same solid), only the work of a step.
+
+    Returns
+    -------
+    pandas.DataFrame
+        ``label``, ``pieces`` (mean PyBullet links per robot) and ``us_per_step``
+        (median over robots, per 1/240 s simulated).
+    """
+    from qdmod.robots.collision import MODULE_PAIRS, plan
+    from qdmod.robots.geometry import realise
+
+    rng = np.random.default_rng([seed, 4])
+    bodies = [ten_five(rng) for _ in range(robots)]
+    steps = round((sim_seconds + 2.0) / physics.timestep)
+    costs: dict[str, list[float]] = {label: [] for label in PLANS}
+    pieces: dict[str, list[int]] = {label: [] for label in PLANS}
+    with World("flat", physics=physics) as world:
+        for body in bodies:
+            for label, options in PLANS.items():
+                options = {"mode": MODULE_PAIRS, **options}
+
+                def layout(realisation, options=options):
+                    return plan(realisation, **options)
+
+                pieces[label].append(len(layout(realise(body)).pieces))
+                seconds = _stepped_cost(world, body, layout, steps)
+                costs[label].append(seconds / ((sim_seconds + 2.0) * 240) * 1e6)
+    return pd.DataFrame([{"label": label, "pieces": float(np.mean(pieces[label])),
+                          "us_per_step": statistics.median(costs[label])} for label in PLANS])
+
+
+def physics_study(candidates: Mapping[str, Physics] | None = None, robots: int = 12,
+                  evaluations: int = 800, sim_seconds: float = 8.0, top: int = 10,
+                  seed: int = 11, runs: int = 1, cost_robots: int = 10,
+                  on_candidate: Callable[[str, pd.DataFrame], None] | None = None
+                  ) -> pd.DataFrame:
+    """Cost and exploit checks of every candidate (see the module docstring).
+
+    ``on_candidate(label, audit table)`` is called as each candidate is done.
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per candidate: ``label``, the settings, ``us_per_step``, ``eval_s`` and,
+        for random robots and elites, the robots passing each check and the worst
+        still drift (mm).
+    """
+    candidates = dict(CANDIDATES if candidates is None else candidates)
+    costs = (step_costs(candidates, cost_robots).set_index("label") if cost_robots
+             else pd.DataFrame({"us_per_step": np.nan, "eval_s": np.nan}, index=list(candidates)))
+    rows = []
+    for label, physics in candidates.items():
+        table = exploit_table(physics, robots, evaluations, sim_seconds, top, seed, runs)
+        if on_candidate is not None:
+            on_candidate(label, table)
+        row = {"label": label, "default": physics == DEFAULT_PHYSICS,
+               **physics.config(), **costs.loc[label].to_dict()}
+        for source, group in table.groupby("source", sort=False):
+            for check in CHECKS:
+                row[f"{source} {check}"] = f"{int(group[f'{check}_ok'].sum())}/{len(group)}"
+            row[f"{source} worst still mm"] = 1e3 * group["still_fitness"].max()
+            row[f"{source} best fitness"] = group["fitness"].max()
+        rows.append(row)
+    return pd.DataFrame(rows)

@@ -1,0 +1,145 @@
+"""The simulator settings a robot's fitness depends on, as one recorded value.
+
+A :class:`Physics` holds every PyBullet setting that can change an evaluation's result:
+the time step, the constraint solver's iterations, residual threshold and friction
+model, contact ERP and the self-collision mode. Every run records it in its
+``config.json`` (``task.physics``), so that results made under different physics are
+never mixed silently, and ``qdmod audit`` replays a run's robots under the settings the
+run used.
+
+:data:`DEFAULT_PHYSICS` is what qdmod uses (see ``docs/robot-benchmark.md`` for the
+study behind it); :data:`LEGACY_PHYSICS` is what qdmod 0.1 used, recorded by no run of
+that version (a config without physics settings means these).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields, replace
+from typing import Any
+
+from qdmod.checks import check_non_negative, is_integer, is_real
+from qdmod.robots.collision import LEGACY_LINKS, MODULE_PAIRS, SELF_COLLISION_MODES
+
+#: Physics time step of the paper (s).
+TIMESTEP = 1.0 / 240.0
+
+
+@dataclass(frozen=True)
+class Physics:
+    """PyBullet settings of a robot simulation.
+
+    Parameters
+    ----------
+    timestep : float
+        Physics step (s).
+    solver_iterations : int
+        Most constraint-solver iterations per step (``numSolverIterations``).
+    residual_threshold : float
+        The solver stops early once no constraint row's velocity changes by more than
+        the square root of this in an iteration (``solverResidualThreshold``, in
+        (m/s)^2; PyBullet's default is 1e-7).
+    cone_friction : bool
+        Bullet's implicit cone friction (True) or two independent friction directions.
+    contact_erp : float
+        Fraction of a contact penetration corrected per step (``contactERP``).
+    self_collision : str
+        ``"module-pairs"``: every pair of modules collides except those in contact by
+        construction; ``"legacy-links"``: each link skips its parent link (qdmod 0.1).
+    """
+
+    timestep: float = TIMESTEP
+    solver_iterations: int = 200
+    residual_threshold: float = 1e-7
+    cone_friction: bool = False
+    contact_erp: float = 0.08
+    self_collision: str = MODULE_PAIRS
+
+    def __post_init__(self) -> None:
+        if not (is_real(self.timestep) and 0 < self.timestep <= 0.1):
+            raise ValueError(f"timestep must be a number of seconds in (0, 0.1], "
+                             f"got {self.timestep!r}")
+        if not (is_integer(self.solver_iterations) and self.solver_iterations >= 1):
+            raise ValueError(f"solver_iterations must be a positive int, "
+                             f"got {self.solver_iterations!r}")
+        check_non_negative("residual_threshold", self.residual_threshold)
+        if not isinstance(self.cone_friction, bool):
+            raise TypeError(f"cone_friction must be a bool, got {self.cone_friction!r}")
+        if not (is_real(self.contact_erp) and 0 <= self.contact_erp <= 1):
+            raise ValueError(f"contact_erp must be in [0, 1], got {self.contact_erp!r}")
+        if self.self_collision not in SELF_COLLISION_MODES:
+            raise ValueError(f"self_collision must be one of {SELF_COLLISION_MODES}, "
+                             f"got {self.self_collision!r}")
+        object.__setattr__(self, "timestep", float(self.timestep))
+        object.__setattr__(self, "solver_iterations", int(self.solver_iterations))
+        object.__setattr__(self, "residual_threshold", float(self.residual_threshold))
+        object.__setattr__(self, "contact_erp", float(self.contact_erp))
+
+    def strict(self) -> Physics:
+        """The reference these settings are checked against: twice the solver
+        iterations, half the step and a residual threshold a hundred times smaller."""
+        return replace(self, timestep=self.timestep / 2,
+                       solver_iterations=2 * self.solver_iterations,
+                       residual_threshold=self.residual_threshold / 100)
+
+    def engine_parameters(self) -> dict[str, Any]:
+        """Keyword arguments of ``pybullet.setPhysicsEngineParameter``."""
+        return {
+            "fixedTimeStep": self.timestep,
+            "numSolverIterations": self.solver_iterations,
+            "solverResidualThreshold": self.residual_threshold,
+            "enableConeFriction": int(self.cone_friction),
+            "contactERP": self.contact_erp,
+        }
+
+    def config(self) -> dict[str, Any]:
+        """Plain JSON-able settings (what ``config.json`` records)."""
+        return asdict(self)
+
+    @classmethod
+    def from_config(cls, config: dict[str, Any] | None, timestep: float | None = None
+                    ) -> Physics:
+        """The settings a run recorded; None (a run of qdmod 0.1) gives
+        :data:`LEGACY_PHYSICS` with that run's ``timestep``.
+
+        Raises
+        ------
+        ValueError
+            On unknown keys or invalid values.
+        """
+        if config is None:
+            legacy = LEGACY_PHYSICS
+            return legacy if timestep is None else replace(legacy, timestep=timestep)
+        if not isinstance(config, dict):
+            raise ValueError(f"physics settings must be a mapping, got {config!r}")
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(config) - known)
+        if unknown:
+            raise ValueError(f"unknown physics settings {unknown}; known: {sorted(known)}")
+        return cls(**config)
+
+    def describe(self) -> str:
+        """One line: ``1/240 s, 20 iterations, ...``."""
+        hz = 1.0 / self.timestep
+        step = f"1/{hz:.0f} s" if abs(hz - round(hz)) < 1e-6 else f"{self.timestep:g} s"
+        return (f"step {step}, {self.solver_iterations} solver iterations "
+                f"(residual {self.residual_threshold:g}), "
+                f"{'cone' if self.cone_friction else 'two-direction'} friction, "
+                f"contact ERP {self.contact_erp:g}, self-collision {self.self_collision}")
+
+
+def physics_of_task(task_config: dict[str, Any]) -> Physics:
+    """The physics settings recorded in a locomotion task's config.
+
+    A config without ``physics`` is from qdmod 0.1, which recorded only the time step:
+    it means :data:`LEGACY_PHYSICS` with that step.
+    """
+    if "physics" in task_config:
+        return Physics.from_config(task_config["physics"])
+    return Physics.from_config(None, task_config.get("timestep"))
+
+
+#: What qdmod 0.1 simulated with: 20 iterations, each link skipping its parent link.
+LEGACY_PHYSICS = Physics(solver_iterations=20, residual_threshold=1e-7, cone_friction=False,
+                         contact_erp=0.08, self_collision=LEGACY_LINKS)
+#: qdmod's settings (chosen in ``docs/robot-benchmark.md``).
+DEFAULT_PHYSICS = Physics()
