@@ -10,7 +10,7 @@ from qdmod.result import Result
 from qdmod.robots.registration import register_env as _register_env
 from qdmod.task import Evaluations, Task
 
-__version__ = "0.1.0.dev0"
+__version__ = "0.2.0.dev0"
 
 _register_env()  # gymnasium.make("qdmod/ModularRobot-v0") works after `import qdmod`
 

@@ -32,6 +32,7 @@ from qdmod.bench.plan import TERRAINS_TRANSFER, RunSpec
 from qdmod.bench.runner import is_complete, make_task, run_directory
 from qdmod.bench.scales import PAPER_STRATEGIES, Scale
 from qdmod.lineage.store import LineageStore
+from qdmod.robots.physics import Physics
 
 ORDER = list(PAPER_STRATEGIES.values())  # SOFO, MOFD, QDSA
 #: The per-run columns of the summary table, with their labels.
@@ -268,6 +269,13 @@ def _sweep(table: pd.DataFrame, out: Path, formats: Sequence[str]
     return lines, found
 
 
+def _suite_physics(root: Path) -> Physics:
+    """The robot physics of the suite's runs (suite.json; none recorded: qdmod 0.1's)."""
+    path = root / "suite.json"
+    record = json.loads(path.read_text()) if path.is_file() else {}
+    return Physics.from_config(record.get("physics"))
+
+
 def _header(scale: Scale, commands: Sequence[str], table: pd.DataFrame, wall_seconds: float,
             specs: Sequence[RunSpec], root: Path) -> list[str]:
     done = sum(is_complete(root, s) for s in specs)
@@ -284,6 +292,7 @@ def _header(scale: Scale, commands: Sequence[str], table: pd.DataFrame, wall_sec
         f"- Machine: {platform.platform()}, {os.cpu_count()} CPUs, Python "
         f"{platform.python_version()}",
         f"- Versions: {versions}",
+        f"- Robot physics: {_suite_physics(root).describe()}",
         f"- Scale: `{json.dumps(scale.to_dict())}`",
         "- Strategies: SOFO = generational GA with elitism (`ga`), MOFD = NSGA-II with "
         "morphological-diversity objectives (`nsga2`), QDSA = MAP-Elites with curiosity "

@@ -167,7 +167,8 @@ class BuiltRobot:
 
 def build(client: int, realisation: Realisation, offset: np.ndarray, cache: ShapeCache,
           visuals: bool = False, self_collision: str = MODULE_PAIRS,
-          layout: CollisionPlan | None = None) -> BuiltRobot:
+          layout: CollisionPlan | None = None, friction_anchors: bool = False
+          ) -> BuiltRobot:
     """Creates the robot's multibody.
 
     Parameters
@@ -186,6 +187,10 @@ def build(client: int, realisation: Realisation, offset: np.ndarray, cache: Shap
         A mode of :data:`~qdmod.robots.collision.SELF_COLLISION_MODES`.
     layout : CollisionPlan, optional
         The pieces and filter to build (default: ``plan(realisation, self_collision)``).
+    friction_anchors : bool
+        Give every link Bullet's friction anchors (``changeDynamics(frictionAnchor=1)``):
+        a sticking contact then corrects its tangential drift, as contact ERP corrects
+        penetration, instead of letting unconverged friction creep.
 
     Returns
     -------
@@ -226,7 +231,8 @@ def build(client: int, realisation: Realisation, offset: np.ndarray, cache: Shap
         raise RuntimeError("PyBullet could not create the robot's multibody")
     for i, (_, _, _, moments) in enumerate(inertials):
         p.changeDynamics(body, i - 1, lateralFriction=FRICTION,
-                         localInertiaDiagonal=moments.tolist(), physicsClientId=client)
+                         localInertiaDiagonal=moments.tolist(),
+                         frictionAnchor=int(friction_anchors), physicsClientId=client)
     joints = tuple(q - 1 for q in layout.joint_pieces)
     for j in joints:
         p.changeDynamics(body, j, jointLowerLimit=-JOINT_LIMIT, jointUpperLimit=JOINT_LIMIT,

@@ -45,7 +45,7 @@ import numpy as np
 
 from qdmod.robots.geometry import Frame, PlacedBox, Realisation
 from qdmod.robots.modules import JOINT_LIMIT, SERVO
-from qdmod.robots.separation import rotation_z, separation
+from qdmod.robots.separation import separation
 
 #: Self-collision modes. Every pair of modules collides except those in contact by
 #: construction (see the module docstring).
@@ -67,6 +67,8 @@ SWEEP_LIMIT = JOINT_LIMIT + 0.05
 #: Sweep step (rad): a point at radius r moves at most r * SWEEP_STEP between two
 #: samples, which is added to the margin.
 SWEEP_STEP = 0.01
+#: The first, coarse sweep's step (rad); it decides most pairs (see :func:`reachable`).
+COARSE_STEP = 0.1
 
 
 @dataclass(frozen=True, eq=False)
@@ -188,12 +190,15 @@ def _module_pairs(realisation: Realisation, prune: bool = True, merge: bool = Tr
     # Box-pair statuses: in contact by construction and reachable (excluded), or able to
     # touch (reachable); everything else can never touch.
     reach = np.zeros((n, n), dtype=bool)
-    for g in groups[1:]:
-        inner = np.flatnonzero(group == g.parent)
-        outer = np.flatnonzero(group == g.index)
-        sweep = (reachable([boxes[k] for k in inner], [boxes[k] for k in outer],
-                           g.frame.inverse()) if prune
-                 else np.ones((len(inner), len(outer)), dtype=bool))
+    sides = [(np.flatnonzero(group == g.parent), np.flatnonzero(group == g.index))
+             for g in groups[1:]]
+    if prune:
+        sweeps = reachable_across([([boxes[k] for k in inner], [boxes[k] for k in outer],
+                                    g.frame.inverse())
+                                   for g, (inner, outer) in zip(groups[1:], sides, strict=True)])
+    else:
+        sweeps = [np.ones((len(inner), len(outer)), dtype=bool) for inner, outer in sides]
+    for (inner, outer), sweep in zip(sides, sweeps, strict=True):
         reach[np.ix_(inner, outer)] = sweep
     apart = group[:, None] != group[None, :]
     adjacent = np.zeros((n, n), dtype=bool)
@@ -340,9 +345,9 @@ def reachable(fixed: Sequence[PlacedBox], moving: Sequence[PlacedBox], to_joint:
     ``[-limit, limit]``; a pair is reachable when the boxes come within ``margin`` of
     each other at some angle. Boxes whose radial or height ranges about the axis stay
     apart by more than the margin cannot meet; the others are tested by the signed
-    :func:`~qdmod.robots.separation.separation` at angles ``step`` apart, with the
-    distance a box can move between two samples added to the margin (so the test errs
-    towards "reachable").
+    :func:`~qdmod.robots.separation.separation` at angles :data:`COARSE_STEP` apart, and
+    the pairs this leaves undecided at angles ``step`` apart, with the distance a box can
+    move between two samples added to the margin (so the test errs towards "reachable").
 
     Parameters
     ----------
@@ -358,27 +363,77 @@ def reachable(fixed: Sequence[PlacedBox], moving: Sequence[PlacedBox], to_joint:
     numpy.ndarray
         ``(len(fixed), len(moving))`` bool.
     """
-    out = np.zeros((len(fixed), len(moving)), dtype=bool)
-    if not len(fixed) or not len(moving):
-        return out
-    ca, ra, ha = _in_joint(fixed, to_joint)
-    cb, rb, hb = _in_joint(moving, to_joint)
-    a_near, a_far, a_low, a_high = _cylinder_bounds(ca, ra, ha)
-    b_near, b_far, b_low, b_high = _cylinder_bounds(cb, rb, hb)
-    slack = margin + b_far * step                                      # (m,)
-    apart = ((a_low[:, None] - b_high[None] > slack[None])
-             | (b_low[None] - a_high[:, None] > slack[None])
-             | (a_near[:, None] - b_far[None] > slack[None])
-             | (b_near[None] - a_far[:, None] > slack[None]))
-    pairs = np.argwhere(~apart)
-    if not len(pairs):
-        return out
-    angles = np.arange(-limit, limit + step / 2, step)
-    turn = rotation_z(angles)                                          # (k, 3, 3)
-    i, j = pairs[:, 0], pairs[:, 1]
-    moved_c = np.einsum("kab,pb->pka", turn, cb[j])                    # (p, k, 3)
-    moved_r = np.einsum("kab,pbc->pkac", turn, rb[j])                  # (p, k, 3, 3)
-    gap = separation(ca[i][:, None], ra[i][:, None], ha[i][:, None],
-                     moved_c, moved_r, hb[j][:, None])                 # (p, k)
-    out[i, j] = (gap <= slack[j][:, None]).any(-1)
-    return out
+    return reachable_across([(fixed, moving, to_joint)], margin, limit, step)[0]
+
+
+def reachable_across(joints: Sequence[tuple[Sequence[PlacedBox], Sequence[PlacedBox], Frame]],
+                     margin: float = PRUNE_MARGIN, limit: float = SWEEP_LIMIT,
+                     step: float = SWEEP_STEP) -> list[np.ndarray]:
+    """:func:`reachable` for several joints at once (one batched sweep for all).
+
+    Parameters
+    ----------
+    joints : sequence of (fixed, moving, to_joint)
+        The arguments of :func:`reachable`, per joint.
+
+    Returns
+    -------
+    list of numpy.ndarray
+        One ``(len(fixed), len(moving))`` bool matrix per joint.
+    """
+    outs = [np.zeros((len(f), len(m)), dtype=bool) for f, m, _ in joints]
+    blocks = []                      # per joint: (index, i, j, boxes of the pairs)
+    for index, (fixed, moving, to_joint) in enumerate(joints):
+        if not len(fixed) or not len(moving):
+            continue
+        ca, ra, ha = _in_joint(fixed, to_joint)
+        cb, rb, hb = _in_joint(moving, to_joint)
+        a_near, a_far, a_low, a_high = _cylinder_bounds(ca, ra, ha)
+        b_near, b_far, b_low, b_high = _cylinder_bounds(cb, rb, hb)
+        slack = margin + b_far * step                                  # (m,)
+        apart = ((a_low[:, None] - b_high[None] > slack[None])
+                 | (b_low[None] - a_high[:, None] > slack[None])
+                 | (a_near[:, None] - b_far[None] > slack[None])
+                 | (b_near[None] - a_far[:, None] > slack[None]))
+        i, j = np.nonzero(~apart)
+        blocks.append((np.full(len(i), index), i, j, ca[i], ra[i], ha[i], cb[j], rb[j],
+                       hb[j], b_far[j]))
+    if not blocks:
+        return outs
+    joint, i, j, ca, ra, ha, cb, rb, hb, far_b = (np.concatenate(x)
+                                                 for x in zip(*blocks, strict=True))
+    # Coarse angles first: a pair within the margin at a sampled angle is reachable, one
+    # farther than margin plus the coarse slack at every sample is not. The pairs in
+    # between are sampled at the fine step, but only within a coarse step of the coarse
+    # angles that left them undecided: everywhere else they are already known apart.
+    coarse = np.arange(-limit, limit + COARSE_STEP / 2, COARSE_STEP)
+    gap = _turned_gaps(ca, ra, ha, cb, rb, hb, np.broadcast_to(coarse, (len(i), len(coarse))))
+    hit = (gap <= margin).any(-1)
+    close = (gap <= (margin + far_b * COARSE_STEP)[:, None]) & ~hit[:, None]
+    pair, sample = np.nonzero(close)
+    if len(pair):
+        offsets = np.arange(-COARSE_STEP, COARSE_STEP + step / 2, step)
+        angles = np.clip(coarse[sample][:, None] + offsets[None], -limit, limit)
+        fine = _turned_gaps(ca[pair], ra[pair], ha[pair], cb[pair], rb[pair], hb[pair],
+                            angles)
+        touched = (fine <= (margin + far_b[pair] * step)[:, None]).any(-1)
+        hit[pair[touched]] = True
+    for index, a, b in zip(joint[hit], i[hit], j[hit], strict=True):
+        outs[index][a, b] = True
+    return outs
+
+
+def _turned_gaps(ca: np.ndarray, ra: np.ndarray, ha: np.ndarray, cb: np.ndarray,
+                 rb: np.ndarray, hb: np.ndarray, angles: np.ndarray) -> np.ndarray:
+    """``(p, k)`` separations of ``p`` box pairs, the second box of pair ``q`` turned
+    about +Z by each of ``angles[q]`` (``(p, k)``)."""
+    c, s = np.cos(angles), np.sin(angles)                              # (p, k)
+    x, y = cb[:, None, 0], cb[:, None, 1]
+    moved_c = np.stack([c * x - s * y, s * x + c * y,
+                        np.broadcast_to(cb[:, None, 2], c.shape)], -1)    # (p, k, 3)
+    rx, ry = rb[:, None, 0, :], rb[:, None, 1, :]                          # (p, 1, 3)
+    moved_r = np.stack([c[..., None] * rx - s[..., None] * ry,
+                        s[..., None] * rx + c[..., None] * ry,
+                        np.broadcast_to(rb[:, None, 2, :], (*c.shape, 3))], -2)  # (p, k, 3, 3)
+    return separation(ca[:, None], ra[:, None], ha[:, None], moved_c, moved_r,
+                      hb[:, None])

@@ -40,6 +40,10 @@ class Physics:
         (m/s)^2; PyBullet's default is 1e-7).
     cone_friction : bool
         Bullet's implicit cone friction (True) or two independent friction directions.
+    friction_anchors : bool
+        Bullet's friction anchors on every robot link: a contact that sticks corrects
+        the tangential drift of its contact point (as contact ERP corrects penetration)
+        instead of letting an unconverged friction solve creep.
     contact_erp : float
         Fraction of a contact penetration corrected per step (``contactERP``).
     self_collision : str
@@ -51,6 +55,7 @@ class Physics:
     solver_iterations: int = 200
     residual_threshold: float = 1e-7
     cone_friction: bool = False
+    friction_anchors: bool = False
     contact_erp: float = 0.08
     self_collision: str = MODULE_PAIRS
 
@@ -62,8 +67,9 @@ class Physics:
             raise ValueError(f"solver_iterations must be a positive int, "
                              f"got {self.solver_iterations!r}")
         check_non_negative("residual_threshold", self.residual_threshold)
-        if not isinstance(self.cone_friction, bool):
-            raise TypeError(f"cone_friction must be a bool, got {self.cone_friction!r}")
+        for name in ("cone_friction", "friction_anchors"):
+            if not isinstance(getattr(self, name), bool):
+                raise TypeError(f"{name} must be a bool, got {getattr(self, name)!r}")
         if not (is_real(self.contact_erp) and 0 <= self.contact_erp <= 1):
             raise ValueError(f"contact_erp must be in [0, 1], got {self.contact_erp!r}")
         if self.self_collision not in SELF_COLLISION_MODES:
@@ -123,7 +129,8 @@ class Physics:
         step = f"1/{hz:.0f} s" if abs(hz - round(hz)) < 1e-6 else f"{self.timestep:g} s"
         return (f"step {step}, {self.solver_iterations} solver iterations "
                 f"(residual {self.residual_threshold:g}), "
-                f"{'cone' if self.cone_friction else 'two-direction'} friction, "
+                f"{'cone' if self.cone_friction else 'two-direction'} friction"
+                f"{' with anchors' if self.friction_anchors else ''}, "
                 f"contact ERP {self.contact_erp:g}, self-collision {self.self_collision}")
 
 
@@ -140,6 +147,7 @@ def physics_of_task(task_config: dict[str, Any]) -> Physics:
 
 #: What qdmod 0.1 simulated with: 20 iterations, each link skipping its parent link.
 LEGACY_PHYSICS = Physics(solver_iterations=20, residual_threshold=1e-7, cone_friction=False,
-                         contact_erp=0.08, self_collision=LEGACY_LINKS)
+                         friction_anchors=False, contact_erp=0.08,
+                         self_collision=LEGACY_LINKS)
 #: qdmod's settings (chosen in ``docs/robot-benchmark.md``).
 DEFAULT_PHYSICS = Physics()

@@ -182,7 +182,8 @@ class World:
             self.rebuild()
         spawn = self.terrain.spawn_offset() + np.array([shift[0], shift[1], 0.0])
         built = build(self.client, realisation, spawn, self.shapes, visuals,
-                      self.physics.self_collision)
+                      self.physics.self_collision,
+                      friction_anchors=self.physics.friction_anchors)
         self._added += 1
         handle = Robot(self, built, realisation)
         self.robots.append(handle)
