@@ -239,6 +239,23 @@ def test_exploding_and_escaping_robots_are_unstable(worlds):
     assert simulate(world, morphology, sim_seconds=0.5).status == "ok"
 
 
+def test_modules_forced_into_each_other_are_unstable(worlds):
+    # A Rect on a yawing servo's moving left face, its joint forced past where the Rect
+    # meets the root (1.06 rad): the two are 2.5 cm inside each other.
+    world = worlds["flat"]
+    swinger = Morphology(Module("rect", children={"front": Module(
+        "servo", 0, WaveController(0.0), {"left": Module("rect")})}))
+
+    def force(robot, k):
+        if k == 20:
+            p.resetJointState(robot.body, robot.joints[0], 1.5, physicsClientId=world.client)
+
+    result = simulate(world, swinger, sim_seconds=0.5, warmup_seconds=0.0, on_step=force)
+    assert result.status == "unstable" and math.isnan(result.fitness)
+    assert "penetrates two of its links by" in result.error
+    assert world.robots == []
+
+
 def _fitness(world: World, morphology: Morphology) -> float:
     return simulate(world, morphology, sim_seconds=1.5, warmup_seconds=0.5).fitness
 

@@ -167,8 +167,8 @@ class BuiltRobot:
 
 def build(client: int, realisation: Realisation, offset: np.ndarray, cache: ShapeCache,
           visuals: bool = False, self_collision: str = MODULE_PAIRS,
-          layout: CollisionPlan | None = None, friction_anchors: bool = False
-          ) -> BuiltRobot:
+          layout: CollisionPlan | None = None, friction_anchors: bool = False,
+          position_gain: float = 0.1) -> BuiltRobot:
     """Creates the robot's multibody.
 
     Parameters
@@ -191,6 +191,8 @@ def build(client: int, realisation: Realisation, offset: np.ndarray, cache: Shap
         Give every link Bullet's friction anchors (``changeDynamics(frictionAnchor=1)``):
         a sticking contact then corrects its tangential drift, as contact ERP corrects
         penetration, instead of letting unconverged friction creep.
+    position_gain : float
+        The servos' ``positionGain`` (see :attr:`qdmod.robots.physics.Physics.servo_gain`).
 
     Returns
     -------
@@ -239,7 +241,7 @@ def build(client: int, realisation: Realisation, offset: np.ndarray, cache: Shap
                          jointLimitForce=JOINT_LIMIT_FORCE, physicsClientId=client)
         p.setJointMotorControl2(body, j, p.POSITION_CONTROL, targetPosition=0.0,
                                 force=MAX_TORQUE, maxVelocity=MAX_VELOCITY,
-                                physicsClientId=client)
+                                positionGain=position_gain, physicsClientId=client)
     for a, b in layout.disabled:
         p.setCollisionFilterPair(body, body, a - 1, b - 1, 0, physicsClientId=client)
     return BuiltRobot(body, layout, joints, tuple(q - 1 for q in layout.group_pieces))

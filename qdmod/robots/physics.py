@@ -44,8 +44,17 @@ class Physics:
         Bullet's friction anchors on every robot link: a contact that sticks corrects
         the tangential drift of its contact point (as contact ERP corrects penetration)
         instead of letting an unconverged friction solve creep.
-    contact_erp : float
-        Fraction of a contact penetration corrected per step (``contactERP``).
+    contact_erp, friction_erp, joint_erp : float
+        Fractions of a contact penetration, of a friction anchor's drift and of a
+        joint-limit violation corrected per step (``contactERP``, ``frictionERP``,
+        ``erp``; PyBullet's defaults are 0.08, 0.2 and 0.2).
+    servo_gain : float or None
+        The position servo's proportional rate (1/s): a joint ``e`` rad from its target
+        is driven at ``servo_gain * e`` rad/s (capped at the servo's 6.2 rad/s). PyBullet's
+        position control takes a gain per *step* (``positionGain``, 0.1 by default), so
+        the same gain makes a different servo at another time step; qdmod passes
+        ``servo_gain * timestep``. None: PyBullet's default 0.1 per step whatever the step
+        (qdmod 0.1). 24/s is that default at 1/240 s.
     self_collision : str
         ``"module-pairs"``: every pair of modules collides except those in contact by
         construction; ``"legacy-links"``: each link skips its parent link (qdmod 0.1).
@@ -57,6 +66,9 @@ class Physics:
     cone_friction: bool = False
     friction_anchors: bool = False
     contact_erp: float = 0.08
+    friction_erp: float = 0.2
+    joint_erp: float = 0.2
+    servo_gain: float | None = 24.0
     self_collision: str = MODULE_PAIRS
 
     def __post_init__(self) -> None:
@@ -70,22 +82,43 @@ class Physics:
         for name in ("cone_friction", "friction_anchors"):
             if not isinstance(getattr(self, name), bool):
                 raise TypeError(f"{name} must be a bool, got {getattr(self, name)!r}")
-        if not (is_real(self.contact_erp) and 0 <= self.contact_erp <= 1):
-            raise ValueError(f"contact_erp must be in [0, 1], got {self.contact_erp!r}")
+        for name in ("contact_erp", "friction_erp", "joint_erp"):
+            value = getattr(self, name)
+            if not (is_real(value) and 0 <= value <= 1):
+                raise ValueError(f"{name} must be in [0, 1], got {value!r}")
+            object.__setattr__(self, name, float(value))
+        if self.servo_gain is not None:
+            check_non_negative("servo_gain", self.servo_gain)
+            if self.servo_gain == 0:
+                raise ValueError("servo_gain must be positive (or None), got 0")
+            object.__setattr__(self, "servo_gain", float(self.servo_gain))
         if self.self_collision not in SELF_COLLISION_MODES:
             raise ValueError(f"self_collision must be one of {SELF_COLLISION_MODES}, "
                              f"got {self.self_collision!r}")
         object.__setattr__(self, "timestep", float(self.timestep))
         object.__setattr__(self, "solver_iterations", int(self.solver_iterations))
         object.__setattr__(self, "residual_threshold", float(self.residual_threshold))
-        object.__setattr__(self, "contact_erp", float(self.contact_erp))
+
+    @property
+    def position_gain(self) -> float:
+        """PyBullet's ``positionGain`` of the servos at this time step."""
+        return 0.1 if self.servo_gain is None else self.servo_gain * self.timestep
 
     def strict(self) -> Physics:
-        """The reference these settings are checked against: twice the solver
-        iterations, half the step and a residual threshold a hundred times smaller."""
+        """The reference these settings are checked against: the same model with finer
+        numerics. Twice the solver iterations, half the step, a residual threshold a
+        hundred times smaller, and the per-step error reductions converted so that the
+        same fraction of an error is corrected per *second* (two steps of ``e'`` correct
+        what one step of ``e`` did: ``e' = 1 - sqrt(1 - e)``). The servo gain is per
+        second already (qdmod 0.1's per-step gain stays per step)."""
+        def half(erp: float) -> float:
+            return 1.0 - (1.0 - erp) ** 0.5
+
         return replace(self, timestep=self.timestep / 2,
                        solver_iterations=2 * self.solver_iterations,
-                       residual_threshold=self.residual_threshold / 100)
+                       residual_threshold=self.residual_threshold / 100,
+                       contact_erp=half(self.contact_erp),
+                       friction_erp=half(self.friction_erp), joint_erp=half(self.joint_erp))
 
     def engine_parameters(self) -> dict[str, Any]:
         """Keyword arguments of ``pybullet.setPhysicsEngineParameter``."""
@@ -95,6 +128,8 @@ class Physics:
             "solverResidualThreshold": self.residual_threshold,
             "enableConeFriction": int(self.cone_friction),
             "contactERP": self.contact_erp,
+            "frictionERP": self.friction_erp,
+            "erp": self.joint_erp,
         }
 
     def config(self) -> dict[str, Any]:
@@ -125,13 +160,16 @@ class Physics:
 
     def describe(self) -> str:
         """One line: ``1/240 s, 20 iterations, ...``."""
+        gain = "0.1 per step" if self.servo_gain is None else f"{self.servo_gain:g}/s"
         hz = 1.0 / self.timestep
         step = f"1/{hz:.0f} s" if abs(hz - round(hz)) < 1e-6 else f"{self.timestep:g} s"
         return (f"step {step}, {self.solver_iterations} solver iterations "
                 f"(residual {self.residual_threshold:g}), "
                 f"{'cone' if self.cone_friction else 'two-direction'} friction"
                 f"{' with anchors' if self.friction_anchors else ''}, "
-                f"contact ERP {self.contact_erp:g}, self-collision {self.self_collision}")
+                f"contact ERP {self.contact_erp:g}, "
+                f"servo gain {gain}, "
+                f"self-collision {self.self_collision}")
 
 
 def physics_of_task(task_config: dict[str, Any]) -> Physics:
@@ -147,7 +185,7 @@ def physics_of_task(task_config: dict[str, Any]) -> Physics:
 
 #: What qdmod 0.1 simulated with: 20 iterations, each link skipping its parent link.
 LEGACY_PHYSICS = Physics(solver_iterations=20, residual_threshold=1e-7, cone_friction=False,
-                         friction_anchors=False, contact_erp=0.08,
-                         self_collision=LEGACY_LINKS)
+                         friction_anchors=False, contact_erp=0.08, friction_erp=0.2,
+                         joint_erp=0.2, servo_gain=None, self_collision=LEGACY_LINKS)
 #: qdmod's settings (chosen in ``docs/robot-benchmark.md``).
 DEFAULT_PHYSICS = Physics()

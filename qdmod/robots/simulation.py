@@ -183,7 +183,8 @@ class World:
         spawn = self.terrain.spawn_offset() + np.array([shift[0], shift[1], 0.0])
         built = build(self.client, realisation, spawn, self.shapes, visuals,
                       self.physics.self_collision,
-                      friction_anchors=self.physics.friction_anchors)
+                      friction_anchors=self.physics.friction_anchors,
+                      position_gain=self.physics.position_gain)
         self._added += 1
         handle = Robot(self, built, realisation)
         self.robots.append(handle)
@@ -244,6 +245,7 @@ class Robot:
         self._group_links = [i for i in built.group_links[1:]]
         self._client = world.client
         self._forces = [MAX_TORQUE] * len(self.joints)
+        self._gains = [world.physics.position_gain] * len(self.joints)
         com = p.getDynamicsInfo(body, -1, physicsClientId=self._client)[3:5]
         # Root box centre in the base's inertial (centre-of-mass) frame.
         inv_pos, inv_orn = p.invertTransform(com[0], com[1])
@@ -261,6 +263,7 @@ class Robot:
         if self.joints:
             p.setJointMotorControlArray(self.body, self.joints, p.POSITION_CONTROL,
                                         targetPositions=targets, forces=self._forces,
+                                        positionGains=self._gains,
                                         physicsClientId=self._client)
 
     def step(self) -> None:
@@ -464,7 +467,8 @@ def simulate(world: World, morphology: Morphology | Realisation, sim_seconds: fl
     error = None
     start = end = None
     control, mode, step = p.setJointMotorControlArray, p.POSITION_CONTROL, p.stepSimulation
-    body, joints, forces, client = robot.body, robot.joints, robot._forces, world.client
+    body, joints, client = robot.body, robot.joints, world.client
+    forces, gains = robot._forces, robot._gains
     k = 0
     try:
         for i, k in enumerate(marks):
@@ -485,7 +489,8 @@ def simulate(world: World, morphology: Morphology | Realisation, sim_seconds: fl
                 on_step(robot, k)
             if joints:
                 for j in range(k, marks[i + 1]):
-                    control(body, joints, mode, targets[j], forces=forces, physicsClientId=client)
+                    control(body, joints, mode, targets[j], forces=forces,
+                            positionGains=gains, physicsClientId=client)
                     step(client)
             else:
                 for _ in range(k, marks[i + 1]):

@@ -32,26 +32,17 @@ from qdmod.robots.simulation import World
 #: The candidates of the study, by label.
 CANDIDATES: dict[str, Physics] = {
     "qdmod 0.1: 20 it, parent links excluded": LEGACY_PHYSICS,
-    "20 it": Physics(solver_iterations=20, self_collision=MODULE_PAIRS),
+    "20 it": Physics(solver_iterations=20),
     "50 it, cone (the original framework's solver)": Physics(solver_iterations=50,
                                                              cone_friction=True),
     "100 it": Physics(solver_iterations=100),
-    "150 it, cone": Physics(solver_iterations=150, cone_friction=True),
     "200 it": Physics(solver_iterations=200),
-    "200 it, cone": Physics(solver_iterations=200, cone_friction=True),
-    "400 it": Physics(solver_iterations=400),
-    "50 it, anchors": Physics(solver_iterations=50, friction_anchors=True),
     "100 it, anchors": Physics(solver_iterations=100, friction_anchors=True),
-    "150 it, anchors": Physics(solver_iterations=150, friction_anchors=True),
     "200 it, anchors": Physics(solver_iterations=200, friction_anchors=True),
     "100 it, cone, anchors": Physics(solver_iterations=100, cone_friction=True,
                                      friction_anchors=True),
-    "150 it, cone, anchors": Physics(solver_iterations=150, cone_friction=True,
-                                     friction_anchors=True),
     "200 it, cone, anchors": Physics(solver_iterations=200, cone_friction=True,
                                      friction_anchors=True),
-    "100 it, 1/480 s": Physics(solver_iterations=100, timestep=1 / 480),
-    "200 it, 1/480 s": Physics(solver_iterations=200, timestep=1 / 480),
 }
 
 
@@ -117,9 +108,11 @@ def _stepped_cost(world: World, morphology, layout, steps: int) -> float:
 
     realisation = realise(morphology)
     built = build(world.client, realisation, world.terrain.spawn_offset(), world.shapes,
-                  layout=layout(realisation))
+                  layout=layout(realisation), friction_anchors=world.physics.friction_anchors,
+                  position_gain=world.physics.position_gain)
     client, joints = world.client, list(built.joints)
     forces = [1.8] * len(joints)
+    gains = [world.physics.position_gain] * len(joints)
     t = np.arange(steps, dtype=np.float64) * world.timestep
     targets = wave_targets(realisation.controllers, t[:, None]).tolist()
     inside = 0.0
@@ -128,7 +121,7 @@ def _stepped_cost(world: World, morphology, layout, steps: int) -> float:
             if joints:
                 p.setJointMotorControlArray(built.body, joints, p.POSITION_CONTROL,
                                             targetPositions=targets[k], forces=forces,
-                                            physicsClientId=client)
+                                            positionGains=gains, physicsClientId=client)
             start = time.perf_counter()
             p.stepSimulation(physicsClientId=client)
             inside += time.perf_counter() - start
@@ -151,7 +144,7 @@ def plan_costs(robots: int = 10, sim_seconds: float = 20.0, seed: int = 0,
         ``label``, ``pieces`` (mean PyBullet links per robot) and ``us_per_step``
         (median over robots, per 1/240 s simulated).
     """
-    from qdmod.robots.collision import MODULE_PAIRS, plan
+    from qdmod.robots.collision import plan
     from qdmod.robots.geometry import realise
 
     rng = np.random.default_rng([seed, 4])
