@@ -238,7 +238,14 @@ PHYSICS_PARAMETERS: dict[str, st.SearchStrategy] = {
     "residual_threshold": st.one_of(st.floats(max_value=-1e-300), nans, not_finite_numbers,
                                     st.just(math.inf)),
     "cone_friction": st.one_of(st.integers(), st.none(), st.text(max_size=3)),
+    "friction_anchors": st.one_of(st.integers(), st.none(), st.text(max_size=3)),
     "contact_erp": not_probabilities,
+    "friction_erp": not_probabilities,
+    "joint_erp": not_probabilities,
+    "servo_gain": st.one_of(st.floats(max_value=0.0), nans, bools, st.text(max_size=3),
+                            st.just(math.inf)),
+    "max_penetration": st.one_of(st.floats(max_value=-1e-300), nans, bools,
+                                 st.text(max_size=3), st.just(math.inf)),
     "self_collision": st.one_of(st.text(max_size=8), st.none(), st.integers()),
 }
 

@@ -233,7 +233,10 @@ class RobotAudit:
     @property
     def reproducible(self) -> bool:
         """Whether the fitness from the recorded start is within the tolerance of the
-        median over :data:`STARTS` (not a lucky start of a chaotic robot)."""
+        median over :data:`STARTS` (not a lucky start of a chaotic robot); True when
+        there is no fitness to compare (an unstable replay)."""
+        if not (math.isfinite(self.fitness) and math.isfinite(self.median_fitness)):
+            return True
         return converged(self.fitness, self.median_fitness)
 
     @property
@@ -250,8 +253,19 @@ class RobotAudit:
             "joint_excess_rad": self.joint_excess, "joint_speed": self.joint_speed,
             "status": self.status, **{f"{c}_ok": self.passed.get(c, False) for c in CHECKS},
             "reproducible": self.reproducible,
-            "verdict": "trusted" if self.trusted else "rejected: " + ", ".join(self.failed),
+            "verdict": self.verdict,
         }
+
+    @property
+    def verdict(self) -> str:
+        """"trusted", or "rejected: " and the failed checks (and why a replay was
+        unstable)."""
+        if self.trusted:
+            return "trusted"
+        text = "rejected: " + ", ".join(self.failed)
+        if self.status != STATUS_OK:
+            text += f" (replay {self.status}: {self.errors[0] if self.errors else '?'})"
+        return text
 
 
 def converged(fitness: float, reference: float) -> bool:

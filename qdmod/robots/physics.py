@@ -58,6 +58,10 @@ class Physics:
     self_collision : str
         ``"module-pairs"``: every pair of modules collides except those in contact by
         construction; ``"legacy-links"``: each link skips its parent link (qdmod 0.1).
+    max_penetration : float or None
+        A contact deeper than this (m) ends the evaluation as "unstable": modules inside
+        each other or inside the terrain, which the contact solver would push apart
+        explosively. None: not checked (qdmod 0.1).
     """
 
     timestep: float = TIMESTEP
@@ -70,6 +74,7 @@ class Physics:
     joint_erp: float = 0.2
     servo_gain: float | None = 24.0
     self_collision: str = MODULE_PAIRS
+    max_penetration: float | None = 0.02
 
     def __post_init__(self) -> None:
         if not (is_real(self.timestep) and 0 < self.timestep <= 0.1):
@@ -92,6 +97,9 @@ class Physics:
             if self.servo_gain == 0:
                 raise ValueError("servo_gain must be positive (or None), got 0")
             object.__setattr__(self, "servo_gain", float(self.servo_gain))
+        if self.max_penetration is not None:
+            check_non_negative("max_penetration", self.max_penetration)
+            object.__setattr__(self, "max_penetration", float(self.max_penetration))
         if self.self_collision not in SELF_COLLISION_MODES:
             raise ValueError(f"self_collision must be one of {SELF_COLLISION_MODES}, "
                              f"got {self.self_collision!r}")
@@ -186,6 +194,7 @@ def physics_of_task(task_config: dict[str, Any]) -> Physics:
 #: What qdmod 0.1 simulated with: 20 iterations, each link skipping its parent link.
 LEGACY_PHYSICS = Physics(solver_iterations=20, residual_threshold=1e-7, cone_friction=False,
                          friction_anchors=False, contact_erp=0.08, friction_erp=0.2,
-                         joint_erp=0.2, servo_gain=None, self_collision=LEGACY_LINKS)
+                         joint_erp=0.2, servo_gain=None, self_collision=LEGACY_LINKS,
+                         max_penetration=None)
 #: qdmod's settings (chosen in ``docs/robot-benchmark.md``).
 DEFAULT_PHYSICS = Physics()

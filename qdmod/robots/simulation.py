@@ -63,11 +63,6 @@ GRAVITY = -9.81
 #: the root relative to the robot's centre of mass at under 4 * 6.2 * 0.6 = 15 m/s;
 #: gravity adds under 2 m/s over these terrains. Anything faster is an explosion.
 MAX_ROOT_SPEED = 20.0
-#: Deepest contact penetration (m) a robot may reach, against itself or the terrain.
-#: Resting contacts penetrate by well under a millimetre and a servo pressing a
-#: module against another by a few; deeper than this, boxes are inside each other
-#: and the contact solver would push them apart explosively.
-MAX_PENETRATION = 0.02
 #: Robots added between two rebuilds of a World (see :meth:`World.rebuild`).
 REBUILD_EVERY = 1000
 #: Steps between two explosion / escape checks (0.1 s).
@@ -386,7 +381,9 @@ def instability(robot: Robot, terrain: Terrain) -> str | None:
     Checks, on the root: a non-finite position or velocity, a speed above
     :data:`MAX_ROOT_SPEED`, a position outside the terrain area
     (:meth:`Terrain.contains`); and on the robot's contacts, a penetration deeper than
-    :data:`MAX_PENETRATION` (modules inside each other or inside the terrain).
+    the world's ``physics.max_penetration`` (modules inside each other or inside the
+    terrain; resting contacts penetrate by well under a millimetre, a servo pressing a
+    module against another by a few).
     """
     pos, vel, ang = robot._root_state()
     if not math.isfinite(sum(pos) + sum(vel) + sum(ang)):   # NaN and inf propagate
@@ -399,13 +396,15 @@ def instability(robot: Robot, terrain: Terrain) -> str | None:
         return (f"root left the terrain area at ({pos[0]:.3g}, {pos[1]:.3g}, {pos[2]:.3g}) m "
                 f"(|x|, |y| <= {terrain.extent} m, z in [{terrain.floor:.3g} - margin, "
                 f"{terrain.top:.3g} + margin])")
-    contacts = p.getContactPoints(bodyA=robot.body, physicsClientId=robot._client)
+    limit = robot.world.physics.max_penetration
+    contacts = (p.getContactPoints(bodyA=robot.body, physicsClientId=robot._client)
+                if limit is not None else None)
     if contacts:
         deepest = min(contacts, key=lambda c: c[8])
-        if -deepest[8] > MAX_PENETRATION:
+        if -deepest[8] > limit:
             what = ("two of its links" if deepest[2] == robot.body else "the terrain")
             return (f"the robot penetrates {what} by {-1e3 * deepest[8]:.0f} mm, more than "
-                    f"the {1e3 * MAX_PENETRATION:.0f} mm a contact can recover from")
+                    f"the {1e3 * limit:.0f} mm a contact can recover from")
     return None
 
 
