@@ -181,7 +181,10 @@ def build_parser() -> argparse.ArgumentParser:
     replay.add_argument("--width", type=_positive_int, default=480)
     replay.add_argument("--height", type=_positive_int, default=360)
     audit = commands.add_parser(
-        "audit", help="check that a robot run's best robots walk, not exploit the simulator")
+        "audit", help="check that a robot run's best robots walk, not exploit the simulator",
+        description="Replays a robot run's best robots under the physics the run used and "
+                    "prints one verdict per robot; exit status 0 if every robot is trusted, "
+                    "1 if one is rejected, 2 on an error.")
     audit.add_argument("run_dir", type=_path, help="a run directory of the robot task")
     audit.add_argument("--top", type=_positive_int, default=10,
                        help="audit the best TOP robots of the final population (default 10)")
