@@ -11,8 +11,10 @@ Usage::
         [--robots 12] [--evaluations 800] [--sim-seconds 8] [--top 10] [--seed 11]
         [--runs 1] [--cost-robots 10] [--out DIR]
 
-Writes ``DIR/study.csv`` (one row per candidate) and ``DIR/audit-LABEL.csv`` (one row
-per audited robot) when ``--out`` is given. Hours at the default sizes on 2 cores.
+Writes ``DIR/study.csv`` and ``DIR/study.md`` (one row per candidate) and
+``DIR/audit-LABEL.csv`` (one row per audited robot) when ``--out`` is given. Hours at
+the default sizes on 2 cores. ``--summarise DIR`` rebuilds the study table from the
+audits and ``costs.csv`` saved in DIR.
 
 ``--plans`` instead times the collision plans of
 ``qdmod.bench.perf.physics_study.PLANS`` (pruned pairs and merged pieces against none)
@@ -27,7 +29,19 @@ from pathlib import Path
 
 import pandas as pd
 
-from qdmod.bench.perf.physics_study import CANDIDATES, physics_study, plan_costs, step_costs
+from qdmod.bench.perf.physics_study import (
+    CANDIDATES,
+    candidate_row,
+    physics_study,
+    plan_costs,
+    step_costs,
+    study_markdown,
+)
+
+
+def slug(label: str) -> str:
+    """A candidate's label as a file-name part."""
+    return re.sub(r"[^a-z0-9]+", "-", label.lower()).strip("-")
 
 
 def main() -> None:
@@ -50,7 +64,24 @@ def main() -> None:
                         help="time the collision plans instead (--cost-robots robots)")
     parser.add_argument("--costs", action="store_true",
                         help="time the candidates only (--cost-robots robots)")
+    parser.add_argument("--summarise", type=Path, default=None, metavar="DIR",
+                        help="rebuild the study table from DIR's audits and costs.csv")
     args = parser.parse_args()
+    if args.summarise is not None:
+        costs_file = args.summarise / "costs.csv"
+        costs = (pd.read_csv(costs_file).set_index("label") if costs_file.is_file()
+                 else pd.DataFrame())
+        rows = []
+        for label in args.candidates:
+            audits = args.summarise / f"audit-{slug(label)}.csv"
+            if audits.is_file():
+                cost = costs.loc[label].to_dict() if label in costs.index else None
+                rows.append(candidate_row(label, CANDIDATES[label], pd.read_csv(audits), cost))
+        study = pd.DataFrame(rows)
+        study.to_csv(args.summarise / "study.csv", index=False)
+        (args.summarise / "study.md").write_text(study_markdown(study))
+        print(study_markdown(study))
+        return
     if args.plans or args.costs:
         table = (plan_costs(args.cost_robots) if args.plans else
                  step_costs({label: CANDIDATES[label] for label in args.candidates},
@@ -66,16 +97,17 @@ def main() -> None:
     def save(label: str, table: pd.DataFrame) -> None:
         print(f"{label}: {len(table)} robots audited", flush=True)
         if args.out is not None:
-            name = re.sub(r"[^a-z0-9]+", "-", label.lower()).strip("-")
-            table.to_csv(args.out / f"audit-{name}.csv", index=False)
+            table.to_csv(args.out / f"audit-{slug(label)}.csv", index=False)
 
     study = physics_study({label: CANDIDATES[label] for label in args.candidates},
                           args.robots, args.evaluations, args.sim_seconds, args.top,
                           args.seed, args.runs, args.cost_robots, on_candidate=save)
     with pd.option_context("display.width", 200, "display.max_columns", 40):
         print(study.drop(columns=["contact_erp"]).to_string(index=False))
+    print(study_markdown(study))
     if args.out is not None:
         study.to_csv(args.out / "study.csv", index=False)
+        (args.out / "study.md").write_text(study_markdown(study))
 
 
 if __name__ == "__main__":

@@ -191,12 +191,64 @@ def physics_study(candidates: Mapping[str, Physics] | None = None, robots: int =
         table = exploit_table(physics, robots, evaluations, sim_seconds, top, seed, runs)
         if on_candidate is not None:
             on_candidate(label, table)
-        row = {"label": label, "default": physics == DEFAULT_PHYSICS,
-               **physics.config(), **costs.loc[label].to_dict()}
-        for source, group in table.groupby("source", sort=False):
-            for check in CHECKS:
-                row[f"{source} {check}"] = f"{int(group[f'{check}_ok'].sum())}/{len(group)}"
-            row[f"{source} worst still mm"] = 1e3 * group["still_fitness"].max()
-            row[f"{source} best fitness"] = group["fitness"].max()
-        rows.append(row)
+        rows.append(candidate_row(label, physics, table, costs.loc[label].to_dict()))
     return pd.DataFrame(rows)
+
+
+def candidate_row(label: str, physics: Physics, table: pd.DataFrame,
+                  cost: Mapping[str, float] | None = None) -> dict:
+    """One row of the study: the candidate's settings, cost and checks.
+
+    Parameters
+    ----------
+    label : str
+    physics : Physics
+    table : pandas.DataFrame
+        Its audits (:func:`~qdmod.bench.perf.exploits.exploit_table`).
+    cost : mapping, optional
+        ``us_per_step`` and ``eval_s``.
+
+    Returns
+    -------
+    dict
+    """
+    row = {"label": label, "default": physics == DEFAULT_PHYSICS, **physics.config(),
+           "us_per_step": np.nan, "eval_s": np.nan, **(cost or {})}
+    for source, group in table.groupby("source", sort=False):
+        for check in CHECKS:
+            row[f"{source}_{check}"] = f"{int(group[f'{check}_ok'].sum())}/{len(group)}"
+        trusted = int((group["verdict"] == "trusted").sum())
+        row[f"{source}_trusted"] = f"{trusted}/{len(group)}"
+        row[f"{source}_worst_still_mm"] = 1e3 * group["still_fitness"].max()
+        row[f"{source}_best_fitness"] = group["fitness"].max()
+        row[f"{source}_lucky_starts"] = int((~group["reproducible"].astype(bool)).sum())
+    return row
+
+
+def study_markdown(study: pd.DataFrame) -> str:
+    """The study as a markdown table: one row per candidate, cost and checks passed.
+
+    Parameters
+    ----------
+    study : pandas.DataFrame
+        As returned by :func:`physics_study` (``us_per_step`` may be NaN).
+
+    Returns
+    -------
+    str
+    """
+    header = ("| candidate | µs per 1/240 s | random robots: still, overlap, limits, converged "
+              "| evolved elites: still, overlap, limits, converged | elites trusted "
+              "| worst still drift of an elite |")
+    lines = [header, "|" + "---|" * 6]
+    for row in study.itertuples(index=False):
+        data = row._asdict()
+        cost = "" if pd.isna(data["us_per_step"]) else f"{data['us_per_step']:.0f}"
+        cells = {}
+        for source in ("random", "elite"):
+            cells[source] = ", ".join(str(data.get(f"{source}_{check}", "")) for check in CHECKS)
+        label = f"**{data['label']}** (default)" if data["default"] else data["label"]
+        lines.append(f"| {label} | {cost} | {cells['random']} | {cells['elite']} | "
+                     f"{data.get('elite_trusted', '')} | "
+                     f"{data.get('elite_worst_still_mm', float('nan')):.1f} mm |")
+    return "\n".join(lines) + "\n"
