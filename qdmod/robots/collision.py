@@ -4,35 +4,34 @@ A realised robot is a tree of rigid groups (:class:`~qdmod.robots.geometry.Link`
 base and one group per servo's moving side). PyBullet filters collisions per pair of
 *links*, never per box of a compound shape, so the groups are cut into *pieces*, one
 PyBullet link each, joined by fixed joints inside a group and by the servo's revolute
-joint between groups. The cut is the coarsest that lets every pair of modules collide
-except the pairs in contact by construction:
+joint between groups. Every pair of modules must collide except the pairs in contact
+by construction:
 
 * the two halves of a servo at its hinge: its base box (rigid with the parent) and its
-  moving box;
-* a module and the servo face it is mounted on: a servo's base box and the first box of
-  each child on its moving part (a child on the moving part's left or right face sits
-  against the wider base box and sweeps into it as the joint turns; one on the front
-  face never reaches it).
+  moving box, which sweeps into the base box as soon as the joint turns;
+* a servo and the modules mounted on its moving part: its base box and the first box
+  of each such child (a child on the moving part's left or right face sits against the
+  wider base box and sweeps into it as the joint turns; one on the front face never
+  reaches it).
 
-So every servo base box is a piece of its own (:data:`SERVO_BASE`), and each servo
-group has a *hinge* piece (:data:`HINGE`: the moving box, the Rect children on it and
-any other box that can never come near the servo's base) and, when needed, a *rest*
-piece (:data:`REST`: boxes of the group that can reach the servo's base). The base
-group's Rects are one piece (:data:`BASE`). Then collisions are disabled, with explicit
-link pairs, for exactly:
+:func:`plan` gives every pair of boxes in different rigid groups a status: *excluded*
+(in contact by construction), *reachable* (may touch) or *apart* (never comes within
+:data:`PRUNE_MARGIN`: boxes on the two sides of one joint, by a sampled sweep over the
+joint's range, :func:`reachable`; boxes further apart in the tree are taken as
+reachable). Then it merges the boxes of each rigid group greedily into as few pieces
+as possible, keeping every pair of pieces either free of excluded box pairs or free of
+reachable ones, and disables, with explicit link pairs, exactly:
 
 * the pairs of pieces of one rigid group (they never move relative to each other);
-* a servo's base piece and its hinge piece, and its base piece and the base pieces of
-  the servos mounted on its moving part (the pairs in contact by construction);
-* pruned pairs: pieces on the two sides of one servo joint whose boxes never come
-  within :data:`PRUNE_MARGIN` of each other anywhere in the joint's range (a sampled
-  sweep, see :func:`reachable`). Bullet makes no contact point between such pieces,
-  so pruning them changes no result; it only spares the collision detection.
+* the pairs of pieces with no reachable box pair: those in contact by construction
+  (:attr:`CollisionPlan.by_construction`) and those that can never touch. Bullet makes
+  no contact point between pieces that never come within its contact breaking
+  threshold, so disabling them changes no result; it only spares collision detection.
 
-The legacy mode (:data:`LEGACY_LINKS`, before qdmod 0.2) is one piece per rigid group
-with PyBullet's ``URDF_USE_SELF_COLLISION``, which skips every link's collisions with
-its parent link: everything on a servo's moving side then passes through everything
-on the side it is mounted on.
+The legacy mode (:data:`LEGACY_LINKS`, qdmod 0.1) is one piece per rigid group with
+PyBullet's ``URDF_USE_SELF_COLLISION``, which skips every link's collisions with its
+parent link: everything on a servo's moving side then passes through everything on the
+side it is mounted on.
 """
 
 from __future__ import annotations
@@ -54,8 +53,10 @@ MODULE_PAIRS = "module-pairs"
 LEGACY_LINKS = "legacy-links"
 SELF_COLLISION_MODES = (MODULE_PAIRS, LEGACY_LINKS)
 
-#: Piece roles.
-BASE, HINGE, REST, SERVO_BASE, GROUP = "base", "hinge", "rest", "servo-base", "group"
+#: Piece roles: the piece holding the root (the multibody's base), the piece a servo
+#: joint turns (holding the servo's moving box), a piece of only servo base boxes, any
+#: other piece of a group, and a whole rigid group (legacy mode).
+BASE, HINGE, SERVO_BASE, REST, GROUP = "base", "hinge", "servo-base", "rest", "group"
 
 #: Distance (m) within which two pieces may touch: Bullet makes contact points only
 #: closer than its contact breaking threshold (0.02 m), so pieces that never come
@@ -200,11 +201,12 @@ def _module_pairs(realisation: Realisation, prune: bool = True, merge: bool = Tr
         sweeps = [np.ones((len(inner), len(outer)), dtype=bool) for inner, outer in sides]
     for (inner, outer), sweep in zip(sides, sweeps, strict=True):
         reach[np.ix_(inner, outer)] = sweep
-    apart = group[:, None] != group[None, :]
+    other_group = group[:, None] != group[None, :]
     adjacent = np.zeros((n, n), dtype=bool)
     for g in groups[1:]:
         adjacent[np.ix_(group == g.parent, group == g.index)] = True
-    reach |= apart & ~(adjacent | adjacent.T) & np.triu(np.ones((n, n), dtype=bool), 1)
+    # Boxes more than one joint apart: taken as reachable.
+    reach |= other_group & ~(adjacent | adjacent.T) & np.triu(np.ones((n, n), dtype=bool), 1)
     reach = reach | reach.T
     excluded = np.zeros((n, n), dtype=bool)
     for m in modules:
@@ -225,7 +227,7 @@ def _module_pairs(realisation: Realisation, prune: bool = True, merge: bool = Tr
         labels: list[int] = []
         for k in np.flatnonzero(group == g.index):
             for label in labels if merge else ():
-                if _can_merge(pieces_of[label], [k], pieces_of, member, excluded, reach):
+                if _can_merge(pieces_of[label], [k], member, excluded, reach):
                     pieces_of[label].append(k)
                     del pieces_of[k]
                     member[k] = label
@@ -235,8 +237,8 @@ def _module_pairs(realisation: Realisation, prune: bool = True, merge: bool = Tr
     return _assemble(realisation, boxes, group, pieces_of, excluded, reach)
 
 
-def _can_merge(a: list[int], b: list[int], pieces_of: dict[int, list[int]],
-               member: list[int], excluded: np.ndarray, reach: np.ndarray) -> bool:
+def _can_merge(a: list[int], b: list[int], member: list[int], excluded: np.ndarray,
+               reach: np.ndarray) -> bool:
     """Whether pieces ``a`` and ``b`` (box lists) can be one piece: no other piece would
     then need its collisions both on (a reachable pair) and off (an excluded pair)."""
     both = a + b
