@@ -43,6 +43,8 @@ CANDIDATES: dict[str, Physics] = {
                                      friction_anchors=True),
     "200 it, cone, anchors": Physics(solver_iterations=200, cone_friction=True,
                                      friction_anchors=True),
+    "100 it, anchors, 1/480 s": Physics(solver_iterations=100, friction_anchors=True,
+                                        timestep=1 / 480),
 }
 
 
