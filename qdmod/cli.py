@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, NoReturn
@@ -387,10 +388,25 @@ def _audit(args: argparse.Namespace) -> int:
     return 0 if trusted == len(table) else 1
 
 
+def _one_line_warning(message: Warning | str, category: type[Warning], filename: str,
+                      lineno: int, file: Any = None, line: str | None = None) -> None:
+    """``warnings.showwarning`` for the command line: ``qdmod: warning: ...``."""
+    print(f"qdmod: warning: {_one_line(str(message))}", file=sys.stderr)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``qdmod`` command; returns the exit status."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    shown, warnings.showwarning = warnings.showwarning, _one_line_warning
+    try:
+        return _command(parser, args)
+    finally:
+        warnings.showwarning = shown
+
+
+def _command(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    """Runs the parsed command; the exit status."""
     try:
         if args.command == "run":
             return _run(args)

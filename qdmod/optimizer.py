@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import tempfile
 import time
+import warnings
 from collections.abc import Iterable, Sequence
 from concurrent.futures import Executor
 from importlib.metadata import version
@@ -212,6 +213,10 @@ class Optimizer:
         seeds = None if initial_genomes is None else _check_genomes(task, initial_genomes)
         self.task = task
         self.strategy = make_strategy(strategy, **(strategy_params or {}))
+        # A name without an init_size means the strategy's default initial population,
+        # which run() may shrink to a smaller budget; any other is the user's choice.
+        self._default_init_size = (isinstance(strategy, str)
+                                   and "init_size" not in (strategy_params or {}))
         #: How many genomes the run was seeded with (0: a random initial population).
         self.initial_genomes = 0 if seeds is None else len(seeds)
         if seeds is not None:
@@ -223,7 +228,10 @@ class Optimizer:
         #: The total evaluations of the current :meth:`run` (recorded in checkpoints).
         self.budget: int | None = None
         self.callbacks = callbacks
-        self.strategy.setup(task, self._seed_sequence.spawn(1)[0])
+        self._strategy_seed = self._seed_sequence.spawn(1)[0]
+        self.strategy.setup(task, np.random.SeedSequence(
+            self._strategy_seed.entropy, spawn_key=self._strategy_seed.spawn_key,
+            pool_size=self._strategy_seed.pool_size))
         self._evaluator = Evaluator(task, workers=workers, executor=executor)
         self.lineage = self._lineage_recorder(lineage, lineage_genomes)
         self._next_id = 0
@@ -353,9 +361,14 @@ class Optimizer:
 
         Batches are never cut, so the run can end up to one batch past the budget.
         Calling ``run`` again continues the same run up to the new total.
+
+        A first budget smaller than the strategy's initial population is an error when the
+        initial population was chosen (``init_size`` given, or a strategy instance);
+        otherwise the default initial population shrinks to the budget, with a warning.
         """
         if not isinstance(evaluations, int | np.integer) or evaluations < 1:
             raise ValueError(f"evaluations must be a positive integer, got {evaluations!r}")
+        self._fit_initial_population(int(evaluations))
         self.budget = int(evaluations)
         callbacks = list(self.callbacks)
         if progress:
@@ -374,6 +387,28 @@ class Optimizer:
         finally:
             self.callbacks = saved
         return result
+
+    def _fit_initial_population(self, budget: int) -> None:
+        """Makes the initial population fit a first budget smaller than it (see
+        :meth:`run`)."""
+        init = getattr(self.strategy, "init_size", None)
+        if self.evaluations or self._pending is not None or not is_integer(init) \
+                or init <= budget:
+            return
+        name = self.strategy.name
+        if not self._default_init_size:
+            raise ValueError(f"evaluations={budget} is smaller than {name}'s initial "
+                             f"population (init_size={init}): give at least {init} "
+                             f"evaluations or a smaller init_size")
+        warnings.warn(f"evaluations={budget} is smaller than {name}'s default initial "
+                      f"population of {init}: the initial population is {budget}",
+                      UserWarning, stacklevel=3)
+        self.strategy.init_size = budget
+        if getattr(self.strategy, "elitism", 0) > budget:
+            self.strategy.elitism = budget
+        seed = self._strategy_seed       # a fresh copy: setup may spawn from it
+        self.strategy.setup(self.task, np.random.SeedSequence(
+            seed.entropy, spawn_key=seed.spawn_key, pool_size=seed.pool_size))
 
     def checkpoint(self, path: str | Path | None = None) -> Path:
         """Writes a checkpoint (default ``run_dir/checkpoint.pkl``) between two batches."""
@@ -444,6 +479,8 @@ class Optimizer:
         opt.evaluations = state["evaluations"]
         opt._metrics = list(state["metrics"])
         opt._pending = None
+        opt._default_init_size = False    # a resumed run has its initial population
+        opt._strategy_seed = None
         opt._started = time.perf_counter() - state["elapsed"]
         opt.callbacks = list(callbacks)
         opt.lineage = (None if state["lineage"] is None

@@ -69,3 +69,20 @@ def test_view_of_a_directory_without_a_recording_is_one_line(tmp_path, capsys) -
     assert main(["view", str(tmp_path)]) == 2
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 1 and "recording" in lines[0]
+
+
+def test_a_budget_below_the_default_initial_population_is_a_one_line_warning(tmp_path) -> None:
+    out = tmp_path / "run"
+    proc = qdmod_cmd("run", "--task", "sphere", "--dim", "2", "--evaluations", "150",
+                     "--no-progress", "--out", str(out))
+    assert proc.returncode == 0, proc.stderr
+    warning = [line for line in proc.stderr.splitlines() if "warning" in line]
+    assert warning == ["qdmod: warning: evaluations=150 is smaller than map-elites's default "
+                       "initial population of 1000: the initial population is 150"]
+    assert pd.read_csv(out / "metrics.csv")["evaluations"].tolist() == [150]
+    proc = qdmod_cmd("run", "--task", "sphere", "--dim", "2", "--evaluations", "150",
+                     "--init-size", "400", "--no-progress", "--out", str(tmp_path / "r2"))
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines()[-1] == (
+        "qdmod: error: evaluations=150 is smaller than map-elites's initial population "
+        "(init_size=400): give at least 400 evaluations or a smaller init_size")

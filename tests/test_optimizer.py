@@ -208,3 +208,51 @@ def test_coverage_of_reachable_cells_uses_the_tasks_mask() -> None:
     assert row["coverage_reachable"] == pytest.approx(0.4)
     with pytest.raises(ValueError, match="reachable has shape"):
         qdmod.DescriptorSpace(("x",), (0.0,), (1.0,), (10,), reachable=np.ones(3, bool))
+
+
+def test_a_budget_below_the_default_initial_population_shrinks_it_with_a_warning() -> None:
+    task = qdmod.tasks.Sphere(dim=3)
+    opt = qdmod.Optimizer("map-elites", task, seed=1, lineage=False)   # init_size 1000
+    with pytest.warns(UserWarning, match="evaluations=300 is smaller than map-elites's "
+                                         "default initial population of 1000"):
+        result = opt.run(300)
+    assert result.metrics["evaluations"].tolist() == [300]
+    assert result.config["strategy_params"]["init_size"] == 300
+    # Seeded: the same as asking for an initial population of 300 in the first place.
+    same = qdmod.Optimizer("map-elites", task, seed=1, lineage=False,
+                           strategy_params={"init_size": 300}).run(300)
+    pd.testing.assert_frame_equal(result.population, same.population)
+    ga = qdmod.Optimizer("ga", task, seed=1, lineage=False)       # init 200, elitism 10
+    with pytest.warns(UserWarning, match="initial population is 5"):
+        assert ga.run(5).metrics["evaluations"].iloc[-1] == 5
+    assert ga.strategy.elitism == 5
+
+
+def test_a_budget_below_a_chosen_initial_population_is_an_error_naming_both() -> None:
+    task = qdmod.tasks.Sphere(dim=3)
+    for opt in (qdmod.Optimizer("nsga2", task, lineage=False,
+                                strategy_params={"init_size": 50, "batch_size": 10}),
+                qdmod.Optimizer(qdmod.strategies.MapElites(init_size=50), task,
+                                lineage=False)):
+        with pytest.raises(ValueError, match=r"evaluations=20 is smaller than .*"
+                                             r"init_size=50\): give at least 50"):
+            opt.run(20)
+        assert opt.evaluations == 0
+        assert opt.run(60).metrics["evaluations"].iloc[-1] >= 60     # and it still runs
+
+
+def test_the_progress_bar_never_passes_its_total(capsys) -> None:
+    from qdmod.callbacks import ProgressBar
+
+    seen = []
+
+    class Watch(ProgressBar):
+        def on_batch(self, optimizer, batch, metrics):
+            super().on_batch(optimizer, batch, metrics)
+            seen.append((self._bar.n, self._bar.total))
+
+    opt = qdmod.Optimizer("map-elites", qdmod.tasks.Sphere(dim=3), lineage=False,
+                          strategy_params={"init_size": 100, "batch_size": 100},
+                          callbacks=[Watch(total=250)])
+    opt.run(250)
+    assert seen[-1] == (300, 300) and all(n <= total for n, total in seen)
