@@ -59,7 +59,7 @@ def main() -> None:
     print("final population means: "
           f"ancestors {f['ancestors']:.1f} (max {f['max_ancestors']}), "
           f"age {f['age']:.0f}, "
-          f"ancestry coverage {f['ancestry_coverage']:.4f}, "
+          f"ancestry coverage of reachable cells {f['ancestry_coverage']:.4f}, "
           f"ancestry QD-score {f['ancestry_qd_score']:.1f}")
     print(f"ancestors at the ten counts: "
           f"{', '.join(f'{v:.1f}' for v in f['ancestors_over_time'])}")

@@ -54,7 +54,8 @@ def main(out: Path, run_dir: Path | None) -> None:
     space = descriptor_space(run)  # rebuilt from the run's config.json
 
     members = population_ancestry(run.lineage, space)  # one row per final member
-    means = members[["num_ancestors", "age", "ancestry_coverage", "ancestry_qd_score"]].mean()
+    means = members[["num_ancestors", "age", "ancestry_coverage_reachable",
+                     "ancestry_qd_score"]].mean()
     print(f"{run.strategy}, {len(members)} members:", means.round(3).to_dict())
 
     k = int(run.metrics["evaluations"].iloc[-1])

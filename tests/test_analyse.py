@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import re
@@ -92,6 +93,17 @@ def test_stepping_stone_metrics_of_a_hand_built_lineage(tmp_path) -> None:
     assert final["ancestry_cells"].to_dict() == {1: 0, 8: 1, 9: 4, 10: 3}
     np.testing.assert_allclose(final.loc[[1, 8, 9, 10], "ancestry_coverage"],
                                [0, 1 / 16, 4 / 16, 3 / 16])
+    # Every cell is reachable in SPACE: the same over the reachable cells.
+    assert final["ancestry_coverage_reachable"].equals(final["ancestry_coverage"])
+    # With cells i + j > 4 unreachable (10 of 16 reachable, (3, 3) among those out),
+    # 8's only ancestor cell does not count, 9's (0,0), (1,0), (1,1), (2,1) all do.
+    i, j = np.indices((4, 4))
+    masked = dataclasses.replace(SPACE, reachable=i + j <= 4)
+    assert masked.reachable_cells == 13
+    reach = population_ancestry(store, masked).set_index("id")
+    np.testing.assert_allclose(reach.loc[[1, 8, 9, 10], "ancestry_coverage_reachable"],
+                               [0, 0, 4 / 13, 3 / 13])
+    assert reach["ancestry_coverage"].equals(final["ancestry_coverage"])
     np.testing.assert_allclose(final.loc[[1, 8, 9, 10], "ancestry_qd_score"],
                                [0.0, 1.5, 15.5, 12.0])
     # At evaluation 6 the population is {1, 3, 4, 5}.

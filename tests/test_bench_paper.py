@@ -57,7 +57,8 @@ def test_the_numbers_are_sane(suite: tuple[Path, str]) -> None:
     assert runs["coverage_reachable"].between(0, 1).all()
     assert (runs["qd_score"] >= 0).all()
     perf = runs[runs["experiment"] == "performance"]
-    assert perf["ancestry_coverage"].between(0, 1).all()
+    assert perf["ancestry_coverage_reachable"].between(0, 1).all()
+    assert (perf["ancestry_coverage_reachable"] >= perf["ancestry_coverage"]).all()
     assert (perf["num_ancestors"] >= 0).all() and (perf["age"] >= 0).all()
     assert set(runs["group"]) == {"SOFO", "MOFD", "QDSA", "SOFO†", "MOFD†"}
     transfer = runs[runs["experiment"] == "transfer"]

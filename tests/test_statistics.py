@@ -151,9 +151,9 @@ def test_fitness_model_matches_least_squares_by_hand() -> None:
     coverage = rng.uniform(0.01, 0.5, n)
     qd = rng.uniform(0.0, 100.0, n)
     fitness = 2.0 + 0.7 * np.log(coverage) + 0.03 * qd + rng.normal(0.0, 0.2, n)
-    table = pd.DataFrame({"max_fitness": fitness, "ancestry_coverage": coverage,
+    table = pd.DataFrame({"max_fitness": fitness, "ancestry_coverage_reachable": coverage,
                           "ancestry_qd_score": qd})
-    table.loc[5, "ancestry_coverage"] = 0.0  # log undefined: left out
+    table.loc[5, "ancestry_coverage_reachable"] = 0.0  # log undefined: left out
     table.loc[9, "max_fitness"] = np.nan
     model = fit_fitness_model(table)
     keep = np.setdiff1d(np.arange(n), [5, 9])
@@ -174,7 +174,7 @@ def test_fitness_model_matches_least_squares_by_hand() -> None:
 
 def test_fitness_model_needs_enough_rows() -> None:
     table = pd.DataFrame({"max_fitness": [1.0, 2.0, 3.0, 4.0],
-                          "ancestry_coverage": [0.1, 0.2, 0.0, 0.4],
+                          "ancestry_coverage_reachable": [0.1, 0.2, 0.0, 0.4],
                           "ancestry_qd_score": [1.0, 2.0, 3.0, 4.0]})
     with pytest.raises(ValueError, match="at least 4 rows"):
         fit_fitness_model(table)

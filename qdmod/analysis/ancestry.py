@@ -7,8 +7,9 @@ For an individual ``x`` of a population at evaluation ``k``:
 * *age*: ``k`` minus the evaluation count at which ``x`` entered the population;
 * *ancestry coverage* and *ancestry QD-score*: the ancestors projected into the
   task's descriptor grid (an "ancestor repertoire" holding, per cell, the best
-  ancestor): the fraction of cells it covers and the sum over its cells of
-  ``fitness - qd_offset``.
+  ancestor): the fraction of the *reachable* cells it covers (as population coverage
+  is counted; ``ancestry_coverage_reachable``; over all cells:
+  ``ancestry_coverage``) and the sum over its cells of ``fitness - qd_offset``.
 """
 
 from __future__ import annotations
@@ -64,6 +65,9 @@ class Genealogy:
         )
         self.fitness = frame["fitness"].to_numpy(np.float64)
         self.cells = cell_index(frame[list(space.names)].to_numpy(np.float64), space)
+        flat = (np.ones(space.cells, dtype=bool) if space.reachable is None
+                else np.asarray(space.reachable, dtype=bool).ravel())
+        self.reachable = np.where(self.cells >= 0, flat[np.maximum(self.cells, 0)], False)
 
     @classmethod
     def from_store(cls, store: LineageStore, space: DescriptorSpace) -> Genealogy:
@@ -124,12 +128,17 @@ class Genealogy:
         counts = np.bincount(member, minlength=len(member_ids))
         cells, fitness = self.cells[row], self.fitness[row]
         keep = (cells >= 0) & np.isfinite(fitness)
-        projected = (
-            pd.DataFrame({"member": member[keep], "cell": cells[keep], "fitness": fitness[keep]})
-            .groupby(["member", "cell"])["fitness"].max()
-            .groupby(level="member")
+        best = (
+            pd.DataFrame({"member": member[keep], "cell": cells[keep], "fitness": fitness[keep],
+                          "reachable": self.reachable[row][keep]})
+            .groupby(["member", "cell"]).agg(fitness=("fitness", "max"),
+                                            reachable=("reachable", "first"))
         )
-        n_cells = projected.size().reindex(range(len(member_ids)), fill_value=0).to_numpy()
+        projected = best["fitness"].groupby(level="member")
+        everyone = range(len(member_ids))
+        n_cells = projected.size().reindex(everyone, fill_value=0).to_numpy()
+        n_reachable = (best["reachable"].groupby(level="member").sum()
+                       .reindex(everyone, fill_value=0).to_numpy())
         qd = (
             projected.apply(lambda best: (best - self.space.qd_offset).sum())
             .reindex(range(len(member_ids)), fill_value=0.0)
@@ -140,6 +149,7 @@ class Genealogy:
             "num_ancestors": counts,
             "ancestry_cells": n_cells,
             "ancestry_coverage": n_cells / self.space.cells,
+            "ancestry_coverage_reachable": n_reachable / self.space.reachable_cells,
             "ancestry_qd_score": qd,
         })
 
@@ -153,7 +163,9 @@ def population_ancestry(
     """Stepping-stone metrics of every member of the population at ``evaluation``.
 
     One row per member: ``id``, ``fitness``, ``age``, ``num_ancestors``,
-    ``ancestry_cells``, ``ancestry_coverage``, ``ancestry_qd_score``. ``evaluation``
+    ``ancestry_cells``, ``ancestry_coverage`` (over all cells),
+    ``ancestry_coverage_reachable`` (over the reachable cells), ``ancestry_qd_score``.
+    ``evaluation``
     defaults to the end of the run.
     """
     k = store.evaluations if evaluation is None else int(evaluation)

@@ -405,14 +405,16 @@ def ancestors_and_age(table: pd.DataFrame, names: Sequence[str] | None = None) -
 
 
 def ancestry_qd_metrics(table: pd.DataFrame, names: Sequence[str] | None = None) -> Figure:
-    """Ancestry coverage (left) and ancestry QD-score (right) over evaluations.
+    """Ancestry coverage of the reachable cells (left) and ancestry QD-score (right) over
+    evaluations.
 
     Each individual's ancestors are projected into the grid (best ancestor per cell);
     the figure shows the population means, mean and 95% CI over runs.
     """
     styles = _table_styles(table, names)
     fig, axes = _figure(ncols=2)
-    _table_panel(axes[0], table, "ancestry_coverage", "ancestry coverage", styles)
+    _table_panel(axes[0], table, "ancestry_coverage_reachable",
+                 "ancestry coverage (of reachable cells)", styles)
     _table_panel(axes[1], table, "ancestry_qd_score", "ancestry QD-score", styles)
     _legend(fig, {s: styles[s] for s in dict.fromkeys(table["strategy"])})
     return fig

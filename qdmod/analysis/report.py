@@ -47,7 +47,7 @@ FINAL_METRICS = {"best_fitness": "best fitness", "coverage": "coverage",
                  "qd_score": "QD-score"}
 #: Stepping-stone metrics summarised at the last evaluation count: column -> label.
 ANCESTRY_METRICS = {"num_ancestors": "number of ancestors", "age": "age (evaluations)",
-                    "ancestry_coverage": "ancestry coverage",
+                    "ancestry_coverage_reachable": "ancestry coverage of reachable cells",
                     "ancestry_qd_score": "ancestry QD-score"}
 
 

@@ -382,7 +382,7 @@ def default_evaluations(groups: Mapping[str, Sequence[Run]], count: int = 10) ->
 #: Columns of :func:`ancestry_table`.
 ANCESTRY_COLUMNS = ("strategy", "run", "seed", "evaluations", "population", "fitness",
                     "max_fitness", "age", "num_ancestors", "ancestry_cells",
-                    "ancestry_coverage", "ancestry_qd_score")
+                    "ancestry_coverage", "ancestry_coverage_reachable", "ancestry_qd_score")
 
 
 def ancestry_table(

@@ -140,7 +140,8 @@ def mean_ci(values: Sequence[float] | np.ndarray, confidence: float = 0.95,
 
 @dataclass(frozen=True)
 class FitnessModel:
-    """The linear model ``max_fitness ~ 1 + log(ancestry coverage) + ancestry QD-score``.
+    """The linear model ``max_fitness ~ 1 + log(ancestry coverage) + ancestry QD-score``,
+    the coverage of the reachable cells by default.
 
     Attributes
     ----------
@@ -186,7 +187,7 @@ class FitnessModel:
 def fit_fitness_model(
     data: pd.DataFrame,
     target: str = "max_fitness",
-    coverage: str = "ancestry_coverage",
+    coverage: str = "ancestry_coverage_reachable",
     qd_score: str = "ancestry_qd_score",
 ) -> FitnessModel:
     """Ordinary least squares of maximum fitness on log ancestry coverage and QD-score.
@@ -197,8 +198,8 @@ def fit_fitness_model(
         One observation per row, e.g. a run's population means at one evaluation
         count (as :func:`qdmod.analysis.runs.ancestry_table` returns).
     target, coverage, qd_score : str
-        The columns of the maximum fitness, the ancestry coverage and the ancestry
-        QD-score.
+        The columns of the maximum fitness, the ancestry coverage (of the reachable
+        cells by default) and the ancestry QD-score.
 
     Returns
     -------

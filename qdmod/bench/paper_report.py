@@ -40,7 +40,7 @@ SUMMARY_METRICS = {
     "best_fitness": "best fitness (m)",
     "coverage_reachable": "coverage of reachable cells",
     "qd_score": "QD-score",
-    "ancestry_coverage": "ancestry coverage",
+    "ancestry_coverage_reachable": "ancestry coverage of reachable cells",
 }
 
 
@@ -66,7 +66,7 @@ def run_table(root: str | Path, specs: Sequence[RunSpec]) -> pd.DataFrame:
     ``repetition``, ``p_morph``, ``sigma``, ``evaluations``, ``best_fitness``,
     ``coverage_reachable``, ``qd_score``, ``run_seconds`` and, for performance runs,
     ``age``, ``num_ancestors``, ``ancestry_cells``, ``ancestry_coverage``,
-    ``ancestry_qd_score``.
+    ``ancestry_coverage_reachable``, ``ancestry_qd_score``.
     """
     rows = []
     for spec in specs:
@@ -143,11 +143,11 @@ def _genealogy(root: Path, specs: Sequence[RunSpec], table: pd.DataFrame
                ) -> tuple[list[str], list[check.Finding]]:
     perf = table[table["experiment"] == "performance"]
     lines = ["## 3. Genealogy (stepping stones of the performance runs)", ""]
-    if perf.empty or "ancestry_coverage" not in perf:
+    if perf.empty or "ancestry_coverage_reachable" not in perf:
         return [*lines, "No performance run with a lineage is complete.", ""], []
     present = [s for s in ORDER if (perf["strategy"] == s).any()]
     columns = {"age": "age (evaluations)", "num_ancestors": "number of ancestors",
-               "ancestry_coverage": "ancestry coverage",
+               "ancestry_coverage_reachable": "ancestry coverage of reachable cells",
                "ancestry_qd_score": "ancestry QD-score"}
     lines += ["Final-population means per run, then mean ± 95% CI over runs:", "",
               markdown_table(summary_table(perf, columns, present)), ""]
@@ -162,7 +162,8 @@ def _genealogy(root: Path, specs: Sequence[RunSpec], table: pd.DataFrame
     try:
         model = fit_fitness_model(over_time)
         r2, n = model.rsquared, model.n
-        lines += [f"Linear model `max_fitness ~ log(ancestry coverage) + ancestry QD-score` "
+        lines += [f"Linear model `max_fitness ~ log(ancestry coverage of reachable cells) + "
+                  f"ancestry QD-score` "
                   f"over every run and evaluation count: R² = {r2:.4f} (n = {n}; the paper "
                   "reports 0.9084); coefficients in performance/report.md.", ""]
     except ValueError as exc:
@@ -174,7 +175,7 @@ def _genealogy(root: Path, specs: Sequence[RunSpec], table: pd.DataFrame
         check.best_of("SOFO's robots have by far the most ancestors", perf,
                       "num_ancestors", "SOFO", present),
         check.best_of("QDSA's ancestors cover the largest area of the descriptor space",
-                      perf, "ancestry_coverage", "QDSA", present),
+                      perf, "ancestry_coverage_reachable", "QDSA", present),
         check.best_of("QDSA's ancestors are both diverse and high-performing "
                       "(ancestry QD-score)", perf, "ancestry_qd_score", "QDSA", present),
         check.at_least("Ancestry coverage and QD-score predict maximum fitness "

@@ -100,7 +100,8 @@ def ancestry_figures(evaluations: int = 100_000, dof: int = 8, resolution: int =
         ``load_s`` (store + Genealogy), ``population_ancestry_s`` (loaded),
         ``population_ancestry_file_s`` (from the file, loading included),
         ``over_time_s`` (ten counts); the final population's means ``ancestors``,
-        ``max_ancestors``, ``age``, ``ancestry_coverage``, ``ancestry_qd_score``; and
+        ``max_ancestors``, ``age``, ``ancestry_coverage`` (of the reachable cells),
+        ``ancestry_qd_score``; and
         ``ancestors_over_time`` (list of the mean number of ancestors at the ten counts).
 
     Raises
@@ -142,7 +143,7 @@ def ancestry_figures(evaluations: int = 100_000, dof: int = 8, resolution: int =
             "ancestors": float(metrics["num_ancestors"].mean()),
             "max_ancestors": int(metrics["num_ancestors"].max()),
             "age": float(metrics["age"].mean()),
-            "ancestry_coverage": float(metrics["ancestry_coverage"].mean()),
+            "ancestry_coverage": float(metrics["ancestry_coverage_reachable"].mean()),
             "ancestry_qd_score": float(metrics["ancestry_qd_score"].mean()),
             "ancestors_over_time": over_time["num_ancestors"].tolist(),
         }
