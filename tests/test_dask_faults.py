@@ -79,11 +79,12 @@ def test_cli_runs_on_an_existing_scheduler(cluster, tmp_path) -> None:
     address = client.scheduler.address
     out = tmp_path / "cli"
     assert main(["run", "--task", "arm", "--dim", "4", "--evaluations", "400", "--seed", "1",
-                 "--scheduler", address, "--no-progress", "--out", str(out)]) == 0
+                 "--init-size", "100", "--scheduler", address, "--no-progress",
+                 "--out", str(out)]) == 0
     config = (out / "config.json").read_text()
     assert '"backend": "executor"' in config
     local = qdmod.Optimizer("map-elites", qdmod.tasks.Arm(dof=4), seed=1,
-                            lineage=False).run(400)
+                            strategy_params={"init_size": 100}, lineage=False).run(400)
     assert pd.read_csv(out / "metrics.csv")["qd_score"].tolist() == pytest.approx(
         local.metrics["qd_score"].tolist(), rel=0, abs=1e-9)
 
@@ -94,12 +95,13 @@ def test_cli_resumes_a_run_on_an_existing_scheduler(cluster, tmp_path) -> None:
 
     client, _ = cluster
     out = tmp_path / "resumed"
-    common = ["--task", "arm", "--dim", "4", "--seed", "2", "--no-progress"]
+    common = ["--task", "arm", "--dim", "4", "--seed", "2", "--init-size", "100",
+              "--no-progress"]
     assert main(["run", *common, "--evaluations", "200", "--checkpoint-every", "1",
                  "--out", str(out)]) == 0
     assert main(["resume", str(out), "--evaluations", "400", "--no-progress",
                  "--scheduler", client.scheduler.address]) == 0
     whole = qdmod.Optimizer("map-elites", qdmod.tasks.Arm(dof=4), seed=2,
-                            lineage=False).run(400)
+                            strategy_params={"init_size": 100}, lineage=False).run(400)
     assert pd.read_csv(out / "metrics.csv")["qd_score"].tolist() == pytest.approx(
         whole.metrics["qd_score"].tolist(), rel=0, abs=1e-9)
