@@ -30,11 +30,13 @@ from qdmod.bench import findings as check
 from qdmod.bench.paper_figures import sweep_grid, transfer_fitness
 from qdmod.bench.plan import TERRAINS_TRANSFER, RunSpec
 from qdmod.bench.runner import is_complete, make_task, run_directory
-from qdmod.bench.scales import PAPER_STRATEGIES, Scale
+from qdmod.bench.scales import PAPER_STRATEGIES, SCALES, Scale
 from qdmod.lineage.store import LineageStore
 from qdmod.robots.physics import Physics
 
 ORDER = list(PAPER_STRATEGIES.values())  # SOFO, MOFD, QDSA
+#: The ratios of the paper's own scale, by name (the report's header).
+PAPER_RATIOS = SCALES["paper"].ratios()
 #: The per-run columns of the summary table, with their labels.
 SUMMARY_METRICS = {
     "best_fitness": "best fitness (m)",
@@ -295,6 +297,8 @@ def _header(scale: Scale, commands: Sequence[str], table: pd.DataFrame, wall_sec
         f"- Versions: {versions}",
         f"- Robot physics: {_suite_physics(root).describe()}",
         f"- Scale: `{json.dumps(scale.to_dict())}`",
+        "- The paper's ratios at this scale (the paper's in brackets): " + "; ".join(
+            f"{name} {value} ({PAPER_RATIOS[name]})" for name, value in scale.ratios().items()),
         "- Strategies: SOFO = generational GA with elitism (`ga`), MOFD = NSGA-II with "
         "morphological-diversity objectives (`nsga2`), QDSA = MAP-Elites with curiosity "
         "(`map-elites`), with the paper's parameters scaled as above.", "",

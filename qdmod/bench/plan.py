@@ -155,3 +155,40 @@ def plan(scale: Scale, experiments: tuple[str, ...] = tuple(EXPERIMENTS)) -> lis
         wanted.add("performance")
     return [spec for name in EXECUTION_ORDER if name in wanted
             for spec in EXPERIMENTS[name](scale)]
+
+
+def all_runs(scale: Scale) -> list[RunSpec]:
+    """Every run of every experiment at ``scale``."""
+    return [run for runs in EXPERIMENTS.values() for run in runs(scale)]
+
+
+def scales_markdown(scales: dict[str, Scale]) -> str:
+    """The scales side by side, budget by budget and ratio by ratio, as a markdown table
+    (``docs/reproducing-the-paper.md``)."""
+    def row(name: str, cell) -> str:
+        return f"| {name} | " + " | ".join(cell(s) for s in scales.values()) + " |"
+
+    def number(n: float) -> str:
+        return f"{n:,.0f}".replace(",", " ")
+
+    def total(s: Scale) -> str:
+        runs = all_runs(s)
+        evaluations = sum(r.evaluations for r in runs)
+        return f"{len(runs)}, {number(evaluations)}"
+
+    init = "initial population SOFO / MOFD / QDSA"
+    lines = ["| | " + " | ".join(scales) + " |", "|---|" + "---|" * len(scales),
+             row("repetitions", lambda s: str(s.repetitions)),
+             row("evaluations per run", lambda s: number(s.evaluations)),
+             row("batch size (SOFO's and MOFD's population)", lambda s: str(s.batch_size)),
+             row(init, lambda s: " / ".join(str(s.init_size[k]) for k in PAPER_STRATEGIES))]
+    lines += [row(name, lambda s, name=name: s.ratios()[name])
+              for name in next(iter(scales.values())).ratios()]
+    lines += [row("transfer runs per strategy and terrain", lambda s: str(
+                  min(s.transfer_repetitions, s.repetitions))),
+              row("sweep grid p_morph × sigma", lambda s: f"{len(s.sweep_p_morph)} × "
+                  f"{len(s.sweep_sigma)}"),
+              row("sweep runs per point, evaluations", lambda s: f"{s.sweep_repetitions}, "
+                  f"{number(s.sweep_evaluations)}"),
+              row("runs, evaluations in all", total)]
+    return "\n".join(lines) + "\n"

@@ -1,15 +1,27 @@
-"""The sizes the paper's experiments run at: smoke (CI), small (one laptop) and paper.
+"""The sizes the paper's experiments run at: smoke (CI), small (one laptop), medium (a
+cluster) and paper.
 
 The paper's own budgets (DESIGN.md): 100 000 evaluations per run in batches of 200,
-initial populations of 200 (SOFO, MOFD) and 1000 (QDSA), 20 s of simulation, 30
-repetitions; transfer runs continue for half the budget; the parameter sweep tries every
-pair of six morphological mutation probabilities and five controller sigmas, twice per
-strategy. The smaller scales shrink every budget in proportion and keep the structure.
+initial populations of 200 (SOFO, MOFD) and 1000 (QDSA), SOFO's elitism 10, 20 s of
+simulation, 30 repetitions; transfer runs continue for half the budget; the parameter
+sweep tries every pair of six morphological mutation probabilities and five controller
+sigmas, twice per strategy.
+
+A smaller scale is a proportional shrink: it chooses the budget (repetitions,
+evaluations, batch size) and keeps the paper's ratios, which :class:`Scale` derives
+rather than lets be set:
+
+* SOFO's elitism is 5 % of its population (10 of 200), at least one;
+* SOFO's and MOFD's initial population is one batch, QDSA's five batches (1000 = 5 x 200);
+* 20 + 2 s of simulation (every scale but smoke, which only checks that the parts work);
+* as many generations (evaluations / batch) as the budget allows: the batch is the
+  smallest at which 5 % elitism is a whole elite (20), unless the scale is big enough
+  for the paper's.
 """
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from typing import Any
 
 #: The three strategies compared, by their registered names, with the paper's labels.
@@ -19,10 +31,20 @@ PAPER_STRATEGIES: dict[str, str] = {"ga": "SOFO", "nsga2": "MOFD", "map-elites":
 PAPER_P_MORPH = (0.005, 0.01, 0.05, 0.1, 0.2, 0.4)
 PAPER_SIGMA = (0.005, 0.01, 0.05, 0.1, 0.2)
 
+#: SOFO's elites kept per generation, as a fraction of its population (10 of 200).
+ELITISM_FRACTION = 0.05
+#: QDSA's initial population in batches (1000 of batch 200).
+QDSA_INIT_BATCHES = 5
+#: SOFO's and MOFD's initial population in batches (200 of batch 200).
+POPULATION_INIT_BATCHES = 1
+
 
 @dataclass(frozen=True)
 class Scale:
     """The budgets of one scale of the paper's experiments.
+
+    The initial populations and SOFO's elitism follow from the batch size by the
+    paper's ratios (module docstring); :meth:`ratios` lists them beside the paper's.
 
     Attributes
     ----------
@@ -32,9 +54,8 @@ class Scale:
     evaluations : int
         Evaluations per performance run.
     batch_size : int
-        Individuals per batch after the first (every strategy).
-    init_size : dict of str to int
-        Initial population per strategy.
+        Individuals per batch after the first (every strategy), and SOFO's and MOFD's
+        population.
     sim_seconds, warmup_seconds : float
         Simulated time per evaluation: measured, and settling before it.
     transfer_repetitions : int
@@ -48,15 +69,12 @@ class Scale:
         Runs per strategy and grid point.
     sweep_evaluations : int
         Evaluations per sweep run.
-    elitism : int
-        SOFO's elites kept per generation.
     """
 
     name: str
     repetitions: int
     evaluations: int
     batch_size: int
-    init_size: dict[str, int] = field(default_factory=dict)
     sim_seconds: float = 20.0
     warmup_seconds: float = 2.0
     transfer_repetitions: int = 1
@@ -65,12 +83,48 @@ class Scale:
     sweep_sigma: tuple[float, ...] = PAPER_SIGMA
     sweep_repetitions: int = 2
     sweep_evaluations: int = 100_000
-    elitism: int = 10
+
+    def __post_init__(self) -> None:
+        smallest = min(self.evaluations, self.transfer_evaluations, self.sweep_evaluations)
+        if max(self.init_size.values()) >= smallest:
+            raise ValueError(f"scale {self.name!r}: QDSA's initial population "
+                             f"({self.init_size['map-elites']}) must be smaller than every "
+                             f"run's budget (the smallest is {smallest})")
+
+    @property
+    def init_size(self) -> dict[str, int]:
+        """Initial population per strategy: one batch, QDSA five."""
+        return {"ga": POPULATION_INIT_BATCHES * self.batch_size,
+                "nsga2": POPULATION_INIT_BATCHES * self.batch_size,
+                "map-elites": QDSA_INIT_BATCHES * self.batch_size}
+
+    @property
+    def elitism(self) -> int:
+        """SOFO's elites kept per generation: 5 % of its population, at least one."""
+        return max(1, round(ELITISM_FRACTION * self.batch_size))
+
+    @property
+    def generations(self) -> int:
+        """Batches of a performance run (evaluations / batch)."""
+        return self.evaluations // self.batch_size
 
     @property
     def transfer_evaluations(self) -> int:
         """Evaluations of one transfer run."""
         return max(1, round(self.evaluations * self.transfer_fraction))
+
+    def ratios(self) -> dict[str, str]:
+        """The paper's ratios at this scale, by name, as text (the report's header)."""
+        return {
+            "SOFO elitism / population": f"{self.elitism} / {self.init_size['ga']} = "
+                                         f"{self.elitism / self.init_size['ga']:.0%}",
+            "QDSA initial population / batch": f"{self.init_size['map-elites']} / "
+                                               f"{self.batch_size} = {QDSA_INIT_BATCHES}",
+            "QDSA initial population / evaluations":
+                f"{self.init_size['map-elites'] / self.evaluations:.1%}",
+            "generations (evaluations / batch)": str(self.generations),
+            "simulated seconds (+ settling)": f"{self.sim_seconds:g} (+{self.warmup_seconds:g})",
+        }
 
     def strategy_params(self, strategy: str, init_size: int | None = None) -> dict[str, Any]:
         """The strategy's constructor parameters at this scale."""
@@ -81,30 +135,34 @@ class Scale:
         return params
 
     def to_dict(self) -> dict[str, Any]:
-        """The scale as JSON-serialisable data (recorded with the results)."""
-        return asdict(self)
+        """The scale as JSON-serialisable data (recorded with the results), with the
+        initial populations and elitism it derives."""
+        return {**asdict(self), "init_size": self.init_size, "elitism": self.elitism}
 
 
+#: The scales, by name.
 SCALES: dict[str, Scale] = {
     "smoke": Scale(
-        name="smoke", repetitions=2, evaluations=150, batch_size=25,
-        init_size={"ga": 25, "nsga2": 25, "map-elites": 50},
+        name="smoke", repetitions=2, evaluations=150, batch_size=10,
         sim_seconds=1.0, warmup_seconds=0.5, transfer_repetitions=1,
         sweep_p_morph=(0.05, 0.4), sweep_sigma=(0.01,), sweep_repetitions=1,
         sweep_evaluations=75,
     ),
     "small": Scale(
-        name="small", repetitions=5, evaluations=800, batch_size=40,
-        init_size={"ga": 40, "nsga2": 40, "map-elites": 120},
-        sim_seconds=8.0, warmup_seconds=2.0, transfer_repetitions=5,
+        name="small", repetitions=5, evaluations=800, batch_size=20,
+        transfer_repetitions=5,
         sweep_p_morph=(0.05, 0.4), sweep_sigma=(0.005, 0.05), sweep_repetitions=1,
         sweep_evaluations=400,
     ),
+    "medium": Scale(
+        name="medium", repetitions=10, evaluations=30_000, batch_size=200,
+        transfer_repetitions=5,
+        sweep_p_morph=(0.01, 0.1, 0.4), sweep_sigma=(0.005, 0.05), sweep_repetitions=1,
+        sweep_evaluations=10_000,
+    ),
     "paper": Scale(
         name="paper", repetitions=30, evaluations=100_000, batch_size=200,
-        init_size={"ga": 200, "nsga2": 200, "map-elites": 1000},
-        sim_seconds=20.0, warmup_seconds=2.0, transfer_repetitions=30,
-        sweep_repetitions=2, sweep_evaluations=100_000,
+        transfer_repetitions=30, sweep_repetitions=2, sweep_evaluations=100_000,
     ),
 }
 
