@@ -77,7 +77,7 @@ def test_the_report_has_every_section_figure_and_finding(suite: tuple[Path, str]
     assert "qdmod bench paper --scale smoke" in report
     images = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", report)
     assert {"transfer_fitness.png", "sweep_grid.png", "performance/final_fitness.png",
-            "performance/ancestry_qd.png"} <= set(images)
+            "performance/ancestry_qd.png", "best_robots.png"} <= set(images)
     for image in images:
         assert (out / image).stat().st_size > 1000, image
     performance = (out / "performance" / "report.md").read_text()
@@ -88,6 +88,28 @@ def test_the_report_has_every_section_figure_and_finding(suite: tuple[Path, str]
     assert set(found["verdict"]) <= set(VERDICTS)
     assert all(f"**{v}**: {c}" in report for v, c in zip(found["verdict"], found["claim"],
                                                          strict=True))
+
+
+def test_the_best_robots_are_each_strategys_best_runs_pictured(
+        suite: tuple[Path, str]) -> None:
+    from qdmod.bench.paper_report import best_robot_panels
+
+    out, _ = suite
+    runs = pd.read_csv(out / "runs.csv")
+    perf = runs[runs["experiment"] == "performance"]
+    panels = best_robot_panels(out, plan(SMOKE), perf, runs=1)
+    assert [q.strategy for q in panels] == ["SOFO", "MOFD", "QDSA"]
+    for panel in panels:
+        own = perf[perf["strategy"] == panel.strategy]
+        best = own.loc[own["best_fitness"].idxmax()]
+        # The best run's best robot: the best fitness of its final population.
+        assert panel.run == f"r{best['repetition']}"
+        population = pd.read_csv(out / "runs" / best["key"] / "population.csv")
+        assert panel.fitness == population["fitness"].max()
+        assert set(panel.descriptors) == {"rect_modules", "servo_modules"}
+        assert panel.image is not None and panel.image.shape == (360, 480, 3)
+        assert panel.image.std() > 5          # a scene, not a blank frame
+    assert len(best_robot_panels(out, plan(SMOKE), perf)) == 3 * SMOKE.repetitions
 
 
 def test_rerunning_skips_every_finished_run(suite: tuple[Path, str],

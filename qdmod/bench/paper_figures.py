@@ -1,9 +1,11 @@
 """Figures of the benchmark suite beyond :mod:`qdmod.analysis.figures`: the transfer
-experiment's final fitness per terrain, and the parameter sweep's grid per strategy."""
+experiment's final fitness per terrain, the parameter sweep's grid per strategy, and the
+paper's best-robots figure."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
@@ -82,4 +84,68 @@ def sweep_grid(frame: pd.DataFrame, strategies: Sequence[str],
     axes[0].set_ylabel("controller sigma")
     if image is not None:
         fig.colorbar(image, ax=list(axes), label="mean final best fitness (m)")
+    return fig
+
+
+@dataclass(frozen=True)
+class RobotPanel:
+    """One robot of :func:`best_robots`.
+
+    Attributes
+    ----------
+    strategy : str
+        The row it belongs to (the paper's label).
+    run : str
+        Its run, e.g. ``r3``.
+    fitness : float
+        Its recorded fitness (m).
+    descriptors : mapping of str to float
+        Its descriptor values, by name.
+    image : numpy.ndarray or None
+        Its picture (``(h, w, 3)`` uint8); None with ``note`` saying why.
+    note : str
+    """
+
+    strategy: str
+    run: str
+    fitness: float
+    descriptors: Mapping[str, float]
+    image: np.ndarray | None = None
+    note: str = ""
+
+
+def best_robots(panels: Sequence[RobotPanel], strategies: Sequence[str]) -> Figure:
+    """The paper's best-robots figure: per strategy (a row), the best robot of each of its
+    best runs, with its fitness and descriptors.
+
+    Parameters
+    ----------
+    panels : sequence of RobotPanel
+        In the order they are drawn within a row (best run first).
+    strategies : sequence of str
+        The rows, in order.
+    """
+    rows = [[q for q in panels if q.strategy == s] for s in strategies]
+    ncols = max(1, max((len(r) for r in rows), default=1))
+    fig = Figure(figsize=(2.6 * ncols + 0.6, 2.4 * len(strategies)), layout="constrained")
+    axes = fig.subplots(len(strategies), ncols, squeeze=False)
+    for i, (strategy, row) in enumerate(zip(strategies, rows, strict=True)):
+        for j in range(ncols):
+            ax = axes[i][j]
+            ax.set_xticks([])
+            ax.set_yticks([])
+            if j == 0:
+                ax.set_ylabel(strategy, fontsize=12)
+            if j >= len(row):
+                ax.set_axis_off()
+                continue
+            panel = row[j]
+            if panel.image is not None:
+                ax.imshow(panel.image)
+            else:
+                ax.text(0.5, 0.5, panel.note, ha="center", va="center", wrap=True,
+                        transform=ax.transAxes, fontsize=8)
+            values = ", ".join(f"{name.replace('_', ' ')} {value:g}"
+                               for name, value in panel.descriptors.items())
+            ax.set_title(f"{panel.run}: {panel.fitness:.3f} m\n{values}", fontsize=8)
     return fig

@@ -27,7 +27,7 @@ from qdmod.analysis.report import analyse, markdown_table, summary_table, tests_
 from qdmod.analysis.runs import ancestry_table, load_runs
 from qdmod.analysis.statistics import fit_fitness_model
 from qdmod.bench import findings as check
-from qdmod.bench.paper_figures import sweep_grid, transfer_fitness
+from qdmod.bench.paper_figures import RobotPanel, best_robots, sweep_grid, transfer_fitness
 from qdmod.bench.plan import TERRAINS_TRANSFER, RunSpec
 from qdmod.bench.runner import is_complete, make_task, run_directory
 from qdmod.bench.scales import PAPER_STRATEGIES, SCALES, Scale
@@ -97,6 +97,55 @@ def _figure(out: Path, name: str, fig: Any, formats: Sequence[str]) -> str:
     return f"![{name}]({name}.png)" if "png" in formats else f"`{name}`"
 
 
+#: Runs per strategy shown in the best-robots figure (the paper's three best).
+BEST_RUNS = 3
+
+
+def best_robot_panels(root: Path, specs: Sequence[RunSpec], table: pd.DataFrame,
+                      runs: int = BEST_RUNS) -> list[RobotPanel]:
+    """The best robot of each of the ``runs`` best performance runs per strategy, with a
+    still from the project's own replay under the suite's physics.
+
+    A robot that cannot be pictured (unstable once replayed, or no genome recorded) gets
+    a panel saying why instead of stopping the report.
+    """
+    from qdmod.robots.audit import run_robots
+    from qdmod.robots.encoding import from_json
+    from qdmod.robots.replay import robot_picture
+
+    physics = _suite_physics(root)
+    by_key = {s.key: s for s in specs}
+    perf = table[table["experiment"] == "performance"]
+    panels = []
+    for strategy in ORDER:
+        best = (perf[perf["strategy"] == strategy]
+                .sort_values("best_fitness", ascending=False, kind="stable").head(runs))
+        for key in best["key"]:
+            spec = by_key[key]
+            directory = run_directory(root, spec)
+            names = make_task(spec).descriptor_space.names
+            label = f"r{spec.repetition}"
+            try:
+                _, robots = run_robots(directory, top=1)
+                robot = robots.iloc[0]
+                population = pd.read_csv(directory / "population.csv")
+                row = population[population["id"] == robot["id"]].iloc[0]
+                descriptors = {name: float(row[name]) for name in names if name in row}
+            except (ValueError, IndexError, OSError) as exc:
+                panels.append(RobotPanel(strategy, label, np.nan, {}, note=str(exc)))
+                continue
+            try:
+                image = robot_picture(from_json(robot["genome"]), spec.terrain,
+                                      spec.task_params.get("warmup_seconds", 2.0),
+                                      physics=physics)
+                note = ""
+            except (ValueError, RuntimeError) as exc:
+                image, note = None, f"no picture: {exc}"
+            panels.append(RobotPanel(strategy, label, float(robot["fitness"]), descriptors,
+                                     image, note))
+    return panels
+
+
 def _performance(root: Path, specs: Sequence[RunSpec], table: pd.DataFrame, out: Path,
                  formats: Sequence[str]) -> tuple[list[str], list[check.Finding]]:
     perf = table[table["experiment"] == "performance"]
@@ -124,6 +173,11 @@ def _performance(root: Path, specs: Sequence[RunSpec], table: pd.DataFrame, out:
                  "ancestry_qd", "fitness_prediction"):
         if (out / "performance" / f"{name}.png").is_file():
             lines += [f"![{name}](performance/{name}.png)", ""]
+    panels = best_robot_panels(root, specs, perf)
+    lines += [_figure(out, "best_robots", best_robots(panels, present), formats), "",
+              f"*The best robot of each of the {BEST_RUNS} best runs per strategy (the "
+              "paper's best-robots figure), replayed by qdmod under the suite's physics "
+              "and pictured once settled, with its recorded fitness and descriptors.*", ""]
     found = [
         check.best_of("QDSA (MAP-Elites) evolves the highest-performing robots",
                       perf, "best_fitness", "QDSA", present),

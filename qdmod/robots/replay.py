@@ -71,6 +71,28 @@ def render_frames(
     return frames, result
 
 
+def robot_picture(morphology: Morphology, terrain: str = "flat", warmup_seconds: float = 2.0,
+                  width: int = 480, height: int = 360,
+                  terrain_params: dict[str, float] | None = None,
+                  physics: Physics | None = None) -> np.ndarray:
+    """A still of the robot standing on ``terrain`` once settled (after the warm-up of its
+    evaluation, under ``physics``), as an ``(height, width, 3)`` uint8 image."""
+    frames: list[np.ndarray] = []
+    with World(terrain, physics=physics, **(terrain_params or {})) as world:
+        last = max(1, round(warmup_seconds / world.timestep)) - 1
+
+        def grab(robot: Robot, k: int) -> None:
+            if k == last:
+                frames.append(camera_frame(robot, width, height))
+
+        simulate(world, morphology, 0.0, max(warmup_seconds, world.timestep), on_step=grab,
+                 visuals=True)
+    if not frames:
+        raise RuntimeError("the robot's warm-up ended before its picture was taken "
+                           "(it became unstable)")
+    return frames[0]
+
+
 def save_frames(frames: list[np.ndarray], out: str | Path, fps: int = 15) -> Path:
     """Writes ``out.gif`` as an animated GIF, or a directory of numbered PNGs."""
     out = Path(out)
