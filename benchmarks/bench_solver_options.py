@@ -32,9 +32,9 @@ from pathlib import Path
 import numpy as np
 import pybullet as p
 
+from qdmod.bench.perf.physics_study import candidate
 from qdmod.robots.audit import STILL_SECONDS, STILL_SETTLE_SECONDS, still
 from qdmod.robots.encoding import from_json
-from qdmod.robots.physics import Physics
 from qdmod.robots.simulation import World, simulate
 
 GLIDERS = Path(__file__).resolve().parents[1] / "tests" / "data" / "legacy_elites.json"
@@ -66,7 +66,7 @@ def main() -> None:
     for iterations in args.iterations:
         base = None
         for label, (changes, engine) in OPTIONS.items():
-            physics = replace(Physics(solver_iterations=iterations), **changes)
+            physics = replace(candidate(iterations), **changes)
             with World("flat", physics=physics) as world:
                 if engine:
                     p.setPhysicsEngineParameter(**engine, physicsClientId=world.client)

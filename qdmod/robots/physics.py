@@ -68,7 +68,7 @@ class Physics:
     solver_iterations: int = 200
     residual_threshold: float = 1e-7
     cone_friction: bool = False
-    friction_anchors: bool = False
+    friction_anchors: bool = True
     contact_erp: float = 0.08
     friction_erp: float = 0.2
     joint_erp: float = 0.2

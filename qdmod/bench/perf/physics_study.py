@@ -26,25 +26,30 @@ from qdmod.bench.perf.random_robots import ten_five
 from qdmod.bench.perf.robot_eval import timed_simulate
 from qdmod.robots.audit import CHECKS
 from qdmod.robots.collision import LEGACY_LINKS, MODULE_PAIRS
-from qdmod.robots.physics import DEFAULT_PHYSICS, LEGACY_PHYSICS, Physics
+from qdmod.robots.physics import DEFAULT_PHYSICS, LEGACY_PHYSICS, TIMESTEP, Physics
 from qdmod.robots.simulation import World
+
+
+def candidate(iterations: int, cone: bool = False, anchors: bool = False,
+              timestep: float = TIMESTEP) -> Physics:
+    """A candidate of the study: qdmod's physics with these solver and friction settings
+    (every one given, whatever the defaults are)."""
+    return Physics(timestep=timestep, solver_iterations=iterations, cone_friction=cone,
+                   friction_anchors=anchors)
+
 
 #: The candidates of the study, by label.
 CANDIDATES: dict[str, Physics] = {
     "qdmod 0.1: 20 it, parent links excluded": LEGACY_PHYSICS,
-    "20 it": Physics(solver_iterations=20),
-    "50 it, cone (the original framework's solver)": Physics(solver_iterations=50,
-                                                             cone_friction=True),
-    "100 it": Physics(solver_iterations=100),
-    "200 it": Physics(solver_iterations=200),
-    "100 it, anchors": Physics(solver_iterations=100, friction_anchors=True),
-    "200 it, anchors": Physics(solver_iterations=200, friction_anchors=True),
-    "100 it, cone, anchors": Physics(solver_iterations=100, cone_friction=True,
-                                     friction_anchors=True),
-    "200 it, cone, anchors": Physics(solver_iterations=200, cone_friction=True,
-                                     friction_anchors=True),
-    "100 it, anchors, 1/480 s": Physics(solver_iterations=100, friction_anchors=True,
-                                        timestep=1 / 480),
+    "20 it": candidate(20),
+    "50 it, cone (the original framework's solver)": candidate(50, cone=True),
+    "100 it": candidate(100),
+    "200 it": candidate(200),
+    "100 it, anchors": candidate(100, anchors=True),
+    "200 it, anchors": candidate(200, anchors=True),
+    "100 it, cone, anchors": candidate(100, cone=True, anchors=True),
+    "200 it, cone, anchors": candidate(200, cone=True, anchors=True),
+    "100 it, anchors, 1/480 s": candidate(100, anchors=True, timestep=1 / 480),
 }
 
 
@@ -241,8 +246,8 @@ def study_markdown(study: pd.DataFrame) -> str:
     """
     header = ("| candidate | µs per 1/240 s | random robots: still, overlap, limits, converged "
               "| evolved elites: still, overlap, limits, converged | elites trusted "
-              "| worst still drift of an elite |")
-    lines = [header, "|" + "---|" * 6]
+              "| worst still drift of an elite | elites on a lucky start |")
+    lines = [header, "|" + "---|" * 7]
     for row in study.itertuples(index=False):
         data = row._asdict()
         cost = "" if pd.isna(data["us_per_step"]) else f"{data['us_per_step']:.0f}"
@@ -252,5 +257,6 @@ def study_markdown(study: pd.DataFrame) -> str:
         label = f"**{data['label']}** (default)" if data["default"] else data["label"]
         lines.append(f"| {label} | {cost} | {cells['random']} | {cells['elite']} | "
                      f"{data.get('elite_trusted', '')} | "
-                     f"{data.get('elite_worst_still_mm', float('nan')):.1f} mm |")
+                     f"{data.get('elite_worst_still_mm', float('nan')):.1f} mm | "
+                     f"{data.get('elite_lucky_starts', '')} |")
     return "\n".join(lines) + "\n"
