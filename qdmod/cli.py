@@ -19,14 +19,17 @@ from qdmod.strategies.registry import available_strategies
 from qdmod.task import Task
 
 
-def _locomotion(args: argparse.Namespace) -> Task:
-    """The robot task with the paper's representation parameters for the strategy."""
+def _locomotion(args: argparse.Namespace, surrogate: bool = False) -> Task:
+    """The robot task (or its surrogate) with the paper's representation parameters for
+    the strategy."""
     from qdmod.robots.locomotion import PAPER_REPRESENTATION, Locomotion
+    from qdmod.robots.surrogate import SurrogateLocomotion
     from qdmod.strategies.registry import strategy_class
 
     params = PAPER_REPRESENTATION.get(strategy_class(args.strategy).name, {})
-    return Locomotion(args.terrain, sim_seconds=args.sim_seconds,
-                      warmup_seconds=args.warmup_seconds, **params)
+    cls = SurrogateLocomotion if surrogate else Locomotion
+    return cls(args.terrain, sim_seconds=args.sim_seconds,
+               warmup_seconds=args.warmup_seconds, **params)
 
 
 #: Task factories of ``qdmod run --task``; each takes the parsed arguments.
@@ -34,6 +37,7 @@ TASKS: dict[str, Callable[[argparse.Namespace], Task]] = {
     "sphere": lambda a: qdmod.tasks.Sphere(dim=a.dim or 100),
     "arm": lambda a: qdmod.tasks.Arm(dof=a.dim or 20),
     "locomotion": _locomotion,
+    "surrogate": lambda a: _locomotion(a, surrogate=True),
 }
 
 

@@ -324,6 +324,8 @@ def analyse(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     report = _Report(out, formats)
+    tasks = {(run.config.get("task") or {}).get("name") for runs in groups.values()
+             for run in runs}
     try:
         _runs_section(groups, report)
         grids = _spaces_known(groups, space, report)
@@ -334,7 +336,11 @@ def analyse(
         for runs in groups.values():
             for run in runs:
                 run.close()
-    text = ["# qdmod analysis", "", *report.lines]
+    title = "# qdmod analysis"
+    if "surrogate-locomotion" in tasks:
+        title += (" — surrogate robot task (a formula, not physics: "
+                  "qdmod.robots.SurrogateLocomotion)")
+    text = [title, "", *report.lines]
     if report.notes:
         text += ["## Notes", "", *(f"- {note}" for note in report.notes), ""]
     path = out / "report.md"

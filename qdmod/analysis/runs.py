@@ -46,11 +46,19 @@ def _locomotion(params: dict[str, Any]) -> Task:
     return Locomotion.from_config(params)
 
 
+def _surrogate_locomotion(params: dict[str, Any]) -> Task:
+    """The robot task's surrogate (imported only when one of its runs is analysed)."""
+    from qdmod.robots.surrogate import SurrogateLocomotion
+
+    return SurrogateLocomotion.from_config(params)
+
+
 #: Task name (``config["task"]["name"]``) -> factory; see :func:`register_task`.
 TASK_FACTORIES: dict[str, TaskFactory] = {
     "arm": _from_params(Arm),
     "sphere": _from_params(Sphere),
     "locomotion": _locomotion,
+    "surrogate-locomotion": _surrogate_locomotion,
 }
 
 

@@ -1,6 +1,7 @@
 """The modular-robot benchmark: morphology trees, wave controllers, PyBullet simulation.
 
-``qdmod.robots.Locomotion`` is the paper's task; ``qdmod.robots.evaluate`` simulates
+``qdmod.robots.Locomotion`` is the paper's task (``qdmod.robots.SurrogateLocomotion``
+its cheap stand-in for studying the search); ``qdmod.robots.evaluate`` simulates
 one robot; ``qdmod.robots.Physics`` holds the simulator settings;
 ``gymnasium.make("qdmod/ModularRobot-v0")`` gives the environment. The simulator
 (PyBullet) is imported only when one of these is first used.
@@ -11,7 +12,7 @@ from __future__ import annotations
 from typing import Any
 
 __all__ = ["DEFAULT_PHYSICS", "LEGACY_PHYSICS", "Locomotion", "Module", "Morphology", "Physics",
-           "WaveController", "evaluate"]
+           "SurrogateLocomotion", "WaveController", "evaluate"]
 
 from qdmod.robots.controller import WaveController
 from qdmod.robots.morphology import Module, Morphology
@@ -23,4 +24,8 @@ def __getattr__(name: str) -> Any:
         from qdmod.robots import locomotion
 
         return getattr(locomotion, name)
+    if name == "SurrogateLocomotion":
+        from qdmod.robots.surrogate import SurrogateLocomotion
+
+        return SurrogateLocomotion
     raise AttributeError(f"module 'qdmod.robots' has no attribute {name!r}")
