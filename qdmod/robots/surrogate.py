@@ -16,8 +16,8 @@ The formula, per realised servo ``j`` with controller amplitude ``A``, frequency
   moves, times that mass (kg m): a servo at the tip of a limb moves little;
 * **axis** ``h = 1 - 0.7 |a_z|`` for the joint axis ``a``: a horizontal axis lifts and
   pushes, a vertical one shuffles;
-* **ground** ``g``: 1 when the moving part reaches within 3 cm of the robot's lowest
-  point at rest, else 0.2 (a limb in the air pushes little);
+* **ground** ``g``: 1 when a box the joint moves is centred within 3 cm of the height
+  of the robot's lowest box centre at rest, else 0.2 (a limb in the air pushes little);
 * **resonance** ``R(w) = 1 / (1 + ((w - w0) / 0.35)^2) + 0.25`` around the body's
   frequency ``w0 = 1.2 / sqrt(total mass in kg)``, a rugged landscape in the frequency.
 
