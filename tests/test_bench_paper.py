@@ -177,3 +177,25 @@ def test_bad_arguments_are_one_line_errors(tmp_path: Path,
                  "--report-only"]) == 2
     assert "scale 'small'" in capsys.readouterr().err
     shutil.rmtree(tmp_path)
+
+
+def test_the_surrogate_suite_runs_without_transfer_and_says_so(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "surrogate"
+    assert main(["bench", "paper", "--scale", "smoke", "--task", "surrogate", "--out",
+                 str(out), "--formats", "png"]) == 0
+    runs = pd.read_csv(out / "runs.csv")
+    assert set(runs["experiment"]) == {"performance", "sweep"}
+    assert len(runs) == len(plan(SMOKE, ("performance", "genealogy", "sweep"),
+                                 "surrogate-locomotion"))
+    config = json.loads((out / "runs" / runs["key"].iloc[0] / "config.json").read_text())
+    assert config["task"]["name"] == "surrogate-locomotion"
+    report = (out / "report.md").read_text()
+    assert report.startswith("# qdmod benchmark suite: the paper's experiments at smoke "
+                             "scale on the surrogate robot task (a formula, not physics)")
+    assert "## 3. Genealogy" in report and "best_robots.png" in report
+    # One task per output directory, and no transfer on a task that ignores the terrain.
+    assert main(["bench", "paper", "--scale", "smoke", "--out", str(out)]) == 2
+    assert "task 'surrogate-locomotion'" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="no transfer"):
+        plan(SMOKE, ("transfer",), "surrogate-locomotion")

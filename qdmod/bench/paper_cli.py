@@ -15,12 +15,14 @@ import time
 from pathlib import Path
 from typing import Any
 
-from qdmod.bench.plan import EXPERIMENTS, plan
+from qdmod.bench.plan import EXPERIMENTS, ROBOT_TASK, SURROGATE_TASK, plan
 from qdmod.bench.scales import SCALES, get_scale
 from qdmod.evaluation.cluster import connect_scheduler
 
 #: Records the scale an output directory was run at.
 SUITE_FILE = "suite.json"
+#: ``--task`` choices -> the task name their runs record.
+TASK_CHOICES = {"robot": ROBOT_TASK, "surrogate": SURROGATE_TASK}
 
 
 def _experiments(text: str) -> tuple[str, ...]:
@@ -36,12 +38,17 @@ def _experiments(text: str) -> tuple[str, ...]:
 def add_paper_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of ``qdmod bench paper``."""
     parser.add_argument("--scale", choices=tuple(SCALES), default="smoke",
-                        help="smoke (minutes, CI), small (hours on a laptop) or paper "
-                             "(the paper's budgets, for a cluster)")
+                        help="smoke (minutes, CI), small (hours on a laptop), medium (a "
+                             "cluster) or paper (the paper's budgets, for a cluster)")
     parser.add_argument("--out", type=Path, required=True,
                         help="output directory: runs/, report.md, figures")
-    parser.add_argument("--experiments", type=_experiments, default=tuple(EXPERIMENTS),
-                        help=f"comma-separated subset of {','.join(EXPERIMENTS)}")
+    parser.add_argument("--experiments", type=_experiments, default=None,
+                        help=f"comma-separated subset of {','.join(EXPERIMENTS)} (default: "
+                             "all; on the surrogate all but transfer)")
+    parser.add_argument("--task", choices=tuple(TASK_CHOICES), default="robot",
+                        help="robot: the PyBullet robot task; surrogate: its cheap formula "
+                             "(qdmod.robots.SurrogateLocomotion), to study the search and "
+                             "the genealogy at the paper's budget, never the physics")
     parser.add_argument("--workers", type=int, default=1,
                         help="local worker processes evaluating each run's batches")
     parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
@@ -52,11 +59,13 @@ def add_paper_arguments(parser: argparse.ArgumentParser) -> None:
                         help="figure formats, comma-separated (default png,pdf)")
 
 
-def _check_suite(out: Path, scale: str, running: bool = True) -> dict[str, Any]:
-    """The output directory's record (scale, physics, commands, wall time); refuses to
-    mix scales, or to add runs under other robot physics settings than the directory's
-    (a record without physics settings is from qdmod 0.1, whose physics was
-    :data:`~qdmod.robots.physics.LEGACY_PHYSICS`)."""
+def _check_suite(out: Path, scale: str, running: bool = True,
+                 task: str = ROBOT_TASK) -> dict[str, Any]:
+    """The output directory's record (scale, task, physics, commands, wall time); refuses
+    to mix scales or tasks, or to add runs under other robot physics settings than the
+    directory's (a record without physics settings is from qdmod 0.1, whose physics was
+    :data:`~qdmod.robots.physics.LEGACY_PHYSICS`; one without a task is of the robot
+    task)."""
     from qdmod.robots.physics import DEFAULT_PHYSICS, Physics
 
     path = out / SUITE_FILE
@@ -65,6 +74,9 @@ def _check_suite(out: Path, scale: str, running: bool = True) -> dict[str, Any]:
         if record.get("scale") != scale:
             raise ValueError(f"{out} holds a run of the suite at scale "
                              f"{record.get('scale')!r}; use another --out for scale {scale!r}")
+        if record.get("task", ROBOT_TASK) != task:
+            raise ValueError(f"{out} holds runs of the task {record.get('task', ROBOT_TASK)!r}"
+                             f"; use another --out for the task {task!r}")
         recorded = Physics.from_config(record.get("physics"))
         if running and recorded != DEFAULT_PHYSICS:
             raise ValueError(f"{out} holds runs simulated under other physics settings "
@@ -72,8 +84,8 @@ def _check_suite(out: Path, scale: str, running: bool = True) -> dict[str, Any]:
                              f"({DEFAULT_PHYSICS.describe()}); use another --out")
         return record
     out.mkdir(parents=True, exist_ok=True)
-    record = {"scale": scale, "physics": DEFAULT_PHYSICS.config(), "commands": [],
-              "wall_seconds": 0.0}
+    record = {"scale": scale, "task": task, "physics": DEFAULT_PHYSICS.config(),
+              "commands": [], "wall_seconds": 0.0}
     path.write_text(json.dumps(record, indent=2) + "\n")
     return record
 
@@ -86,8 +98,11 @@ def run_paper(args: argparse.Namespace) -> int:
     if args.workers < 1:
         raise ValueError(f"--workers must be a positive integer, got {args.workers}")
     scale = get_scale(args.scale)
-    specs = plan(scale, args.experiments)
-    record = _check_suite(args.out, scale.name, running=not args.report_only)
+    task = TASK_CHOICES[getattr(args, "task", "robot")]
+    experiments = args.experiments or tuple(
+        e for e in EXPERIMENTS if not (task == SURROGATE_TASK and e == "transfer"))
+    specs = plan(scale, experiments, task)
+    record = _check_suite(args.out, scale.name, running=not args.report_only, task=task)
     formats = tuple(f.strip() for f in args.formats.split(",") if f.strip())
     start = time.perf_counter()
     failed = []

@@ -28,7 +28,7 @@ from qdmod.analysis.runs import ancestry_table, load_runs
 from qdmod.analysis.statistics import fit_fitness_model
 from qdmod.bench import findings as check
 from qdmod.bench.paper_figures import RobotPanel, best_robots, sweep_grid, transfer_fitness
-from qdmod.bench.plan import TERRAINS_TRANSFER, RunSpec
+from qdmod.bench.plan import SURROGATE_TASK, TERRAINS_TRANSFER, RunSpec
 from qdmod.bench.runner import is_complete, make_task, run_directory
 from qdmod.bench.scales import PAPER_STRATEGIES, SCALES, Scale
 from qdmod.lineage.store import LineageStore
@@ -340,8 +340,16 @@ def _header(scale: Scale, commands: Sequence[str], table: pd.DataFrame, wall_sec
                          ("qdmod", "ribs", "pymoo", "deap", "pybullet", "numpy"))
     compute = float(table["run_seconds"].sum()) if len(table) else 0.0
     evaluations = int(table["evaluations"].sum()) if len(table) else 0
+    surrogate = any(spec.task == SURROGATE_TASK for spec in specs)
+    title = f"# qdmod benchmark suite: the paper's experiments at {scale.name} scale"
+    if surrogate:
+        title += " on the surrogate robot task (a formula, not physics)"
+    physics = ("none: the surrogate task's fitness is a formula "
+               "(qdmod.robots.SurrogateLocomotion); the best robots are pictured under "
+               + _suite_physics(root).describe() if surrogate
+               else _suite_physics(root).describe())
     return [
-        f"# qdmod benchmark suite: the paper's experiments at {scale.name} scale", "",
+        title, "",
         *(f"- Command: `{command}`" for command in commands),
         f"- Runs complete: {done} of {len(specs)}; {evaluations} evaluations",
         f"- Wall time of the commands: {wall_seconds / 60:.1f} min; run time of the "
@@ -349,7 +357,7 @@ def _header(scale: Scale, commands: Sequence[str], table: pd.DataFrame, wall_sec
         f"- Machine: {platform.platform()}, {os.cpu_count()} CPUs, Python "
         f"{platform.python_version()}",
         f"- Versions: {versions}",
-        f"- Robot physics: {_suite_physics(root).describe()}",
+        f"- Robot physics: {physics}",
         f"- Scale: `{json.dumps(scale.to_dict())}`",
         "- The paper's ratios at this scale (the paper's in brackets): " + "; ".join(
             f"{name} {value} ({PAPER_RATIOS[name]})" for name, value in scale.ratios().items()),

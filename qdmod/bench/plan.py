@@ -15,6 +15,7 @@ are derived from the key, so a run's result does not depend on which other runs 
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 from dataclasses import dataclass, field
 from typing import Any
@@ -23,6 +24,10 @@ from qdmod.bench.scales import PAPER_STRATEGIES, Scale
 from qdmod.robots.locomotion import PAPER_REPRESENTATION
 
 TERRAINS_TRANSFER = ("wall", "ripple")
+#: The tasks a suite can run, by the name their runs record: the robot task and its
+#: surrogate (a formula instead of the physics, :mod:`qdmod.robots.surrogate`).
+ROBOT_TASK = "locomotion"
+SURROGATE_TASK = "surrogate-locomotion"
 
 
 @dataclass(frozen=True)
@@ -48,6 +53,8 @@ class RunSpec:
         Key of the run whose final population this one starts from (transfer runs).
     source_strategy : str or None
         The strategy of that run.
+    task : str
+        :data:`ROBOT_TASK` or :data:`SURROGATE_TASK`.
     """
 
     key: str
@@ -60,6 +67,7 @@ class RunSpec:
     task_params: dict[str, Any] = field(default_factory=dict)
     source: str | None = None
     source_strategy: str | None = None
+    task: str = ROBOT_TASK
 
     @property
     def seed(self) -> int:
@@ -144,17 +152,26 @@ EXPERIMENTS = {
 EXECUTION_ORDER = ("performance", "genealogy", "sweep", "transfer")
 
 
-def plan(scale: Scale, experiments: tuple[str, ...] = tuple(EXPERIMENTS)) -> list[RunSpec]:
-    """Every run of ``experiments`` at ``scale``, in :data:`EXECUTION_ORDER`."""
+def plan(scale: Scale, experiments: tuple[str, ...] = tuple(EXPERIMENTS),
+         task: str = ROBOT_TASK) -> list[RunSpec]:
+    """Every run of ``experiments`` at ``scale`` on ``task``, in :data:`EXECUTION_ORDER`.
+
+    The surrogate task ignores the terrain, so it has no transfer experiment.
+    """
     unknown = [e for e in experiments if e not in EXPERIMENTS]
     if unknown:
         raise ValueError(f"unknown experiment(s) {', '.join(map(repr, unknown))} "
                          f"(valid: {', '.join(EXPERIMENTS)})")
+    if task not in (ROBOT_TASK, SURROGATE_TASK):
+        raise ValueError(f"unknown task {task!r} (valid: {ROBOT_TASK!r}, {SURROGATE_TASK!r})")
+    if task == SURROGATE_TASK and "transfer" in experiments:
+        raise ValueError("the surrogate task ignores the terrain: it has no transfer "
+                         "experiment (choose from performance, genealogy, sweep)")
     wanted = set(experiments)
     if "transfer" in wanted or "genealogy" in wanted:
         wanted.add("performance")
-    return [spec for name in EXECUTION_ORDER if name in wanted
-            for spec in EXPERIMENTS[name](scale)]
+    return [dataclasses.replace(spec, task=task) for name in EXECUTION_ORDER
+            if name in wanted for spec in EXPERIMENTS[name](scale)]
 
 
 def all_runs(scale: Scale) -> list[RunSpec]:

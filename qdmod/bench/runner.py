@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from qdmod.bench.plan import RunSpec
+from qdmod.bench.plan import SURROGATE_TASK, RunSpec
 from qdmod.checkpoint import CHECKPOINT_NAME
 from qdmod.individuals import object_array
 from qdmod.optimizer import Optimizer
@@ -64,7 +64,11 @@ def final_genomes(directory: str | Path, task: Locomotion) -> np.ndarray:
 
 
 def make_task(spec: RunSpec) -> Locomotion:
-    """The robot task of ``spec``."""
+    """The robot task of ``spec`` (or its surrogate)."""
+    if spec.task == SURROGATE_TASK:
+        from qdmod.robots.surrogate import SurrogateLocomotion
+
+        return SurrogateLocomotion(spec.terrain, **spec.task_params)
     return Locomotion(spec.terrain, **spec.task_params)
 
 
