@@ -44,7 +44,7 @@ import numpy as np
 
 from qdmod.robots.geometry import Frame, PlacedBox, Realisation
 from qdmod.robots.modules import JOINT_LIMIT, SERVO
-from qdmod.robots.separation import separation
+from qdmod.robots.separation import rotation_z, separation
 
 #: Self-collision modes. Every pair of modules collides except those in contact by
 #: construction (see the module docstring).
@@ -429,13 +429,8 @@ def _turned_gaps(ca: np.ndarray, ra: np.ndarray, ha: np.ndarray, cb: np.ndarray,
                  rb: np.ndarray, hb: np.ndarray, angles: np.ndarray) -> np.ndarray:
     """``(p, k)`` separations of ``p`` box pairs, the second box of pair ``q`` turned
     about +Z by each of ``angles[q]`` (``(p, k)``)."""
-    c, s = np.cos(angles), np.sin(angles)                              # (p, k)
-    x, y = cb[:, None, 0], cb[:, None, 1]
-    moved_c = np.stack([c * x - s * y, s * x + c * y,
-                        np.broadcast_to(cb[:, None, 2], c.shape)], -1)    # (p, k, 3)
-    rx, ry = rb[:, None, 0, :], rb[:, None, 1, :]                          # (p, 1, 3)
-    moved_r = np.stack([c[..., None] * rx - s[..., None] * ry,
-                        s[..., None] * rx + c[..., None] * ry,
-                        np.broadcast_to(rb[:, None, 2, :], (*c.shape, 3))], -2)  # (p, k, 3, 3)
+    turn = rotation_z(angles)                                          # (p, k, 3, 3)
+    moved_c = np.einsum("pkab,pb->pka", turn, cb)                      # (p, k, 3)
+    moved_r = np.einsum("pkab,pbc->pkac", turn, rb)                    # (p, k, 3, 3)
     return separation(ca[:, None], ra[:, None], ha[:, None], moved_c, moved_r,
                       hb[:, None])

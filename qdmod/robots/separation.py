@@ -61,9 +61,10 @@ def separation(ca: np.ndarray, ra: np.ndarray, ha: np.ndarray,
 
 
 def rotation_z(angles: np.ndarray) -> np.ndarray:
-    """``(n, 3, 3)`` rotations by ``angles`` ``(n,)`` (rad) about +Z."""
+    """``(..., 3, 3)`` rotations by ``angles`` ``(...)`` (rad) about +Z."""
+    angles = np.asarray(angles, dtype=np.float64)
     c, s = np.cos(angles), np.sin(angles)
-    out = np.zeros((len(angles), 3, 3))
-    out[:, 0, 0], out[:, 0, 1], out[:, 1, 0], out[:, 1, 1] = c, -s, s, c
-    out[:, 2, 2] = 1.0
+    out = np.zeros((*angles.shape, 3, 3))
+    out[..., 0, 0], out[..., 0, 1], out[..., 1, 0], out[..., 1, 1] = c, -s, s, c
+    out[..., 2, 2] = 1.0
     return out
