@@ -115,6 +115,13 @@ def _check_genomes(task: Task, genomes: Any) -> np.ndarray:
     return batch
 
 
+def _fresh_copy(seed: np.random.SeedSequence) -> np.random.SeedSequence:
+    """``seed`` as it was before anything spawned from it (a strategy's setup spawns), so
+    that setting a strategy up again gives the same streams."""
+    return np.random.SeedSequence(seed.entropy, spawn_key=seed.spawn_key,
+                                  pool_size=seed.pool_size)
+
+
 class Optimizer:
     """Runs a strategy on a task: one call, whatever the strategy.
 
@@ -229,9 +236,7 @@ class Optimizer:
         self.budget: int | None = None
         self.callbacks = callbacks
         self._strategy_seed = self._seed_sequence.spawn(1)[0]
-        self.strategy.setup(task, np.random.SeedSequence(
-            self._strategy_seed.entropy, spawn_key=self._strategy_seed.spawn_key,
-            pool_size=self._strategy_seed.pool_size))
+        self.strategy.setup(task, _fresh_copy(self._strategy_seed))
         self._evaluator = Evaluator(task, workers=workers, executor=executor)
         self.lineage = self._lineage_recorder(lineage, lineage_genomes)
         self._next_id = 0
@@ -406,9 +411,7 @@ class Optimizer:
         self.strategy.init_size = budget
         if getattr(self.strategy, "elitism", 0) > budget:
             self.strategy.elitism = budget
-        seed = self._strategy_seed       # a fresh copy: setup may spawn from it
-        self.strategy.setup(self.task, np.random.SeedSequence(
-            seed.entropy, spawn_key=seed.spawn_key, pool_size=seed.pool_size))
+        self.strategy.setup(self.task, _fresh_copy(self._strategy_seed))
 
     def checkpoint(self, path: str | Path | None = None) -> Path:
         """Writes a checkpoint (default ``run_dir/checkpoint.pkl``) between two batches."""

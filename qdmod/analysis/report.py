@@ -324,8 +324,7 @@ def analyse(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     report = _Report(out, formats)
-    tasks = {(run.config.get("task") or {}).get("name") for runs in groups.values()
-             for run in runs}
+    tasks = {run.task_name for runs in groups.values() for run in runs}
     try:
         _runs_section(groups, report)
         grids = _spaces_known(groups, space, report)

@@ -344,10 +344,11 @@ def _header(scale: Scale, commands: Sequence[str], table: pd.DataFrame, wall_sec
     title = f"# qdmod benchmark suite: the paper's experiments at {scale.name} scale"
     if surrogate:
         title += " on the surrogate robot task (a formula, not physics)"
-    physics = ("none: the surrogate task's fitness is a formula "
-               "(qdmod.robots.SurrogateLocomotion); the best robots are pictured under "
-               + _suite_physics(root).describe() if surrogate
-               else _suite_physics(root).describe())
+    physics = _suite_physics(root).describe()
+    if surrogate:
+        physics = ("none: the surrogate task's fitness is a formula "
+                   "(qdmod.robots.SurrogateLocomotion); the best robots are pictured under "
+                   + physics)
     return [
         title, "",
         *(f"- Command: `{command}`" for command in commands),

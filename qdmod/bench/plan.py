@@ -21,13 +21,14 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from qdmod.bench.scales import PAPER_STRATEGIES, Scale
-from qdmod.robots.locomotion import PAPER_REPRESENTATION
+from qdmod.robots.locomotion import PAPER_REPRESENTATION, Locomotion
+from qdmod.robots.surrogate import SurrogateLocomotion
 
 TERRAINS_TRANSFER = ("wall", "ripple")
 #: The tasks a suite can run, by the name their runs record: the robot task and its
 #: surrogate (a formula instead of the physics, :mod:`qdmod.robots.surrogate`).
-ROBOT_TASK = "locomotion"
-SURROGATE_TASK = "surrogate-locomotion"
+ROBOT_TASK = Locomotion.name
+SURROGATE_TASK = SurrogateLocomotion.name
 
 
 @dataclass(frozen=True)
