@@ -153,7 +153,8 @@ def test_registered_under_nsga2_and_mofd() -> None:
     strategy = make_strategy("mofd", batch_size=10, init_size=20)
     assert isinstance(strategy, NSGA2)
     assert strategy.params() == {
-        "batch_size": 10, "init_size": 20, "p_crossover": 0.2, "eliminate_duplicates": False
+        "batch_size": 10, "init_size": 20, "p_crossover": 0.2, "eliminate_duplicates": False,
+        "stale_diversity": False,
     }
 
 
@@ -168,6 +169,7 @@ def test_registered_under_nsga2_and_mofd() -> None:
         ("p_crossover", "0.2"),
         ("p_crossover", float("nan")),
         ("eliminate_duplicates", "yes"),
+        ("stale_diversity", 1),
     ],
 )
 def test_invalid_parameters_raise_in_setup(name: str, value: Any) -> None:
@@ -332,6 +334,41 @@ def test_diversity_is_recomputed_over_parents_and_offspring() -> None:
             np.testing.assert_allclose(extras[f"diversity_{name}"], expected, rtol=1e-12)
 
     drive(strategy, task, 6, 4, on_batch=lambda b, p: before.append(p), after_tell=check)
+
+
+def test_stale_diversity_keeps_each_members_first_value() -> None:
+    """The ablation of the original framework's defect: a member's diversity is the one
+    computed over the merged set of the first survival it took part in, never updated."""
+    task = Arm(dof=4, resolution=10)
+    strategy = NSGA2(batch_size=30, init_size=20, stale_diversity=True)
+    first_value: dict[int, np.ndarray] = {}
+    before: list[Individuals] = []
+    stale_rows = 0
+
+    def check(told: Individuals, k: int) -> None:
+        nonlocal stale_rows
+        merged = told if k == 0 else Individuals.concat([before[-1], told])
+        fresh = dict(zip(merged.ids.tolist(), diversity(merged.descriptors), strict=True))
+        for i in told.ids.tolist():  # newcomers: computed over this survival's merged set
+            first_value[i] = fresh[i]
+        pop, extras = strategy.population(), strategy.population_extras()
+        for row, i in enumerate(pop.ids.tolist()):
+            kept = [extras[f"diversity_{name}"][row] for name in task.descriptor_space.names]
+            np.testing.assert_allclose(kept, first_value[i], rtol=1e-12)
+            stale_rows += not np.allclose(kept, fresh[i], rtol=1e-9)
+
+    drive(strategy, task, 8, 4, on_batch=lambda b, p: before.append(p), after_tell=check)
+    assert stale_rows > 0  # the kept values really differ from the recomputed ones
+
+
+def test_stale_diversity_is_off_by_default_and_changes_the_search() -> None:
+    assert NSGA2().stale_diversity is False
+    task = Arm(dof=4, resolution=10)
+    runs = [drive(NSGA2(batch_size=30, init_size=20, stale_diversity=stale), task, 10, 3)
+            for stale in (False, True, False)]
+    genomes = [np.concatenate([b.genomes for b in told]) for told in runs]
+    assert np.array_equal(genomes[0], genomes[2])
+    assert not np.array_equal(genomes[0], genomes[1])
 
 
 # --- failures ----------------------------------------------------------------------

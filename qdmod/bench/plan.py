@@ -20,6 +20,7 @@ import hashlib
 from dataclasses import dataclass, field
 from typing import Any
 
+from qdmod.bench.ablations import ablated_params, get_ablations
 from qdmod.bench.scales import PAPER_STRATEGIES, Scale
 from qdmod.robots.locomotion import PAPER_REPRESENTATION, Locomotion
 from qdmod.robots.surrogate import SurrogateLocomotion
@@ -56,6 +57,9 @@ class RunSpec:
         The strategy of that run.
     task : str
         :data:`ROBOT_TASK` or :data:`SURROGATE_TASK`.
+    ablations : tuple of str
+        The original framework's defects switched on in the suite this run belongs to
+        (:mod:`qdmod.bench.ablations`); already applied to ``strategy_params``.
     """
 
     key: str
@@ -69,6 +73,7 @@ class RunSpec:
     source: str | None = None
     source_strategy: str | None = None
     task: str = ROBOT_TASK
+    ablations: tuple[str, ...] = ()
 
     @property
     def seed(self) -> int:
@@ -154,11 +159,15 @@ EXECUTION_ORDER = ("performance", "genealogy", "sweep", "transfer")
 
 
 def plan(scale: Scale, experiments: tuple[str, ...] = tuple(EXPERIMENTS),
-         task: str = ROBOT_TASK) -> list[RunSpec]:
+         task: str = ROBOT_TASK, ablations: tuple[str, ...] = ()) -> list[RunSpec]:
     """Every run of ``experiments`` at ``scale`` on ``task``, in :data:`EXECUTION_ORDER`.
 
-    The surrogate task ignores the terrain, so it has no transfer experiment.
+    The surrogate task ignores the terrain, so it has no transfer experiment. Each
+    named ablation (:data:`~qdmod.bench.ablations.ABLATIONS`) switches its defect on in
+    the runs of the strategy it changes; keys and seeds stay those of the unablated
+    suite, so the two compare run for run.
     """
+    switched = get_ablations(ablations)
     unknown = [e for e in experiments if e not in EXPERIMENTS]
     if unknown:
         raise ValueError(f"unknown experiment(s) {', '.join(map(repr, unknown))} "
@@ -171,8 +180,10 @@ def plan(scale: Scale, experiments: tuple[str, ...] = tuple(EXPERIMENTS),
     wanted = set(experiments)
     if "transfer" in wanted or "genealogy" in wanted:
         wanted.add("performance")
-    return [dataclasses.replace(spec, task=task) for name in EXECUTION_ORDER
-            if name in wanted for spec in EXPERIMENTS[name](scale)]
+    return [dataclasses.replace(
+                spec, task=task, ablations=tuple(a.name for a in switched),
+                strategy_params=ablated_params(spec.strategy, spec.strategy_params, switched))
+            for name in EXECUTION_ORDER if name in wanted for spec in EXPERIMENTS[name](scale)]
 
 
 def all_runs(scale: Scale) -> list[RunSpec]:

@@ -3,7 +3,8 @@
 Every individual is ranked on ``1 + d`` objectives, all maximised: its fitness and, for
 each descriptor ``j``, its diversity (see :func:`diversity`). Diversity depends on the
 population it is measured against, so it is recomputed at every survival over the
-merged parents and offspring, never carried over from an earlier generation.
+merged parents and offspring, never carried over from an earlier generation (unless the
+``stale_diversity`` ablation asks for the original framework's defect, see :class:`NSGA2`).
 
 pymoo runs in ask/tell form on opaque genomes: the problem has a single variable of
 ``dtype=object`` that holds, per pymoo individual, a small record with the genome, the
@@ -86,6 +87,8 @@ class _Member:
     fitness: float = np.nan
     descriptors: np.ndarray | None = None
     ok: bool = False
+    #: Its diversity as first computed, kept only under the ``stale_diversity`` ablation.
+    diversity: np.ndarray | None = None
 
 
 def _member(individual: Individual) -> _Member:
@@ -216,7 +219,16 @@ class _DiversitySurvival(RankAndCrowding):
     the diversity over the individuals that evaluated successfully. Failed individuals
     get ``F = +inf``, take no part in the diversity and ranking, and survive only when
     there are not enough others, ranked after them all (crowding 0).
+
+    With ``stale=True`` (the original framework's defect) each member's diversity is
+    computed once, over the merged set of the first survival it takes part in, and kept
+    from then on: only the newcomers' values are computed, and appended to the stale
+    values of the survivors.
     """
+
+    def __init__(self, stale: bool = False) -> None:
+        super().__init__()
+        self.stale = stale
 
     def _do(  # type: ignore[override]
         self,
@@ -234,7 +246,13 @@ class _DiversitySurvival(RankAndCrowding):
         if evaluated:
             fitness = np.array([m.fitness for m in evaluated])
             descriptors = np.stack([m.descriptors for m in evaluated])
-            objectives[ok] = -np.column_stack([fitness, diversity(descriptors)])
+            current = diversity(descriptors)
+            if self.stale:
+                for member, values in zip(evaluated, current, strict=True):
+                    if member.diversity is None:
+                        member.diversity = values
+                current = np.stack([m.diversity for m in evaluated])
+            objectives[ok] = -np.column_stack([fitness, current])
         pop.set("F", objectives)
 
         n_survive = len(pop) if n_survive is None else n_survive
@@ -346,6 +364,12 @@ class NSGA2(Strategy):
         member of the population or of the same batch are replaced by new ones. Batches
         keep their size: if the genome space runs out of distinct genomes, a
         ``RuntimeWarning`` is issued and the batch is completed with repeats.
+    stale_diversity : bool
+        An ablation, off by default: reproduce the original framework's defect of
+        keeping each individual's diversity as it was first computed (over the merged
+        population of the generation it was born in) instead of recomputing it at every
+        survival. Survivors then keep diversity values measured against populations that
+        no longer exist, and the newcomers' values are appended to them.
 
     Notes
     -----
@@ -361,20 +385,22 @@ class NSGA2(Strategy):
         init_size: int = 200,
         p_crossover: float = 0.2,
         eliminate_duplicates: bool = False,
+        stale_diversity: bool = False,
     ) -> None:
         super().__init__(batch_size=batch_size, init_size=init_size)
         self.p_crossover = p_crossover
         self.eliminate_duplicates = eliminate_duplicates
+        self.stale_diversity = stale_diversity
 
     def _validate(self) -> None:
         super()._validate()
         p = self.p_crossover
         if isinstance(p, bool) or not isinstance(p, int | float | np.number) or not 0 <= p <= 1:
             raise ValueError(f"p_crossover must be a probability in [0, 1], got {p!r}")
-        if not isinstance(self.eliminate_duplicates, bool | np.bool_):
-            raise ValueError(
-                f"eliminate_duplicates must be a bool, got {self.eliminate_duplicates!r}"
-            )
+        for name in ("eliminate_duplicates", "stale_diversity"):
+            value = getattr(self, name)
+            if not isinstance(value, bool | np.bool_):
+                raise ValueError(f"{name} must be a bool, got {value!r}")
 
     def setup(self, task: Task, seed: np.random.SeedSequence) -> None:
         """Binds the strategy to ``task`` and builds a fresh pymoo NSGA-II.
@@ -400,7 +426,7 @@ class NSGA2(Strategy):
             selection=TournamentSelection(func_comp=binary_tournament),
             crossover=_Crossover(self._variation, float(self.p_crossover)),
             mutation=_Mutation(self._variation),
-            survival=_DiversitySurvival(),
+            survival=_DiversitySurvival(stale=bool(self.stale_diversity)),
             eliminate_duplicates=(
                 _DuplicateElimination() if self.eliminate_duplicates else False
             ),
