@@ -36,7 +36,7 @@ def test_an_ablation_changes_only_its_strategys_runs() -> None:
 
 
 def test_unknown_ablation_names_the_valid_ones() -> None:
-    with pytest.raises(ValueError, match="unknown ablation.*'glide'.*stale-diversity"):
+    with pytest.raises(ValueError, match=r"unknown ablation.*'glide'.*stale-diversity"):
         get_ablations(["glide"])
     with pytest.raises(ValueError, match="unknown ablation"):
         plan(SCALES["smoke"], ("performance",), SURROGATE_TASK, ablations=("glide",))

@@ -199,3 +199,33 @@ def test_the_surrogate_suite_runs_without_transfer_and_says_so(
     assert "task 'surrogate-locomotion'" in capsys.readouterr().err
     with pytest.raises(ValueError, match="no transfer"):
         plan(SMOKE, ("transfer",), "surrogate-locomotion")
+
+
+def test_an_ablated_suite_switches_the_defect_on_says_so_and_keeps_to_itself(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "stale"
+    assert main(["bench", "paper", "--scale", "smoke", "--task", "surrogate",
+                 "--experiments", "performance", "--repetitions", "1",
+                 "--ablation", "stale-diversity", "--out", str(out), "--formats", "png"]) == 0
+    runs = pd.read_csv(out / "runs.csv")
+    configs = [json.loads((out / "runs" / key / "config.json").read_text())
+               for key in runs["key"]]
+    assert sorted(c["strategy"] for c in configs) == ["ga", "map-elites", "nsga2"]
+    for config in configs:
+        stale = config["strategy_params"].get("stale_diversity")
+        assert stale is (True if config["strategy"] == "nsga2" else None), config
+    assert json.loads((out / "suite.json").read_text())["ablations"] == ["stale-diversity"]
+    report = (out / "report.md").read_text()
+    assert report.splitlines()[0].endswith(
+        "with the original framework's defect `stale-diversity` switched on")
+    assert "`stale-diversity` in MOFD: MOFD's diversity values appended" in report
+    # one set of ablations per output directory; bad names and counts are one-line errors
+    assert main(["bench", "paper", "--scale", "smoke", "--task", "surrogate",
+                 "--experiments", "performance", "--out", str(out)]) == 2
+    assert "ablations stale-diversity; use another --out" in capsys.readouterr().err
+    for bad in (["--ablation", "glide"], ["--repetitions", "0"]):
+        with pytest.raises(SystemExit):
+            main(["bench", "paper", "--out", str(tmp_path / "x"), *bad])
+    err = capsys.readouterr().err
+    assert "unknown ablation(s) 'glide' (valid: stale-diversity)" in err
+    assert "must be a positive integer, got '0'" in err

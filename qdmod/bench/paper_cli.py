@@ -8,6 +8,7 @@ others go on; the exit status is then 1.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import shlex
 import sys
@@ -15,6 +16,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from qdmod.bench.ablations import ABLATIONS, get_ablations
 from qdmod.bench.plan import EXPERIMENTS, ROBOT_TASK, SURROGATE_TASK, plan
 from qdmod.bench.scales import SCALES, get_scale
 from qdmod.evaluation.cluster import connect_scheduler
@@ -35,6 +37,24 @@ def _experiments(text: str) -> tuple[str, ...]:
     return names
 
 
+def _ablations(text: str) -> tuple[str, ...]:
+    try:
+        return tuple(a.name for a in get_ablations(
+            name.strip() for name in text.split(",") if name.strip()))
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _positive(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}")
+    return value
+
+
 def add_paper_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of ``qdmod bench paper``."""
     parser.add_argument("--scale", choices=tuple(SCALES), default="smoke",
@@ -49,6 +69,13 @@ def add_paper_arguments(parser: argparse.ArgumentParser) -> None:
                         help="robot: the PyBullet robot task; surrogate: its cheap formula "
                              "(qdmod.robots.SurrogateLocomotion), to study the search and "
                              "the genealogy at the paper's budget, never the physics")
+    parser.add_argument("--repetitions", type=_positive, default=None, metavar="N",
+                        help="performance runs per strategy (default: the scale's); the "
+                             "runs are the scale's first N, keys and seeds unchanged")
+    parser.add_argument("--ablation", type=_ablations, default=(), metavar="NAME[,NAME]",
+                        help="switch on defects of the original framework that change the "
+                             f"search ({', '.join(ABLATIONS)}; default: none), in the runs "
+                             "of the strategy each changes")
     parser.add_argument("--workers", type=int, default=1,
                         help="local worker processes evaluating each run's batches")
     parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
@@ -60,12 +87,12 @@ def add_paper_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _check_suite(out: Path, scale: str, running: bool = True,
-                 task: str = ROBOT_TASK) -> dict[str, Any]:
-    """The output directory's record (scale, task, physics, commands, wall time); refuses
-    to mix scales or tasks, or to add runs under other robot physics settings than the
-    directory's (a record without physics settings is from qdmod 0.1, whose physics was
-    :data:`~qdmod.robots.physics.LEGACY_PHYSICS`; one without a task is of the robot
-    task)."""
+                 task: str = ROBOT_TASK, ablations: tuple[str, ...] = ()) -> dict[str, Any]:
+    """The output directory's record (scale, task, ablations, physics, commands, wall
+    time); refuses to mix scales, tasks or ablations, or to add runs under other robot
+    physics settings than the directory's (a record without physics settings is from
+    qdmod 0.1, whose physics was :data:`~qdmod.robots.physics.LEGACY_PHYSICS`; one
+    without a task is of the robot task, one without ablations has none)."""
     from qdmod.robots.physics import DEFAULT_PHYSICS, Physics
 
     path = out / SUITE_FILE
@@ -77,6 +104,10 @@ def _check_suite(out: Path, scale: str, running: bool = True,
         if record.get("task", ROBOT_TASK) != task:
             raise ValueError(f"{out} holds runs of the task {record.get('task', ROBOT_TASK)!r}"
                              f"; use another --out for the task {task!r}")
+        if tuple(record.get("ablations", ())) != tuple(ablations):
+            held = ", ".join(record.get("ablations", ())) or "none"
+            raise ValueError(f"{out} holds runs with the ablations {held}; use another "
+                             f"--out for the ablations {', '.join(ablations) or 'none'}")
         recorded = Physics.from_config(record.get("physics"))
         if running and recorded != DEFAULT_PHYSICS:
             raise ValueError(f"{out} holds runs simulated under other physics settings "
@@ -84,7 +115,8 @@ def _check_suite(out: Path, scale: str, running: bool = True,
                              f"({DEFAULT_PHYSICS.describe()}); use another --out")
         return record
     out.mkdir(parents=True, exist_ok=True)
-    record = {"scale": scale, "task": task, "physics": DEFAULT_PHYSICS.config(),
+    record = {"scale": scale, "task": task, "ablations": list(ablations),
+              "physics": DEFAULT_PHYSICS.config(),
               "commands": [], "wall_seconds": 0.0}
     path.write_text(json.dumps(record, indent=2) + "\n")
     return record
@@ -98,11 +130,15 @@ def run_paper(args: argparse.Namespace) -> int:
     if args.workers < 1:
         raise ValueError(f"--workers must be a positive integer, got {args.workers}")
     scale = get_scale(args.scale)
+    if getattr(args, "repetitions", None):
+        scale = dataclasses.replace(scale, repetitions=args.repetitions)
     task = TASK_CHOICES[getattr(args, "task", "robot")]
+    ablations = tuple(getattr(args, "ablation", ()))
     experiments = args.experiments or tuple(
         e for e in EXPERIMENTS if not (task == SURROGATE_TASK and e == "transfer"))
-    specs = plan(scale, experiments, task)
-    record = _check_suite(args.out, scale.name, running=not args.report_only, task=task)
+    specs = plan(scale, experiments, task, ablations)
+    record = _check_suite(args.out, scale.name, running=not args.report_only, task=task,
+                          ablations=ablations)
     formats = tuple(f.strip() for f in args.formats.split(",") if f.strip())
     start = time.perf_counter()
     failed = []

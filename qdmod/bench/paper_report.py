@@ -27,6 +27,7 @@ from qdmod.analysis.report import analyse, markdown_table, summary_table, tests_
 from qdmod.analysis.runs import ancestry_table, load_runs
 from qdmod.analysis.statistics import fit_fitness_model
 from qdmod.bench import findings as check
+from qdmod.bench.ablations import get_ablations
 from qdmod.bench.paper_figures import RobotPanel, best_robots, sweep_grid, transfer_fitness
 from qdmod.bench.plan import SURROGATE_TASK, TERRAINS_TRANSFER, RunSpec
 from qdmod.bench.runner import is_complete, make_task, run_directory
@@ -344,6 +345,11 @@ def _header(scale: Scale, commands: Sequence[str], table: pd.DataFrame, wall_sec
     title = f"# qdmod benchmark suite: the paper's experiments at {scale.name} scale"
     if surrogate:
         title += " on the surrogate robot task (a formula, not physics)"
+    ablated = get_ablations(name for spec in specs for name in spec.ablations)
+    if ablated:
+        title += (", with the original framework's defect"
+                  f"{'s' if len(ablated) > 1 else ''} "
+                  + " and ".join(f"`{a.name}`" for a in ablated) + " switched on")
     physics = _suite_physics(root).describe()
     if surrogate:
         physics = ("none: the surrogate task's fitness is a formula "
@@ -359,6 +365,10 @@ def _header(scale: Scale, commands: Sequence[str], table: pd.DataFrame, wall_sec
         f"{platform.python_version()}",
         f"- Versions: {versions}",
         f"- Robot physics: {physics}",
+        "- Ablations (the original framework's defects switched back on): " + (
+            "; ".join(f"`{a.name}` in {PAPER_STRATEGIES[a.strategy]}: {a.defect}"
+                      for a in ablated)
+            or "none: every defect of the original framework is fixed"),
         f"- Scale: `{json.dumps(scale.to_dict())}`",
         "- The paper's ratios at this scale (the paper's in brackets): " + "; ".join(
             f"{name} {value} ({PAPER_RATIOS[name]})" for name, value in scale.ratios().items()),
