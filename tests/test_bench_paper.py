@@ -203,10 +203,22 @@ def test_the_surrogate_suite_runs_without_transfer_and_says_so(
 
 def test_an_ablated_suite_switches_the_defect_on_says_so_and_keeps_to_itself(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    out = tmp_path / "stale"
-    assert main(["bench", "paper", "--scale", "smoke", "--task", "surrogate",
-                 "--experiments", "performance", "--repetitions", "1",
-                 "--ablation", "stale-diversity", "--out", str(out), "--formats", "png"]) == 0
+    base, out = tmp_path / "fixed", tmp_path / "stale"
+    common = ["bench", "paper", "--scale", "smoke", "--task", "surrogate", "--experiments",
+              "performance", "--repetitions", "1", "--formats", "png"]
+    assert main([*common, "--out", str(base)]) == 0
+    capsys.readouterr()
+    assert main([*common, "--ablation", "stale-diversity", "--runs-from", str(base),
+                 "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    # only MOFD's run is changed by the ablation, so only it runs; the others are linked
+    assert "linked 2 finished run(s) the ablations leave unchanged" in printed
+    assert "nsga2-flat-r0: ran" in printed and printed.count(": skipped") == 2
+    for strategy in ("ga", "map-elites"):
+        link = out / "runs" / "performance" / f"{strategy}-flat-r0"
+        assert link.is_symlink() and not Path(link.readlink()).is_absolute()
+        assert link.resolve() == (base / "runs" / "performance" / f"{strategy}-flat-r0").resolve()
+    assert not (out / "runs" / "performance" / "nsga2-flat-r0").is_symlink()
     runs = pd.read_csv(out / "runs.csv")
     configs = [json.loads((out / "runs" / key / "config.json").read_text())
                for key in runs["key"]]
@@ -223,6 +235,8 @@ def test_an_ablated_suite_switches_the_defect_on_says_so_and_keeps_to_itself(
     assert main(["bench", "paper", "--scale", "smoke", "--task", "surrogate",
                  "--experiments", "performance", "--out", str(out)]) == 2
     assert "ablations stale-diversity; use another --out" in capsys.readouterr().err
+    assert main([*common, "--runs-from", str(base), "--out", str(tmp_path / "y")]) == 2
+    assert "give --ablation" in capsys.readouterr().err
     for bad in (["--ablation", "glide"], ["--repetitions", "0"]):
         with pytest.raises(SystemExit):
             main(["bench", "paper", "--out", str(tmp_path / "x"), *bad])

@@ -76,6 +76,10 @@ def add_paper_arguments(parser: argparse.ArgumentParser) -> None:
                         help="switch on defects of the original framework that change the "
                              f"search ({', '.join(ABLATIONS)}; default: none), in the runs "
                              "of the strategy each changes")
+    parser.add_argument("--runs-from", type=Path, default=None, metavar="BASE",
+                        help="with --ablation: link the finished runs of the unablated "
+                             "suite at BASE that the ablations leave unchanged instead of "
+                             "running them again")
     parser.add_argument("--workers", type=int, default=1,
                         help="local worker processes evaluating each run's batches")
     parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
@@ -122,6 +126,24 @@ def _check_suite(out: Path, scale: str, running: bool = True,
     return record
 
 
+def _share_runs(out: Path, base: Path, scale: Any, experiments: tuple[str, ...], task: str,
+                specs: list[Any]) -> None:
+    """``--runs-from``: checks that ``base`` is the same suite without ablations, then
+    links its runs that ``specs`` leave unchanged."""
+    from qdmod.bench.runner import share_unchanged_runs
+
+    if not specs or not specs[0].ablations:
+        raise ValueError("--runs-from shares runs with an unablated suite: give --ablation")
+    if not (base / SUITE_FILE).is_file():
+        raise ValueError(f"--runs-from {base}: no {SUITE_FILE} there; it must be the "
+                         "output directory of the same suite without --ablation")
+    _check_suite(base, scale.name, task=task)  # same scale, task, physics; no ablations
+    linked = share_unchanged_runs(out, base, specs, plan(scale, experiments, task))
+    if linked:
+        print(f"linked {len(linked)} finished run(s) the ablations leave unchanged from "
+              f"{base}")
+
+
 def run_paper(args: argparse.Namespace) -> int:
     """Runs (or resumes) every planned run, then writes the report; the exit status."""
     from qdmod.bench.paper_report import write_report
@@ -139,6 +161,9 @@ def run_paper(args: argparse.Namespace) -> int:
     specs = plan(scale, experiments, task, ablations)
     record = _check_suite(args.out, scale.name, running=not args.report_only, task=task,
                           ablations=ablations)
+    base = getattr(args, "runs_from", None)
+    if base is not None and not args.report_only:
+        _share_runs(args.out, base, scale, experiments, task, specs)
     formats = tuple(f.strip() for f in args.formats.split(",") if f.strip())
     start = time.perf_counter()
     failed = []

@@ -8,7 +8,9 @@ its first checkpoint.
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import os
 import shutil
 import time
 from concurrent.futures import Executor
@@ -38,6 +40,35 @@ def run_directory(root: str | Path, spec: RunSpec | str) -> Path:
 def is_complete(root: str | Path, spec: RunSpec) -> bool:
     """Whether ``spec``'s run finished and saved its result."""
     return (run_directory(root, spec) / COMPLETE).is_file()
+
+
+def share_unchanged_runs(root: str | Path, base: str | Path, specs: list[RunSpec],
+                         base_specs: list[RunSpec]) -> list[str]:
+    """Links into ``root`` the complete runs of the suite at ``base`` that ``specs`` would
+    repeat exactly: those the suite's ablations leave unchanged (the spec of the same key
+    in ``base_specs``, the unablated plan, equal but for the ablations' names). An
+    ablated suite then runs only what its defects change. Each link is a relative
+    symbolic link; a run already under ``root`` is left alone.
+
+    Returns
+    -------
+    list of str
+        The keys linked.
+    """
+    unablated = {spec.key: spec for spec in base_specs}
+    linked = []
+    for spec in specs:
+        plain = unablated.get(spec.key)
+        if plain is None or dataclasses.replace(spec, ablations=plain.ablations) != plain:
+            continue  # not in the base plan, or the ablations change this run
+        source, target = run_directory(base, plain), run_directory(root, spec)
+        if target.exists() or target.is_symlink() or not is_complete(base, plain):
+            continue
+        target.parent.mkdir(parents=True, exist_ok=True)
+        target.symlink_to(os.path.relpath(source.resolve(), target.parent.resolve()),
+                          target_is_directory=True)
+        linked.append(spec.key)
+    return linked
 
 
 def final_genomes(directory: str | Path, task: Locomotion) -> np.ndarray:
