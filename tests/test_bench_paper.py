@@ -90,6 +90,29 @@ def test_the_report_has_every_section_figure_and_finding(suite: tuple[Path, str]
                                                          strict=True))
 
 
+def test_the_genealogy_reads_the_ancestry_table_the_analysis_wrote(
+        suite: tuple[Path, str]) -> None:
+    from qdmod.analysis.runs import ancestry_table, load_runs
+    from qdmod.bench.paper_report import _ancestry_over_time
+
+    out, _ = suite
+    specs = [s for s in plan(SMOKE) if s.experiment == "performance"]
+    written = pd.read_csv(out / "performance" / "ancestry.csv")
+    assert set(written["run"]) == {run_directory(out, s).name for s in specs}
+    groups = load_runs(run_directory(out, s) for s in specs)
+    try:
+        fresh = ancestry_table(groups)
+    finally:
+        for runs in groups.values():
+            for run in runs:
+                run.close()
+    pd.testing.assert_frame_equal(_ancestry_over_time(out, specs), fresh, check_dtype=False)
+    # a table that does not cover exactly the complete runs is not trusted: computed anew
+    pd.testing.assert_frame_equal(_ancestry_over_time(out, specs[:-1]),
+                                  fresh[fresh["run"] != run_directory(out, specs[-1]).name]
+                                  .reset_index(drop=True), check_dtype=False)
+
+
 def test_the_best_robots_are_each_strategys_best_runs_pictured(
         suite: tuple[Path, str]) -> None:
     from qdmod.bench.paper_report import best_robot_panels

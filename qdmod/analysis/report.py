@@ -42,6 +42,8 @@ from qdmod.analysis.statistics import (
 )
 from qdmod.descriptor_space import DescriptorSpace
 
+#: The stepping-stone metrics of every run and evaluation count, written beside the report.
+ANCESTRY_FILE = "ancestry.csv"
 #: Final metrics summarised and tested between strategies: column -> label.
 FINAL_METRICS = {"best_fitness": "best fitness", "coverage": "coverage",
                  "qd_score": "QD-score"}
@@ -249,11 +251,13 @@ def _lineage_section(groups: RunGroups, report: _Report, evaluations: Sequence[i
         return
     ks = list(evaluations) if evaluations else default_evaluations(lineage)
     table = ancestry_table(lineage, ks, space)
+    table.to_csv(report.out / ANCESTRY_FILE, index=False)
     order = list(groups)
     last = table[table["evaluations"] == table.groupby("run")["evaluations"].transform("max")]
     paragraphs = [
-        f"Population means of each run at evaluations {', '.join(map(str, ks))}; the "
-        "table gives them at the last of these: mean ± 95% CI over runs.",
+        f"Population means of each run at evaluations {', '.join(map(str, ks))} (every "
+        f"run and count in `{ANCESTRY_FILE}`); the table gives them at the last of "
+        "these: mean ± 95% CI over runs.",
         markdown_table(summary_table(last, ANCESTRY_METRICS, order)),
     ]
     model = None

@@ -23,7 +23,13 @@ import statsmodels.formula.api as smf
 
 from qdmod.analysis.ancestry import population_ancestry
 from qdmod.analysis.figures import save_figure
-from qdmod.analysis.report import analyse, markdown_table, summary_table, tests_table
+from qdmod.analysis.report import (
+    ANCESTRY_FILE,
+    analyse,
+    markdown_table,
+    summary_table,
+    tests_table,
+)
 from qdmod.analysis.runs import ancestry_table, load_runs
 from qdmod.analysis.statistics import fit_fitness_model
 from qdmod.bench import findings as check
@@ -196,6 +202,26 @@ def _performance(root: Path, specs: Sequence[RunSpec], table: pd.DataFrame, out:
     return lines, found
 
 
+def _ancestry_over_time(root: Path, specs: Sequence[RunSpec]) -> pd.DataFrame:
+    """The performance runs' stepping-stone metrics over evaluations: the table the
+    performance analysis wrote (``performance/ancestry.csv``) when it covers exactly
+    the complete runs, else computed anew."""
+    dirs = [run_directory(root, s) for s in specs
+            if s.experiment == "performance" and is_complete(root, s)]
+    written = root / "performance" / ANCESTRY_FILE
+    if written.is_file():
+        table = pd.read_csv(written)
+        if sorted(set(table["run"])) == sorted(d.name for d in dirs):
+            return table
+    groups = load_runs(dirs)
+    try:
+        return ancestry_table(groups)
+    finally:
+        for runs in groups.values():
+            for run in runs:
+                run.close()
+
+
 def _genealogy(root: Path, specs: Sequence[RunSpec], table: pd.DataFrame
                ) -> tuple[list[str], list[check.Finding]]:
     perf = table[table["experiment"] == "performance"]
@@ -208,14 +234,7 @@ def _genealogy(root: Path, specs: Sequence[RunSpec], table: pd.DataFrame
                "ancestry_qd_score": "ancestry QD-score"}
     lines += ["Final-population means per run, then mean ± 95% CI over runs:", "",
               markdown_table(summary_table(perf, columns, present)), ""]
-    groups = load_runs(run_directory(root, s) for s in specs
-                       if s.experiment == "performance" and is_complete(root, s))
-    try:
-        over_time = ancestry_table(groups)
-    finally:
-        for runs in groups.values():
-            for run in runs:
-                run.close()
+    over_time = _ancestry_over_time(root, specs)
     try:
         model = fit_fitness_model(over_time)
         r2, n = model.rsquared, model.n
