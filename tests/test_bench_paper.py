@@ -254,6 +254,7 @@ def test_an_ablated_suite_switches_the_defect_on_says_so_and_keeps_to_itself(
     assert report.splitlines()[0].endswith(
         "with the original framework's defect `stale-diversity` switched on")
     assert "`stale-diversity` in MOFD: MOFD's diversity values appended" in report
+    assert "Runs complete: 3 of 3; 450 evaluations; 2 of them linked from the suite" in report
     # one set of ablations per output directory; bad names and counts are one-line errors
     assert main(["bench", "paper", "--scale", "smoke", "--task", "surrogate",
                  "--experiments", "performance", "--out", str(out)]) == 2

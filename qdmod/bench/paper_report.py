@@ -369,6 +369,7 @@ def _header(scale: Scale, commands: Sequence[str], table: pd.DataFrame, wall_sec
         title += (", with the original framework's defect"
                   f"{'s' if len(ablated) > 1 else ''} "
                   + " and ".join(f"`{a.name}`" for a in ablated) + " switched on")
+    linked = [s for s in specs if run_directory(root, s).is_symlink()]
     physics = _suite_physics(root).describe()
     if surrogate:
         physics = ("none: the surrogate task's fitness is a formula "
@@ -377,7 +378,9 @@ def _header(scale: Scale, commands: Sequence[str], table: pd.DataFrame, wall_sec
     return [
         title, "",
         *(f"- Command: `{command}`" for command in commands),
-        f"- Runs complete: {done} of {len(specs)}; {evaluations} evaluations",
+        f"- Runs complete: {done} of {len(specs)}; {evaluations} evaluations"
+        + (f"; {len(linked)} of them linked from the suite without ablations, which they "
+           "leave unchanged (`--runs-from`)" if linked else ""),
         f"- Wall time of the commands: {wall_seconds / 60:.1f} min; run time of the "
         f"complete runs, summed: {compute / 60:.1f} min",
         f"- Machine: {platform.platform()}, {os.cpu_count()} CPUs, Python "
