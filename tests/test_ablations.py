@@ -48,3 +48,33 @@ def test_ablated_params_leave_their_input_alone() -> None:
     assert out == {"batch_size": 10, "stale_diversity": True}
     assert params == {"batch_size": 10}
     assert ablated_params("ga", params, get_ablations(["stale-diversity"])) == params
+
+
+def test_only_runs_the_ablations_leave_unchanged_are_shared(tmp_path) -> None:
+    """A run is linked from the unablated suite only if neither it nor the population
+    it starts from is changed: with a (hypothetical) ablation of QDSA, SOFO's and MOFD's
+    own runs are shared, but not their transfers that continue QDSA's population."""
+    import dataclasses
+    import json
+
+    from qdmod.bench.runner import COMPLETE, run_directory, share_unchanged_runs
+
+    scale = SCALES["smoke"]
+    plain = plan(scale, ("performance", "transfer"))
+    ablated = [dataclasses.replace(
+        s, ablations=("qdsa-defect",),
+        strategy_params={**s.strategy_params, "defect": True}
+        if s.strategy == "map-elites" else s.strategy_params) for s in plain]
+    base, root = tmp_path / "base", tmp_path / "ablated"
+    for spec in plain:
+        run_directory(base, spec).mkdir(parents=True)
+        (run_directory(base, spec) / COMPLETE).write_text(json.dumps({"key": spec.key}))
+    linked = set(share_unchanged_runs(root, base, ablated, plain))
+    expected = {s.key for s in plain if s.strategy != "map-elites"
+                and s.source_strategy in (None, s.strategy)}
+    assert linked == expected
+    assert any(s.source_strategy == "map-elites" and s.strategy == "ga" for s in plain)
+    for key in linked:
+        assert (root / "runs" / key / COMPLETE).is_file()  # through the link
+    # linking again changes nothing; a run already there is left alone
+    assert share_unchanged_runs(root, base, ablated, plain) == []

@@ -46,9 +46,10 @@ def share_unchanged_runs(root: str | Path, base: str | Path, specs: list[RunSpec
                          base_specs: list[RunSpec]) -> list[str]:
     """Links into ``root`` the complete runs of the suite at ``base`` that ``specs`` would
     repeat exactly: those the suite's ablations leave unchanged (the spec of the same key
-    in ``base_specs``, the unablated plan, equal but for the ablations' names). An
-    ablated suite then runs only what its defects change. Each link is a relative
-    symbolic link; a run already under ``root`` is left alone.
+    in ``base_specs``, the unablated plan, equal but for the ablations' names), and
+    whose source run, for a transfer, is unchanged too. An ablated suite then runs only
+    what its defects change. Each link is a relative symbolic link; a run already under
+    ``root`` is left alone.
 
     Returns
     -------
@@ -56,11 +57,18 @@ def share_unchanged_runs(root: str | Path, base: str | Path, specs: list[RunSpec
         The keys linked.
     """
     unablated = {spec.key: spec for spec in base_specs}
+
+    def unchanged(spec: RunSpec) -> bool:
+        plain = unablated.get(spec.key)
+        return (plain is not None
+                and dataclasses.replace(spec, ablations=plain.ablations) == plain)
+
+    same = {spec.key for spec in specs if unchanged(spec)}
     linked = []
     for spec in specs:
-        plain = unablated.get(spec.key)
-        if plain is None or dataclasses.replace(spec, ablations=plain.ablations) != plain:
-            continue  # not in the base plan, or the ablations change this run
+        if spec.key not in same or (spec.source is not None and spec.source not in same):
+            continue  # the ablations change this run or the population it starts from
+        plain = unablated[spec.key]
         source, target = run_directory(base, plain), run_directory(root, spec)
         if target.exists() or target.is_symlink() or not is_complete(base, plain):
             continue
