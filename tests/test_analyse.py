@@ -294,7 +294,10 @@ def test_analyse_command_on_a_single_run(run_dirs, tmp_path, capsys) -> None:
     assert "report.md" in capsys.readouterr().out
     text = (tmp_path / "one" / "report.md").read_text()
     assert "| nsga2 | 1 |" in text and "(n=1)" in text
-    assert "evaluations 300, 600, 900, 1200;" in text
+    assert "evaluations 300, 600, 900, 1200 (every run and count in `ancestry.csv`)" in text
+    ancestry = pd.read_csv(tmp_path / "one" / "ancestry.csv")
+    assert ancestry["evaluations"].tolist() == [300, 600, 900, 1200]
+    assert set(ancestry["run"]) == {run_dirs[2].name}
     assert "R² = " in text  # 4 observations of one run
     assert (tmp_path / "one" / "ancestry_tree_nsga2.pdf").stat().st_size > 10_000
     assert (tmp_path / "one" / "final_fitness.png").stat().st_size > 10_000
