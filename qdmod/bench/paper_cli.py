@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from qdmod.bench.ablations import ABLATIONS, get_ablations
+from qdmod.bench.perf.command import _positive_int
 from qdmod.bench.plan import EXPERIMENTS, ROBOT_TASK, SURROGATE_TASK, plan
 from qdmod.bench.scales import SCALES, get_scale
 from qdmod.evaluation.cluster import connect_scheduler
@@ -45,16 +46,6 @@ def _ablations(text: str) -> tuple[str, ...]:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
-def _positive(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        value = 0
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}")
-    return value
-
-
 def add_paper_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of ``qdmod bench paper``."""
     parser.add_argument("--scale", choices=tuple(SCALES), default="smoke",
@@ -69,7 +60,7 @@ def add_paper_arguments(parser: argparse.ArgumentParser) -> None:
                         help="robot: the PyBullet robot task; surrogate: its cheap formula "
                              "(qdmod.robots.SurrogateLocomotion), to study the search and "
                              "the genealogy at the paper's budget, never the physics")
-    parser.add_argument("--repetitions", type=_positive, default=None, metavar="N",
+    parser.add_argument("--repetitions", type=_positive_int, default=None, metavar="N",
                         help="performance runs per strategy (default: the scale's); the "
                              "runs are the scale's first N, keys and seeds unchanged")
     parser.add_argument("--ablation", type=_ablations, default=(), metavar="NAME[,NAME]",
