@@ -81,7 +81,7 @@ nav:
       - Robots: api/robots.md
       - Lineage: api/lineage.md
       - Analysis: api/analysis.md
-      - Rerun logging: api/logging.md
+      - Rerun viewer: api/viewer.md
       - Evaluation: api/evaluation.md
       - Benchmark suite: api/bench.md
   - Changelog: changelog.md

@@ -16,7 +16,7 @@ _register_env()  # gymnasium.make("qdmod/ModularRobot-v0") works after `import q
 
 def __getattr__(name: str) -> object:
     if name == "RerunLogger":  # imports rerun only when asked for
-        from qdmod.logging import RerunLogger
+        from qdmod.viewer import RerunLogger
 
         return RerunLogger
     raise AttributeError(f"module 'qdmod' has no attribute {name!r}")

@@ -56,3 +56,17 @@ def check_non_negative(name: str, value: Any) -> float:
     if not (finite and value >= 0):
         raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
     return float(value)
+
+
+def positive_int_argument(text: str) -> int:
+    """argparse ``type=``: the text as an integer >= 1, or argparse's usage error."""
+    import argparse
+
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return value
+

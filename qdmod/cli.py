@@ -11,10 +11,10 @@ from typing import Any, NoReturn
 
 import qdmod
 from qdmod.analysis.report import add_analyse_command, run_analyse
-from qdmod.bench.cli import add_bench_command, run_bench
 from qdmod.checkpoint import CheckpointError
 from qdmod.evaluation.cluster import connect_scheduler
 from qdmod.lineage import LineageError
+from qdmod.paper.bench_command import add_bench_command, run_bench
 from qdmod.strategies.registry import available_strategies
 from qdmod.task import Task
 
@@ -209,7 +209,7 @@ def _rerun_logger(args: argparse.Namespace) -> qdmod.Callback | None:
     """The RerunLogger that the --rerun flags ask for, or None."""
     if not (args.rerun or args.rerun_save or args.rerun_connect):
         return None
-    from qdmod.logging import RECORDING_NAME, RerunLogger
+    from qdmod.viewer import RECORDING_NAME, RerunLogger
 
     return RerunLogger(spawn=args.rerun, connect=args.rerun_connect,
                        save=args.rerun_save or args.out / RECORDING_NAME)
@@ -425,7 +425,7 @@ def _command(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         if args.command == "resume":
             return _resume(args)
         if args.command == "view":
-            from qdmod.logging import open_viewer
+            from qdmod.viewer import open_viewer
 
             return open_viewer(args.run_dir, web=args.web)
     except (ValueError, TypeError, OSError, CheckpointError, LineageError) as exc:

@@ -1,21 +1,23 @@
-"""Live views and recordings of runs: :class:`RerunLogger` (the Rerun viewer).
+"""Deprecated alias of :mod:`qdmod.viewer` (the old name shadowed the standard library's
+``logging`` in tracebacks and in ``from . import logging``); removed in qdmod 0.3.
 
-``qdmod.logging.RerunLogger`` is a :class:`~qdmod.Callback` that streams a run to the
-Rerun viewer and/or saves it as an ``.rrd`` recording; :func:`find_recording` and
-:func:`open_viewer` open a saved one (``qdmod view RUN_DIR``). See
-``docs/viewing-runs.md``.
+``import qdmod.logging`` warns once and gives :mod:`qdmod.viewer`'s names; its
+submodules (``qdmod.logging.rerun_logger``, ...) are the same module objects as
+:mod:`qdmod.viewer`'s, so ``isinstance`` checks and monkeypatching agree.
 """
 
-from qdmod.logging.colours import FitnessRange
-from qdmod.logging.rerun_logger import APPLICATION_ID, SERIES, RerunLogger
-from qdmod.logging.view import RECORDING_NAME, find_recording, open_viewer
+from __future__ import annotations
 
-__all__ = [
-    "APPLICATION_ID",
-    "RECORDING_NAME",
-    "SERIES",
-    "FitnessRange",
-    "RerunLogger",
-    "find_recording",
-    "open_viewer",
-]
+import importlib
+import sys
+import warnings
+
+from qdmod.viewer import *  # noqa: F403
+from qdmod.viewer import __all__  # noqa: F401
+
+warnings.warn("qdmod.logging is deprecated and will be removed in qdmod 0.3; "
+              "use qdmod.viewer", DeprecationWarning, stacklevel=2)
+
+for _name in ("blueprint", "colours", "heatmap", "lineage_graph", "rerun_logger",
+              "robot3d", "view"):
+    sys.modules[f"{__name__}.{_name}"] = importlib.import_module(f"qdmod.viewer.{_name}")

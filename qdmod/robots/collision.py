@@ -165,7 +165,7 @@ def plan(realisation: Realisation, mode: str = MODULE_PAIRS, prune: bool = True,
         Measure which box pairs across a joint can touch (else: all can), and merge
         boxes into as few pieces as the filter allows (else: one piece per box). Both
         only change the cost of a step, not its physics; ``False`` is for measuring
-        what they save (``benchmarks/bench_physics_study.py --plans``).
+        what they save (``benchmarks/physics_study.py --plans``).
 
     Returns
     -------

@@ -3,10 +3,10 @@ strategy's r0, then r1, ...), so that a partial suite compares the strategies.""
 import sys
 from pathlib import Path
 
-from qdmod.bench.paper_cli import _check_suite
-from qdmod.bench.plan import SURROGATE_TASK, plan
-from qdmod.bench.runner import execute
-from qdmod.bench.scales import SCALES
+from qdmod.paper.cli import _check_suite
+from qdmod.paper.plan import SURROGATE_TASK, plan
+from qdmod.paper.runner import execute
+from qdmod.paper.scales import SCALES
 
 if __name__ == "__main__":
     out = Path(sys.argv[1])

@@ -12,9 +12,9 @@ import dataclasses
 import sys
 from pathlib import Path
 
-from qdmod.bench.plan import SURROGATE_TASK, plan
-from qdmod.bench.runner import execute
-from qdmod.bench.scales import SCALES
+from qdmod.paper.plan import SURROGATE_TASK, plan
+from qdmod.paper.runner import execute
+from qdmod.paper.scales import SCALES
 
 if __name__ == "__main__":
     scale_name, reps, shard, shards, base, ablation, ablated = sys.argv[1:8]

@@ -1,0 +1,14 @@
+"""The paper's experiments (``qdmod bench paper``): the study of stepping stones in
+quality-diversity for modular robots, its scales, ablations, report and figures.
+
+:mod:`~qdmod.paper.scales` (smoke, small, medium and paper sizes, with the paper's
+ratios), :mod:`~qdmod.paper.plan` (the runs of a scale: experiments, strategies,
+terrains, repetitions, seeds, and the paper's per-strategy parameters),
+:mod:`~qdmod.paper.runner` (runs them, resumably, locally or on Dask),
+:mod:`~qdmod.paper.report` with :mod:`~qdmod.paper.findings` and
+:mod:`~qdmod.paper.figures` (the paper's statistics and figures),
+:mod:`~qdmod.paper.ablations` with :mod:`~qdmod.paper.ablation_report` (the original
+framework's defects, switchable) and :mod:`~qdmod.paper.cli` (the command line).
+The performance suite (``qdmod bench perf``) is not part of the package: it lives in
+``benchmarks/`` of the source checkout.
+"""

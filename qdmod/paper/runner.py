@@ -1,0 +1,174 @@
+"""Runs one :class:`~qdmod.paper.plan.RunSpec`, resumably.
+
+A run's directory holds its checkpoint while it runs and ``complete.json`` once its
+result is saved. Running a spec again skips a complete run, resumes one with a
+checkpoint (bit for bit as if it had never stopped) and restarts one that died before
+its first checkpoint.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import shutil
+import time
+from concurrent.futures import Executor
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from qdmod.checkpoint import CHECKPOINT_NAME
+from qdmod.individuals import object_array
+from qdmod.optimizer import Optimizer
+from qdmod.paper.plan import SURROGATE_TASK, RunSpec
+from qdmod.robots.locomotion import Locomotion
+
+#: Written into a run's directory once its result is saved.
+COMPLETE = "complete.json"
+#: Batches between checkpoints of a benchmark run.
+CHECKPOINT_EVERY = 5
+
+
+def run_directory(root: str | Path, spec: RunSpec | str) -> Path:
+    """Where the run ``spec`` (or the run keyed so) lives under the suite's ``root``."""
+    return Path(root) / "runs" / (spec if isinstance(spec, str) else spec.key)
+
+
+def is_complete(root: str | Path, spec: RunSpec) -> bool:
+    """Whether ``spec``'s run finished and saved its result."""
+    return (run_directory(root, spec) / COMPLETE).is_file()
+
+
+def share_unchanged_runs(root: str | Path, base: str | Path, specs: list[RunSpec],
+                         base_specs: list[RunSpec]) -> list[str]:
+    """Links into ``root`` the complete runs of the suite at ``base`` that ``specs`` would
+    repeat exactly: those the suite's ablations leave unchanged (the spec of the same key
+    in ``base_specs``, the unablated plan, equal but for the ablations' names), and
+    whose source run, for a transfer, is unchanged too. An ablated suite then runs only
+    what its defects change. Each link is a relative symbolic link; a run already under
+    ``root`` is left alone.
+
+    Returns
+    -------
+    list of str
+        The keys linked.
+    """
+    unablated = {spec.key: spec for spec in base_specs}
+
+    def unchanged(spec: RunSpec) -> bool:
+        plain = unablated.get(spec.key)
+        return (plain is not None
+                and dataclasses.replace(spec, ablations=plain.ablations) == plain)
+
+    same = {spec.key for spec in specs if unchanged(spec)}
+    linked = []
+    for spec in specs:
+        if spec.key not in same or (spec.source is not None and spec.source not in same):
+            continue  # the ablations change this run or the population it starts from
+        plain = unablated[spec.key]
+        source, target = run_directory(base, plain), run_directory(root, spec)
+        if target.exists() or target.is_symlink() or not is_complete(base, plain):
+            continue
+        target.parent.mkdir(parents=True, exist_ok=True)
+        target.symlink_to(os.path.relpath(source.resolve(), target.parent.resolve()),
+                          target_is_directory=True)
+        linked.append(spec.key)
+    return linked
+
+
+def final_genomes(directory: str | Path, task: Locomotion) -> np.ndarray:
+    """A finished run's final population, best fitness first, as a genome batch.
+
+    Raises
+    ------
+    ValueError
+        The directory holds no saved population with genomes.
+    """
+    directory = Path(directory)
+    genomes_file = directory / "population_genomes.jsonl"
+    population_file = directory / "population.csv"
+    if not genomes_file.is_file() or not population_file.is_file():
+        raise ValueError(f"{directory} holds no saved population with genomes "
+                         "(population.csv and population_genomes.jsonl)")
+    lines = [line for line in genomes_file.read_text().splitlines() if line.strip()]
+    fitness = pd.read_csv(population_file)["fitness"].to_numpy(np.float64)
+    if len(lines) != len(fitness):
+        raise ValueError(f"{genomes_file} has {len(lines)} genomes for {len(fitness)} "
+                         "population rows")
+    order = np.argsort(-np.nan_to_num(fitness, nan=-np.inf), kind="stable")
+    return object_array([task.representation.deserialize(lines[i]) for i in order])
+
+
+def make_task(spec: RunSpec) -> Locomotion:
+    """The robot task of ``spec`` (or its surrogate)."""
+    if spec.task == SURROGATE_TASK:
+        from qdmod.robots.surrogate import SurrogateLocomotion
+
+        return SurrogateLocomotion(spec.terrain, **spec.task_params)
+    return Locomotion(spec.terrain, **spec.task_params)
+
+
+def execute(
+    spec: RunSpec,
+    root: str | Path,
+    *,
+    workers: int = 1,
+    executor: Executor | Any | None = None,
+) -> dict[str, Any]:
+    """Runs ``spec`` to completion (or skips it if complete); returns its summary.
+
+    Parameters
+    ----------
+    spec : RunSpec
+    root : str or Path
+        The suite's output directory; the run goes to :func:`run_directory`.
+    workers : int
+        Local worker processes (ignored with ``executor``).
+    executor : concurrent.futures.Executor or dask.distributed.Client, optional
+
+    Returns
+    -------
+    dict
+        ``key``, ``status`` ("skipped", "resumed" or "ran"), ``evaluations``,
+        ``best_fitness`` and ``seconds`` (wall time of this call).
+    """
+    directory = run_directory(root, spec)
+    if is_complete(root, spec):
+        summary = json.loads((directory / COMPLETE).read_text())
+        return {**summary, "status": "skipped", "seconds": 0.0}
+    start = time.perf_counter()
+    if (directory / CHECKPOINT_NAME).is_file():
+        status = "resumed"
+        optimizer = Optimizer.resume(directory, workers=workers, executor=executor)
+    else:
+        status = "ran"
+        if directory.exists():  # died before its first checkpoint: nothing to keep
+            shutil.rmtree(directory)
+        task = make_task(spec)
+        params = dict(spec.strategy_params)
+        seeds = None
+        if spec.source is not None:
+            seeds = final_genomes(run_directory(root, spec.source), task)
+            if spec.strategy == "map-elites":
+                params["init_size"] = len(seeds)
+        optimizer = Optimizer(
+            spec.strategy, task, seed=spec.seed, workers=workers, executor=executor,
+            strategy_params=params, run_dir=directory, checkpoint_every=CHECKPOINT_EVERY,
+            initial_genomes=seeds,
+        )
+    with optimizer:
+        result = optimizer.run(spec.evaluations)
+    result.save(directory)
+    last = result.metrics.iloc[-1]
+    summary = {
+        "key": spec.key,
+        "evaluations": int(last["evaluations"]),
+        "best_fitness": float(last["best_fitness"]),
+        "run_seconds": float(last["elapsed_s"]),
+        "source": spec.source,
+    }
+    (directory / COMPLETE).write_text(json.dumps(summary, indent=2) + "\n")
+    return {**summary, "status": status, "seconds": time.perf_counter() - start}
