@@ -2,12 +2,15 @@
 
 from qdmod import evaluation, representations, robots, strategies, tasks
 from qdmod.callbacks import Callback, ProgressBar
+from qdmod.checkpointer import Checkpointer
 from qdmod.descriptor_space import DescriptorSpace
 from qdmod.individuals import Individuals
+from qdmod.lineage import LineageRecorder
 from qdmod.optimizer import Optimizer
 from qdmod.representation import ObjectRepresentation, Representation
 from qdmod.result import Result
 from qdmod.robots.registration import register_env as _register_env
+from qdmod.run_state import RunState
 from qdmod.task import Evaluations, Task
 
 __version__ = "0.2.0.dev0"
@@ -24,15 +27,18 @@ def __getattr__(name: str) -> object:
 
 __all__ = [
     "Callback",
+    "Checkpointer",
     "DescriptorSpace",
     "Evaluations",
     "Individuals",
+    "LineageRecorder",
     "ObjectRepresentation",
     "Optimizer",
     "ProgressBar",
     "Representation",
     "RerunLogger",
     "Result",
+    "RunState",
     "Task",
     "__version__",
     "evaluation",

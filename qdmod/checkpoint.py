@@ -1,11 +1,12 @@
 """Atomic checkpoints of a run: everything needed to continue it bit for bit.
 
-A checkpoint is a pickle (protocol 5) of a dict holding the strategy (with its archive,
-curiosity scores and every random generator: numpy's, the GA's Python ``random``,
-pymoo's), the task, the Optimizer's counters and metrics, and the number of lineage
-batches recorded when it was written. It is written to a temporary file in the same
-directory, flushed with ``fsync`` and renamed over the old one, so a crash at any
-moment leaves either the previous or the new checkpoint, never a broken one.
+A checkpoint is a pickle (protocol 5) of a :class:`~qdmod.run_state.RunState` as a dict:
+the strategy (with its archive, curiosity scores and every random generator: numpy's,
+the GA's Python ``random``, pymoo's), the task, the Optimizer's counters and metrics,
+and the state of the run's lineage recorder and checkpointer. It is written to a
+temporary file in the same directory, flushed with ``fsync`` and renamed over the old
+one, so a crash at any moment leaves either the previous or the new checkpoint, never a
+broken one.
 
 Checkpoints are pickles: only load those you wrote (as with any pickle).
 """
@@ -25,7 +26,11 @@ CHECKPOINT_NAME = "checkpoint.pkl"
 #: The checkpoint before the latest, kept so a damaged latest one costs K batches only.
 PREVIOUS_NAME = "checkpoint.previous.pkl"
 FORMAT = "qdmod.checkpoint"
-VERSION = 1
+#: The version written; 2 holds a :class:`~qdmod.run_state.RunState` (batch counter and
+#: callback states), 1 the layout before it.
+VERSION = 2
+#: The versions this qdmod reads.
+READABLE_VERSIONS = (1, 2)
 
 
 class CheckpointError(RuntimeError):
@@ -144,9 +149,10 @@ def _read(path: Path, check: Callable[[dict[str, Any]], None] | None = None) -> 
                               f"{type(exc).__name__}: {reason}") from exc
     if not isinstance(state, dict) or state.get("format") != FORMAT:
         raise CheckpointError(f"{path} is not a qdmod checkpoint")
-    if state.get("version") != VERSION:
+    if state.get("version") not in READABLE_VERSIONS:
         raise CheckpointError(f"checkpoint {path} has version {_show(state.get('version'))}, "
-                              f"this qdmod reads version {VERSION}")
+                              f"this qdmod reads versions "
+                              f"{', '.join(map(str, READABLE_VERSIONS))}")
     if check is not None:
         try:
             check(state)

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import os
-import tempfile
 import time
 import warnings
 from collections.abc import Iterable, Sequence
@@ -17,102 +15,32 @@ import pandas as pd
 
 from qdmod.callbacks import Callback, ProgressBar
 from qdmod.checkpoint import CHECKPOINT_NAME, read_checkpoint, write_checkpoint
+from qdmod.checkpointer import Checkpointer
 from qdmod.checks import is_integer
 from qdmod.evaluation.evaluator import Evaluator
 from qdmod.evaluation.validate import validate_evaluations
-from qdmod.individuals import OK, Individuals, object_array
+from qdmod.individuals import OK, Individuals
 from qdmod.lineage import LineageRecorder, LineageStore
 from qdmod.metrics import METRIC_COLUMNS, archive_metrics
+from qdmod.optimizer_arguments import (
+    check_arguments,
+    check_callbacks,
+    check_evaluations,
+    check_genomes,
+    check_run_dir,
+    check_workers,
+)
 from qdmod.result import Result
+from qdmod.run_state import RunState
 from qdmod.strategies.base import Strategy
 from qdmod.strategies.registry import make_strategy
 from qdmod.task import Evaluations, Task
 
-
-def _genome_batch(task: Task, genomes: Sequence[Any] | np.ndarray) -> np.ndarray:
-    """``genomes`` as the ``(n, ...)`` batch array of the task's representation."""
-    if isinstance(genomes, np.ndarray):
-        return genomes
-    if np.dtype(task.representation.solution_dtype) == np.dtype(object):
-        return object_array(list(genomes))
-    return np.asarray(list(genomes), dtype=task.representation.solution_dtype)
-
-
-#: What :meth:`Optimizer.resume` needs of a checkpoint: key, accepted types, description.
-_STATE_KEYS: tuple[tuple[str, Any, str], ...] = (
-    ("strategy", Strategy, "a qdmod Strategy"),
-    ("task", Task, "a qdmod Task"),
-    ("seed", int, "an int"),
-    ("seed_sequence", np.random.SeedSequence, "a numpy SeedSequence"),
-    ("next_id", int, "an int"),
-    ("evaluations", int, "an int"),
-    ("metrics", list, "a list of metrics rows"),
-    ("checkpoint_every", int | None, "an int or None"),
-    ("lineage", dict | None, "a dict or None"),
-    ("elapsed", float | int, "a number of seconds"),
-)
-
-
-def _check_state(state: dict[str, Any]) -> None:
-    """Raises ``ValueError`` naming the first missing or wrongly typed checkpoint entry."""
-    for key, types, what in _STATE_KEYS:
-        if key not in state:
-            raise ValueError(f"it has no {key!r}")
-        value = state[key]
-        if not isinstance(value, types) or isinstance(value, bool):
-            raise ValueError(f"its {key!r} must be {what}, got {type(value).__name__}")
-    for key in ("seed", "next_id", "evaluations"):
-        if state[key] < 0:
-            raise ValueError(f"its {key!r} must be >= 0, got {state[key]}")
-    if state["checkpoint_every"] is not None and state["checkpoint_every"] < 1:
-        raise ValueError(f"its 'checkpoint_every' must be >= 1 or None, "
-                         f"got {state['checkpoint_every']}")
-    missing = {"path", "genomes", "previous_ids"} - set(state["lineage"] or ())
-    if state["lineage"] is not None and missing:
-        raise ValueError(f"its 'lineage' lacks {sorted(missing)}")
-    budget = state.get("budget")
-    if budget is not None and (not is_integer(budget) or budget < 1):
-        raise ValueError(f"its 'budget' must be a positive int or None, got {budget!r}")
-    if not all(isinstance(row, dict) for row in state["metrics"]):
-        raise ValueError("its 'metrics' must be a list of dicts")
-
-
-def _check_callbacks(callbacks: Any) -> list[Callback]:
-    """``callbacks`` as a list, each with the three hooks of :class:`Callback`."""
-    if isinstance(callbacks, str | bytes | Callback) or not isinstance(callbacks, Iterable):
-        raise TypeError(f"callbacks must be an iterable of qdmod.Callback, got {callbacks!r}")
-    out = list(callbacks)
-    for callback in out:
-        if not all(callable(getattr(callback, hook, None))
-                   for hook in ("on_start", "on_batch", "on_end")):
-            raise TypeError(f"callbacks must be qdmod.Callback objects (with on_start, "
-                            f"on_batch and on_end), got {callback!r}")
-    return out
-
-
-def _check_genomes(task: Task, genomes: Any) -> np.ndarray:
-    """``initial_genomes`` as a batch array of the task's representation, or a clear error.
-
-    Only the container is checked (a sequence or array of at least one genome, of the
-    representation's shape for real vectors); a broken genome inside it is evaluated
-    and recorded as failed like any other.
-    """
-    sized = hasattr(genomes, "__len__") and hasattr(genomes, "__iter__")
-    if isinstance(genomes, str | bytes | dict) or not sized:
-        raise TypeError(f"initial_genomes must be a sequence or array of genomes, "
-                        f"got {type(genomes).__name__}")
-    if len(genomes) == 0:
-        raise ValueError("initial_genomes must hold at least one genome, got none")
-    try:
-        batch = _genome_batch(task, genomes)
-    except (ValueError, TypeError) as exc:
-        raise ValueError(f"initial_genomes are not genomes of {task!r}: {exc}") from None
-    dim = task.representation.solution_dim
-    if isinstance(dim, int) and np.dtype(task.representation.solution_dtype) != object \
-            and (batch.ndim != 2 or batch.shape[1] != dim):
-        raise ValueError(f"initial_genomes must have shape (n, {dim}) for {task!r}, "
-                         f"got {batch.shape}")
-    return batch
+#: The run's own callbacks that a checkpoint saves and resume rebuilds, by state key.
+RESUMABLE_CALLBACKS: dict[str, type[LineageRecorder] | type[Checkpointer]] = {
+    LineageRecorder.state_key: LineageRecorder,
+    Checkpointer.state_key: Checkpointer,
+}
 
 
 def _fresh_copy(seed: np.random.SeedSequence) -> np.random.SeedSequence:
@@ -120,6 +48,15 @@ def _fresh_copy(seed: np.random.SeedSequence) -> np.random.SeedSequence:
     that setting a strategy up again gives the same streams."""
     return np.random.SeedSequence(seed.entropy, spawn_key=seed.spawn_key,
                                   pool_size=seed.pool_size)
+
+
+def _ordered(callbacks: list[Callback]) -> list[Callback]:
+    """The lineage recorder first, the checkpointer next (so that a checkpoint counts
+    the batch just recorded), then every other callback in the given order."""
+    def rank(callback: Callback) -> int:
+        return 0 if isinstance(callback, LineageRecorder) else \
+            1 if isinstance(callback, Checkpointer) else 2
+    return sorted(callbacks, key=rank)  # sorted is stable
 
 
 class Optimizer:
@@ -192,72 +129,116 @@ class Optimizer:
     ) -> None:
         # Every argument is checked before anything is built (a process pool, a
         # temporary lineage directory), so a bad one leaves nothing behind.
-        if not isinstance(task, Task):
-            raise TypeError(f"task must be a qdmod.Task, got {task!r}")
-        if seed is not None and (not is_integer(seed) or seed < 0):
-            raise ValueError(f"seed must be a non-negative integer or None, got {seed!r}")
-        if not is_integer(workers) or workers < 1:
-            raise ValueError(f"workers must be a positive integer, got {workers!r}")
-        if strategy_params is not None and not (
-                isinstance(strategy_params, dict)
-                and all(isinstance(k, str) for k in strategy_params)):
-            raise TypeError(f"strategy_params must be a dict of parameter name to value, "
-                            f"got {strategy_params!r}")
-        callbacks = _check_callbacks(callbacks)
-        if run_dir is not None and not isinstance(run_dir, str | os.PathLike):
-            raise TypeError(f"run_dir must be a path (str or os.PathLike) or None, "
-                            f"got {run_dir!r}")
-        if not isinstance(lineage, bool | str | os.PathLike):
-            raise TypeError(f"lineage must be a bool or a path, got {lineage!r}")
-        if lineage_genomes is not None and not isinstance(lineage_genomes, bool):
-            raise TypeError(f"lineage_genomes must be a bool or None, got {lineage_genomes!r}")
-        if checkpoint_every is not None:
-            if not is_integer(checkpoint_every) or checkpoint_every < 1:
-                raise ValueError(f"checkpoint_every must be a positive integer, got "
-                                 f"{checkpoint_every!r}")
-            if run_dir is None:
-                raise ValueError("checkpoint_every needs a run_dir to write checkpoints to")
-        seeds = None if initial_genomes is None else _check_genomes(task, initial_genomes)
-        self.task = task
-        self.strategy = make_strategy(strategy, **(strategy_params or {}))
+        check_arguments(task, seed, workers, strategy_params, run_dir, lineage,
+                        lineage_genomes, checkpoint_every)
+        assert isinstance(task, Task)
+        callbacks = self._own_callbacks(check_callbacks(callbacks), run_dir, lineage,
+                                        lineage_genomes, checkpoint_every)
+        seeds = None if initial_genomes is None else check_genomes(task, initial_genomes)
+        made = make_strategy(strategy, **(strategy_params or {}))
         # A name without an init_size means the strategy's default initial population,
         # which run() may shrink to a smaller budget; any other is the user's choice.
         self._default_init_size = (isinstance(strategy, str)
                                    and "init_size" not in (strategy_params or {}))
-        #: How many genomes the run was seeded with (0: a random initial population).
-        self.initial_genomes = 0 if seeds is None else len(seeds)
         if seeds is not None:
-            self.strategy.seed_population(seeds)
-        self._seed_sequence = np.random.SeedSequence(seed)
-        self.seed = int(self._seed_sequence.entropy)  # type: ignore[arg-type]
+            made.seed_population(seeds)
+        seed_sequence = np.random.SeedSequence(seed)
+        self.state = RunState(
+            strategy=made, task=task,
+            seed=int(seed_sequence.entropy),  # type: ignore[arg-type]
+            seed_sequence=seed_sequence,
+            initial_genomes=0 if seeds is None else len(seeds),
+        )
         self.run_dir = None if run_dir is None else Path(run_dir)
-        self.checkpoint_every = None if checkpoint_every is None else int(checkpoint_every)
-        #: The total evaluations of the current :meth:`run` (recorded in checkpoints).
-        self.budget: int | None = None
         self.callbacks = callbacks
-        self._strategy_seed = self._seed_sequence.spawn(1)[0]
-        self.strategy.setup(task, _fresh_copy(self._strategy_seed))
+        self._strategy_seed: np.random.SeedSequence | None = seed_sequence.spawn(1)[0]
+        made.setup(task, _fresh_copy(self._strategy_seed))
         self._evaluator = Evaluator(task, workers=workers, executor=executor)
-        self.lineage = self._lineage_recorder(lineage, lineage_genomes)
-        self._next_id = 0
-        self.evaluations = 0
         self._pending: Individuals | None = None
-        self._metrics: list[dict[str, Any]] = []
         self._started = 0.0  # wall clock of the first ask()
 
-    def _lineage_recorder(
-        self, lineage: bool | str | Path, genomes: bool | None
-    ) -> LineageRecorder | None:
-        if lineage is False:
-            return None
-        if lineage is True:
-            directory = self.run_dir or Path(tempfile.mkdtemp(prefix="qdmod-run-"))
-            path = directory / "lineage.sqlite"
-        elif isinstance(lineage, str | Path):
-            path = Path(lineage)
-        else:
-            raise TypeError(f"lineage must be a bool or a path, got {lineage!r}")
-        return LineageRecorder(path, genomes=genomes)
+    @staticmethod
+    def _own_callbacks(
+        callbacks: list[Callback],
+        run_dir: str | Path | None,
+        lineage: bool | str | Path,
+        lineage_genomes: bool | None,
+        checkpoint_every: int | None,
+    ) -> list[Callback]:
+        """The user's callbacks with the lineage recorder and checkpointer that
+        ``lineage=`` and ``checkpoint_every=`` ask for, in :func:`_ordered` order."""
+        recorders = [c for c in callbacks if isinstance(c, LineageRecorder)]
+        checkpointers = [c for c in callbacks if isinstance(c, Checkpointer)]
+        if len(recorders) > 1 or len(checkpointers) > 1:
+            raise ValueError("callbacks may hold at most one LineageRecorder and one "
+                             "Checkpointer")
+        if recorders and lineage is not True:
+            raise ValueError(f"callbacks hold a LineageRecorder but lineage={lineage!r}: "
+                             "give one or the other")
+        if checkpointers and checkpoint_every is not None:
+            raise ValueError("callbacks hold a Checkpointer and checkpoint_every is given: "
+                             "give one or the other")
+        if checkpointers and run_dir is None:
+            raise ValueError("a Checkpointer needs a run_dir to write checkpoints to")
+        own: list[Callback] = []
+        if lineage is not False and not recorders:
+            path = None if lineage is True else Path(lineage)  # type: ignore[arg-type]
+            own.append(LineageRecorder(path, genomes=lineage_genomes))
+        if checkpoint_every is not None:
+            own.append(Checkpointer(checkpoint_every))
+        return _ordered(own + callbacks)
+
+    # -- the run's state -----------------------------------------------------------
+
+    @property
+    def strategy(self) -> Strategy:
+        """The strategy (with its archive or population)."""
+        return self.state.strategy
+
+    @property
+    def task(self) -> Task:
+        """The problem."""
+        return self.state.task
+
+    @property
+    def seed(self) -> int:
+        """The run's seed (drawn from fresh entropy when none was given)."""
+        return self.state.seed
+
+    @property
+    def evaluations(self) -> int:
+        """Evaluations told so far."""
+        return self.state.evaluations
+
+    @property
+    def batches(self) -> int:
+        """Batches told so far."""
+        return self.state.batches
+
+    @property
+    def initial_genomes(self) -> int:
+        """How many genomes the run was seeded with (0: a random initial population)."""
+        return self.state.initial_genomes
+
+    @property
+    def budget(self) -> int | None:
+        """The total evaluations of the current :meth:`run` (recorded in checkpoints)."""
+        return self.state.budget
+
+    @budget.setter
+    def budget(self, value: int | None) -> None:
+        self.state.budget = value
+
+    @property
+    def lineage(self) -> LineageRecorder | None:
+        """The run's lineage recorder (None with lineage off)."""
+        return next((c for c in self.callbacks if isinstance(c, LineageRecorder)), None)
+
+    @property
+    def checkpoint_every(self) -> int | None:
+        """Batches between two checkpoints (None: no checkpoints)."""
+        checkpointer = next((c for c in self.callbacks if isinstance(c, Checkpointer)), None)
+        return None if checkpointer is None else checkpointer.every
 
     @property
     def lineage_store(self) -> LineageStore | None:
@@ -282,6 +263,8 @@ class Optimizer:
             },
         }
 
+    # -- ask, tell, run ------------------------------------------------------------
+
     def ask(self) -> Individuals:
         """The next batch to evaluate, with ids and births assigned.
 
@@ -289,13 +272,14 @@ class Optimizer:
         """
         if self._pending is not None:
             raise RuntimeError("ask() called twice: tell() the pending batch first")
-        if self._next_id == 0:
+        state = self.state
+        if state.next_id == 0:
             self._started = time.perf_counter()
-        batch = self.strategy.ask()
+        batch = state.strategy.ask()
         n = len(batch)
-        ids = np.arange(self._next_id, self._next_id + n, dtype=np.int64)
-        births = np.full(n, self.evaluations, dtype=np.int64)
-        self._next_id += n
+        ids = np.arange(state.next_id, state.next_id + n, dtype=np.int64)
+        births = np.full(n, state.evaluations, dtype=np.int64)
+        state.next_id += n
         self._pending = batch.with_(ids=ids, births=births)
         return self._pending
 
@@ -332,12 +316,9 @@ class Optimizer:
         )
         self.strategy.tell(batch)
         self._pending = None
-        self.evaluations += len(batch)
+        self.state.evaluations += len(batch)
         row = self._record(batch)
-        if self.lineage is not None:
-            self.lineage.on_batch(self, batch, row)
-        if self.checkpoint_every and len(self._metrics) % self.checkpoint_every == 0:
-            self.checkpoint()
+        self.state.batches += 1
         for callback in self.callbacks:
             callback.on_batch(self, batch, row)
         return row
@@ -345,15 +326,15 @@ class Optimizer:
     def _record(self, batch: Individuals) -> dict[str, Any]:
         ok = batch.ok
         row: dict[str, Any] = {
-            "batch": len(self._metrics),
-            "evaluations": self.evaluations,
+            "batch": self.state.batches,
+            "evaluations": self.state.evaluations,
             **archive_metrics(self.strategy.archive, self.task.descriptor_space),
             "batch_size": len(batch),
             "batch_failed": int(len(batch) - ok.sum()),
             "batch_best_fitness": float(batch.fitness[ok].max()) if ok.any() else np.nan,
             "elapsed_s": time.perf_counter() - self._started,
         }
-        self._metrics.append(row)
+        self.state.metrics.append(row)
         return row
 
     def step(self) -> dict[str, Any]:
@@ -371,21 +352,18 @@ class Optimizer:
         initial population was chosen (``init_size`` given, or a strategy instance);
         otherwise the default initial population shrinks to the budget, with a warning.
         """
-        if not isinstance(evaluations, int | np.integer) or evaluations < 1:
-            raise ValueError(f"evaluations must be a positive integer, got {evaluations!r}")
-        self._fit_initial_population(int(evaluations))
-        self.budget = int(evaluations)
+        evaluations = check_evaluations(evaluations)
+        self._fit_initial_population(evaluations)
+        self.state.budget = evaluations
         callbacks = list(self.callbacks)
         if progress:
-            callbacks.append(ProgressBar(total=int(evaluations)))
+            callbacks.append(ProgressBar(total=evaluations))
         saved, self.callbacks = self.callbacks, callbacks
         try:
             for callback in callbacks:
                 callback.on_start(self)
             while self.evaluations < evaluations:
                 self.step()
-            if self.checkpoint_every:
-                self.checkpoint()
             result = self.result()
             for callback in callbacks:
                 callback.on_end(self, result)
@@ -398,7 +376,7 @@ class Optimizer:
         :meth:`run`)."""
         init = getattr(self.strategy, "init_size", None)
         if self.evaluations or self._pending is not None or not is_integer(init) \
-                or init <= budget:
+                or init <= budget or self._strategy_seed is None:
             return
         name = self.strategy.name
         if not self._default_init_size:
@@ -413,6 +391,8 @@ class Optimizer:
             self.strategy.elitism = budget
         self.strategy.setup(self.task, _fresh_copy(self._strategy_seed))
 
+    # -- checkpoints ---------------------------------------------------------------
+
     def checkpoint(self, path: str | Path | None = None) -> Path:
         """Writes a checkpoint (default ``run_dir/checkpoint.pkl``) between two batches."""
         if self._pending is not None:
@@ -421,22 +401,13 @@ class Optimizer:
             if self.run_dir is None:
                 raise ValueError("checkpoint() needs a path or the Optimizer's run_dir")
             path = self.run_dir / CHECKPOINT_NAME
-        state = {
-            "strategy": self.strategy,
-            "task": self.task,
-            "seed": self.seed,
-            "seed_sequence": self._seed_sequence,
-            "next_id": self._next_id,
-            "evaluations": self.evaluations,
-            "metrics": self._metrics,
-            "run_dir": None if self.run_dir is None else str(self.run_dir),
-            "checkpoint_every": self.checkpoint_every,
-            "initial_genomes": self.initial_genomes,
-            "budget": self.budget,
-            "lineage": None if self.lineage is None else self.lineage.state(),
-            "elapsed": time.perf_counter() - self._started if self._next_id else 0.0,
+        state = self.state
+        state.elapsed = time.perf_counter() - self._started if state.next_id else 0.0
+        state.callbacks = {
+            key: callback.state(self.run_dir) for callback in self.callbacks
+            if (key := getattr(callback, "state_key", None)) in RESUMABLE_CALLBACKS
         }
-        return write_checkpoint(path, state)
+        return write_checkpoint(path, state.to_dict())
 
     @classmethod
     def resume(
@@ -452,7 +423,8 @@ class Optimizer:
         Batches recorded in the lineage after the checkpoint (by a run that crashed)
         are dropped and redone, so the resumed run ends exactly as an uninterrupted
         run with the same seed would: same archive, same fitness values, same lineage.
-        Evaluation backend and callbacks are chosen anew.
+        Evaluation backend and callbacks are chosen anew; the run's lineage recorder
+        and checkpointer are rebuilt from the checkpoint.
 
         Raises
         ------
@@ -463,38 +435,33 @@ class Optimizer:
         TypeError, ValueError
             For a ``run_dir``, ``workers`` or ``callbacks`` of the wrong type or value.
         """
-        if not isinstance(run_dir, str | os.PathLike):
-            raise TypeError(f"run_dir must be a path (str or os.PathLike), got {run_dir!r}")
-        if not is_integer(workers) or workers < 1:
-            raise ValueError(f"workers must be a positive integer, got {workers!r}")
-        callbacks = _check_callbacks(callbacks)
-        state = read_checkpoint(run_dir, check=_check_state)
+        check_run_dir(run_dir)
+        check_workers(workers)
+        user_callbacks = check_callbacks(callbacks)
+        if any(isinstance(c, LineageRecorder | Checkpointer) for c in user_callbacks):
+            raise ValueError("resume() rebuilds the run's LineageRecorder and Checkpointer "
+                             "from its checkpoint: do not pass them as callbacks")
+        run_dir = Path(run_dir)
+        state = RunState.from_dict(read_checkpoint(run_dir, check=_check_state))
+        own = [RESUMABLE_CALLBACKS[key].from_state(value, state.batches, run_dir)
+               for key, value in state.callbacks.items()]
         opt = cls.__new__(cls)
-        opt.task = state["task"]
-        opt.strategy = state["strategy"]
-        opt.seed = state["seed"]
-        opt._seed_sequence = state["seed_sequence"]
-        opt.run_dir = Path(run_dir)
-        opt.checkpoint_every = state["checkpoint_every"]
-        opt.initial_genomes = state.get("initial_genomes", 0)
-        opt.budget = state.get("budget")
-        opt._next_id = state["next_id"]
-        opt.evaluations = state["evaluations"]
-        opt._metrics = list(state["metrics"])
-        opt._pending = None
+        opt.state = state
+        opt.run_dir = run_dir
+        opt.callbacks = _ordered([*own, *user_callbacks])
         opt._default_init_size = False    # a resumed run has its initial population
         opt._strategy_seed = None
-        opt._started = time.perf_counter() - state["elapsed"]
-        opt.callbacks = list(callbacks)
-        opt.lineage = (None if state["lineage"] is None
-                       else LineageRecorder.resume(state["lineage"], len(opt._metrics)))
-        opt._evaluator = Evaluator(opt.task, workers=workers, executor=executor)
+        opt._pending = None
+        opt._started = time.perf_counter() - state.elapsed
+        opt._evaluator = Evaluator(state.task, workers=workers, executor=executor)
         return opt
+
+    # -- results -------------------------------------------------------------------
 
     @property
     def metrics(self) -> pd.DataFrame:
         """One row per told batch (columns :data:`qdmod.metrics.METRIC_COLUMNS`)."""
-        return pd.DataFrame(self._metrics, columns=list(METRIC_COLUMNS))
+        return pd.DataFrame(self.state.metrics, columns=list(METRIC_COLUMNS))
 
     def population(self) -> pd.DataFrame:
         """The strategy's current population as a DataFrame."""
@@ -517,10 +484,13 @@ class Optimizer:
         )
 
     def close(self) -> None:
-        """Releases the evaluation backend and closes the lineage store."""
+        """Releases the evaluation backend and closes the lineage store (removing it if
+        it was in a temporary directory: give a ``run_dir`` to keep it)."""
         self._evaluator.close()
-        if self.lineage is not None:
-            self.lineage.close()
+        for callback in self.callbacks:
+            close = getattr(callback, "close", None)
+            if isinstance(callback, LineageRecorder) and callable(close):
+                close()
 
     def __enter__(self) -> Optimizer:
         return self
@@ -535,4 +505,14 @@ class Optimizer:
         )
 
 
-__all__ = ["OK", "Optimizer"]
+def _check_state(state: dict[str, Any]) -> None:
+    """The ``read_checkpoint`` check: ``state`` must make a :class:`RunState` whose
+    callbacks' states are good (so a bad latest checkpoint falls back to the previous)."""
+    run_state = RunState.from_dict(state)
+    for key, value in run_state.callbacks.items():
+        if key not in RESUMABLE_CALLBACKS:
+            raise ValueError(f"it has state for an unknown callback {key!r}")
+        RESUMABLE_CALLBACKS[key].check_state(value)
+
+
+__all__ = ["OK", "RESUMABLE_CALLBACKS", "Optimizer"]

@@ -346,11 +346,11 @@ def garbage_checkpoints(draw: st.DrawFn, state: dict[str, Any]) -> tuple[bytes, 
         changed["format"] = draw(junk)
         return pickle.dumps(changed), "not a qdmod checkpoint"
     if kind == "version":
-        changed["version"] = draw(junk.filter(lambda v: v != 1))
+        changed["version"] = draw(junk.filter(lambda v: v not in (1, 2)))
         return pickle.dumps(changed), "version"
     key = draw(st.sampled_from(["strategy", "task", "seed", "seed_sequence", "next_id",
-                                "evaluations", "metrics", "checkpoint_every", "lineage",
-                                "elapsed"]))
+                                "evaluations", "batches", "metrics", "callbacks",
+                                "initial_genomes", "budget", "elapsed"]))
     if kind == "missing":
         del changed[key]
     else:
@@ -363,14 +363,14 @@ def _fits(key: str, value: Any) -> bool:
     legitimately succeeds)."""
     if isinstance(value, bool):
         return False
-    if key in ("seed", "next_id", "evaluations"):
+    if key in ("seed", "next_id", "evaluations", "batches", "initial_genomes"):
         return isinstance(value, int) and value >= 0
-    if key == "checkpoint_every":
+    if key == "budget":
         return value is None or (isinstance(value, int) and value >= 1)
     if key == "elapsed":
         return isinstance(value, int | float)
-    if key == "lineage":
-        return value is None
+    if key == "callbacks":
+        return value == {}  # a run without lineage or checkpointer
     if key == "metrics":
         return isinstance(value, list) and all(isinstance(v, dict) for v in value)
     if key == "task":

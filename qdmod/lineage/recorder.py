@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import os
+import shutil
+import tempfile
+import weakref
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -14,6 +18,9 @@ from qdmod.lineage.store import LineageStore
 if TYPE_CHECKING:
     from qdmod.optimizer import Optimizer
 
+#: File name of a run's lineage store inside its run directory.
+LINEAGE_NAME = "lineage.sqlite"
+
 
 class LineageRecorder(Callback):
     """Records a run in a :class:`LineageStore`, one transaction per batch.
@@ -22,43 +29,98 @@ class LineageRecorder(Callback):
     :meth:`~qdmod.strategies.Strategy.membership_changes` when it knows them, else from
     comparing the population's ids before and after each batch.
 
+    The :class:`~qdmod.Optimizer` makes one from its ``lineage=`` argument and calls it
+    first among its callbacks, so that a checkpoint taken after a batch (by a
+    :class:`~qdmod.Checkpointer` later in the list) counts that batch as recorded.
+
     Parameters
     ----------
-    path : str or Path
-        The SQLite file to create (it must not hold another run).
+    path : str or Path, optional
+        The SQLite file to create (it must not hold another run). None: the run
+        directory's ``lineage.sqlite`` if the Optimizer has one, else a file in a new
+        temporary directory, removed when the Optimizer is closed (or the store is
+        garbage-collected).
     genomes : bool, optional
         Store every genome (serialised by the task's representation). None: the
         representation's default (on for robots, off for cheap real-vector tasks).
     """
 
-    def __init__(self, path: str | Path, genomes: bool | None = None) -> None:
-        self.path = Path(path)
+    #: The key of this callback's state in a checkpoint's ``callbacks``.
+    state_key = "lineage"
+
+    def __init__(self, path: str | Path | None = None, genomes: bool | None = None) -> None:
+        self.path = None if path is None else Path(path)
         self.genomes = genomes
         self.store: LineageStore | None = None
         self._previous_ids = np.empty(0, dtype=np.int64)
+        self._temporary: Path | None = None  # a directory this recorder made and removes
 
-    def state(self) -> dict[str, Any]:
-        """What a checkpoint needs to continue recording (see :meth:`resume`)."""
-        return {"path": str(self.path), "genomes": self.genomes,
+    def state(self, run_dir: Path | None = None) -> dict[str, Any]:
+        """What a checkpoint needs to continue recording (see :meth:`from_state`).
+
+        The path is stored relative to ``run_dir`` when the store is inside it, so a
+        run folder that is moved or copied records into its own store when resumed.
+        """
+        path = self.path
+        if path is not None and run_dir is not None:
+            try:
+                path = path.resolve().relative_to(Path(run_dir).resolve())
+            except ValueError:
+                pass
+        return {"path": None if path is None else str(path), "genomes": self.genomes,
                 "previous_ids": self._previous_ids}
 
     @classmethod
-    def resume(cls, state: dict[str, Any], batches: int) -> LineageRecorder:
+    def from_state(cls, state: dict[str, Any], batches: int,
+                   run_dir: Path | None = None) -> LineageRecorder:
         """Reopens a recorder from :meth:`state`, dropping batches recorded after
-        ``batches`` (those a crash left beyond the checkpoint)."""
-        recorder = cls(state["path"], genomes=state["genomes"])
+        ``batches`` (those a crash left beyond the checkpoint).
+
+        A relative path is taken relative to ``run_dir``.
+
+        Raises
+        ------
+        ValueError
+            If ``state`` lacks an entry or has one of the wrong type.
+        """
+        cls.check_state(state)
+        path = Path(state["path"])
+        if not path.is_absolute() and run_dir is not None:
+            path = Path(run_dir) / path
+        recorder = cls(path, genomes=state["genomes"])
         recorder._previous_ids = np.asarray(state["previous_ids"], dtype=np.int64)
-        if recorder.path.exists():
+        if recorder.path is not None and recorder.path.exists():
             recorder.store = LineageStore(recorder.path)
             recorder.store.truncate(batches)
         return recorder
 
+    @staticmethod
+    def check_state(state: dict[str, Any]) -> None:
+        """Raises ``ValueError`` naming what a :meth:`state` dict lacks or has wrong."""
+        missing = {"path", "genomes", "previous_ids"} - set(state)
+        if missing:
+            raise ValueError(f"its 'lineage' lacks {sorted(missing)}")
+        if not isinstance(state["path"], str | os.PathLike):
+            raise ValueError(f"its lineage path must be a path, got {state['path']!r}")
+        if state["genomes"] is not None and not isinstance(state["genomes"], bool):
+            raise ValueError(f"its lineage 'genomes' must be a bool or None, "
+                             f"got {state['genomes']!r}")
+
     def _open(self, optimizer: Optimizer) -> LineageStore:
+        if self.path is None:
+            if optimizer.run_dir is not None:
+                self.path = optimizer.run_dir / LINEAGE_NAME
+            else:
+                self._temporary = Path(tempfile.mkdtemp(prefix="qdmod-run-"))
+                self.path = self._temporary / LINEAGE_NAME
         if self.path.exists() and self.path.stat().st_size > 0:
             raise FileExistsError(f"lineage store {self.path} already exists; "
                                   "choose another run directory or lineage path")
         self.path.parent.mkdir(parents=True, exist_ok=True)
         store = LineageStore(self.path, list(optimizer.task.descriptor_space.names))
+        if self._temporary is not None:
+            # Whichever goes first, close() or the store's collection, removes the folder.
+            weakref.finalize(store, shutil.rmtree, self._temporary, ignore_errors=True)
         store.set_meta(
             strategy=optimizer.strategy.name,
             membership=optimizer.strategy.membership,
@@ -96,6 +158,8 @@ class LineageRecorder(Callback):
         )
 
     def close(self) -> None:
-        """Closes the store."""
+        """Closes the store; removes it if it was in a temporary directory."""
         if self.store is not None:
             self.store.close()
+        if self._temporary is not None:
+            shutil.rmtree(self._temporary, ignore_errors=True)

@@ -1,0 +1,70 @@
+"""The callback that writes a run's checkpoint every few batches and at the end."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+from qdmod.callbacks import Callback
+from qdmod.checks import check_int, is_integer
+from qdmod.individuals import Individuals
+
+if TYPE_CHECKING:
+    from qdmod.optimizer import Optimizer
+    from qdmod.result import Result
+
+
+class Checkpointer(Callback):
+    """Writes :meth:`Optimizer.checkpoint <qdmod.Optimizer.checkpoint>` every ``every``
+    batches and when :meth:`~qdmod.Optimizer.run` ends; :meth:`Optimizer.resume
+    <qdmod.Optimizer.resume>` continues from the latest.
+
+    The Optimizer makes one from ``checkpoint_every=`` and places it after the lineage
+    recorder and before the user's callbacks. It needs the Optimizer's ``run_dir``.
+
+    Parameters
+    ----------
+    every : int
+        Batches between two checkpoints (>= 1).
+    """
+
+    #: The key of this callback's state in a checkpoint's ``callbacks``.
+    state_key = "checkpointer"
+
+    def __init__(self, every: int) -> None:
+        self.every = check_int("checkpoint every", every, 1)
+
+    def state(self, run_dir: object = None) -> dict[str, Any]:
+        """What a checkpoint needs to go on checkpointing (see :meth:`from_state`)."""
+        return {"every": self.every}
+
+    @classmethod
+    def from_state(cls, state: dict[str, Any], batches: int,
+                   run_dir: object = None) -> Checkpointer:
+        """The checkpointer that :meth:`state` described.
+
+        Raises
+        ------
+        ValueError
+            If its period is not an integer >= 1.
+        """
+        cls.check_state(state)
+        return cls(state["every"])
+
+    @staticmethod
+    def check_state(state: dict[str, Any]) -> None:
+        """Raises ``ValueError`` unless ``state`` holds a period that is an int >= 1."""
+        every = state.get("every")
+        if not is_integer(every) or every < 1:
+            raise ValueError(f"its 'checkpoint_every' must be >= 1, got {every!r}")
+
+    def on_batch(self, optimizer: Optimizer, batch: Individuals, metrics: dict[str, Any]) -> None:
+        """Checkpoints after every ``every``-th batch of the run."""
+        if optimizer.batches % self.every == 0:
+            optimizer.checkpoint()
+
+    def on_end(self, optimizer: Optimizer, result: Result) -> None:
+        """Checkpoints the finished run."""
+        optimizer.checkpoint()
+
+    def __repr__(self) -> str:
+        return f"Checkpointer(every={self.every})"

@@ -1,0 +1,118 @@
+"""Checks of the Optimizer's arguments: each bad one is a clear error naming it."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterable, Sequence
+from typing import Any
+
+import numpy as np
+
+from qdmod.callbacks import Callback
+from qdmod.checks import is_integer
+from qdmod.individuals import object_array
+from qdmod.task import Task
+
+
+def genome_batch(task: Task, genomes: Sequence[Any] | np.ndarray) -> np.ndarray:
+    """``genomes`` as the ``(n, ...)`` batch array of the task's representation."""
+    if isinstance(genomes, np.ndarray):
+        return genomes
+    if np.dtype(task.representation.solution_dtype) == np.dtype(object):
+        return object_array(list(genomes))
+    return np.asarray(list(genomes), dtype=task.representation.solution_dtype)
+
+
+def check_callbacks(callbacks: Any) -> list[Callback]:
+    """``callbacks`` as a list, each with the three hooks of :class:`Callback`."""
+    if isinstance(callbacks, str | bytes | Callback) or not isinstance(callbacks, Iterable):
+        raise TypeError(f"callbacks must be an iterable of qdmod.Callback, got {callbacks!r}")
+    out = list(callbacks)
+    for callback in out:
+        if not all(callable(getattr(callback, hook, None))
+                   for hook in ("on_start", "on_batch", "on_end")):
+            raise TypeError(f"callbacks must be qdmod.Callback objects (with on_start, "
+                            f"on_batch and on_end), got {callback!r}")
+    return out
+
+
+def check_genomes(task: Task, genomes: Any) -> np.ndarray:
+    """``initial_genomes`` as a batch array of the task's representation, or a clear error.
+
+    Only the container is checked (a sequence or array of at least one genome, of the
+    representation's shape for real vectors); a broken genome inside it is evaluated
+    and recorded as failed like any other.
+    """
+    sized = hasattr(genomes, "__len__") and hasattr(genomes, "__iter__")
+    if isinstance(genomes, str | bytes | dict) or not sized:
+        raise TypeError(f"initial_genomes must be a sequence or array of genomes, "
+                        f"got {type(genomes).__name__}")
+    if len(genomes) == 0:
+        raise ValueError("initial_genomes must hold at least one genome, got none")
+    try:
+        batch = genome_batch(task, genomes)
+    except (ValueError, TypeError) as exc:
+        raise ValueError(f"initial_genomes are not genomes of {task!r}: {exc}") from None
+    dim = task.representation.solution_dim
+    if isinstance(dim, int) and np.dtype(task.representation.solution_dtype) != object \
+            and (batch.ndim != 2 or batch.shape[1] != dim):
+        raise ValueError(f"initial_genomes must have shape (n, {dim}) for {task!r}, "
+                         f"got {batch.shape}")
+    return batch
+
+
+def check_arguments(
+    task: Any,
+    seed: Any,
+    workers: Any,
+    strategy_params: Any,
+    run_dir: Any,
+    lineage: Any,
+    lineage_genomes: Any,
+    checkpoint_every: Any,
+) -> None:
+    """Raises the ``TypeError`` or ``ValueError`` naming the first bad argument of
+    :class:`~qdmod.Optimizer` (callbacks and initial genomes are checked apart)."""
+    if not isinstance(task, Task):
+        raise TypeError(f"task must be a qdmod.Task, got {task!r}")
+    if seed is not None and (not is_integer(seed) or seed < 0):
+        raise ValueError(f"seed must be a non-negative integer or None, got {seed!r}")
+    check_workers(workers)
+    if strategy_params is not None and not (
+            isinstance(strategy_params, dict)
+            and all(isinstance(k, str) for k in strategy_params)):
+        raise TypeError(f"strategy_params must be a dict of parameter name to value, "
+                        f"got {strategy_params!r}")
+    check_run_dir(run_dir, optional=True)
+    if not isinstance(lineage, bool | str | os.PathLike):
+        raise TypeError(f"lineage must be a bool or a path, got {lineage!r}")
+    if lineage_genomes is not None and not isinstance(lineage_genomes, bool):
+        raise TypeError(f"lineage_genomes must be a bool or None, got {lineage_genomes!r}")
+    if checkpoint_every is not None:
+        if not is_integer(checkpoint_every) or checkpoint_every < 1:
+            raise ValueError(f"checkpoint_every must be a positive integer, got "
+                             f"{checkpoint_every!r}")
+        if run_dir is None:
+            raise ValueError("checkpoint_every needs a run_dir to write checkpoints to")
+
+
+def check_workers(workers: Any) -> None:
+    """Raises ``ValueError`` unless ``workers`` is a positive integer (not a bool)."""
+    if not is_integer(workers) or workers < 1:
+        raise ValueError(f"workers must be a positive integer, got {workers!r}")
+
+
+def check_run_dir(run_dir: Any, optional: bool = False) -> None:
+    """Raises ``TypeError`` unless ``run_dir`` is a path (or None, if ``optional``)."""
+    if optional and run_dir is None:
+        return
+    if not isinstance(run_dir, str | os.PathLike):
+        kind = "a path (str or os.PathLike)" + (" or None" if optional else "")
+        raise TypeError(f"run_dir must be {kind}, got {run_dir!r}")
+
+
+def check_evaluations(evaluations: Any) -> int:
+    """``evaluations`` as an int if it is a positive integer (a bool is not one)."""
+    if not is_integer(evaluations) or evaluations < 1:
+        raise ValueError(f"evaluations must be a positive integer, got {evaluations!r}")
+    return int(evaluations)
