@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import hashlib
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -84,3 +86,44 @@ def test_population_strategies_project_their_population_into_the_grid(strategy) 
     elites = result.archive.data(return_type="pandas")
     assert len(elites) == len(best_per_cell)
     assert np.allclose(np.sort(elites["objective"]), np.sort(best_per_cell.to_numpy()))
+
+
+#: Digests of seeded runs (see :func:`run_digests`) as qdmod made them before the
+#: pyribs seam (issue 14: CuriosityEmitter.tell, ids read from the archive, the cached
+#: projection, copied result archives), which changed no run. A change that is meant to
+#: change runs updates them, and says so in the changelog.
+RECORDED_DIGESTS = {
+    "map-elites": {"archive": "47db4d8d9f3357ce", "metrics": "f859f74e63f8343e",
+                   "population": "1e210dc8cfd22705", "genomes": "befc288c9c3894c9",
+                   "individuals": "12e61030166131f1", "events": "eade86eab0469fb3"},
+    "nsga2": {"archive": "551206ef690be893", "metrics": "72f22ad9218d35ba",
+              "population": "cfca548edea79641", "genomes": "c10ba4a7e032fd64",
+              "individuals": "e11a111f5826a306", "events": "67316d3c685fcafc"},
+    "ga": {"archive": "822b85497f718d37", "metrics": "f05b7037bf0cc6a3",
+           "population": "e6fb8362d3a09bc4", "genomes": "0040acc4a4b7a93f",
+           "individuals": "656d725cc2f26b9d", "events": "f8bcb190e3ad6efe"},
+}
+
+
+def run_digests(strategy: str, run_dir) -> dict[str, str]:
+    """Short sha256 digests of a seeded Sphere run's archive, metrics, final population
+    and lineage, with floats written to 10 significant digits."""
+    opt = qdmod.Optimizer(strategy, qdmod.tasks.Sphere(dim=6), seed=21, run_dir=run_dir,
+                          strategy_params={"init_size": 60, "batch_size": 60})
+    result = opt.run(1200)
+    frames = {
+        "archive": result.archive.data(return_type="pandas").sort_values("index"),
+        "metrics": result.metrics.drop(columns="elapsed_s"),
+        "population": result.population.drop(columns="genome"),
+        "genomes": pd.DataFrame(np.stack(result.population["genome"])),
+        "individuals": result.lineage.individuals(),
+        "events": result.lineage.events(),
+    }
+    opt.close()
+    return {name: hashlib.sha256(frame.to_csv(index=False, float_format="%.10g").encode())
+            .hexdigest()[:16] for name, frame in frames.items()}
+
+
+@pytest.mark.parametrize("strategy", STRATEGIES)
+def test_seeded_runs_are_the_recorded_ones(strategy: str, tmp_path) -> None:
+    assert run_digests(strategy, tmp_path) == RECORDED_DIGESTS[strategy]
