@@ -4,8 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from ribs.archives import GridArchive
+from ribs.schedulers import Scheduler
 
 import qdmod
+from qdmod.individuals import NO_PARENT
+from qdmod.representations import GaussianVector
+from qdmod.strategies.curiosity_emitter import CuriosityEmitter
 
 from helpers import LineTask
 
@@ -89,3 +94,119 @@ def test_curiosity_scores_separate_productive_parents_over_a_run() -> None:
     assert cur.max() > 0 and cur.min() < 0
     # Scores are sums of +1 and -0.5 steps.
     assert np.allclose(np.round(cur * 2), cur * 2)
+
+
+# --- the emitter in pyribs' own Scheduler loop ---------------------------------------
+
+
+def line_scheduler(batch_size: int) -> tuple[GridArchive, CuriosityEmitter, Scheduler]:
+    """A plain pyribs archive over [0, 10] (10 cells) with the emitter, one elite at first."""
+    archive = GridArchive(solution_dim=1, dims=[10], ranges=[(0.0, 10.0)], seed=0)
+    emitter = CuriosityEmitter(archive, representation=GaussianVector(1, sigma=1.0, x0=5.0),
+                               batch_size=batch_size, init_size=1, seed=0)
+    return archive, emitter, Scheduler(archive, [emitter])
+
+
+def scheduler_step(scheduler: Scheduler, xs: list[float], fitness: list[float]) -> None:
+    """One ask/tell of the Scheduler, landing the children at ``xs`` with ``fitness``."""
+    assert len(scheduler.ask()) == len(xs)
+    scheduler.tell(np.array(fitness), np.array(xs)[:, None])
+
+
+def test_in_a_scheduler_a_parent_gains_reward_per_kept_child_and_penalty_per_other() -> None:
+    archive, emitter, scheduler = line_scheduler(batch_size=4)
+    scheduler_step(scheduler, [0.5], [1.0])  # the only elite, in cell 0
+    assert len(scheduler.ask()) == 4
+    assert (emitter.parent_cells[:, 0] == 0).all() and (emitter.parent_cells[:, 1] == -1).all()
+    # New cell 5 (+1), worse than the parent in cell 0 (-0.5), lost to its sibling in
+    # cell 7 although pyribs gives both status 1 or 2 (-0.5), kept in cell 7 (+1).
+    scheduler.tell(np.array([1.0, 0.5, 2.0, 3.0]), np.array([[5.5], [0.6], [7.5], [7.6]]))
+    assert emitter.parent_cells is None
+    assert emitter.last_inserted.tolist() == [True, False, False, True]
+    assert emitter.curiosity[archive.index_of([[0.5], [5.5], [7.5]])].tolist() == [1.0, 0, 0]
+    assert emitter.curiosity.sum() == 1.0
+
+
+def test_in_a_scheduler_a_replaced_parent_gets_no_credit_and_its_successor_starts_at_0() -> None:
+    archive, emitter, scheduler = line_scheduler(batch_size=1)
+    scheduler_step(scheduler, [0.5], [1.0])
+    scheduler_step(scheduler, [0.6], [0.5])  # not inserted
+    assert emitter.curiosity[0] == -0.5
+    scheduler_step(scheduler, [0.7], [2.0])  # replaces its parent
+    assert emitter.curiosity[0] == 0.0
+    assert archive.retrieve_single([0.7])[1]["objective"] == 2.0
+
+
+def test_in_a_scheduler_on_sphere_scores_follow_the_documented_rule() -> None:
+    task = qdmod.tasks.Sphere(dim=4)
+    space = task.descriptor_space
+    archive = GridArchive(solution_dim=4, dims=space.resolution, seed=1,
+                          ranges=list(zip(space.lower, space.upper, strict=True)))
+    emitter = CuriosityEmitter(archive, representation=task.representation, batch_size=30,
+                               init_size=30, p_crossover=0.5, seed=2)
+    scheduler = Scheduler(archive, [emitter])
+
+    def elites() -> dict[int, np.ndarray]:
+        index, solution = archive.data(["index", "solution"], return_type="tuple")
+        return dict(zip(index.tolist(), solution, strict=True))
+
+    for _ in range(40):
+        solutions = scheduler.ask()
+        parents, expected, before = emitter.parent_cells.copy(), emitter.curiosity.copy(), elites()
+        evaluated = task.evaluate(solutions)
+        scheduler.tell(evaluated.fitness, evaluated.descriptors)
+        after = elites()
+        cells = archive.index_of(evaluated.descriptors)
+        # Genomes are distinct, so a child is inserted iff its genome is its cell's elite,
+        # and a parent is still an elite iff its cell's elite is unchanged.
+        inserted = np.array([np.array_equal(after[c], x) for c, x in zip(cells, solutions,
+                                                                        strict=True)])
+        expected[cells[inserted]] = 0.0
+        for child, (a, b) in enumerate(parents):
+            for cell in ({a, b} - {NO_PARENT}):
+                if np.array_equal(after[cell], before[cell]):
+                    expected[cell] += 1.0 if inserted[child] else -0.5
+        assert np.array_equal(emitter.last_inserted, inserted)
+        assert np.array_equal(emitter.curiosity, expected)
+    assert emitter.curiosity.max() > 0 > emitter.curiosity.min()
+
+
+def test_the_outcome_read_by_id_and_by_pyribs_batch_rule_agree() -> None:
+    task = qdmod.tasks.Sphere(dim=4)
+    space = task.descriptor_space
+    scores = []
+    for archive in (GridArchive(solution_dim=4, dims=space.resolution, seed=1,
+                                ranges=list(zip(space.lower, space.upper, strict=True))),
+                    space.make_archive(4, np.float64, seed=1)):
+        emitter = CuriosityEmitter(archive, representation=task.representation, batch_size=30,
+                                   init_size=30, p_crossover=0.5, seed=2)
+        scheduler = Scheduler(archive, [emitter])
+        for step in range(30):
+            solutions = scheduler.ask()
+            evaluated = task.evaluate(solutions)
+            n = len(solutions)
+            fields = {} if not emitter.stores_ids else {
+                "id": np.arange(step * 100, step * 100 + n),
+                "parents": np.full((n, 2), NO_PARENT), "birth": np.zeros(n, dtype=np.int64),
+                "operator": np.full(n, "mutation", dtype=object)}
+            scheduler.tell(evaluated.fitness, evaluated.descriptors, **fields)
+        scores.append(emitter.curiosity)
+    assert np.array_equal(*scores)
+    assert scores[0].max() > 0 > scores[0].min()
+
+
+def test_emitter_protocol_misuse_is_a_clear_error() -> None:
+    _, emitter, _ = line_scheduler(batch_size=2)
+    with pytest.raises(RuntimeError, match="without a pending ask"):
+        emitter.tell(np.zeros((1, 1)), [1.0], [[0.5]], {"status": np.array([2])})
+    with pytest.raises(ValueError, match="'id' field"):
+        emitter.ask_offspring()
+    emitter.ask()
+    with pytest.raises(ValueError, match="told 2 children, asked 1"):
+        emitter.tell(np.zeros((2, 1)), [1.0, 1.0], [[0.5], [1.5]], {"status": np.array([2, 2])})
+    space = LineTask().descriptor_space
+    with_ids = CuriosityEmitter(space.make_archive(1, np.float64), batch_size=1, init_size=1,
+                                representation=GaussianVector(1, sigma=1.0, x0=5.0))
+    with_ids.ask()
+    with pytest.raises(ValueError, match="needs the batch's 'id' field"):
+        with_ids.tell(np.zeros((1, 1)), [1.0], [[0.5]], {"status": np.array([0])})

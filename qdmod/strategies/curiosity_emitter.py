@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
+from numpy.typing import ArrayLike
 from ribs.archives import GridArchive
 from ribs.emitters import EmitterBase
 
@@ -11,6 +14,16 @@ from qdmod.representation import Representation
 from qdmod.strategies.base import initial_genomes
 
 SELECTIONS = ("curiosity", "uniform")
+
+
+class _Draw(NamedTuple):
+    """The parents of the last asked batch, as drawn from the archive."""
+
+    #: ``(n, 2)`` archive index of each parent's cell, NO_PARENT where there is none.
+    cells: np.ndarray
+    #: ``(n, 2)`` qdmod id of each parent, NO_PARENT where there is none or the archive
+    #: stores no ids.
+    ids: np.ndarray
 
 
 class CuriosityEmitter(EmitterBase):
@@ -34,10 +47,28 @@ class CuriosityEmitter(EmitterBase):
     parents, then mutated (operator "crossover"); otherwise a mutation of one
     selected parent (operator "mutation").
 
+    It follows pyribs' emitter protocol, so it runs in a ``ribs.schedulers.Scheduler``
+    as well as in :class:`~qdmod.strategies.MapElites`::
+
+        scheduler = Scheduler(archive, [emitter])
+        solutions = scheduler.ask()                 # calls emitter.ask()
+        scheduler.tell(objective, measures)         # adds, then calls emitter.tell()
+
+    A pyribs batch carries no parents, so the emitter remembers the elites it drew for
+    its last :meth:`ask` (their cells, :attr:`parent_cells`, and their ids when the
+    archive stores them) and credits those in :meth:`tell`. Asks and tells must
+    therefore alternate, one tell per ask, as a ``Scheduler`` does. The emitter only
+    sees its own children: in a ``Scheduler`` with several emitters on one archive, a
+    cell taken by another emitter's child keeps the score of the elite it replaced, and
+    without ids a child that lost its cell to another emitter's counts as inserted.
+
     Parameters
     ----------
     archive : ribs.archives.GridArchive
-        The archive to select from; it must store qdmod's ``id`` field.
+        The archive to select from. With qdmod's ``id`` field (an archive of
+        :meth:`~qdmod.DescriptorSpace.make_archive`) the outcome of each child is read
+        from the archive by id, and :meth:`ask_offspring` gives parent ids; a plain
+        pyribs archive works with :meth:`ask` and :meth:`tell` only.
     representation : Representation
         Creates and varies genomes.
     batch_size, init_size : int
@@ -51,6 +82,11 @@ class CuriosityEmitter(EmitterBase):
     initial_genomes : numpy.ndarray, optional
         Genomes of the first batch instead of random ones (cycled to ``init_size``).
     """
+
+    #: The parents of the batch awaiting :meth:`tell` (None: no batch is pending).
+    _pending: _Draw | None = None
+    #: ``(n,)`` bool, which children of the last told batch are now elites.
+    last_inserted: np.ndarray = np.empty(0, dtype=bool)
 
     def __init__(
         self,
@@ -85,14 +121,28 @@ class CuriosityEmitter(EmitterBase):
         self._rng = np.random.default_rng(seed)
         #: ``(cells,)`` curiosity of each cell's current elite.
         self.curiosity = np.zeros(archive.cells)
-        # Id of each cell's elite, kept in step with the archive by tell_outcome().
-        self._occupant = np.full(archive.cells, NO_PARENT, dtype=np.int64)
-        self._pending_parent_cells: np.ndarray | None = None
+        self._pending = None
         self._initialised = False
         self._initial_genomes = initial_genomes
-        #: Ids that entered and left the archive in the last told batch.
-        self.last_entered = np.empty(0, dtype=np.int64)
-        self.last_left = np.empty(0, dtype=np.int64)
+        self.last_inserted = np.empty(0, dtype=bool)
+
+    @property
+    def stores_ids(self) -> bool:
+        """Whether the archive stores qdmod's ``id`` field."""
+        return "id" in self.archive.field_list
+
+    @property
+    def parent_cells(self) -> np.ndarray | None:
+        """The parents of the batch awaiting :meth:`tell`, as archive indices.
+
+        Returns
+        -------
+        numpy.ndarray or None
+            ``(n, 2)`` int64 archive index of the cell of each child's parents when
+            they were drawn, -1 where there is none (random genomes have none, a
+            mutation has one); None when no batch is pending.
+        """
+        return None if self._pending is None else self._pending.cells
 
     def _select(self, n: int) -> dict[str, np.ndarray]:
         """``n`` parents: the archive's fields of each, as ``sample_elites`` returns them."""
@@ -104,26 +154,26 @@ class CuriosityEmitter(EmitterBase):
         rows = np.arange(n) * k + winners
         return {name: values[rows] for name, values in drawn.items()}
 
-    def ask_offspring(self) -> Individuals:
-        """The next batch as :class:`~qdmod.individuals.Individuals` (no ids yet).
-
-        The first call returns ``init_size`` random genomes (or the ``initial_genomes``
-        given, cycled to ``init_size``); so does any call while the
-        archive is still empty (with ``batch_size`` rows).
-        """
+    def _vary(self) -> tuple[np.ndarray, np.ndarray]:
+        """The next batch's genomes and operators; remembers its parents for :meth:`tell`."""
         if self.archive.empty:
             n = self.batch_size if self._initialised else self.init_size
             self._initialised = True
-            self._pending_parent_cells = np.full((n, 2), NO_PARENT, dtype=np.int64)
+            none = np.full((n, 2), NO_PARENT, dtype=np.int64)
+            self._pending = _Draw(none, none.copy())
             seeds, self._initial_genomes = self._initial_genomes, None
-            return Individuals.offspring(initial_genomes(seeds, self.representation, n, self._rng))
+            genomes = initial_genomes(seeds, self.representation, n, self._rng)
+            return genomes, np.full(n, "init", dtype=object)
         self._initialised = True
         n = self.batch_size
+        ids = self.stores_ids
         first = self._select(n)
         genomes = first["solution"]
         parents = np.full((n, 2), NO_PARENT, dtype=np.int64)
         parent_cells = np.full((n, 2), NO_PARENT, dtype=np.int64)
-        parents[:, 0], parent_cells[:, 0] = first["id"], first["index"]
+        parent_cells[:, 0] = first["index"]
+        if ids:
+            parents[:, 0] = first["id"]
         operators = np.full(n, "mutation", dtype=object)
         crossed = np.flatnonzero(self._rng.random(n) < self.p_crossover)
         if len(crossed):
@@ -133,56 +183,146 @@ class CuriosityEmitter(EmitterBase):
             )
             genomes = genomes.copy()
             genomes[crossed] = children
-            parents[crossed, 1], parent_cells[crossed, 1] = second["id"], second["index"]
+            parent_cells[crossed, 1] = second["index"]
+            if ids:
+                parents[crossed, 1] = second["id"]
             operators[crossed] = "crossover"
         genomes = self.representation.mutate(genomes, self._rng)
-        self._pending_parent_cells = parent_cells
-        return Individuals.offspring(genomes, parents, operators)
+        self._pending = _Draw(parent_cells, parents)
+        return genomes, operators
+
+    def ask_offspring(self) -> Individuals:
+        """The next batch as :class:`~qdmod.individuals.Individuals` (no ids yet).
+
+        The first call returns ``init_size`` random genomes (or the ``initial_genomes``
+        given, cycled to ``init_size``); so does any call while the
+        archive is still empty (with ``batch_size`` rows).
+
+        Raises
+        ------
+        ValueError
+            If the archive stores no ``id`` field, so parents have no ids (use
+            :meth:`ask` then).
+        """
+        if not self.stores_ids:
+            raise ValueError(
+                "ask_offspring() gives parent ids, but the archive has no 'id' field: make "
+                "it with DescriptorSpace.make_archive, or use ask()"
+            )
+        genomes, operators = self._vary()
+        assert self._pending is not None
+        return Individuals.offspring(genomes, self._pending.ids, operators)
 
     def ask(self) -> np.ndarray:
-        """pyribs-style ask: the genomes of :meth:`ask_offspring` only."""
-        return self.ask_offspring().genomes
+        """pyribs' ask: the genomes of the next batch (as :meth:`ask_offspring` makes them).
 
-    def tell_outcome(
+        Returns
+        -------
+        numpy.ndarray
+            ``(n, ...)`` genomes; the parents drawn are remembered for :meth:`tell`.
+        """
+        return self._vary()[0]
+
+    def tell(
         self,
-        parents: np.ndarray,
-        child_ids: np.ndarray,
-        child_cells: np.ndarray,
-        inserted: np.ndarray,
+        solution: ArrayLike,
+        objective: ArrayLike,
+        measures: ArrayLike,
+        add_info: dict[str, np.ndarray],
+        **fields: ArrayLike,
     ) -> None:
-        """Updates curiosity from the real outcome of the last asked batch.
+        """pyribs' tell: updates curiosity from the outcome of the last asked batch.
+
+        Call it after the batch was added to the archive, row for row, as
+        ``Scheduler.tell`` does. New elites start at 0; each parent that is still an
+        elite gains ``reward`` per inserted child and ``penalty`` per other child.
+
+        A child counts as inserted if its ``add_info["status"]`` is positive and it is
+        its cell's elite after the add. With qdmod's ``id`` field the archive decides
+        (the child's ``id`` is the elite's), and so does it for whether a parent is
+        still an elite. Without ids the emitter applies pyribs' batch rule itself: of
+        its children with a positive status in one cell, the one of highest objective
+        (the first on ties) was kept, and a parent stays an elite unless one of them was
+        kept in the parent's cell.
 
         Parameters
         ----------
-        parents : numpy.ndarray
-            ``(n, 2)`` parent ids of the batch, as asked.
-        child_ids : numpy.ndarray
-            ``(n,)`` ids the children were given.
-        child_cells : numpy.ndarray
-            ``(n,)`` archive index of each child's cell (any value where not inserted).
-        inserted : numpy.ndarray
-            ``(n,)`` bool, whether the child is the archive's elite after the add.
+        solution : array-like
+            ``(n, ...)`` the genomes of the last :meth:`ask`, in order (unused).
+        objective : array-like
+            ``(n,)`` objective of each child (any value where its status is 0).
+        measures : array-like
+            ``(n, d)`` measures of each child (any value where its status is 0).
+        add_info : dict
+            What the archive's ``add`` returned for these rows; ``"status"`` (``(n,)``
+            int, 0 for a child not added, e.g. one that failed to evaluate) is read.
+        **fields : array-like
+            The other fields given to the archive; ``id`` (``(n,)``) is required when
+            the archive stores ids.
+
+        Raises
+        ------
+        RuntimeError
+            If no batch is pending (tell without ask).
+        ValueError
+            If the rows do not match the last batch, or ``id`` is missing.
         """
-        if self._pending_parent_cells is None:
-            raise RuntimeError("tell_outcome() called without a pending ask_offspring()")
-        parent_cells = self._pending_parent_cells
-        self._pending_parent_cells = None
-        if len(parents) != len(parent_cells):
-            raise ValueError(f"told {len(parents)} children, asked {len(parent_cells)}")
+        if self._pending is None:
+            raise RuntimeError("tell() called without a pending ask()")
+        draw = self._pending
+        status = np.asarray(add_info["status"])
+        if len(status) != len(draw.cells):
+            raise ValueError(f"told {len(status)} children, asked {len(draw.cells)}")
+        if self.stores_ids and "id" not in fields:
+            raise ValueError("the archive stores ids: tell() needs the batch's 'id' field")
+        self._pending = None
+        added = np.flatnonzero(status > 0)
+        cells = np.full(len(status), NO_PARENT, dtype=np.int64)
+        if len(added):
+            cells[added] = self.archive.index_of(np.asarray(measures)[added])
+        if self.stores_ids:
+            inserted, alive = self._outcome_by_id(draw, added, cells, np.asarray(fields["id"]))
+        else:
+            inserted, alive = self._outcome_by_cell(draw, added, cells, objective)
+        self.last_inserted = inserted
         # New elites start with no curiosity.
-        cells = child_cells[inserted]
-        previous = self._occupant[cells]
-        self.last_entered = child_ids[inserted]
-        self.last_left = previous[previous != NO_PARENT]
-        self.curiosity[cells] = 0.0
-        self._occupant[cells] = self.last_entered
-        # Credit each parent that is still the elite of the cell it was selected from.
+        self.curiosity[cells[inserted]] = 0.0
+        # Credit each parent that is still the elite of the cell it was drawn from; a
+        # child of one parent crossed with itself (one cell drawn twice) credits it once.
+        alive[:, 1] &= draw.cells[:, 1] != draw.cells[:, 0]
         credit = np.where(inserted, self.reward, self.penalty)
         for slot in range(2):
-            cell = parent_cells[:, slot]
-            has = cell != NO_PARENT
-            if slot == 1:  # a child of one parent crossed with itself credits it once
-                has &= parents[:, 1] != parents[:, 0]
-            alive = has.copy()
-            alive[has] = self._occupant[cell[has]] == parents[has, slot]
-            np.add.at(self.curiosity, cell[alive], credit[alive])
+            rows = alive[:, slot]
+            np.add.at(self.curiosity, draw.cells[rows, slot], credit[rows])
+
+    def _outcome_by_id(
+        self, draw: _Draw, added: np.ndarray, cells: np.ndarray, ids: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Inserted children and surviving parents, read from the archive's ids."""
+        index, elite_ids = self.archive.data(["index", "id"], return_type="tuple")
+        elite = np.full(self.archive.cells, NO_PARENT, dtype=np.int64)
+        elite[index] = elite_ids
+        inserted = np.zeros(len(cells), dtype=bool)
+        inserted[added] = elite[cells[added]] == ids[added]
+        has = draw.cells != NO_PARENT
+        alive = has & (elite[np.where(has, draw.cells, 0)] == draw.ids)
+        return inserted, alive
+
+    def _outcome_by_cell(
+        self, draw: _Draw, added: np.ndarray, cells: np.ndarray, objective: ArrayLike
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Inserted children and surviving parents by pyribs' batch rule, without ids."""
+        inserted = np.zeros(len(cells), dtype=bool)
+        if len(added):
+            value = np.asarray(objective, dtype=self.archive.dtypes["objective"])[added]
+            # By cell, then highest objective, then batch order: the first of each cell.
+            order = np.lexsort((added, -value, cells[added]))
+            ranked = cells[added][order]
+            first = np.ones(len(order), dtype=bool)
+            first[1:] = ranked[1:] != ranked[:-1]
+            inserted[added[order[first]]] = True
+        taken = np.zeros(self.archive.cells, dtype=bool)
+        taken[cells[inserted]] = True
+        has = draw.cells != NO_PARENT
+        alive = has & ~taken[np.where(has, draw.cells, 0)]
+        return inserted, alive

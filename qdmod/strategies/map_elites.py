@@ -7,7 +7,7 @@ from ribs.archives import GridArchive
 
 from qdmod.checks import is_real
 from qdmod.descriptor_space import archive_fields
-from qdmod.individuals import OK, Individuals
+from qdmod.individuals import NO_PARENT, OK, Individuals
 from qdmod.strategies.base import Strategy
 from qdmod.strategies.curiosity_emitter import SELECTIONS, CuriosityEmitter
 from qdmod.strategies.registry import register_strategy
@@ -41,6 +41,9 @@ class MapElites(Strategy):
     """
 
     membership = "archive"
+    #: Ids that entered and left the archive in the last told batch.
+    _entered: np.ndarray = np.empty(0, dtype=np.int64)
+    _left: np.ndarray = np.empty(0, dtype=np.int64)
 
     def __init__(
         self,
@@ -112,26 +115,35 @@ class MapElites(Strategy):
         return self._emitter.ask_offspring()
 
     def tell(self, batch: Individuals) -> None:
-        """Adds the successful rows to the archive and credits the parents' curiosity."""
+        """Adds the successful rows to the archive and credits the parents' curiosity.
+
+        The emitter is told the whole batch through pyribs' ``tell`` (failed rows with
+        add status 0), with qdmod's fields, so it reads each child's outcome from the
+        archive by id.
+        """
         ok = batch.ok
         n = len(batch)
-        inserted = np.zeros(n, dtype=bool)
-        cells = np.zeros(n, dtype=np.int64)
+        status = np.zeros(n, dtype=np.int32)
+        value = np.full(n, np.nan)
+        previous = np.full(n, NO_PARENT, dtype=np.int64)
         if ok.any():
             good = batch if ok.all() else batch.take(ok)
+            occupied, before = self._archive.retrieve(good.descriptors)
+            previous[ok] = np.where(occupied, before["id"], NO_PARENT)
             add_info = self._archive.add(
                 good.genomes, good.fitness, good.descriptors, **archive_fields(good)
             )
-            # The real outcome: pyribs reports every child that beat its cell's previous
-            # elite as added, even two siblings in one cell; a child is inserted only if
-            # it is its cell's elite now.
-            rows = np.flatnonzero(ok)[add_info["status"] > 0]
-            if len(rows):
-                _, elites = self._archive.retrieve(batch.descriptors[rows])
-                kept = elites["id"] == batch.ids[rows]
-                inserted[rows[kept]] = True
-                cells[rows] = elites["index"]
-        self._emitter.tell_outcome(batch.parents, batch.ids, cells, inserted)
+            status[ok], value[ok] = add_info["status"], add_info["value"]
+        self._emitter.tell(
+            batch.genomes,
+            batch.fitness,
+            batch.descriptors,
+            {"status": status, "value": value},
+            **archive_fields(batch),
+        )
+        inserted = self._emitter.last_inserted
+        left = previous[inserted]
+        self._entered, self._left = batch.ids[inserted], left[left != NO_PARENT]
 
     @property
     def archive(self) -> GridArchive:
@@ -155,8 +167,14 @@ class MapElites(Strategy):
         )
 
     def membership_changes(self) -> tuple[np.ndarray, np.ndarray]:
-        """Children inserted by the last batch, and the elites they replaced."""
-        return self._emitter.last_entered, self._emitter.last_left
+        """Children inserted by the last batch, and the elites they replaced.
+
+        Returns
+        -------
+        tuple of numpy.ndarray
+            ``(entered, left)`` int64 ids, in batch order of the inserted children.
+        """
+        return self._entered, self._left
 
     def population_extras(self) -> dict[str, np.ndarray]:
         """Each elite's curiosity score."""
