@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import pickle
 
 import numpy as np
 import pandas as pd
@@ -86,6 +87,36 @@ def test_population_strategies_project_their_population_into_the_grid(strategy) 
     elites = result.archive.data(return_type="pandas")
     assert len(elites) == len(best_per_cell)
     assert np.allclose(np.sort(elites["objective"]), np.sort(best_per_cell.to_numpy()))
+
+
+@pytest.mark.parametrize("strategy", ["nsga2", "ga"])
+def test_population_strategies_build_one_projection_per_tell(strategy, monkeypatch) -> None:
+    from qdmod.strategies import population_strategy
+
+    built = []
+
+    def counting(*args):
+        built.append(args[0])
+        return project_population(*args)
+
+    project_population = population_strategy.project_population
+    monkeypatch.setattr(population_strategy, "project_population", counting)
+    opt = qdmod.Optimizer(strategy, qdmod.tasks.Sphere(dim=6), seed=4, lineage=False,
+                          strategy_params={"init_size": 30, "batch_size": 30})
+    assert isinstance(opt.strategy, population_strategy.PopulationStrategy)
+    empty = opt.strategy.archive
+    assert len(empty) == 0 and opt.strategy.archive is empty and not built
+    for step in range(1, 4):
+        opt.step()  # its metrics read the archive
+        archive = opt.strategy.archive
+        assert archive is opt.strategy.archive is not empty
+        assert len(built) == step and built[-1] is opt.strategy.population()
+        empty = archive
+    # A checkpoint leaves the projection out; the loaded strategy builds the same one.
+    clone = pickle.loads(pickle.dumps(opt.strategy))
+    assert "_projection" not in vars(clone)
+    pd.testing.assert_frame_equal(clone.archive.data(return_type="pandas"),
+                                  archive.data(return_type="pandas"))
 
 
 #: Digests of seeded runs (see :func:`run_digests`) as qdmod made them before the

@@ -17,12 +17,10 @@ from numbers import Real
 
 import numpy as np
 from deap import base, tools
-from ribs.archives import GridArchive
 
 from qdmod.checks import is_integer
 from qdmod.individuals import NO_PARENT, Individuals
-from qdmod.strategies.base import Strategy
-from qdmod.strategies.projection import project_population
+from qdmod.strategies.population_strategy import PopulationStrategy
 from qdmod.strategies.registry import register_strategy
 from qdmod.task import Task
 
@@ -84,7 +82,7 @@ def _selection_fitness(batch: Individuals) -> np.ndarray:
 
 
 @register_strategy("ga", aliases=("sofo",))
-class GA(Strategy):
+class GA(PopulationStrategy):
     """Generational (mu, lambda) genetic algorithm with elitism, as SOFO in the paper.
 
     The first :meth:`ask` returns ``init_size`` (mu) random genomes (operator
@@ -161,10 +159,8 @@ class GA(Strategy):
         self.tournament_size = tournament_size
         self.elitism = elitism
         self.p_crossover = p_crossover
-        self._task: Task | None = None
         self._rng: np.random.Generator | None = None
         self._random: random.Random | None = None
-        self._population: Individuals | None = None
         self._pending: Individuals | None = None
 
     def _validate(self) -> None:
@@ -209,18 +205,12 @@ class GA(Strategy):
         numpy_seed, python_seed = (
             np.random.SeedSequence(words, spawn_key=(k,)) for k in range(2)
         )
-        self._task = task
+        self._bind(task)
         self._rng = np.random.default_rng(numpy_seed)
         self._random = random.Random(
             int.from_bytes(python_seed.generate_state(8).tobytes(), "little")
         )
-        self._population = None
         self._pending = None
-
-    def _check_setup(self) -> Task:
-        if self._task is None:
-            raise RuntimeError(f"call {type(self).__name__}.setup(task, seed) first")
-        return self._task
 
     def ask(self) -> Individuals:
         """The next batch: ``init_size`` random genomes first, then ``batch_size`` offspring.
@@ -236,7 +226,7 @@ class GA(Strategy):
         RuntimeError
             If :meth:`setup` was not called, or the previous batch was not told.
         """
-        task = self._check_setup()
+        task = self._require_setup()
         if self._pending is not None:
             raise RuntimeError(
                 f"ask() called twice: tell() the batch of {len(self._pending)} "
@@ -292,7 +282,7 @@ class GA(Strategy):
         ValueError
             If ``batch`` is not the evaluated batch of the last :meth:`ask`.
         """
-        self._check_setup()
+        self._require_setup()
         pending = self._pending
         if pending is None:
             raise RuntimeError("tell() called without a pending batch: call ask() first")
@@ -312,9 +302,9 @@ class GA(Strategy):
             raise ValueError("tell() got a batch whose parents differ from the last ask()")
         self._pending = None
         if self._population is None:
-            self._population = batch
+            self._set_population(batch)
         else:
-            self._population = self._replace(self._population, batch)
+            self._set_population(self._replace(self._population, batch))
 
     def _replace(self, population: Individuals, offspring: Individuals) -> Individuals:
         """The next population: ok elites, then the best offspring (class docstring)."""
@@ -336,18 +326,6 @@ class GA(Strategy):
         ]
         return Individuals.concat(parts)
 
-    @property
-    def archive(self) -> GridArchive:
-        """The current population projected into the task's grid (best per cell).
-
-        Failed individuals are left out; empty before the first :meth:`tell`.
-        """
-        task = self._check_setup()
-        space, representation = task.descriptor_space, task.representation
-        if self._population is None:
-            return space.make_archive(representation.solution_dim, representation.solution_dtype)
-        return project_population(self._population, space, representation)
-
     def population(self) -> Individuals:
         """The current population: the evaluated rows as told, elites first.
 
@@ -356,7 +334,7 @@ class GA(Strategy):
         RuntimeError
             Before the first :meth:`tell`.
         """
-        self._check_setup()
+        self._require_setup()
         if self._population is None:
             raise RuntimeError("there is no population before the first tell()")
         return self._population

@@ -32,12 +32,11 @@ from pymoo.core.sampling import Sampling
 from pymoo.core.termination import NoTermination
 from pymoo.operators.selection.tournament import TournamentSelection
 from pymoo.operators.survival.rank_and_crowding import RankAndCrowding
-from ribs.archives import GridArchive
 
 from qdmod.individuals import NO_PARENT, Individuals, object_array
 from qdmod.representation import Representation
-from qdmod.strategies.base import Strategy, initial_genomes
-from qdmod.strategies.projection import project_population
+from qdmod.strategies.base import initial_genomes
+from qdmod.strategies.population_strategy import PopulationStrategy
 from qdmod.strategies.registry import register_strategy
 from qdmod.task import Task
 
@@ -338,7 +337,7 @@ class _Algorithm(PymooNSGA2):
 
 
 @register_strategy("nsga2", aliases=("mofd",))
-class NSGA2(Strategy):
+class NSGA2(PopulationStrategy):
     """NSGA-II on fitness plus one diversity objective per descriptor (the paper's MOFD).
 
     The population has ``init_size`` individuals. Each later batch holds ``batch_size``
@@ -417,7 +416,6 @@ class NSGA2(Strategy):
         self._validate()
         rng = np.random.default_rng(seed)
         pymoo_seed = int(rng.integers(2**63))
-        self._task = task
         self._variation = _Variation(task.representation, rng)
         self._algorithm = _Algorithm(
             pop_size=int(self.init_size),
@@ -436,11 +434,7 @@ class NSGA2(Strategy):
         problem = Problem(n_var=1, n_obj=1 + task.descriptor_space.dim, vtype=object)
         self._algorithm.setup(problem, termination=NoTermination())
         self._pending: Population | None = None
-        self._population: Individuals | None = None
-
-    def _require_setup(self) -> None:
-        if not hasattr(self, "_algorithm"):
-            raise RuntimeError(f"{type(self).__name__}.setup(task, seed) must be called first")
+        self._bind(task)
 
     def ask(self) -> Individuals:
         """The next batch: ``init_size`` random genomes first, then ``batch_size`` offspring.
@@ -519,7 +513,7 @@ class NSGA2(Strategy):
         self._algorithm.tell(infills=off)
         row_of = {int(i): row for row, i in enumerate(merged.ids)}
         survivors = [row_of[_member(ind).id] for ind in self._algorithm.pop]
-        self._population = merged.take(np.array(survivors, dtype=np.int64))
+        self._set_population(merged.take(np.array(survivors, dtype=np.int64)))
 
     def population(self) -> Individuals:
         """The current population, in pymoo's order, as evaluated rows.
@@ -571,11 +565,3 @@ class NSGA2(Strategy):
         for j, name in enumerate(self._task.descriptor_space.names):
             extras[f"diversity_{name}"] = objectives[:, 1 + j]
         return extras
-
-    @property
-    def archive(self) -> GridArchive:
-        """The current population projected into the task's grid (failed rows left out)."""
-        self._require_setup()
-        return project_population(
-            self.population(), self._task.descriptor_space, self._task.representation
-        )

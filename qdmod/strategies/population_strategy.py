@@ -1,0 +1,90 @@
+"""The base of population-based strategies: their population and its projected archive."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from ribs.archives import GridArchive
+
+from qdmod.individuals import Individuals
+from qdmod.strategies.base import Strategy
+from qdmod.strategies.projection import project_population
+from qdmod.task import Task
+
+__all__ = ["PopulationStrategy"]
+
+
+class PopulationStrategy(Strategy):
+    """A strategy whose members survive selection or are removed (the GA, NSGA-II).
+
+    It keeps the task it was set up with and its current population, and offers that
+    population to the metrics as :attr:`archive`: projected into the task's grid, built
+    once after each change of the population (on the first read after :meth:`tell`,
+    after :meth:`setup` and after a checkpoint is loaded) and the same object on every
+    read until the next change.
+
+    Subclasses call :meth:`_bind` in :meth:`setup`, :meth:`_require_setup` before using
+    the task, and :meth:`_set_population` whenever the population changes.
+
+    Parameters
+    ----------
+    batch_size : int
+        Individuals per batch after the first.
+    init_size : int
+        Individuals in the first batch, and in the population.
+    """
+
+    membership = "population"
+    #: The task of the last :meth:`setup` (None before it).
+    _task: Task | None = None
+    #: The current population as evaluated rows (None before the first :meth:`tell`).
+    _population: Individuals | None = None
+    #: :attr:`archive` as last built, None until it is read after a change.
+    _projection: GridArchive | None = None
+
+    def _bind(self, task: Task) -> None:
+        """Binds ``task`` with no population yet; called by :meth:`setup`."""
+        self._task = task
+        self._population = None
+        self._projection = None
+
+    def _require_setup(self) -> Task:
+        """The bound task; raises ``RuntimeError`` before :meth:`setup`."""
+        if self._task is None:
+            raise RuntimeError(f"call {type(self).__name__}.setup(task, seed) first")
+        return self._task
+
+    def _set_population(self, population: Individuals) -> None:
+        """Makes ``population`` the current one; :attr:`archive` is rebuilt on next read."""
+        self._population = population
+        self._projection = None
+
+    @property
+    def archive(self) -> GridArchive:
+        """The current population projected into the task's grid (best per cell).
+
+        Failed individuals are left out; empty before the first :meth:`tell`. The
+        archive is shared between reads until the population changes: treat it as
+        read-only (``qdmod.Result`` holds a copy).
+
+        Raises
+        ------
+        RuntimeError
+            Before :meth:`setup`.
+        """
+        task = self._require_setup()
+        if self._projection is None:
+            space, representation = task.descriptor_space, task.representation
+            if self._population is None:
+                self._projection = space.make_archive(
+                    representation.solution_dim, representation.solution_dtype
+                )
+            else:
+                self._projection = project_population(self._population, space, representation)
+        return self._projection
+
+    def __getstate__(self) -> dict[str, Any]:
+        """The state to pickle (checkpoints): all but the projection, which is rebuilt."""
+        state = self.__dict__.copy()
+        state.pop("_projection", None)
+        return state
