@@ -23,7 +23,7 @@ from qdmod.evaluation.validate import validate_evaluations
 from qdmod.individuals import OK, Individuals, object_array
 from qdmod.lineage import LineageRecorder, LineageStore
 from qdmod.metrics import METRIC_COLUMNS, archive_metrics
-from qdmod.result import Result
+from qdmod.result import Result, copy_archive
 from qdmod.strategies.base import Strategy
 from qdmod.strategies.registry import make_strategy
 from qdmod.task import Evaluations, Task
@@ -504,11 +504,15 @@ class Optimizer:
         return frame
 
     def result(self) -> Result:
-        """The run so far: archive, metrics, population and configuration."""
+        """The run so far: archive, metrics, population and configuration.
+
+        The result holds a copy of the strategy's archive, so it does not change when
+        the run goes on.
+        """
         config = self.config
         config["evaluations"] = self.evaluations
         return Result(
-            archive=self.strategy.archive,
+            archive=copy_archive(self.strategy.archive),
             metrics=self.metrics,
             population=self.population(),
             config=config,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import json
 import os
 import sqlite3
@@ -26,7 +27,8 @@ class Result:
     ----------
     archive : ribs.archives.GridArchive
         Elites over the task's descriptor grid (for population-based strategies: the
-        final population projected into it).
+        final population projected into it), as they were when the result was made: a
+        copy (see :func:`copy_archive`), which a run that goes on leaves unchanged.
     metrics : pandas.DataFrame
         One row per batch; see :data:`qdmod.metrics.METRIC_COLUMNS`.
     population : pandas.DataFrame
@@ -94,6 +96,30 @@ class Result:
 
         _write_atomically(out / "config.json", write_config)
         return out
+
+
+def copy_archive(archive: GridArchive) -> GridArchive:
+    """An independent copy of ``archive``: adding to either leaves the other unchanged.
+
+    Everything is deep-copied (elite data, statistics, the sampling generator) except
+    the genome objects of an object-dtype archive, which the copy shares: genomes are
+    never modified in place (a representation's operators return new ones), and
+    deep-copying 10 000 robot genomes takes seconds where this takes tens of
+    milliseconds.
+
+    Parameters
+    ----------
+    archive : ribs.archives.GridArchive
+        Any pyribs archive.
+
+    Returns
+    -------
+    ribs.archives.GridArchive
+        A new archive of the same class, elites and statistics.
+    """
+    solutions = archive.data("solution")
+    shared = {id(g): g for g in solutions} if solutions.dtype == object else {}
+    return copy.deepcopy(archive, shared)
 
 
 def _write_atomically(path: Path, write: Callable[[Path], Any]) -> None:

@@ -174,6 +174,43 @@ def test_run_continues_up_to_a_new_total() -> None:
     assert opt.metrics["qd_score"].equals(whole.metrics["qd_score"])
 
 
+@pytest.mark.parametrize("strategy", ["map-elites", "nsga2", "ga"])
+def test_an_earlier_result_keeps_its_archive_when_the_run_goes_on(strategy: str) -> None:
+    opt = qdmod.Optimizer(strategy, qdmod.tasks.Sphere(dim=4), seed=9, lineage=False,
+                          strategy_params={"init_size": 50, "batch_size": 50})
+    early = opt.run(200)
+    elites = early.archive.data(return_type="pandas")
+    qd_score = early.archive.stats.qd_score
+    assert early.archive is not opt.strategy.archive
+    later = opt.run(1000)
+    pd.testing.assert_frame_equal(early.archive.data(return_type="pandas"), elites)
+    assert early.archive.stats.qd_score == qd_score
+    assert later.archive.stats.qd_score != qd_score  # the run did change its archive
+    assert later.archive.stats.qd_score == opt.strategy.archive.stats.qd_score
+
+
+def test_copy_archive_is_independent_and_shares_the_genome_objects() -> None:
+    space = qdmod.DescriptorSpace(("x",), (0.0,), (10.0,), (10,))
+    archive = space.make_archive((), object, seed=0)
+    genomes = qdmod.individuals.object_array([{"g": 1}, {"g": 2}])
+
+    def add(values, fitness, xs, ids) -> None:
+        n = len(values)
+        archive.add(values, np.array(fitness), np.array(xs)[:, None], id=np.array(ids),
+                    parents=np.full((n, 2), -1), birth=np.zeros(n, dtype=np.int64),
+                    operator=np.full(n, "init", dtype=object))
+
+    add(genomes, [1.0, 2.0], [0.5, 5.5], [0, 1])
+    copied = qdmod.result.copy_archive(archive)
+    add(qdmod.individuals.object_array([{"g": 3}]), [9.0], [0.5], [2])
+    assert type(copied) is type(archive)
+    assert sorted(copied.data("id").tolist()) == [0, 1] and len(archive) == 2
+    assert copied.stats.qd_score == 3.0 and archive.stats.qd_score == 11.0
+    kept = dict(zip(copied.data("id").tolist(), copied.data("solution"), strict=True))
+    assert kept[0] is genomes[0] and kept[1] is genomes[1]
+    assert np.array_equal(copied.sample_elites(5)["index"], archive.sample_elites(5)["index"])
+
+
 def test_save_writes_tables_and_config(tmp_path) -> None:
     result = qdmod.Optimizer("map-elites", qdmod.tasks.Sphere(dim=6), seed=1).run(1200)
     out = result.save(tmp_path / "run")
