@@ -30,7 +30,7 @@ from qdmod.optimizer_arguments import (
     check_run_dir,
     check_workers,
 )
-from qdmod.result import Result
+from qdmod.result import Result, copy_archive
 from qdmod.run_state import RunState
 from qdmod.strategies.base import Strategy
 from qdmod.strategies.registry import make_strategy
@@ -471,11 +471,15 @@ class Optimizer:
         return frame
 
     def result(self) -> Result:
-        """The run so far: archive, metrics, population and configuration."""
+        """The run so far: archive, metrics, population and configuration.
+
+        The result holds a copy of the strategy's archive, so it does not change when
+        the run goes on.
+        """
         config = self.config
         config["evaluations"] = self.evaluations
         return Result(
-            archive=self.strategy.archive,
+            archive=copy_archive(self.strategy.archive),
             metrics=self.metrics,
             population=self.population(),
             config=config,
