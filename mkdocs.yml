@@ -84,4 +84,5 @@ nav:
       - Rerun viewer: api/viewer.md
       - Evaluation: api/evaluation.md
       - Benchmark suite: api/bench.md
+      - Errors and packaging: api/errors.md
   - Changelog: changelog.md

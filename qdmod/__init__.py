@@ -2,14 +2,19 @@
 
 from qdmod import evaluation, representations, robots, strategies, tasks
 from qdmod.callbacks import Callback, ProgressBar
+from qdmod.checkpoint import CheckpointError
 from qdmod.descriptor_space import DescriptorSpace
+from qdmod.errors import MissingDependencyError, QdmodError
 from qdmod.individuals import Individuals
+from qdmod.lineage import LineageError
 from qdmod.optimizer import Optimizer
 from qdmod.representation import ObjectRepresentation, Representation
 from qdmod.result import Result
+from qdmod.robots.encoding import MorphologyError
 from qdmod.robots.registration import register_env as _register_env
 from qdmod.task import Evaluations, Task
 
+#: qdmod's version, the one place it is written (pyproject.toml reads it from here).
 __version__ = "0.2.0.dev0"
 
 _register_env()  # gymnasium.make("qdmod/ModularRobot-v0") works after `import qdmod`
@@ -24,12 +29,17 @@ def __getattr__(name: str) -> object:
 
 __all__ = [
     "Callback",
+    "CheckpointError",
     "DescriptorSpace",
     "Evaluations",
     "Individuals",
+    "LineageError",
+    "MissingDependencyError",
+    "MorphologyError",
     "ObjectRepresentation",
     "Optimizer",
     "ProgressBar",
+    "QdmodError",
     "Representation",
     "RerunLogger",
     "Result",

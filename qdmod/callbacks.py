@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
+from qdmod.checks import check_int
 from qdmod.individuals import Individuals
 
 if TYPE_CHECKING:
@@ -32,7 +33,7 @@ class ProgressBar(Callback):
     """A tqdm progress bar: evaluations/s, best fitness and coverage."""
 
     def __init__(self, total: int | None = None, **tqdm_kwargs: Any) -> None:
-        self.total = total
+        self.total = None if total is None else check_int("total", total, 0)
         self.tqdm_kwargs = tqdm_kwargs
         self._bar: Any = None
 

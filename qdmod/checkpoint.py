@@ -20,6 +20,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from qdmod.errors import QdmodError
+
 #: File name of a run's checkpoint inside its run directory.
 CHECKPOINT_NAME = "checkpoint.pkl"
 #: The checkpoint before the latest, kept so a damaged latest one costs K batches only.
@@ -28,8 +30,9 @@ FORMAT = "qdmod.checkpoint"
 VERSION = 1
 
 
-class CheckpointError(RuntimeError):
-    """A checkpoint that is missing, unreadable or not a qdmod checkpoint."""
+class CheckpointError(QdmodError, RuntimeError):
+    """A checkpoint that is missing, unreadable or not a qdmod checkpoint (a
+    :class:`~qdmod.errors.QdmodError` and, as before, a ``RuntimeError``)."""
 
 
 def _show(value: Any) -> str:

@@ -1,5 +1,10 @@
 """Argument checks shared across qdmod: type predicates that reject bools, and checks
-whose messages name the parameter and the value."""
+whose messages name the parameter and the value.
+
+The rule: an argument of the wrong type is a ``TypeError`` (for an integer parameter,
+any non-integer, ``True`` and ``2.0`` included: :func:`check_int`), one of the right type
+but out of range a ``ValueError``.
+"""
 
 from __future__ import annotations
 
@@ -20,21 +25,64 @@ def is_real(value: Any) -> bool:
     return isinstance(value, Real) and not isinstance(value, bool | np.bool_)
 
 
-def check_int(name: str, value: Any, minimum: int) -> int:
-    """``value`` as an int if it is an integer (not a bool) of at least ``minimum``.
+def check_int(name: str, value: Any, minimum: int | None = None,
+              maximum: int | None = None) -> int:
+    """``value`` as an int if it is an integer (numpy's included, not a bool) in
+    ``[minimum, maximum]``.
+
+    This is qdmod's one rule for integer arguments: a value that is not an integer
+    (a bool, a float such as ``2.0``, a string) is a ``TypeError``; an integer out of
+    range is a ``ValueError``. Both messages name the parameter and the value.
+
+    Parameters
+    ----------
+    name : str
+        The parameter, as the message names it.
+    value : Any
+        The argument.
+    minimum, maximum : int, optional
+        Inclusive bounds; None for none.
+
+    Returns
+    -------
+    int
+        ``value`` as a Python int.
 
     Raises
     ------
     TypeError
-        If ``value`` is not an integer (floats such as ``2.0`` included).
+        If ``value`` is not an integer (bools and floats such as ``2.0`` included).
     ValueError
-        If it is below ``minimum``.
+        If it is below ``minimum`` or above ``maximum``.
     """
+    wanted = _integer_range(minimum, maximum)
     if not is_integer(value):
-        raise TypeError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    if value < minimum:
-        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+        raise TypeError(f"{name} must be {wanted}, got {_show(value)}")
+    if (minimum is not None and value < minimum) or (maximum is not None and value > maximum):
+        raise ValueError(f"{name} must be {wanted}, got {_show(value)}")
     return int(value)
+
+
+def _integer_range(minimum: int | None, maximum: int | None) -> str:
+    """What a message says is wanted: "an integer >= 1", "an integer in [0, 3]" ..."""
+    if minimum is not None and maximum is not None:
+        return f"an integer in [{minimum}, {maximum}]"
+    if minimum is not None:
+        return f"an integer >= {minimum}"
+    if maximum is not None:
+        return f"an integer <= {maximum}"
+    return "an integer"
+
+
+def _show(value: Any) -> str:
+    """``repr(value)``, huge integers and long texts cut, for an error message."""
+    if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 64:
+        return f"an integer of {value.bit_length()} bits"
+    try:
+        text = repr(value)
+    except Exception:
+        text = f"<{type(value).__name__}>"
+    return text if len(text) <= 80 else text[:77] + "..."
 
 
 def check_non_negative(name: str, value: Any) -> float:

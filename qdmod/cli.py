@@ -10,10 +10,8 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 import qdmod
-from qdmod.analysis.report import add_analyse_command, run_analyse
-from qdmod.checkpoint import CheckpointError
+from qdmod.errors import MissingDependencyError, QdmodError
 from qdmod.evaluation.cluster import connect_scheduler
-from qdmod.lineage import LineageError
 from qdmod.paper.bench_command import add_bench_command, run_bench
 from qdmod.strategies.registry import available_strategies
 from qdmod.task import Task
@@ -119,6 +117,27 @@ class _Parser(argparse.ArgumentParser):
         return super()._get_values(action, arg_strings)
 
 
+def _add_analyse_command(commands: Any) -> argparse.ArgumentParser:
+    from qdmod.analysis.report import add_analyse_command
+
+    return add_analyse_command(commands)
+
+
+def _add_optional_command(commands: Any, name: str, add: Callable[[Any], Any]) -> None:
+    """Adds the sub-command ``name`` with ``add(commands)``; if defining it needs an
+    optional dependency that is missing, adds a stand-in that takes any arguments and
+    reports which extra to install (so the other commands work without it)."""
+    try:
+        add(commands)
+    except MissingDependencyError as exc:
+        # No prefix characters: every argument, "--help" included, is the stand-in's.
+        stand_in = commands.add_parser(
+            name, help=f"unavailable: pip install 'qdmod[{exc.extra}]'", add_help=False,
+            prefix_chars="\0")
+        stand_in.add_argument("arguments", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
+        stand_in.set_defaults(missing_dependency=exc)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``qdmod`` command."""
     parser = _Parser(
@@ -169,8 +188,8 @@ def build_parser() -> argparse.ArgumentParser:
     resume.add_argument("--scheduler", default=None, metavar="ADDRESS",
                         help="continue on the Dask cluster at ADDRESS (tcp://HOST:PORT)")
     resume.add_argument("--no-progress", action="store_true", help="hide the progress bar")
-    add_analyse_command(commands)
-    add_bench_command(commands)
+    _add_optional_command(commands, "analyse", _add_analyse_command)
+    _add_optional_command(commands, "bench", add_bench_command)
     replay = commands.add_parser(
         "replay", help="render a recorded robot's evaluation as a GIF or PNG frames")
     replay.add_argument("source", type=_path,
@@ -412,9 +431,14 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _command(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     """Runs the parsed command; the exit status."""
     try:
+        missing = getattr(args, "missing_dependency", None)
+        if missing is not None:
+            raise missing
         if args.command == "run":
             return _run(args)
         if args.command == "analyse":
+            from qdmod.analysis.report import run_analyse
+
             return run_analyse(args)
         if args.command == "bench":
             return run_bench(args)
@@ -428,7 +452,7 @@ def _command(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
             from qdmod.viewer import open_viewer
 
             return open_viewer(args.run_dir, web=args.web)
-    except (ValueError, TypeError, OSError, CheckpointError, LineageError) as exc:
+    except (ValueError, TypeError, OSError, QdmodError) as exc:
         print(f"qdmod: error: {_one_line(str(exc))}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

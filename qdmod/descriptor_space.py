@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from ribs.archives import GridArchive
 
+from qdmod.checks import check_int
 from qdmod.individuals import Individuals
 
 #: Extra per-elite fields every qdmod archive stores beside the solution.
@@ -63,7 +64,8 @@ class DescriptorSpace:
         object.__setattr__(self, "names", tuple(self.names))
         object.__setattr__(self, "lower", tuple(float(v) for v in self.lower))
         object.__setattr__(self, "upper", tuple(float(v) for v in self.upper))
-        object.__setattr__(self, "resolution", tuple(int(v) for v in self.resolution))
+        object.__setattr__(self, "resolution", tuple(
+            check_int(f"resolution[{i}]", v, 1) for i, v in enumerate(self.resolution)))
         d = len(self.names)
         for name in ("lower", "upper", "resolution"):
             if len(getattr(self, name)) != d:

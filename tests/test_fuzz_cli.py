@@ -101,7 +101,7 @@ def tiny_run(out: Path) -> list[str]:
 
 RUN_ARGUMENTS: dict[str, st.SearchStrategy[str]] = {
     "--strategy": bad_strategy,
-    "--task": _not_one_of(("sphere", "arm", "locomotion")),
+    "--task": _not_one_of(("sphere", "arm", "locomotion", "surrogate")),
     "--dim": bad_int(1),
     "--terrain": _not_one_of(("flat", "wall", "ripple")),
     "--sim-seconds": bad_seconds,

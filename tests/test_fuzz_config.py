@@ -18,12 +18,14 @@ import re
 import tempfile
 import warnings
 from collections.abc import Callable
+from decimal import Decimal
+from fractions import Fraction
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 import qdmod
@@ -296,6 +298,196 @@ def test_valid_numpy_and_integral_values_are_still_accepted() -> None:
     opt = qdmod.Optimizer(qdmod.strategies.GA(init_size=4, batch_size=4, elitism=1), task,
                           seed=np.uint32(3), workers=np.int64(1), lineage=False)
     assert opt.run(8).metrics["evaluations"].iloc[-1] == 8
+
+
+# --------------------------------------------------------------------------- integers
+
+#: Anything but an integer: floats (integral ones such as 2.0 included), bools, numpy
+#: floats and bools, fractions, decimals, text, None, containers.
+not_integers = st.one_of(st.floats(allow_nan=True, allow_infinity=True), bools,
+                         st.sampled_from([2.0, np.float64(3.0), np.float32(1.0), np.bool_(False),
+                                          Fraction(3, 1), Decimal(4), "3", b"3", None, [1],
+                                          (2,), 1j]))
+
+
+def _strategy(name: str, **params: Any) -> Callable[[], Any]:
+    cls = qdmod.strategies.strategy_class(name)
+    return lambda: cls(**params).setup(SPHERE, np.random.SeedSequence(0))
+
+
+def _rerun_logger(**params: Any) -> Any:
+    from qdmod.viewer import RerunLogger
+
+    return RerunLogger(save=Path(tempfile.gettempdir()) / "qdmod-never-written.rrd", **params)
+
+
+def _frames(**params: Any) -> Any:
+    from qdmod.robots.examples import two_servo_walker
+    from qdmod.robots.replay import render_frames
+
+    return render_frames(two_servo_walker(), sim_seconds=0.0, warmup_seconds=0.0, **params)
+
+
+def _world(**params: Any) -> Any:
+    from qdmod.robots.simulation import World
+
+    return World(**params)
+
+
+def _env(**params: Any) -> Any:
+    from qdmod.robots.env import ModularRobotEnv
+
+    return ModularRobotEnv(**params)
+
+
+def _ripple(**params: Any) -> Any:
+    from qdmod.robots.terrains import make_terrain
+
+    return make_terrain("ripple", **params)
+
+
+def _representation(**params: Any) -> Any:
+    from qdmod.robots.operators import MorphologyRepresentation
+
+    return MorphologyRepresentation(**params)
+
+
+#: Every integer parameter outside qdmod/optimizer.py: (what, parameter as the message
+#: names it, a call taking the value, minimum, maximum or None).
+INTEGER_PARAMETERS: list[tuple[str, str, Callable[[Any], Any], int, int | None]] = [
+    *[(f"{s}.{p}", p, lambda v, s=s, p=p: _strategy(s, **{p: v})(), 1, None)
+      for s in ("map-elites", "ga", "nsga2") for p in ("batch_size", "init_size")],
+    *[(f"{s}.tournament_size", "tournament_size",
+       lambda v, s=s: _strategy(s, tournament_size=v)(), 1, None) for s in ("map-elites", "ga")],
+    ("ga.elitism", "elitism", lambda v: _strategy("ga", elitism=v)(), 0, None),
+    ("Sphere.dim", "dim", lambda v: qdmod.tasks.Sphere(dim=v), 2, None),
+    ("Sphere.resolution", "resolution", lambda v: qdmod.tasks.Sphere(resolution=v), 1, None),
+    ("Arm.dof", "dof", lambda v: qdmod.tasks.Arm(dof=v), 1, None),
+    ("Arm.resolution", "resolution", lambda v: qdmod.tasks.Arm(resolution=v), 1, None),
+    ("GaussianVector.dim", "dim", lambda v: qdmod.representations.GaussianVector(v), 1, None),
+    ("Evaluator.workers", "workers",
+     lambda v: qdmod.evaluation.Evaluator(SPHERE, workers=v), 1, None),
+    ("Evaluator.chunks_per_worker", "chunks_per_worker",
+     lambda v: qdmod.evaluation.Evaluator(SPHERE, chunks_per_worker=v), 1, None),
+    ("DescriptorSpace.resolution", r"resolution\[1\]",
+     lambda v: qdmod.DescriptorSpace(("x", "y"), (0, 0), (1, 1), (3, v)), 1, None),
+    ("ProgressBar.total", "total", lambda v: qdmod.ProgressBar(total=v), 0, None),
+    ("RerunLogger.max_lineage_nodes", "max_lineage_nodes",
+     lambda v: _rerun_logger(max_lineage_nodes=v), 1, None),
+    ("RerunLogger.port", "port", lambda v: _rerun_logger(port=v), 1, 65535),
+    ("MorphologyRepresentation.max_modules", "max_modules",
+     lambda v: _representation(max_modules=v), 1, None),
+    ("MorphologyRepresentation.max_depth", "max_depth",
+     lambda v: _representation(max_depth=v), 0, None),
+    ("Locomotion.max_modules", "max_modules",
+     lambda v: qdmod.robots.Locomotion(max_modules=v), 1, None),
+    ("Locomotion.max_depth", "max_depth",
+     lambda v: qdmod.robots.Locomotion(max_depth=v), 0, None),
+    ("Physics.solver_iterations", "solver_iterations",
+     lambda v: qdmod.robots.Physics(solver_iterations=v), 1, None),
+    ("RippleTerrain.rings", "rings", lambda v: _ripple(rings=v), 1, None),
+    ("World.rebuild_every", "rebuild_every", lambda v: _world(rebuild_every=v), 1, None),
+    ("ModularRobotEnv.frame_skip", "frame_skip", lambda v: _env(frame_skip=v), 1, None),
+    ("ModularRobotEnv.max_joints", "max_joints", lambda v: _env(max_joints=v), 0, None),
+    ("ModularRobotEnv.width", "width", lambda v: _env(width=v), 1, None),
+    ("ModularRobotEnv.height", "height", lambda v: _env(height=v), 1, None),
+    ("render_frames.fps", "fps", lambda v: _frames(fps=v), 1, 240),
+]
+
+
+#: Integer parameters for which None is a valid value (no limit).
+NONE_ALLOWED = {"ProgressBar.total"}
+EACH = settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+
+@pytest.mark.parametrize("case", INTEGER_PARAMETERS, ids=[c[0] for c in INTEGER_PARAMETERS])
+@EACH
+@given(value=not_integers)
+def test_a_non_integer_for_an_integer_is_a_type_error_naming_it(
+        case: tuple[str, str, Callable[[Any], Any], int, int | None], value: Any) -> None:
+    """qdmod's one rule (qdmod.checks.check_int): not an integer, bools and 2.0 included,
+    is a TypeError; the message names the parameter."""
+    what, parameter, call, _, _ = case
+    assume(not (value is None and what in NONE_ALLOWED))
+    error = raised_at_the_boundary(lambda: call(value), parameter, errors=(TypeError,))
+    assert "integer" in str(error), (what, str(error))
+
+
+@pytest.mark.parametrize("case", INTEGER_PARAMETERS, ids=[c[0] for c in INTEGER_PARAMETERS])
+@EACH
+@given(data=st.data())
+def test_an_integer_out_of_range_is_a_value_error_naming_it(
+        case: tuple[str, str, Callable[[Any], Any], int, int | None],
+        data: st.DataObject) -> None:
+    _, parameter, call, minimum, maximum = case
+    below = st.integers(max_value=minimum - 1)
+    above = st.nothing() if maximum is None else st.integers(min_value=maximum + 1)
+    numpy_below = st.integers(-2**63, minimum - 1).map(np.int64)
+    value = data.draw(st.one_of(below, above, numpy_below))
+    raised_at_the_boundary(lambda: call(value), parameter, errors=(ValueError,))
+
+
+@pytest.fixture(scope="module")
+def small_store(tmp_path_factory: pytest.TempPathFactory) -> Any:
+    """The lineage store of a small run."""
+    run_dir = tmp_path_factory.mktemp("store") / "run"
+    opt = qdmod.Optimizer("ga", SPHERE, seed=1, run_dir=run_dir,
+                          strategy_params={"init_size": 4, "batch_size": 4, "elitism": 1})
+    opt.run(12)
+    opt.close()
+    store = qdmod.lineage.LineageStore(run_dir / "lineage.sqlite")
+    yield store
+    store.close()
+
+
+@pytest.mark.parametrize("value", [1.0, True, np.True_, "1", None, np.float64(2.0)])
+@pytest.mark.parametrize("method, parameter", [
+    ("individual", "id_"), ("ancestry", "id_"), ("population_at", "evaluation"),
+    ("truncate", "batches"),
+])
+def test_lineage_queries_take_integers_only(small_store: Any, method: str, parameter: str,
+                                            value: Any) -> None:
+    batches = len(small_store.events())
+    raised_at_the_boundary(lambda: getattr(small_store, method)(value), parameter,
+                           errors=(TypeError,))
+    assert len(small_store.events()) == batches  # truncate removed nothing
+    if method == "population_at" and value is not None:  # None: the end of the run
+        from qdmod.analysis import population_ancestry
+
+        raised_at_the_boundary(lambda: population_ancestry(small_store, SPHERE.descriptor_space,
+                                                           evaluation=value), parameter,
+                               errors=(TypeError,))
+
+
+def test_lineage_queries_still_take_numpy_integers(small_store: Any) -> None:
+    first = small_store.individual(np.int64(0))
+    assert first["id"] == 0
+    assert len(small_store.population_at(np.int32(12))) == 4
+    assert small_store.ancestry(np.uint8(5))["id"].iloc[0] == 5
+
+
+@pytest.mark.filterwarnings("ignore:evaluations=1 is smaller")
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
+    "qdmod/optimizer.py is being rewritten elsewhere: it still accepts run(evaluations="
+    "True) and raises ValueError for non-integers (issue 14, item 6)"))
+@pytest.mark.parametrize("call, parameter", [
+    (lambda: qdmod.Optimizer("ga", SPHERE, lineage=False).run(True), "evaluations"),
+    (lambda: qdmod.Optimizer("ga", SPHERE, lineage=False).run(2000.0), "evaluations"),
+    (lambda: qdmod.Optimizer("ga", SPHERE, seed=1.0, lineage=False), "seed"),
+    (lambda: qdmod.Optimizer("ga", SPHERE, workers=True, lineage=False), "workers"),
+    (lambda: qdmod.Optimizer("ga", SPHERE, run_dir=tempfile.mkdtemp(), lineage=False,
+                             checkpoint_every=2.0), "checkpoint_every"),
+])
+def test_the_optimizer_follows_the_integer_rule(call: Callable[[], Any],
+                                                parameter: str) -> None:
+    try:
+        call()
+    except TypeError as exc:
+        assert parameter in str(exc)
+        return
+    except ValueError:
+        pass
+    raise AssertionError(f"{parameter}: not a TypeError")
 
 
 # --------------------------------------------------------------------------- resume

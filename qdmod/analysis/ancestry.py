@@ -20,6 +20,7 @@ import numpy as np
 import pandas as pd
 from scipy import sparse
 
+from qdmod.checks import check_int
 from qdmod.descriptor_space import DescriptorSpace
 from qdmod.individuals import NO_PARENT
 from qdmod.lineage.store import LineageStore
@@ -168,7 +169,7 @@ def population_ancestry(
     ``evaluation``
     defaults to the end of the run.
     """
-    k = store.evaluations if evaluation is None else int(evaluation)
+    k = store.evaluations if evaluation is None else check_int("evaluation", evaluation)
     genealogy = genealogy or Genealogy.from_store(store, space)
     members = store.population_at(k)
     out = genealogy.metrics(members["id"].tolist())

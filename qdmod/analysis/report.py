@@ -23,7 +23,12 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-from matplotlib.figure import Figure
+
+from qdmod.optional import optional_import
+
+with optional_import("matplotlib", extra="analysis",
+                     purpose="qdmod.analysis (figures and reports)"):
+    from matplotlib.figure import Figure
 
 from qdmod.analysis import figures
 from qdmod.analysis.runs import (

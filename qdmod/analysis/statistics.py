@@ -13,9 +13,13 @@ from typing import NamedTuple
 import numpy as np
 import pandas as pd
 from scipy import stats
-from statsmodels.regression.linear_model import OLS
-from statsmodels.stats.multitest import multipletests
-from statsmodels.tools.tools import add_constant
+
+from qdmod.optional import optional_import
+
+with optional_import("statsmodels", extra="analysis", purpose="qdmod.analysis (statistics)"):
+    from statsmodels.regression.linear_model import OLS
+    from statsmodels.stats.multitest import multipletests
+    from statsmodels.tools.tools import add_constant
 
 #: Columns of :func:`pairwise_mannwhitney`'s table, in order.
 TEST_COLUMNS = ("a", "b", "n_a", "n_b", "U", "p", "p_holm", "significant")

@@ -4,19 +4,24 @@ from __future__ import annotations
 
 from typing import Any
 
+from qdmod.optional import require
+
 
 def connect_scheduler(address: str | None, timeout: float = 30) -> Any:
     """A ``dask.distributed.Client`` of the scheduler at ``address``; None for None.
 
     Raises
     ------
+    qdmod.errors.MissingDependencyError
+        dask[distributed] is not installed (``pip install 'qdmod[dask]'``).
     OSError
         The scheduler cannot be reached within ``timeout`` seconds (the message names
         the address).
     """
     if address is None:
         return None
-    from distributed import Client
+    Client = require("distributed", extra="dask",
+                     purpose="evaluating on a Dask cluster").Client
 
     try:
         return Client(address, timeout=timeout)

@@ -25,6 +25,7 @@ from concurrent.futures import BrokenExecutor, Executor, Future, ProcessPoolExec
 
 import numpy as np
 
+from qdmod.checks import check_int
 from qdmod.evaluation.safe import evaluate_safely
 from qdmod.evaluation.validate import failed_evaluations
 from qdmod.task import Evaluations, Task
@@ -89,13 +90,9 @@ class Evaluator:
         executor: Executor | None = None,
         chunks_per_worker: int = 16,
     ) -> None:
-        if not isinstance(workers, int | np.integer) or workers < 1:
-            raise ValueError(f"workers must be a positive integer, got {workers!r}")
-        if chunks_per_worker < 1:
-            raise ValueError(f"chunks_per_worker must be positive, got {chunks_per_worker}")
+        self.workers = check_int("workers", workers, 1)
+        self.chunks_per_worker = check_int("chunks_per_worker", chunks_per_worker, 1)
         self.task = task
-        self.workers = int(workers)
-        self.chunks_per_worker = int(chunks_per_worker)
         self._token = uuid.uuid4().hex
         self._owned: Executor | None = None
         if executor is not None and not isinstance(executor, Executor):

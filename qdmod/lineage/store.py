@@ -45,6 +45,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from qdmod.checks import check_int
+from qdmod.errors import QdmodError
 from qdmod.individuals import NO_PARENT, Individuals
 
 SCHEMA_VERSION = 1
@@ -59,8 +61,9 @@ _BATCH_COLUMNS = ("batch", "evaluation", "size", "ids", "parents", "births", "fi
                   "left")
 
 
-class LineageError(RuntimeError):
-    """A lineage file that cannot be opened or does not hold a qdmod lineage."""
+class LineageError(QdmodError, RuntimeError):
+    """A lineage file that cannot be opened or does not hold a qdmod lineage (a
+    :class:`~qdmod.errors.QdmodError` and, as before, a ``RuntimeError``)."""
 
 
 def _pack(array: np.ndarray, dtype: type) -> bytes:
@@ -335,6 +338,7 @@ class LineageStore:
         Returns the number of batches removed. Materialised rows of those batches are
         removed too, in the same transaction.
         """
+        batches = check_int("batches", batches, 0)
         self._check_writable()
         with self._conn:
             removed = self._db.execute("DELETE FROM batches WHERE batch >= ?",
@@ -466,9 +470,11 @@ class LineageStore:
         return self._frame(order, columns, genomes)
 
     def individual(self, id_: int, genomes: bool = True) -> pd.Series:
-        """One individual's row; ``KeyError`` if it was never recorded."""
+        """One individual's row; ``KeyError`` if it was never recorded (``TypeError``
+        if ``id_`` is not an integer)."""
+        id_ = check_int("id_", id_)
         columns = self._columns()
-        rows = np.flatnonzero(columns.ids == int(id_))
+        rows = np.flatnonzero(columns.ids == id_)
         if not len(rows):
             raise KeyError(f"individual {id_} is not in {self.path}")
         return self._frame(rows, columns, genomes).iloc[0]
@@ -490,8 +496,9 @@ class LineageStore:
         Members that entered at or before ``evaluation`` and had not left by then, by
         id, with the column ``entered`` (evaluation count when the member entered).
         """
+        evaluation = check_int("evaluation", evaluation)
         columns = self._columns()
-        upto = columns.event_evaluations <= int(evaluation)
+        upto = columns.event_evaluations <= evaluation
         ids = columns.event_ids[upto]
         came = columns.event_entered[upto]
         entered_at = dict(zip(ids[came].tolist(), columns.event_evaluations[upto][came].tolist(),
@@ -521,6 +528,7 @@ class LineageStore:
         the number of generations back along the shortest path (0 for the individual
         itself). Shared ancestors appear once. Parents are -1 where there is none.
         """
+        id_ = check_int("id_", id_)
         self.individual(id_, genomes=False)  # KeyError if unknown
         if not self._readonly:
             self.materialize()

@@ -9,7 +9,12 @@ from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
-from matplotlib.figure import Figure
+
+from qdmod.optional import optional_import
+
+with optional_import("matplotlib", extra="analysis",
+                     purpose="the paper's report (qdmod.paper)"):
+    from matplotlib.figure import Figure
 
 from qdmod.analysis.figures import box_and_points, strategy_styles
 

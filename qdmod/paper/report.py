@@ -19,7 +19,11 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-import statsmodels.formula.api as smf
+
+from qdmod.optional import optional_import
+
+with optional_import("statsmodels", extra="analysis", purpose="the paper's report (qdmod.paper)"):
+    import statsmodels.formula.api as smf
 
 from qdmod.analysis.ancestry import population_ancestry
 from qdmod.analysis.figures import save_figure

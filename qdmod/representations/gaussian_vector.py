@@ -6,6 +6,7 @@ from typing import Any
 
 import numpy as np
 
+from qdmod.checks import check_int, check_non_negative
 from qdmod.representation import Representation
 
 
@@ -39,12 +40,8 @@ class GaussianVector(Representation):
         lower: float | np.ndarray | None = None,
         upper: float | np.ndarray | None = None,
     ) -> None:
-        if int(dim) < 1:
-            raise ValueError(f"dim must be at least 1, got {dim}")
-        if not np.isfinite(sigma) or sigma < 0:
-            raise ValueError(f"sigma must be a finite non-negative number, got {sigma}")
-        self.dim = int(dim)
-        self.sigma = float(sigma)
+        self.dim = check_int("dim", dim, 1)
+        self.sigma = check_non_negative("sigma", sigma)
         self.x0 = np.broadcast_to(np.asarray(x0, dtype=np.float64), (self.dim,)).copy()
         self.lower = None if lower is None else np.broadcast_to(lower, (self.dim,)).copy()
         self.upper = None if upper is None else np.broadcast_to(upper, (self.dim,)).copy()

@@ -38,7 +38,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import pybullet as p
+
+from qdmod.optional import optional_import
+
+with optional_import("pybullet", extra="robots", purpose="the modular-robot benchmark"):
+    import pybullet as p
 
 from qdmod.robots.collision import MODULE_PAIRS, CollisionPlan, Piece, plan
 from qdmod.robots.geometry import (

@@ -42,6 +42,7 @@ from itertools import combinations
 
 import numpy as np
 
+from qdmod.optional import require
 from qdmod.robots.geometry import Frame, PlacedBox, Realisation
 from qdmod.robots.modules import JOINT_LIMIT, SERVO
 from qdmod.robots.separation import rotation_z, separation
@@ -144,8 +145,7 @@ class CollisionPlan:
     @property
     def pybullet_flags(self) -> int:
         """The ``createMultiBody`` flags of the mode."""
-        import pybullet as p
-
+        p = require("pybullet", extra="robots", purpose="the modular-robot benchmark")
         if self.mode == LEGACY_LINKS:
             return p.URDF_USE_SELF_COLLISION
         return p.URDF_USE_SELF_COLLISION | p.URDF_USE_SELF_COLLISION_INCLUDE_PARENT

@@ -38,7 +38,8 @@ class WaveController:
     def __post_init__(self) -> None:
         for name, value in zip(PARAMETERS, astuple(self), strict=True):
             lo, hi = BOUNDS[name]
-            if not isinstance(value, int | float | np.floating | np.integer):
+            if isinstance(value, bool) or not isinstance(
+                    value, int | float | np.floating | np.integer):
                 raise ValueError(f"controller {name} must be a number, got {value!r}")
             if isinstance(value, int) and not -2**53 <= value <= 2**53:
                 # too large for numpy (and for a float, past 1e308): out of bounds anyway

@@ -7,8 +7,13 @@ from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
-import pybullet as p
 from gymnasium import spaces
+
+from qdmod.checks import check_int
+from qdmod.optional import optional_import
+
+with optional_import("pybullet", extra="robots", purpose="the modular-robot benchmark"):
+    import pybullet as p
 
 from qdmod.robots.encoding import MorphologyError, from_json
 from qdmod.robots.examples import two_servo_walker
@@ -91,13 +96,11 @@ class ModularRobotEnv(gym.Env):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} "
                              f"or None, got {render_mode!r}")
-        if not (isinstance(frame_skip, int) and frame_skip >= 1):
-            raise ValueError(f"frame_skip must be a positive int, got {frame_skip!r}")
+        self.frame_skip = check_int("frame_skip", frame_skip, 1)
+        self.max_joints = check_int("max_joints", max_joints, 0)
+        self.width, self.height = check_int("width", width, 1), check_int("height", height, 1)
         self.morphology = two_servo_walker() if morphology is None else _morphology(morphology)
-        self.frame_skip = frame_skip
-        self.max_joints = int(max_joints)
         self.render_mode = render_mode
-        self.width, self.height = int(width), int(height)
         self.world = World(terrain, physics=physics, **(terrain_params or {}))
         self.metadata = {**self.metadata,
                          "render_fps": round(1.0 / (self.world.timestep * frame_skip))}

@@ -41,12 +41,12 @@ Edge-case rules
 from __future__ import annotations
 
 import json
-from numbers import Integral, Real
+from numbers import Real
 from typing import Any
 
 import numpy as np
 
-from qdmod.checks import check_non_negative
+from qdmod.checks import check_int, check_non_negative
 from qdmod.representation import ObjectRepresentation
 from qdmod.robots import encoding
 from qdmod.robots.controller import LOWER, UPPER, WaveController
@@ -94,12 +94,6 @@ def _check_probability(name: str, value: Any) -> float:
     if isinstance(value, bool) or not isinstance(value, Real) or not 0 <= value <= 1:
         raise ValueError(f"{name} must be a probability in [0, 1], got {value!r}")
     return float(value)
-
-
-def _check_count(name: str, value: Any, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, Integral) or value < minimum:
-        raise ValueError(f"{name} must be an int >= {minimum}, got {value!r}")
-    return int(value)
 
 
 def _short_repr(value: Any, limit: int = 2000) -> str:
@@ -174,12 +168,9 @@ class MorphologyRepresentation(ObjectRepresentation):
     ) -> None:
         self.p_morph = _check_probability("p_morph", p_morph)
         self.p_ctrl = _check_probability("p_ctrl", p_ctrl)
-        try:
-            self.sigma = check_non_negative("sigma", sigma)
-        except TypeError as exc:  # this class reports every bad parameter as ValueError
-            raise ValueError(str(exc)) from None
-        self.max_modules = _check_count("max_modules", max_modules, 1)
-        self.max_depth = _check_count("max_depth", max_depth, 0)
+        self.sigma = check_non_negative("sigma", sigma)
+        self.max_modules = check_int("max_modules", max_modules, 1)
+        self.max_depth = check_int("max_depth", max_depth, 0)
 
     # ------------------------------------------------------------------ public API
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, fields, replace
 from typing import Any
 
-from qdmod.checks import check_non_negative, is_integer, is_real
+from qdmod.checks import check_int, check_non_negative, is_real
 from qdmod.robots.collision import LEGACY_LINKS, MODULE_PAIRS, SELF_COLLISION_MODES
 
 #: Physics time step of the paper (s).
@@ -80,9 +80,7 @@ class Physics:
         if not (is_real(self.timestep) and 0 < self.timestep <= 0.1):
             raise ValueError(f"timestep must be a number of seconds in (0, 0.1], "
                              f"got {self.timestep!r}")
-        if not (is_integer(self.solver_iterations) and self.solver_iterations >= 1):
-            raise ValueError(f"solver_iterations must be a positive int, "
-                             f"got {self.solver_iterations!r}")
+        check_int("solver_iterations", self.solver_iterations, 1)
         check_non_negative("residual_threshold", self.residual_threshold)
         for name in ("cone_friction", "friction_anchors"):
             if not isinstance(getattr(self, name), bool):

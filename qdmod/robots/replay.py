@@ -10,8 +10,14 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-import pybullet as p
-from PIL import Image
+
+from qdmod.checks import check_int
+from qdmod.optional import optional_import
+
+with optional_import("pybullet", extra="robots", purpose="the modular-robot benchmark"):
+    import pybullet as p
+with optional_import("PIL", extra="robots", purpose="the robot replay (qdmod replay)"):
+    from PIL import Image
 
 from qdmod.robots.morphology import Morphology
 from qdmod.robots.physics import Physics
@@ -56,8 +62,7 @@ def render_frames(
 ) -> tuple[list[np.ndarray], SimulationResult]:
     """Frames of the robot's evaluation at ``fps`` frames per simulated second, under
     ``physics`` (a run's own settings; the default ones if None)."""
-    if not (isinstance(fps, int) and 1 <= fps <= 240):
-        raise ValueError(f"fps must be an int in [1, 240], got {fps!r}")
+    fps = check_int("fps", fps, 1, 240)
     frames: list[np.ndarray] = []
     with World(terrain, physics=physics, **(terrain_params or {})) as world:
         every = max(1, round(1.0 / (world.timestep * fps)))

@@ -46,7 +46,12 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import pybullet as p
+
+from qdmod.checks import check_int, check_non_negative
+from qdmod.optional import optional_import
+
+with optional_import("pybullet", extra="robots", purpose="the modular-robot benchmark"):
+    import pybullet as p
 
 from qdmod.robots.builder import BuiltRobot, ShapeCache, build, forget_filters
 from qdmod.robots.controller import targets as wave_targets
@@ -113,12 +118,9 @@ class World:
             physics = DEFAULT_PHYSICS
         if not isinstance(physics, Physics):
             raise TypeError(f"physics must be a Physics, got {physics!r}")
-        if isinstance(rebuild_every, bool) or not isinstance(rebuild_every, int) \
-                or rebuild_every < 1:
-            raise ValueError(f"rebuild_every must be a positive int, got {rebuild_every!r}")
+        self.rebuild_every = check_int("rebuild_every", rebuild_every, 1)
         self.terrain = make_terrain(terrain, **terrain_params)
         self.physics = physics
-        self.rebuild_every = rebuild_every
         self.client = p.connect(p.DIRECT)
         if self.client < 0:
             raise RuntimeError("could not connect to a PyBullet DIRECT server")
@@ -409,9 +411,7 @@ def instability(robot: Robot, terrain: Terrain) -> str | None:
 
 
 def _steps(seconds: float, timestep: float, name: str) -> int:
-    if not (isinstance(seconds, int | float) and math.isfinite(seconds) and seconds >= 0):
-        raise ValueError(f"{name} must be a finite number of seconds >= 0, got {seconds!r}")
-    return round(seconds / timestep)
+    return round(check_non_negative(f"{name} (seconds)", seconds) / timestep)
 
 
 def simulate(world: World, morphology: Morphology | Realisation, sim_seconds: float = 20.0,
@@ -443,8 +443,8 @@ def simulate(world: World, morphology: Morphology | Realisation, sim_seconds: fl
     shift : tuple of float
         Horizontal offset (m) of the spawn point (see :meth:`World.add`).
     """
-    if record_every is not None and not (isinstance(record_every, int) and record_every > 0):
-        raise ValueError(f"record_every must be a positive int or None, got {record_every!r}")
+    if record_every is not None:
+        record_every = check_int("record_every", record_every, 1)
     start_time = time.perf_counter()
     dt = world.timestep
     n_warm = _steps(warmup_seconds, dt, "warmup_seconds")

@@ -36,7 +36,12 @@ from dataclasses import dataclass, fields
 from functools import cached_property
 
 import numpy as np
-import pybullet as p
+
+from qdmod.checks import check_int
+from qdmod.optional import optional_import
+
+with optional_import("pybullet", extra="robots", purpose="the modular-robot benchmark"):
+    import pybullet as p
 
 from qdmod.robots.modules import FRICTION
 
@@ -233,9 +238,8 @@ class RippleTerrain(Terrain):
     kind = "ripple"
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "rings", check_int("terrain 'ripple': rings", self.rings, 1))
         super().__post_init__()
-        if self.rings != int(self.rings) or self.rings < 1:
-            raise ValueError(f"terrain 'ripple': rings = {self.rings} must be a positive integer")
         if (self.first_radius <= self.thickness or self.spacing <= self.thickness
                 or self.first_height <= 0 or self.segment_length <= 0
                 or self.thickness <= 0):
@@ -316,6 +320,8 @@ def make_terrain(name: str | Terrain = "flat", **params: float) -> Terrain:
     ------
     ValueError
         Unknown kind, unknown parameter, or inconsistent dimensions.
+    TypeError
+        The ripple's ``rings`` is not an integer.
     """
     if isinstance(name, Terrain):
         if params:

@@ -8,6 +8,7 @@ from typing import Any, ClassVar
 import numpy as np
 from ribs.archives import GridArchive
 
+from qdmod.checks import check_int
 from qdmod.individuals import Individuals
 from qdmod.task import Task
 
@@ -48,11 +49,10 @@ class Strategy(ABC):
         self.init_size = init_size
 
     def _validate(self) -> None:
-        """Checks the parameters; called by :meth:`setup`, raises ``ValueError``."""
+        """Checks the parameters; called by :meth:`setup`, raises ``TypeError`` (a wrong
+        type) or ``ValueError`` (a wrong value)."""
         for name in ("batch_size", "init_size"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
-                raise ValueError(f"{name} must be a positive integer, got {value!r}")
+            check_int(name, getattr(self, name), 1)
 
     @abstractmethod
     def setup(self, task: Task, seed: np.random.SeedSequence) -> None:

@@ -19,7 +19,7 @@ import numpy as np
 from deap import base, tools
 from ribs.archives import GridArchive
 
-from qdmod.checks import is_integer
+from qdmod.checks import check_int
 from qdmod.individuals import NO_PARENT, Individuals
 from qdmod.strategies.base import Strategy
 from qdmod.strategies.projection import project_population
@@ -168,13 +168,12 @@ class GA(Strategy):
         self._pending: Individuals | None = None
 
     def _validate(self) -> None:
-        """Checks every parameter, raising ``ValueError`` naming the bad one."""
+        """Checks every parameter, raising ``TypeError`` (a wrong type) or ``ValueError``
+        (a wrong value) naming the bad one."""
         super()._validate()
-        if not is_integer(self.tournament_size) or self.tournament_size < 1:
-            raise ValueError(
-                f"tournament_size must be a positive integer, got {self.tournament_size!r}"
-            )
-        if not is_integer(self.elitism) or not 0 <= self.elitism <= self.init_size:
+        check_int("tournament_size", self.tournament_size, 1)
+        check_int("elitism", self.elitism, 0)
+        if self.elitism > self.init_size:
             raise ValueError(
                 f"elitism must be an integer between 0 and init_size={self.init_size}, "
                 f"got {self.elitism!r}"

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from ribs.archives import GridArchive
 
-from qdmod.checks import is_real
+from qdmod.checks import check_int, is_real
 from qdmod.descriptor_space import archive_fields
 from qdmod.individuals import OK, Individuals
 from qdmod.strategies.base import Strategy
@@ -64,11 +64,7 @@ class MapElites(Strategy):
         super()._validate()
         if not isinstance(self.selection, str) or self.selection not in SELECTIONS:
             raise ValueError(f"selection must be one of {SELECTIONS}, got {self.selection!r}")
-        if (isinstance(self.tournament_size, bool) or
-                not isinstance(self.tournament_size, int | np.integer) or self.tournament_size < 1):
-            raise ValueError(
-                f"tournament_size must be a positive integer, got {self.tournament_size!r}"
-            )
+        check_int("tournament_size", self.tournament_size, 1)
         p = self.p_crossover
         if not is_real(p) or not 0.0 <= p <= 1.0:
             raise ValueError(f"p_crossover must be a probability in [0, 1], got {p!r}")

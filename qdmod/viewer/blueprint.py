@@ -9,8 +9,11 @@ starts on the "evaluations" timeline.
 
 from __future__ import annotations
 
-import rerun as rr
-import rerun.blueprint as rrb
+from qdmod.optional import optional_import
+
+with optional_import("rerun", extra="rerun", purpose="the Rerun viewer (qdmod.viewer)"):
+    import rerun as rr
+    import rerun.blueprint as rrb
 
 from qdmod.descriptor_space import DescriptorSpace
 from qdmod.viewer.lineage_graph import HEIGHT, WIDTH

@@ -16,9 +16,14 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import rerun as rr
+
+from qdmod.optional import optional_import
+
+with optional_import("rerun", extra="rerun", purpose="the Rerun viewer (qdmod.viewer)"):
+    import rerun as rr
 
 from qdmod.callbacks import Callback
+from qdmod.checks import check_int
 from qdmod.individuals import Individuals
 from qdmod.viewer.blueprint import default_blueprint
 from qdmod.viewer.colours import FitnessRange, lookup_table
@@ -190,10 +195,10 @@ class RerunLogger(Callback):
         self.fitness_range = fitness_range
         self.budget = budget
         self.min_interval = float(min_interval)
-        self.max_lineage_nodes = int(max_lineage_nodes)
+        self.max_lineage_nodes = check_int("max_lineage_nodes", max_lineage_nodes, 1)
         self.replay_fps = float(replay_fps)
         self.terrain_view = float(terrain_view)
-        self.port = int(port)
+        self.port = check_int("port", port, 1, 65535)
         self.blueprint = bool(blueprint)
         self._given = recording
         self._spent = 0.0

@@ -155,7 +155,14 @@ def test_defaults_and_config() -> None:
     ],
 )
 def test_invalid_parameters_are_named(kwargs: dict, name: str) -> None:
-    with pytest.raises(ValueError, match=name):
+    # qdmod's rule: a value of the wrong type (a bool or 2.5 for an integer, a bool for
+    # sigma) is a TypeError, one of the right type but out of range a ValueError; a bad
+    # probability is a ValueError either way.
+    value = kwargs[name]
+    right_type = int | float if name == "sigma" else int
+    wrong_type = (name in ("max_modules", "max_depth", "sigma")
+                  and (isinstance(value, bool) or not isinstance(value, right_type)))
+    with pytest.raises(TypeError if wrong_type else ValueError, match=name):
         MorphologyRepresentation(**kwargs)
 
 

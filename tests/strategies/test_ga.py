@@ -221,7 +221,12 @@ def test_constructor_is_keyword_only() -> None:
 )
 def test_invalid_params_raise_naming_the_parameter(params: dict[str, Any], name: str) -> None:
     strategy = GA(**params)  # the constructor only stores
-    with pytest.raises(ValueError, match=name):
+    value = params[name]
+    # qdmod's rule: a non-integer (a bool, 2.0) for an integer is a TypeError.
+    not_an_int = isinstance(value, bool) or not isinstance(value, int)
+    integers = ("batch_size", "init_size", "tournament_size", "elitism")
+    with pytest.raises(TypeError if name in integers and not_an_int else ValueError,
+                       match=name):
         strategy.setup(LineTask(), np.random.SeedSequence(0))
 
 

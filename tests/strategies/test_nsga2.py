@@ -174,7 +174,9 @@ def test_registered_under_nsga2_and_mofd() -> None:
 )
 def test_invalid_parameters_raise_in_setup(name: str, value: Any) -> None:
     strategy = NSGA2(**{name: value})  # the constructor only stores
-    with pytest.raises(ValueError, match=name):
+    # qdmod's rule: a non-integer (2.5) for an integer is a TypeError.
+    wrong_type = name in ("batch_size", "init_size") and not isinstance(value, int)
+    with pytest.raises(TypeError if wrong_type else ValueError, match=name):
         strategy.setup(Sphere(dim=4), np.random.SeedSequence(0))
 
 

@@ -1,0 +1,56 @@
+"""The versions of qdmod and of the packages a run's results depend on, as a run records
+them (``config.json``'s ``versions``)."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from importlib.metadata import PackageNotFoundError, version
+
+__all__ = ["RECORDED_PACKAGES", "package_versions"]
+
+#: The distributions whose versions a run records, qdmod's first; pybullet only when it
+#: is installed (it comes with ``qdmod[robots]``).
+RECORDED_PACKAGES: tuple[str, ...] = ("qdmod", "ribs", "pymoo", "deap", "numpy", "pandas",
+                                      "pybullet")
+
+
+def package_versions(packages: Iterable[str] = RECORDED_PACKAGES) -> dict[str, str]:
+    """The installed version of each of ``packages``, in their order.
+
+    Packages that are not installed (the optional ones of :mod:`qdmod.optional` without
+    their extra) are left out. qdmod's own version is ``qdmod.__version__``, so it is
+    right in a source checkout that is not installed too.
+
+    Parameters
+    ----------
+    packages : iterable of str
+        Distribution names, as pip names them (``"ribs"`` for pyribs).
+
+    Returns
+    -------
+    dict of str to str
+        Distribution name to version string.
+
+    Raises
+    ------
+    TypeError
+        If ``packages`` is a string or holds anything but non-empty strings.
+    """
+    if isinstance(packages, str | bytes) or not isinstance(packages, Iterable):
+        raise TypeError(f"packages must be an iterable of distribution names, got {packages!r}")
+    names = list(packages)
+    for name in names:
+        if not (isinstance(name, str) and name):
+            raise TypeError(f"packages must hold distribution names, got {name!r}")
+    out: dict[str, str] = {}
+    for name in names:
+        if name == "qdmod":
+            import qdmod
+
+            out[name] = qdmod.__version__
+            continue
+        try:
+            out[name] = version(name)
+        except PackageNotFoundError:
+            continue
+    return out
