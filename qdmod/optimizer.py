@@ -6,7 +6,6 @@ import time
 import warnings
 from collections.abc import Iterable, Sequence
 from concurrent.futures import Executor
-from importlib.metadata import version
 from pathlib import Path
 from typing import Any
 
@@ -35,6 +34,7 @@ from qdmod.run_state import RunState
 from qdmod.strategies.base import Strategy
 from qdmod.strategies.registry import make_strategy
 from qdmod.task import Evaluations, Task
+from qdmod.versions import package_versions
 
 #: The run's own callbacks that a checkpoint saves and resume rebuilds, by state key.
 RESUMABLE_CALLBACKS: dict[str, type[LineageRecorder] | type[Checkpointer]] = {
@@ -257,10 +257,7 @@ class Optimizer:
             "initial_genomes": self.initial_genomes,
             "workers": self._evaluator.workers,
             "backend": self._evaluator.backend,
-            "versions": {
-                pkg: version(pkg)
-                for pkg in ("qdmod", "ribs", "pymoo", "deap", "numpy", "pandas", "pybullet")
-            },
+            "versions": package_versions(),
         }
 
     # -- ask, tell, run ------------------------------------------------------------

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from qdmod.callbacks import Callback
-from qdmod.checks import is_integer
+from qdmod.checks import check_int
 from qdmod.individuals import object_array
 from qdmod.task import Task
 
@@ -75,8 +75,8 @@ def check_arguments(
     :class:`~qdmod.Optimizer` (callbacks and initial genomes are checked apart)."""
     if not isinstance(task, Task):
         raise TypeError(f"task must be a qdmod.Task, got {task!r}")
-    if seed is not None and (not is_integer(seed) or seed < 0):
-        raise ValueError(f"seed must be a non-negative integer or None, got {seed!r}")
+    if seed is not None:
+        check_int("seed", seed, 0)
     check_workers(workers)
     if strategy_params is not None and not (
             isinstance(strategy_params, dict)
@@ -89,17 +89,15 @@ def check_arguments(
     if lineage_genomes is not None and not isinstance(lineage_genomes, bool):
         raise TypeError(f"lineage_genomes must be a bool or None, got {lineage_genomes!r}")
     if checkpoint_every is not None:
-        if not is_integer(checkpoint_every) or checkpoint_every < 1:
-            raise ValueError(f"checkpoint_every must be a positive integer, got "
-                             f"{checkpoint_every!r}")
+        check_int("checkpoint_every", checkpoint_every, 1)
         if run_dir is None:
             raise ValueError("checkpoint_every needs a run_dir to write checkpoints to")
 
 
 def check_workers(workers: Any) -> None:
-    """Raises ``ValueError`` unless ``workers`` is a positive integer (not a bool)."""
-    if not is_integer(workers) or workers < 1:
-        raise ValueError(f"workers must be a positive integer, got {workers!r}")
+    """Raises ``TypeError`` unless ``workers`` is an integer (not a bool), ``ValueError``
+    unless it is positive."""
+    check_int("workers", workers, 1)
 
 
 def check_run_dir(run_dir: Any, optional: bool = False) -> None:
@@ -112,7 +110,6 @@ def check_run_dir(run_dir: Any, optional: bool = False) -> None:
 
 
 def check_evaluations(evaluations: Any) -> int:
-    """``evaluations`` as an int if it is a positive integer (a bool is not one)."""
-    if not is_integer(evaluations) or evaluations < 1:
-        raise ValueError(f"evaluations must be a positive integer, got {evaluations!r}")
-    return int(evaluations)
+    """``evaluations`` as an int if it is a positive integer (a bool or a float is a
+    ``TypeError``, an integer below 1 a ``ValueError``)."""
+    return check_int("evaluations", evaluations, 1)

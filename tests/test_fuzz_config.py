@@ -467,9 +467,6 @@ def test_lineage_queries_still_take_numpy_integers(small_store: Any) -> None:
 
 
 @pytest.mark.filterwarnings("ignore:evaluations=1 is smaller")
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-    "qdmod/optimizer.py is being rewritten elsewhere: it still accepts run(evaluations="
-    "True) and raises ValueError for non-integers (issue 14, item 6)"))
 @pytest.mark.parametrize("call, parameter", [
     (lambda: qdmod.Optimizer("ga", SPHERE, lineage=False).run(True), "evaluations"),
     (lambda: qdmod.Optimizer("ga", SPHERE, lineage=False).run(2000.0), "evaluations"),

@@ -175,6 +175,8 @@ def test_a_checkpoint_with_a_bad_run_state_is_refused_naming_the_entry(tmp_path,
 def test_run_refuses_a_bool_or_a_float_budget() -> None:
     opt = qdmod.Optimizer("ga", TASK, lineage=False, strategy_params=PARAMS)
     for bad in (True, 20.0, np.float64(20)):
-        with pytest.raises(ValueError, match="evaluations must be a positive integer"):
+        with pytest.raises(TypeError, match="evaluations must be an integer"):
             opt.run(bad)
+    with pytest.raises(ValueError, match="evaluations must be an integer >= 1, got 0"):
+        opt.run(0)
     assert opt.run(np.int64(20)).metrics.shape[0] == 1
