@@ -28,6 +28,7 @@ import pandas as pd
 
 import qdmod
 from benchmarks.measurement import Measurement, at_most
+from qdmod.paper import paper_task
 
 #: Target: time inside the lineage recorder at most this share of the run's wall time.
 RECORDER_SHARE_TARGET = 0.03
@@ -63,7 +64,7 @@ def robot_run(evaluations: int, lineage: bool, sim_seconds: float) -> tuple[floa
     """
     spent: list[float] = []
     with tempfile.TemporaryDirectory() as tmp:
-        task = qdmod.robots.Locomotion.paper("map-elites", sim_seconds=sim_seconds)
+        task = paper_task("map-elites", sim_seconds=sim_seconds)
         start = time.perf_counter()
         with qdmod.Optimizer("map-elites", task, seed=1, run_dir=tmp, lineage=lineage,
                              strategy_params={"init_size": 50, "batch_size": 50}) as opt:

@@ -19,8 +19,8 @@ import numpy as np
 
 import qdmod
 from benchmarks.physics_study import CANDIDATES
+from qdmod.paper import paper_task
 from qdmod.robots.audit import converged, from_starts
-from qdmod.robots.locomotion import Locomotion
 from qdmod.robots.simulation import World
 
 
@@ -32,8 +32,8 @@ def main() -> None:
     args = parser.parse_args()
     print("candidate: elites converged, median spread over starts (m), most spread (m)")
     for label in args.candidates:
-        task = Locomotion.paper("map-elites", sim_seconds=3.0, warmup_seconds=1.0,
-                                physics=CANDIDATES[label])
+        task = paper_task("map-elites", sim_seconds=3.0, warmup_seconds=1.0,
+                          physics=CANDIDATES[label])
         with qdmod.Optimizer("map-elites", task, seed=3, workers=2, lineage=False,
                              strategy_params={"batch_size": 20, "init_size": 40}) as opt:
             population = opt.run(evaluations=240).population

@@ -17,6 +17,7 @@ import time
 import numpy as np
 
 import qdmod
+from qdmod.paper import paper_task
 from qdmod.paper.scales import PAPER_STRATEGIES, SCALES
 from qdmod.robots.surrogate import SurrogateLocomotion
 
@@ -37,7 +38,7 @@ def main() -> None:
     print(f"surrogate evaluation: {1e3 * per:.2f} ms per random robot ({args.robots} robots)")
     paper = SCALES["paper"]
     for strategy, label in PAPER_STRATEGIES.items():
-        run_task = SurrogateLocomotion.paper(strategy)
+        run_task = paper_task(strategy, "surrogate-locomotion")
         start = time.perf_counter()
         result = qdmod.Optimizer(strategy, run_task, seed=1,
                                  strategy_params=paper.strategy_params(strategy)

@@ -31,15 +31,15 @@ from qdmod.analysis import (
     population_ancestry,
 )
 from qdmod.analysis.figures import ancestry_tree, save_figure
-from qdmod.robots.locomotion import Locomotion
+from qdmod.paper import paper_task
 
 SMOKE = os.environ.get("QDMOD_EXAMPLE_BUDGET") == "smoke"
 
 
 def make_run(run_dir: Path) -> None:
     """A MAP-Elites run on flat ground, saved to ``run_dir``."""
-    task = Locomotion.paper("map-elites", sim_seconds=0.5 if SMOKE else 20.0,
-                            warmup_seconds=0.25 if SMOKE else 2.0)
+    task = paper_task("map-elites", sim_seconds=0.5 if SMOKE else 20.0,
+                      warmup_seconds=0.25 if SMOKE else 2.0)
     sizes = {"init_size": 20, "batch_size": 20} if SMOKE else {"init_size": 100, "batch_size": 50}
     with qdmod.Optimizer("map-elites", task, seed=2, workers=1 if SMOKE else 2,
                          strategy_params=sizes) as opt:

@@ -6,6 +6,8 @@ cell of the archive should end up holding a shortest walk to its point. The
 representation (`WalkOperators`) says how walks are created, mutated and crossed; the
 task (`Walks`) says how they are scored and what the descriptor grid is. No strategy
 knows what a walk is: swap "map-elites" for "nsga2" or "ga" and it runs unchanged.
+Registered by name, the task is made with `qdmod.tasks.make("walks", ...)` and rebuilt
+from a saved run's `config.json` (as `qdmod.analysis` does).
 
     python examples/custom_task.py [OUT_DIR]                              # 20 000 walks
     QDMOD_EXAMPLE_BUDGET=smoke python examples/custom_task.py [OUT_DIR]   # 2 000 walks
@@ -121,8 +123,13 @@ class Walks(qdmod.Task):
 # --8<-- [end:task]
 
 
+# --8<-- [start:register]
+qdmod.tasks.register_task("walks", Walks)   # the name its config() records
+# --8<-- [end:register]
+
+
 def main(out: Path) -> None:
-    task = Walks(max_length=10)
+    task = qdmod.tasks.make("walks", max_length=10)
     with qdmod.Optimizer("map-elites", task, seed=1,
                          strategy_params={"init_size": 200, "batch_size": 100}) as opt:
         result = opt.run(EVALUATIONS)
@@ -136,6 +143,8 @@ def main(out: Path) -> None:
           f"{optimal} with a shortest walk; best fitness {last.best_fitness:.1f}; "
           f"saved to {out}")
     print("a longest elite:", elites.loc[elites["fitness"].idxmin(), "genome"])
+    recorded = json.loads((out / "config.json").read_text())["task"]
+    print("rebuilt from config.json:", qdmod.tasks.from_config(recorded))
 
 
 if __name__ == "__main__":

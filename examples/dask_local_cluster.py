@@ -26,7 +26,7 @@ from pathlib import Path
 from dask.distributed import Client, LocalCluster
 
 import qdmod
-from qdmod.robots.locomotion import Locomotion
+from qdmod.paper import paper_task
 
 SMOKE = os.environ.get("QDMOD_EXAMPLE_BUDGET") == "smoke"
 EVALUATIONS = 40 if SMOKE else 200
@@ -34,9 +34,9 @@ SIZES = {"init_size": 20, "batch_size": 20} if SMOKE else {"init_size": 100, "ba
 
 
 def main(out: Path) -> None:
-    task = Locomotion.paper("map-elites", terrain="flat",
-                            sim_seconds=0.5 if SMOKE else 20.0,
-                            warmup_seconds=0.25 if SMOKE else 2.0)
+    task = paper_task("map-elites", terrain="flat",
+                      sim_seconds=0.5 if SMOKE else 20.0,
+                      warmup_seconds=0.25 if SMOKE else 2.0)
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                       dashboard_address=None) as cluster, Client(cluster) as client:
         with qdmod.Optimizer("map-elites", task, seed=1, executor=client,

@@ -2,7 +2,7 @@
 
 MAP-Elites, NSGA-II and the generational GA run on the same robot task (flat ground)
 with the same seed and budget; each gets the paper's representation parameters for its
-strategy (`Locomotion.paper`). The script prints each run's final metrics.
+strategy (`qdmod.paper.paper_task`). The script prints each run's final metrics.
 
     python examples/swap_strategies.py                              # 3 x 1000 robots, 2 processes
     QDMOD_EXAMPLE_BUDGET=smoke python examples/swap_strategies.py   # 3 x 40 short robots
@@ -16,7 +16,7 @@ from __future__ import annotations
 import os
 
 import qdmod
-from qdmod.robots.locomotion import Locomotion
+from qdmod.paper import paper_task
 
 SMOKE = os.environ.get("QDMOD_EXAMPLE_BUDGET") == "smoke"
 EVALUATIONS = 40 if SMOKE else 1_000
@@ -27,8 +27,8 @@ SIZES = {"init_size": 20, "batch_size": 20} if SMOKE else {"init_size": 200, "ba
 
 def main() -> None:
     for strategy in ("map-elites", "nsga2", "ga"):  # or the paper's "qdsa", "mofd", "sofo"
-        task = Locomotion.paper(strategy, terrain="flat", sim_seconds=SIM_SECONDS,
-                                warmup_seconds=WARMUP_SECONDS)
+        task = paper_task(strategy, terrain="flat", sim_seconds=SIM_SECONDS,
+                          warmup_seconds=WARMUP_SECONDS)
         with qdmod.Optimizer(strategy, task, seed=1, workers=WORKERS,
                              strategy_params=SIZES, lineage=False) as opt:
             result = opt.run(EVALUATIONS)

@@ -15,30 +15,40 @@ from qdmod.checkpoint import CheckpointError
 from qdmod.evaluation.cluster import connect_scheduler
 from qdmod.lineage import LineageError
 from qdmod.paper.bench_command import add_bench_command, run_bench
+from qdmod.paper.task_params import paper_task_params
 from qdmod.strategies.registry import available_strategies
 from qdmod.task import Task
+from qdmod.tasks import available_tasks, task_spec
 
-
-def _locomotion(args: argparse.Namespace, surrogate: bool = False) -> Task:
-    """The robot task (or its surrogate) with the paper's representation parameters for
-    the strategy."""
-    from qdmod.robots.locomotion import PAPER_REPRESENTATION, Locomotion
-    from qdmod.robots.surrogate import SurrogateLocomotion
-    from qdmod.strategies.registry import strategy_class
-
-    params = PAPER_REPRESENTATION.get(strategy_class(args.strategy).name, {})
-    cls = SurrogateLocomotion if surrogate else Locomotion
-    return cls(args.terrain, sim_seconds=args.sim_seconds,
-               warmup_seconds=args.warmup_seconds, **params)
-
-
-#: Task factories of ``qdmod run --task``; each takes the parsed arguments.
-TASKS: dict[str, Callable[[argparse.Namespace], Task]] = {
-    "sphere": lambda a: qdmod.tasks.Sphere(dim=a.dim or 100),
-    "arm": lambda a: qdmod.tasks.Arm(dof=a.dim or 20),
-    "locomotion": _locomotion,
-    "surrogate": lambda a: _locomotion(a, surrogate=True),
+#: ``qdmod run`` options that set task parameters: option (its ``dest``) -> the
+#: parameter names it may set; it sets the first one the task takes (``--dim`` is the
+#: sphere's ``dim`` and the arm's ``dof``), and an option left unset sets none.
+TASK_OPTIONS: dict[str, tuple[str, ...]] = {
+    "dim": ("dim", "dof"),
+    "terrain": ("terrain",),
+    "sim_seconds": ("sim_seconds",),
+    "warmup_seconds": ("warmup_seconds",),
 }
+
+
+def _task_names() -> list[str]:
+    """The ``--task`` choices: every registered task name and alias."""
+    return sorted({n for name, aliases in available_tasks().items() for n in (name, *aliases)})
+
+
+def task_from_args(args: argparse.Namespace) -> Task:
+    """The task of ``qdmod run``: :func:`qdmod.tasks.make` with the options the task
+    takes (:data:`TASK_OPTIONS`) over the paper's parameters for the strategy on the
+    robot tasks (:func:`qdmod.paper.paper_task_params`)."""
+    spec = task_spec(args.task)
+    accepted = spec.parameters()
+    params = paper_task_params(args.strategy, spec.name)
+    for option, names in TASK_OPTIONS.items():
+        value = getattr(args, option, None)
+        name = next((n for n in names if n in accepted), None)
+        if value is not None and name is not None:
+            params[name] = value
+    return qdmod.tasks.make(spec.name, **params)
 
 
 def _int_at_least(minimum: int) -> Callable[[str], int]:
@@ -129,7 +139,10 @@ def build_parser() -> argparse.ArgumentParser:
     run = commands.add_parser("run", help="run a strategy on a task and save the results")
     run.add_argument("--strategy", type=_strategy_name, default="map-elites",
                      help="map-elites (qdsa), nsga2 (mofd), ga (sofo) or a plugin")
-    run.add_argument("--task", choices=sorted(TASKS), default="sphere")
+    run.add_argument("--task", choices=_task_names(), default="sphere",
+                     help="a registered task (qdmod.tasks.register_task or the "
+                          "qdmod.tasks entry points); locomotion and surrogate get the "
+                          "paper's parameters for the strategy")
     run.add_argument("--dim", type=_positive_int, default=None,
                      help="sphere dimension (default 100) or arm degrees of freedom (20)")
     run.add_argument("--terrain", choices=("flat", "wall", "ripple"), default="flat",
@@ -216,7 +229,7 @@ def _rerun_logger(args: argparse.Namespace) -> qdmod.Callback | None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    task = TASKS[args.task](args)
+    task = task_from_args(args)
     logger = _rerun_logger(args)
     client = connect_scheduler(args.scheduler)
     try:

@@ -48,6 +48,15 @@ class Task(ABC):
     Subclasses set :attr:`name`, :attr:`representation` and :attr:`descriptor_space`,
     and implement either :meth:`evaluate` (a whole batch, vectorised) or
     :meth:`evaluate_one` (one genome; the default :meth:`evaluate` loops over it).
+    Optionally, :meth:`genome_view` draws genomes in the Rerun viewer.
+
+    Registered under its :attr:`name` (:func:`qdmod.tasks.register_task`), a task is
+    made by name (:func:`qdmod.tasks.make`) and rebuilt from a run's ``config.json``
+    (:func:`qdmod.tasks.from_config`): :meth:`config` records the constructor's
+    keyword parameters, so ``qdmod.tasks.make(**task.config())`` is the same task. A
+    class whose recorded configs its constructor cannot take as they are (older
+    versions' configs) defines a ``from_config(config)`` classmethod, which
+    :func:`qdmod.tasks.from_config` then uses.
     """
 
     #: Short name used in configurations and on the command line.
@@ -79,8 +88,78 @@ class Task(ABC):
         )
 
     def config(self) -> dict[str, Any]:
-        """The task's parameters, as JSON-serialisable values (saved with every run)."""
+        """The task's name and constructor parameters, as JSON-serialisable values
+        (saved with every run; ``qdmod.tasks.make(**config)`` makes the task again)."""
         return {"name": self.name}
+
+    def genome_view(self, **options: Any) -> GenomeView | None:
+        """How the Rerun viewer draws this task's genomes, or None (the default: the
+        viewer draws none).
+
+        The optional drawing hook, as gymnasium's ``Env.render``:
+        :class:`~qdmod.viewer.RerunLogger` calls it once per recording and, if it gets
+        a :class:`GenomeView`, shows that view's entity in its layout and has it draw
+        the best genome whenever the best changes. The robot task draws the robot
+        walking on its terrain (:mod:`qdmod.robots.rerun_view`).
+
+        Parameters
+        ----------
+        **options
+            The viewer's drawing settings, for a view that uses them (the
+            RerunLogger's ``replay_fps`` and ``terrain_view``); ignore the others.
+        """
+        return None
 
     @abstractmethod
     def __repr__(self) -> str: ...
+
+
+class GenomeView:
+    """Draws a task's genomes in a Rerun recording; what :meth:`Task.genome_view` returns.
+
+    Subclass it and override what you draw (every method has a do-nothing default);
+    only the viewer calls these methods, so they may import ``rerun`` freely. Log
+    everything under :attr:`entity_path`. A replay over time goes on the ``sim_time``
+    timeline (seconds; the viewer holds everything else at ``sim_time = 0``).
+    """
+
+    #: The Rerun entity everything is logged under, and the origin of the view of it.
+    entity_path: str = "genome"
+    #: The title of that view in the viewer's layout.
+    title: str = "best genome"
+
+    def blueprint(self) -> Any:
+        """The viewer's view of :attr:`entity_path` (a ``rerun.blueprint`` view);
+        default a 3D view."""
+        import rerun.blueprint as rrb
+
+        return rrb.Spatial3DView(origin=self.entity_path, name=self.title)
+
+    def log_scene(self, recording: Any) -> None:
+        """Logs what every genome is drawn in (static), once per recording; default none.
+
+        Parameters
+        ----------
+        recording : rerun.RecordingStream
+        """
+
+    def log_genome(self, genome: Any, recording: Any, timelines: dict[str, int]
+                   ) -> list[str]:
+        """Draws ``genome`` (replacing the previous one); default draws nothing.
+
+        Parameters
+        ----------
+        genome
+            A genome of the task's representation (the archive's best).
+        recording : rerun.RecordingStream
+            The run's recording, its timelines set to the current batch.
+        timelines : dict of str to int
+            The current ``batch`` and ``evaluations``, for rows sent with
+            ``recording.send_columns``.
+
+        Returns
+        -------
+        list of str
+            Markdown lines for the viewer's summary of the best (may be empty).
+        """
+        return []

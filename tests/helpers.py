@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
+from collections.abc import Iterator
 
 import numpy as np
 
@@ -105,3 +107,19 @@ def kill_when_ready(script: str, ready, timeout: float = 120.0) -> int:
     finally:
         if proc.poll() is None:
             proc.kill()
+
+
+@contextlib.contextmanager
+def registered_task(name: str, entry_point, **options) -> Iterator[qdmod.tasks.TaskSpec]:
+    """``qdmod.tasks.register_task(name, entry_point, **options)`` for the ``with`` block
+    only: the registry is restored afterwards."""
+    from qdmod.tasks import registry
+
+    saved = dict(registry._SPECS), dict(registry._ALIASES)
+    try:
+        yield qdmod.tasks.register_task(name, entry_point, **options)
+    finally:
+        registry._SPECS.clear()
+        registry._SPECS.update(saved[0])
+        registry._ALIASES.clear()
+        registry._ALIASES.update(saved[1])

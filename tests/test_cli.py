@@ -8,6 +8,8 @@ import sys
 
 import pandas as pd
 
+import qdmod
+
 
 def qdmod_cmd(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run(
@@ -86,3 +88,29 @@ def test_a_budget_below_the_default_initial_population_is_a_one_line_warning(tmp
     assert proc.stderr.strip().splitlines()[-1] == (
         "qdmod: error: evaluations=150 is smaller than map-elites's initial population "
         "(init_size=400): give at least 400 evaluations or a smaller init_size")
+
+
+def test_run_makes_its_task_by_name_with_the_papers_parameters_on_the_robot_tasks() -> None:
+    """``qdmod run``'s task options go to ``qdmod.tasks.make``; on the robot tasks the
+    paper's parameters for the strategy come first (no run is started here)."""
+    from qdmod.cli import build_parser, task_from_args
+    from qdmod.paper import PAPER_TASK_PARAMS
+
+    def task(*argv: str):
+        return task_from_args(build_parser().parse_args(["run", *argv, "--out", "unused"]))
+
+    assert task("--task", "arm", "--dim", "6").dof == 6
+    assert task("--task", "arm").dof == 20 and task("--task", "sphere").dim == 100
+    assert task("--task", "sphere", "--dim", "3", "--terrain", "wall").config() == \
+        qdmod.tasks.make("sphere", dim=3).config()
+    robot = task("--strategy", "qdsa", "--task", "locomotion", "--terrain", "ripple",
+                 "--sim-seconds", "3", "--warmup-seconds", "0.5")
+    assert type(robot).__name__ == "Locomotion" and robot.terrain == "ripple"
+    assert (robot.sim_seconds, robot.warmup_seconds) == (3.0, 0.5)
+    assert {k: getattr(robot.representation, k) for k in ("p_morph", "p_ctrl", "sigma")} == \
+        PAPER_TASK_PARAMS["map-elites"]
+    surrogate = task("--strategy", "sofo", "--task", "surrogate")
+    assert type(surrogate).__name__ == "SurrogateLocomotion"
+    assert surrogate.representation.p_morph == PAPER_TASK_PARAMS["ga"]["p_morph"]
+    assert task("--strategy", "mofd", "--task", "surrogate-locomotion").config() == \
+        qdmod.paper.paper_task("nsga2", "surrogate").config()

@@ -92,6 +92,7 @@ def test_custom_task(runs: dict[str, Future]) -> None:
     assert len(genomes) == len(population) == filled
     assert all(-f == len(moves) for f, moves in zip(population["fitness"], genomes, strict=True))
     assert json.loads((out_dir / "config.json").read_text())["task"]["name"] == "walks"
+    assert "rebuilt from config.json: Walks(max_length=10)" in out
 
 
 def test_custom_strategy(runs: dict[str, Future]) -> None:

@@ -8,7 +8,6 @@ from qdmod.analysis.ancestry import (
 )
 from qdmod.analysis.report import analyse
 from qdmod.analysis.runs import (
-    TASK_FACTORIES,
     AncestryGraph,
     Run,
     ancestry_graph,
@@ -19,7 +18,6 @@ from qdmod.analysis.runs import (
     load_run,
     load_runs,
     metrics_table,
-    register_task,
 )
 from qdmod.analysis.statistics import (
     FitnessModel,
@@ -30,7 +28,6 @@ from qdmod.analysis.statistics import (
 )
 
 __all__ = [
-    "TASK_FACTORIES",
     "AncestryGraph",
     "FitnessModel",
     "Genealogy",
@@ -51,5 +48,4 @@ __all__ = [
     "metrics_table",
     "pairwise_mannwhitney",
     "population_ancestry",
-    "register_task",
 ]

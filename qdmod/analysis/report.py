@@ -315,7 +315,7 @@ def analyse(
         counts every run reached.
     space : DescriptorSpace, optional
         Overrides the descriptor space rebuilt from the runs' task configs (needed for
-        tasks not in :data:`qdmod.analysis.runs.TASK_FACTORIES`).
+        tasks not registered with :func:`qdmod.tasks.register_task`).
     formats : sequence of str
         Figure file formats.
 

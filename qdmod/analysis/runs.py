@@ -10,7 +10,7 @@ the strategy each recorded; the table functions turn the groups into long tables
 from __future__ import annotations
 
 import json
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -24,56 +24,7 @@ from qdmod.individuals import NO_PARENT
 from qdmod.lineage.store import LineageStore
 from qdmod.representation import Representation
 from qdmod.task import Task
-from qdmod.tasks import Arm, Sphere
-
-#: Builds a task from the ``task`` entry of a run's config (its ``name`` included).
-TaskFactory = Callable[[dict[str, Any]], Task]
-
-
-def _from_params(cls: type[Task]) -> TaskFactory:
-    """A factory calling ``cls(**params)`` with the config's parameters but ``name``."""
-
-    def factory(params: dict[str, Any]) -> Task:
-        return cls(**{k: v for k, v in params.items() if k != "name"})
-
-    return factory
-
-
-def _locomotion(params: dict[str, Any]) -> Task:
-    """The robot task (imported only when a robot run is analysed)."""
-    from qdmod.robots.locomotion import Locomotion
-
-    return Locomotion.from_config(params)
-
-
-def _surrogate_locomotion(params: dict[str, Any]) -> Task:
-    """The robot task's surrogate (imported only when one of its runs is analysed)."""
-    from qdmod.robots.surrogate import SurrogateLocomotion
-
-    return SurrogateLocomotion.from_config(params)
-
-
-#: Task name (``config["task"]["name"]``) -> factory; see :func:`register_task`.
-TASK_FACTORIES: dict[str, TaskFactory] = {
-    "arm": _from_params(Arm),
-    "sphere": _from_params(Sphere),
-    "locomotion": _locomotion,
-    "surrogate-locomotion": _surrogate_locomotion,
-}
-
-
-def register_task(name: str, factory: TaskFactory) -> None:
-    """Makes runs of task ``name`` analysable: ``factory(config["task"])`` rebuilds it.
-
-    Parameters
-    ----------
-    name : str
-        The task's ``name`` as its ``config()`` records it (e.g. ``"locomotion"``).
-    factory : callable
-        Takes the recorded task config (a dict, ``name`` included), returns the
-        :class:`~qdmod.Task` whose descriptor space and representation analysis uses.
-    """
-    TASK_FACTORIES[name] = factory
+from qdmod.tasks import available_tasks, from_config, task_spec
 
 
 @dataclass
@@ -122,23 +73,25 @@ class Run:
         return (self.config.get("task") or {}).get("name")
 
     def task(self) -> Task:
-        """The run's task, rebuilt from its config through :data:`TASK_FACTORIES`.
+        """The run's task, rebuilt from its config with :func:`qdmod.tasks.from_config`.
 
         Raises
         ------
         KeyError
-            The task is not registered (see :func:`register_task`).
+            The task is not registered (see :func:`qdmod.tasks.register_task`).
         """
         if self._task is None:
             params = dict(self.config.get("task") or {})
             name = params.get("name")
-            if name not in TASK_FACTORIES:
-                known = ", ".join(sorted(TASK_FACTORIES))
+            try:
+                task_spec(name)
+            except (TypeError, ValueError):
+                known = ", ".join(sorted(available_tasks()))
                 raise KeyError(
                     f"cannot rebuild task {name!r} of run {self.path} (known: {known}); "
-                    "register it with qdmod.analysis.register_task or pass a space"
-                )
-            self._task = TASK_FACTORIES[name](params)
+                    "register it with qdmod.tasks.register_task or pass a space"
+                ) from None
+            self._task = from_config(params)
         return self._task
 
     def close(self) -> None:
@@ -258,7 +211,8 @@ def descriptor_space(run: Run, space: DescriptorSpace | None = None) -> Descript
     Raises
     ------
     KeyError
-        The run's task is not in :data:`TASK_FACTORIES` and no ``space`` is given.
+        The run's task is not registered (:func:`qdmod.tasks.register_task`) and no
+        ``space`` is given.
     ValueError
         The space's descriptor names differ from those the lineage recorded.
     """
@@ -576,11 +530,9 @@ def _edges(nodes: pd.DataFrame, parents: dict[int, tuple[int, int]]) -> pd.DataF
 
 __all__ = [
     "ANCESTRY_COLUMNS",
-    "TASK_FACTORIES",
     "AncestryGraph",
     "Run",
     "RunGroups",
-    "TaskFactory",
     "ancestry_graph",
     "ancestry_table",
     "archive_table",
@@ -591,7 +543,6 @@ __all__ = [
     "load_run",
     "load_runs",
     "metrics_table",
-    "register_task",
     "representation",
     "step_values",
 ]

@@ -18,6 +18,5 @@ from qdmod.viewer import __all__  # noqa: F401
 warnings.warn("qdmod.logging is deprecated and will be removed in qdmod 0.3; "
               "use qdmod.viewer", DeprecationWarning, stacklevel=2)
 
-for _name in ("blueprint", "colours", "heatmap", "lineage_graph", "rerun_logger",
-              "robot3d", "view"):
+for _name in ("blueprint", "colours", "heatmap", "lineage_graph", "rerun_logger", "view"):
     sys.modules[f"{__name__}.{_name}"] = importlib.import_module(f"qdmod.viewer.{_name}")

@@ -22,14 +22,9 @@ from typing import Any
 
 from qdmod.paper.ablations import ablated_params, get_ablations
 from qdmod.paper.scales import PAPER_STRATEGIES, Scale
-from qdmod.robots.locomotion import PAPER_REPRESENTATION, Locomotion
-from qdmod.robots.surrogate import SurrogateLocomotion
+from qdmod.paper.task_params import ROBOT_TASK, SURROGATE_TASK, paper_task_params
 
 TERRAINS_TRANSFER = ("wall", "ripple")
-#: The tasks a suite can run, by the name their runs record: the robot task and its
-#: surrogate (a formula instead of the physics, :mod:`qdmod.robots.surrogate`).
-ROBOT_TASK = Locomotion.name
-SURROGATE_TASK = SurrogateLocomotion.name
 
 
 @dataclass(frozen=True)
@@ -50,7 +45,9 @@ class RunSpec:
         The run's budget.
     strategy_params : dict
     task_params : dict
-        Keyword arguments of :class:`~qdmod.robots.Locomotion` besides the terrain.
+        Parameters of the task (:func:`qdmod.tasks.make`) besides the terrain: the
+        scale's simulated times and the paper's parameters for the strategy
+        (:data:`~qdmod.paper.task_params.PAPER_TASK_PARAMS`).
     source : str or None
         Key of the run whose final population this one starts from (transfer runs).
     source_strategy : str or None
@@ -88,7 +85,7 @@ class RunSpec:
 
 def _task_params(scale: Scale, strategy: str, **overrides: float) -> dict[str, Any]:
     return {"sim_seconds": scale.sim_seconds, "warmup_seconds": scale.warmup_seconds,
-            **PAPER_REPRESENTATION[strategy], **overrides}
+            **paper_task_params(strategy), **overrides}
 
 
 def performance_runs(scale: Scale) -> list[RunSpec]:

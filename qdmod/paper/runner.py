@@ -23,8 +23,9 @@ import pandas as pd
 from qdmod.checkpoint import CHECKPOINT_NAME
 from qdmod.individuals import object_array
 from qdmod.optimizer import Optimizer
-from qdmod.paper.plan import SURROGATE_TASK, RunSpec
-from qdmod.robots.locomotion import Locomotion
+from qdmod.paper.plan import RunSpec
+from qdmod.task import Task
+from qdmod.tasks import make
 
 #: Written into a run's directory once its result is saved.
 COMPLETE = "complete.json"
@@ -79,7 +80,7 @@ def share_unchanged_runs(root: str | Path, base: str | Path, specs: list[RunSpec
     return linked
 
 
-def final_genomes(directory: str | Path, task: Locomotion) -> np.ndarray:
+def final_genomes(directory: str | Path, task: Task) -> np.ndarray:
     """A finished run's final population, best fitness first, as a genome batch.
 
     Raises
@@ -102,13 +103,10 @@ def final_genomes(directory: str | Path, task: Locomotion) -> np.ndarray:
     return object_array([task.representation.deserialize(lines[i]) for i in order])
 
 
-def make_task(spec: RunSpec) -> Locomotion:
-    """The robot task of ``spec`` (or its surrogate)."""
-    if spec.task == SURROGATE_TASK:
-        from qdmod.robots.surrogate import SurrogateLocomotion
-
-        return SurrogateLocomotion(spec.terrain, **spec.task_params)
-    return Locomotion(spec.terrain, **spec.task_params)
+def make_task(spec: RunSpec) -> Task:
+    """The task of ``spec`` (the robot task or its surrogate), made by name with
+    :func:`qdmod.tasks.make`."""
+    return make(spec.task, terrain=spec.terrain, **spec.task_params)
 
 
 def execute(

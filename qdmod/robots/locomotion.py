@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import json
-from typing import Any
+import warnings
+from collections.abc import Mapping
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -18,13 +20,8 @@ from qdmod.robots.simulation import SimulationResult, World, simulate
 from qdmod.robots.terrains import Terrain, make_terrain
 from qdmod.task import Evaluations, Task
 
-#: The paper's representation parameters per strategy (its table of experiment
-#: parameters): morphological mutation probability and controller sigma.
-PAPER_REPRESENTATION = {
-    "map-elites": {"p_morph": 0.4, "p_ctrl": 1.0, "sigma": 0.005},
-    "nsga2": {"p_morph": 0.2, "p_ctrl": 1.0, "sigma": 0.01},
-    "ga": {"p_morph": 0.2, "p_ctrl": 1.0, "sigma": 0.01},
-}
+if TYPE_CHECKING:
+    from qdmod.robots.rerun_view import RobotView
 
 
 def module_count_space(max_modules: int = MAX_MODULES) -> DescriptorSpace:
@@ -63,13 +60,14 @@ class Locomotion(Task):
     terrain : {"flat", "wall", "ripple"}
     sim_seconds, warmup_seconds : float
         Measured and warm-up durations (s).
-    physics : Physics, optional
-        Simulator settings (time step, solver, self-collision);
+    physics : Physics or dict, optional
+        Simulator settings (time step, solver, self-collision), or their
+        :meth:`~qdmod.robots.physics.Physics.config` dict;
         :data:`~qdmod.robots.physics.DEFAULT_PHYSICS` by default. Recorded in the run's
         config, so runs under different physics are never pooled.
     p_morph, p_ctrl, sigma, max_modules, max_depth
         The representation's parameters (see :class:`MorphologyRepresentation`); the
-        paper's values per strategy are in :data:`PAPER_REPRESENTATION`.
+        paper's values per strategy are in :data:`qdmod.paper.PAPER_TASK_PARAMS`.
     terrain_params : dict, optional
         Dimensions overriding the terrain's defaults (see :mod:`qdmod.robots.terrains`).
     """
@@ -81,7 +79,7 @@ class Locomotion(Task):
         terrain: str = "flat",
         sim_seconds: float = 20.0,
         warmup_seconds: float = 2.0,
-        physics: Physics | None = None,
+        physics: Physics | Mapping[str, Any] | None = None,
         *,
         p_morph: float = 0.2,
         p_ctrl: float = 1.0,
@@ -94,8 +92,11 @@ class Locomotion(Task):
             check_non_negative(f"{label} (seconds)", value)
         if physics is None:
             physics = DEFAULT_PHYSICS
+        elif isinstance(physics, Mapping):
+            physics = Physics.from_config(dict(physics))
         if not isinstance(physics, Physics):
-            raise TypeError(f"physics must be a qdmod.robots.Physics, got {physics!r}")
+            raise TypeError(f"physics must be a qdmod.robots.Physics or its config() dict, "
+                            f"got {physics!r}")
         if not isinstance(terrain, str | Terrain):
             raise TypeError(f"terrain must be a terrain name ('flat', 'wall' or 'ripple') "
                             f"or a Terrain, got {terrain!r}")
@@ -120,14 +121,19 @@ class Locomotion(Task):
 
     @classmethod
     def paper(cls, strategy: str, terrain: str = "flat", **kwargs: Any) -> Locomotion:
-        """The task with the paper's representation parameters for ``strategy``."""
-        from qdmod.strategies.registry import strategy_class
+        """Deprecated (removed in qdmod 0.3): use :func:`qdmod.paper.paper_task`, where
+        the paper's parameters per strategy now live.
 
-        name = strategy_class(strategy).name
-        if name not in PAPER_REPRESENTATION:
-            raise ValueError(f"the paper has no parameters for strategy {strategy!r}; "
-                             f"it has {sorted(PAPER_REPRESENTATION)}")
-        return cls(terrain, **{**PAPER_REPRESENTATION[name], **kwargs})
+        ``Locomotion.paper(strategy, terrain, **kwargs)`` is
+        ``qdmod.paper.paper_task(strategy, "locomotion", terrain=terrain, **kwargs)``
+        (``SurrogateLocomotion.paper``: task ``"surrogate-locomotion"``).
+        """
+        warnings.warn("Locomotion.paper is deprecated and will be removed in qdmod 0.3; "
+                      "use qdmod.paper.paper_task(strategy, task, terrain=..., ...)",
+                      DeprecationWarning, stacklevel=2)
+        from qdmod.paper.task_params import PAPER_TASK_PARAMS, paper_strategy
+
+        return cls(terrain, **{**PAPER_TASK_PARAMS[paper_strategy(strategy)], **kwargs})
 
     @property
     def timestep(self) -> float:
@@ -179,8 +185,27 @@ class Locomotion(Task):
             errors[i] = result.error
         return Evaluations(fitness, descriptors, status, errors)
 
+    def genome_view(self, replay_fps: float = 30.0, terrain_view: float = 2.5,
+                    **options: Any) -> RobotView:
+        """The robot walking on its terrain, for the Rerun viewer
+        (:class:`~qdmod.robots.rerun_view.RobotView`; imports Rerun only now).
+
+        Parameters
+        ----------
+        replay_fps : float
+            Recorded frames per simulated second of a replay.
+        terrain_view : float
+            Half side (m) of the square of terrain drawn around the start.
+        **options
+            Other viewer settings (ignored).
+        """
+        from qdmod.robots.rerun_view import RobotView
+
+        return RobotView(self, replay_fps=replay_fps, terrain_view=terrain_view)
+
     def config(self) -> dict[str, Any]:
-        """Parameters of this task (the representation's are saved separately)."""
+        """Parameters of this task (the representation's are saved separately); the
+        physics as its :meth:`~qdmod.robots.physics.Physics.config` dict."""
         return {
             "name": self.name,
             "terrain": self.terrain,

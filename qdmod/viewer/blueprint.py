@@ -3,8 +3,9 @@
 Left column: the archive heatmap (with the new elites of the batch as white dots; a
 second tab shows the raw fitness tensor, values on hover) above four metric plots.
 Right column: the lineage graph of the current best (tabs: a summary of the best and
-a log line per new best) and, for robot tasks, the best robot in 3D. The time panel
-starts on the "evaluations" timeline.
+a log line per new best) and, for a task that draws its genomes, the view of the best
+genome that its :class:`~qdmod.task.GenomeView` gives (the robot task: the best robot
+in 3D). The time panel starts on the "evaluations" timeline.
 """
 
 from __future__ import annotations
@@ -38,15 +39,17 @@ def _tensor_view(space: DescriptorSpace) -> rrb.TensorView:
     )
 
 
-def default_blueprint(space: DescriptorSpace, robot: bool) -> rrb.Blueprint:
+def default_blueprint(space: DescriptorSpace, genome: rrb.View | None = None
+                      ) -> rrb.Blueprint:
     """The layout described in the module docstring.
 
     Parameters
     ----------
     space : DescriptorSpace
         The task's descriptor space (names the tensor dimensions).
-    robot : bool
-        Add the 3D view of the best robot.
+    genome : rerun.blueprint.View, optional
+        The view of the best genome (:meth:`qdmod.task.GenomeView.blueprint`), added
+        under the lineage; none by default.
     """
     heatmap = rrb.Spatial2DView(
         origin="archive", name="archive",
@@ -76,12 +79,8 @@ def default_blueprint(space: DescriptorSpace, robot: bool) -> rrb.Blueprint:
         rrb.TextDocumentView(origin="best", name="best"),
         rrb.TextLogView(origin="events", name="new bests"),
     )]
-    if robot:
-        right.append(rrb.Spatial3DView(
-            origin="robot", name="best robot",
-            eye_controls=rrb.EyeControls3D(position=(0.45, -0.6, 0.4),
-                                           look_target=(0.0, 0.0, 0.05)),
-        ))
+    if genome is not None:
+        right.append(genome)
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Vertical(rrb.Tabs(heatmap, _tensor_view(space)), plots, row_shares=[3, 2]),

@@ -33,7 +33,7 @@ from qdmod.viewer.heatmap import (
 if TYPE_CHECKING:
     from qdmod.optimizer import Optimizer
     from qdmod.result import Result
-    from qdmod.task import Task
+    from qdmod.task import GenomeView, Task
 
 #: Application id of every qdmod recording.
 APPLICATION_ID = "qdmod"
@@ -47,10 +47,10 @@ LABEL_COLOUR = (40, 40, 40)
 DEFAULT_PORT = 9876
 
 
-def _robot_task(task: Task) -> bool:
-    """Whether ``task`` is the locomotion task (never imports the simulator itself)."""
-    module = sys.modules.get("qdmod.robots.locomotion")
-    return module is not None and isinstance(task, module.Locomotion)
+def _genome_view(task: Task, **options: Any) -> GenomeView | None:
+    """The task's drawing hook (:meth:`qdmod.Task.genome_view`), None if it has none."""
+    hook = getattr(task, "genome_view", None)
+    return None if hook is None else hook(**options)
 
 
 def _rerun_executable() -> str | None:
@@ -81,7 +81,7 @@ class RerunLogger(Callback):
     :meth:`on_start` or, failing that, by the first :meth:`on_batch`.
 
     Timelines: ``evaluations`` and ``batch`` for the run, ``sim_time`` (seconds) for
-    robot replays. Entities:
+    replays of a genome (the robot's gait). Entities:
 
     * ``metrics/<column>``: every metric of the batch (:data:`SERIES`), as scalars;
     * ``archive/fitness``: the archive as a tensor, one fitness per cell, NaN where
@@ -94,13 +94,17 @@ class RerunLogger(Callback):
       nodes (node ids: the individuals' ids) coloured by fitness and labelled
       ``@birth``, edges through small nodes marking crossover and body (or cell)
       change; needs the lineage store;
-    * ``robot/...`` (locomotion task only): the best robot's boxes per link on its
-      terrain and its gait, re-simulated (the simulation is deterministic) and logged
-      as link transforms over ``sim_time`` (:mod:`qdmod.viewer.robot3d`);
+    * the best genome, drawn by the task, for a task with a drawing hook
+      (:meth:`qdmod.Task.genome_view` returns a :class:`~qdmod.task.GenomeView`): its
+      scene once, then the best genome whenever it changes, under the view's entity,
+      shown in the layout. The robot task draws ``robot/...``: the best robot's boxes
+      per link on its terrain and its gait, re-simulated (the simulation is
+      deterministic) and logged as link transforms over ``sim_time``
+      (:mod:`qdmod.robots.rerun_view`). A task without the hook draws nothing;
     * ``best`` (a text summary of the best) and ``events`` (a log line per new best).
 
-    The archive, the lineage and the robot also carry ``sim_time = 0``, so that they
-    stay in view while the ``sim_time`` timeline replays the gait.
+    The archive, the lineage and the drawn genome also carry ``sim_time = 0``, so that
+    they stay in view while the ``sim_time`` timeline replays the gait.
 
     Cost and throttling
     -------------------
@@ -110,19 +114,20 @@ class RerunLogger(Callback):
     * the archive (tensor, picture, new elites) is logged after a batch only while the
       time spent so far is at most ``budget`` times the run's elapsed time
       (``elapsed_s`` of the metrics);
-    * the lineage graph and the robot replay are logged only when the best individual
-      changed since they were last logged, at most once every ``min_interval`` seconds,
-      and only if their cost (the last one measured; before the first, one evaluation's
-      mean wall time for a robot task) still fits in the budget;
-    * :meth:`on_end` (or :meth:`log_final`) logs the final archive, lineage and robot
-      whatever the budget, once, so a recording always ends on the final state.
+    * the lineage graph and the drawn best genome are logged only when the best
+      individual changed since they were last logged, at most once every
+      ``min_interval`` seconds, and only if their cost (the last one measured; before
+      the first, one evaluation's mean wall time for a task that draws its genomes,
+      which may replay them) still fits in the budget;
+    * :meth:`on_end` (or :meth:`log_final`) logs the final archive, lineage and best
+      genome whatever the budget, once, so a recording always ends on the final state.
 
     So logging costs at most about ``budget`` of a run's wall time, plus a one-off
     setup (well under a second with a file sink; a spawned viewer takes its own start)
     and one final replay; ``benchmarks/rerun_overhead.py`` measures it on a robot
     run. Pass ``budget=None`` to log everything after every batch (best updates still
-    at most every ``min_interval`` s). An error while logging the lineage or replaying
-    the robot never stops the run: it becomes an ERROR line in ``events`` and a
+    at most every ``min_interval`` s). An error while logging the lineage or drawing
+    the best genome never stops the run: it becomes an ERROR line in ``events`` and a
     warning.
 
     Parameters
@@ -149,13 +154,15 @@ class RerunLogger(Callback):
         Largest fraction of the run's wall time to spend logging batches (default 3 %,
         which leaves room within 5 % for the one-off setup and the final replay).
     min_interval : float
-        Seconds between two lineage / robot updates.
+        Seconds between two updates of the lineage and the drawn best genome.
     max_lineage_nodes : int
         Draw at most this many individuals of the lineage, the nearest to the best.
     replay_fps : float
-        Recorded frames per simulated second of a robot replay.
+        Recorded frames per simulated second of a replay (given to the task's
+        :meth:`~qdmod.Task.genome_view`; the robot task's gait).
     terrain_view : float
-        Half side (m) of the square of terrain drawn around the start.
+        Half side (m) of the square of terrain drawn around the start (given to the
+        task's :meth:`~qdmod.Task.genome_view`; the robot task's terrain).
     port : int
         Port of a spawned viewer.
     blueprint : bool
@@ -203,9 +210,9 @@ class RerunLogger(Callback):
         self._rec: rr.RecordingStream | None = None
         self._finalizer: weakref.finalize | None = None
         self._range: FitnessRange | None = None
-        self._robot = False
+        self._view: GenomeView | None = None   # the task's drawing of its genomes
         self._best_seen: int | None = None       # best id of the last batch
-        self._best_logged: int | None = None     # best id whose lineage/robot is logged
+        self._best_logged: int | None = None     # best id whose lineage and drawing are logged
         self._heavy_cost: float | None = None
         self._heavy_at = -np.inf
         self._archive_logged = -1                # batch of the last archive logged
@@ -244,7 +251,8 @@ class RerunLogger(Callback):
             import qdmod.analysis.runs  # noqa: F401
         self._workers = int(config.get("workers", 1))
         self._spent = 0.0
-        self._robot = _robot_task(task)
+        self._view = _genome_view(task, replay_fps=self.replay_fps,
+                                  terrain_view=self.terrain_view)
         if self._given is not None:
             rec = self._given
         else:
@@ -270,7 +278,8 @@ class RerunLogger(Callback):
             strategy_params=json.dumps(config["strategy_params"], default=str),
         ))
         if self.blueprint:
-            rec.send_blueprint(default_blueprint(task.descriptor_space, self._robot))
+            rec.send_blueprint(default_blueprint(
+                task.descriptor_space, None if self._view is None else self._view.blueprint()))
         space = task.descriptor_space
         positions, texts = axis_labels(space)
         rec.log("archive/axes", rr.Points2D(positions, radii=0.01, labels=texts,
@@ -282,8 +291,8 @@ class RerunLogger(Callback):
             self._range = FitnessRange(*map(float, task.fitness_range), source="task")
         if self._range is not None:
             self._log_colour_bar(rec, space.resolution[0])
-        if self._robot:
-            self._log_terrain(rec, task)
+        if self._view is not None:
+            self._view.log_scene(rec)
         return rec
 
     def _ensure(self, optimizer: Optimizer) -> rr.RecordingStream:
@@ -302,17 +311,6 @@ class RerunLogger(Callback):
             [(-0.5, 2.0), (256.5, 2.0)], radii=0.01, colors=[LABEL_COLOUR],
             labels=[f"{low:.3g}", f"{high:.3g}  (fitness colour range, {self._range.source})"],
             show_labels=True), static=True)
-
-    def _log_terrain(self, rec: rr.RecordingStream, task: Any) -> None:
-        from qdmod.robots.terrains import make_terrain
-        from qdmod.viewer.robot3d import terrain_boxes
-
-        terrain = make_terrain(task.terrain, **task.terrain_params)
-        centres, halves, turns, colours = terrain_boxes(terrain, self.terrain_view)
-        rec.log("robot", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-        rec.log("robot/terrain", rr.Boxes3D(centers=centres, half_sizes=halves,
-                                            quaternions=turns, colors=colours,
-                                            fill_mode="solid"), static=True)
 
     def close(self) -> None:
         """Flushes and closes the sinks (writes the .rrd footer); safe to call twice.
@@ -343,7 +341,7 @@ class RerunLogger(Callback):
         self._ensure(optimizer)
 
     def on_batch(self, optimizer: Optimizer, batch: Individuals, metrics: dict[str, Any]) -> None:
-        """Logs the metrics, and within the budget the archive, lineage and robot."""
+        """Logs the metrics, and within the budget the archive, lineage and best genome."""
         rec = self._ensure(optimizer)
         started = time.perf_counter()
         self._set_time(rec, metrics)
@@ -380,7 +378,7 @@ class RerunLogger(Callback):
     def log_final(self, optimizer: Optimizer) -> None:
         """Logs whatever the budget skipped of the last batch, then flushes.
 
-        The archive of the last batch, and the lineage and robot of the final best
+        The archive of the last batch, and the lineage and drawing of the final best
         if they are not logged yet. Call it (or :meth:`close`) after driving
         ask/tell by hand; :meth:`on_end` calls it after :meth:`Optimizer.run`.
         """
@@ -451,7 +449,7 @@ class RerunLogger(Callback):
         return best
 
     def _heavy_allowed(self, optimizer: Optimizer, elapsed: float, now: float) -> bool:
-        """Whether a lineage / robot update fits the interval and the budget now."""
+        """Whether a lineage / best-genome update fits the interval and the budget now."""
         if now - self._heavy_at < self.min_interval:
             return False
         if self.budget is None:
@@ -459,12 +457,12 @@ class RerunLogger(Callback):
         cost = self._heavy_cost
         if cost is None:
             per_eval = elapsed / max(1, optimizer.evaluations)
-            cost = per_eval * self._workers if self._robot else 0.0
+            cost = per_eval * self._workers if self._view is not None else 0.0
         return self._spent + cost <= self.budget * elapsed
 
     def _log_best(self, rec: rr.RecordingStream, optimizer: Optimizer, archive: Any,
                   data: dict[str, np.ndarray]) -> None:
-        """The lineage graph and the robot of the archive's best."""
+        """The lineage graph and the task's drawing of the archive's best."""
         started = time.perf_counter()
         k = int(np.argmax(data["objective"]))
         best = int(data["id"][k])
@@ -473,8 +471,11 @@ class RerunLogger(Callback):
                    f"* cell: {int(data['index'][k])}"]
         try:
             summary += self._log_lineage(rec, optimizer, best)
-            if self._robot:
-                summary += self._log_robot(rec, optimizer, archive.data("solution")[k])
+            if self._view is not None:
+                batch, evaluations = self._last_time
+                lines = self._view.log_genome(archive.data("solution")[k], rec,
+                                              {"batch": batch, "evaluations": evaluations})
+                summary += list(lines or [])
         except Exception as exc:  # a view must never end a run
             message = f"could not log the best #{best}: {type(exc).__name__}: {exc}"
             rec.log("events", rr.TextLog(message, level="ERROR"))
@@ -508,37 +509,3 @@ class RerunLogger(Callback):
         return [f"* lineage: {shown} individuals; red edge dots: "
                 f"{'body' if graph.basis == 'structure' else 'cell'} changed, "
                 "\u00d7: crossover"]
-
-    def _log_robot(self, rec: rr.RecordingStream, optimizer: Optimizer, genome: Any) -> list[str]:
-        from qdmod.robots.geometry import realise
-        from qdmod.viewer.robot3d import link_boxes
-
-        task: Any = optimizer.task
-        every = max(1, round(1.0 / (task.timestep * self.replay_fps)))
-        result = task.simulate(genome, record_every=every)
-        realisation = realise(genome)
-        rec.log("robot/links", rr.Clear(recursive=True))
-        for i, boxes in enumerate(link_boxes(realisation)):
-            rec.log(f"robot/links/{i}/boxes", rr.Boxes3D(
-                centers=boxes.centres, half_sizes=boxes.half_sizes,
-                quaternions=boxes.quaternions, colors=boxes.colours, labels=boxes.labels,
-                show_labels=False, fill_mode="solid"))
-        trajectory = result.trajectory
-        if trajectory is not None and len(trajectory.times):
-            poses = trajectory.link_poses
-            n = len(trajectory.times)
-            batch, evaluations = self._last_time
-            indexes = [rr.TimeColumn("sim_time", duration=trajectory.times),
-                       rr.TimeColumn("evaluations", sequence=np.full(n, evaluations)),
-                       rr.TimeColumn("batch", sequence=np.full(n, batch))]
-            for i in range(poses.shape[1]):
-                rec.send_columns(f"robot/links/{i}", indexes=indexes,
-                                 columns=rr.Transform3D.columns(translation=poses[:, i, :3],
-                                                                quaternion=poses[:, i, 3:]))
-            rec.log("robot/trail", rr.LineStrips3D([poses[:, 0, :3]], colors=[(255, 255, 255)],
-                                                   radii=rr.Radius.ui_points(1.0)))
-        rects, servos = realisation.counts
-        status = result.status if result.error is None else f"{result.status} ({result.error})"
-        return [f"* body: {rects} rect and {servos} servo modules, "
-                f"{len(realisation.links)} links",
-                f"* replay: {status}, {result.fitness:.4g} m"]

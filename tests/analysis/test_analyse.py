@@ -16,7 +16,6 @@ import pytest
 
 import qdmod
 from qdmod.analysis import (
-    TASK_FACTORIES,
     Run,
     ancestry_graph,
     ancestry_over_time,
@@ -24,12 +23,13 @@ from qdmod.analysis import (
     load_run,
     load_runs,
     population_ancestry,
-    register_task,
 )
 from qdmod.analysis.report import add_analyse_command, analyse, run_analyse
 from qdmod.analysis.runs import default_evaluations, descriptor_space, step_values
 from qdmod.lineage import LineageStore
 from qdmod.representations import GaussianVector
+
+from helpers import registered_task
 
 # A 4 x 4 grid over [0, 4]^2 with a QD offset of -1: cell (i, j) holds [i, i+1) x [j, j+1).
 SPACE = qdmod.DescriptorSpace(("x", "y"), (0.0, 0.0), (4.0, 4.0), (4, 4), qd_offset=-1.0)
@@ -324,11 +324,8 @@ def test_runs_of_an_unregistered_task_need_a_space_or_a_factory(run_dirs, tmp_pa
     assert descriptor_space(run, arm_space) == arm_space
     with pytest.raises(ValueError, match="differ from the lineage"):
         descriptor_space(run, SPACE.__class__(("a", "b"), (0, 0), (1, 1), (2, 2)))
-    register_task("maze", lambda params: qdmod.tasks.Arm(dof=params["dof"]))
-    try:
+    with registered_task("maze", lambda dof: qdmod.tasks.Arm(dof=dof)):
         assert descriptor_space(load_run(copy)) == arm_space
-    finally:
-        del TASK_FACTORIES["maze"]
     text = analyse([copy], tmp_path / "report", formats=("png",)).read_text()
     assert "Grid figures and stepping-stone metrics skipped: cannot rebuild task " \
            "'maze'" in text

@@ -8,7 +8,7 @@ import pytest
 
 import qdmod
 from qdmod.individuals import object_array
-from qdmod.robots import locomotion
+from qdmod.paper import PAPER_TASK_PARAMS, paper_task
 from qdmod.robots.encoding import to_json
 from qdmod.robots.examples import two_servo_walker
 from qdmod.robots.locomotion import Locomotion, module_count_space
@@ -30,7 +30,7 @@ def test_the_repertoire_has_210_reachable_cells_of_400() -> None:
 
 @pytest.mark.parametrize("strategy", ["map-elites", "nsga2", "ga"])
 def test_every_strategy_runs_on_the_robots(strategy, tmp_path) -> None:
-    task = Locomotion.paper(strategy, sim_seconds=1.0, warmup_seconds=0.25)
+    task = paper_task(strategy, sim_seconds=1.0, warmup_seconds=0.25)
     with qdmod.Optimizer(strategy, task, seed=1, run_dir=tmp_path,
                          strategy_params={"init_size": 12, "batch_size": 12}) as opt:
         result = opt.run(36)
@@ -45,7 +45,7 @@ def test_every_strategy_runs_on_the_robots(strategy, tmp_path) -> None:
     assert 0 < result.metrics["coverage_reachable"].iloc[-1] <= 1
     assert result.metrics["coverage_reachable"].iloc[-1] > result.metrics["coverage"].iloc[-1]
     assert (result.population["fitness"] >= 0).all()
-    assert task.representation.p_morph == locomotion.PAPER_REPRESENTATION[strategy]["p_morph"]
+    assert task.representation.p_morph == PAPER_TASK_PARAMS[strategy]["p_morph"]
 
 
 def test_same_genome_same_fitness_in_process_and_in_workers() -> None:

@@ -12,6 +12,7 @@ import qdmod
 from qdmod.analysis.report import analyse
 from qdmod.analysis.runs import load_run
 from qdmod.cli import main
+from qdmod.paper import paper_task
 from qdmod.robots import Locomotion, Module, Morphology, SurrogateLocomotion, WaveController
 from qdmod.robots.geometry import realise
 from qdmod.robots.surrogate import surrogate_fitness
@@ -41,7 +42,7 @@ def random_genomes() -> list[Morphology]:
 
 
 def test_same_genome_operators_descriptors_and_cells_as_the_robot_task(random_genomes) -> None:
-    surrogate, real = SurrogateLocomotion.paper("map-elites"), Locomotion.paper("map-elites")
+    surrogate, real = paper_task("map-elites", "surrogate"), paper_task("map-elites")
     assert surrogate.descriptor_space == real.descriptor_space
     assert surrogate.representation.config() == real.representation.config()
     genomes = np.array(random_genomes[:8], dtype=object)
@@ -91,7 +92,7 @@ def test_the_frequency_landscape_is_rugged_with_plateaus() -> None:
 
 
 def test_a_surrogate_run_is_recorded_analysed_and_run_from_the_cli(tmp_path) -> None:
-    task = SurrogateLocomotion.paper("map-elites")
+    task = paper_task("map-elites", "surrogate")
     result = qdmod.Optimizer("map-elites", task, seed=5,
                              strategy_params={"batch_size": 50, "init_size": 100}).run(600)
     assert result.metrics["best_fitness"].iloc[-1] > result.metrics["best_fitness"].iloc[0]

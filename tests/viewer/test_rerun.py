@@ -10,10 +10,12 @@ from typing import Any
 
 import numpy as np
 import pytest
+import rerun as rr
 from rerun.chunk import RrdReader
 
 import qdmod
 from qdmod.strategies.registry import available_strategies
+from qdmod.task import GenomeView
 from qdmod.viewer import SERIES, FitnessRange, RerunLogger, find_recording
 from qdmod.viewer.heatmap import fitness_grid
 
@@ -34,6 +36,20 @@ def tensor(row: dict[str, Any]) -> tuple[np.ndarray, list[str]]:
     """The ndarray and dimension names of a logged ``Tensor:data``."""
     data = row["Tensor:data"][0]
     return np.array(data["buffer"], dtype=np.float64).reshape(data["shape"]), data["names"]
+
+
+def blueprint_views(path: Path) -> set[tuple[str, str, str]]:
+    """(class, name, origin) of every view of the recording's blueprint."""
+    reader = RrdReader(path)
+    (blueprint,) = reader.blueprints()
+    views = set()
+    for chunk in reader.stream(store=blueprint):
+        for row in chunk.to_record_batch().to_pylist():
+            if row.get("ViewBlueprint:class_identifier"):
+                views.add((row["ViewBlueprint:class_identifier"][0],
+                           row["ViewBlueprint:display_name"][0],
+                           row["ViewBlueprint:space_origin"][0]))
+    return views
 
 
 def best_of(archive: Any) -> tuple[int, Any]:
@@ -193,6 +209,7 @@ def test_robot_boxes_one_per_realised_module(robot: tuple) -> None:
     centres = sum(len(row["Boxes3D:centers"]) for row in current)
     assert centres == rects + 2 * servos
     assert rows["/robot/terrain"] and rows["/robot/terrain"][0]["Boxes3D:centers"]
+    assert ("3D", "best robot", "robot") in blueprint_views(path)
 
 
 def test_robot_gait_on_sim_time(robot: tuple) -> None:
@@ -210,6 +227,95 @@ def test_robot_gait_on_sim_time(robot: tuple) -> None:
         np.testing.assert_allclose(positions, replay.trajectory.link_poses[:, link, :3],
                                    atol=1e-6)
     assert times[0] == 0.0 and times[-1] == pytest.approx(1.25)
+
+
+def arm_joints(angles: np.ndarray) -> np.ndarray:
+    """The joint positions (z = 0) of a planar arm of unit links, base first."""
+    turns = np.cumsum(angles)
+    steps = np.stack([np.cos(turns), np.sin(turns), np.zeros(len(turns))], axis=1)
+    return np.vstack([np.zeros((1, 3)), np.cumsum(steps, axis=0)])
+
+
+class ArmView(GenomeView):
+    """Draws an arm's joints; remembers every call."""
+
+    entity_path = "arm"
+    title = "best arm"
+
+    def __init__(self) -> None:
+        self.scenes = 0
+        self.calls: list[tuple[np.ndarray, dict[str, int]]] = []
+
+    def log_scene(self, recording: rr.RecordingStream) -> None:
+        self.scenes += 1
+        recording.log("arm/base", rr.Points3D([(0.0, 0.0, 0.0)]), static=True)
+
+    def log_genome(self, genome: Any, recording: rr.RecordingStream,
+                   timelines: dict[str, int]) -> list[str]:
+        self.calls.append((np.array(genome), dict(timelines)))
+        recording.log("arm/joints", rr.LineStrips3D([arm_joints(np.asarray(genome))]))
+        return [f"* joints: {len(genome)}"]
+
+
+class DrawnArm(qdmod.tasks.Arm):
+    """The arm task with the drawing hook."""
+
+    def __init__(self, dof: int, resolution: int, broken: bool = False) -> None:
+        super().__init__(dof=dof, resolution=resolution)
+        self.broken = broken
+        self.options: list[dict[str, Any]] = []
+        self.view = ArmView()
+        if broken:
+            self.view.log_genome = lambda *args: 1 / 0  # type: ignore[method-assign]
+
+    def genome_view(self, **options: Any) -> GenomeView:
+        self.options.append(options)
+        return self.view
+
+
+def test_the_viewer_calls_the_tasks_drawing_hook_for_the_best(tmp_path: Path) -> None:
+    task = DrawnArm(dof=4, resolution=12)
+    opt, result, path = run(task, tmp_path, 96, replay_fps=12.0)
+    opt.close()
+    assert task.options == [{"replay_fps": 12.0, "terrain_view": 2.5}]  # once per recording
+    assert task.view.scenes == 1 and task.view.calls
+    best_id, best = best_of(result.archive)
+    genome, _ = task.view.calls[-1]
+    np.testing.assert_array_equal(genome, best)  # the final best, drawn
+    rows = read_rows(path)
+    assert len(rows["/arm/base"]) == 1
+    joints = rows["/arm/joints"]
+    assert len(joints) == len(task.view.calls)
+    for row, (_, timelines) in zip(joints, task.view.calls, strict=True):
+        assert timelines == {"batch": row["batch"], "evaluations": row["evaluations"]}
+        assert row["evaluations"] in result.metrics["evaluations"].tolist()
+    np.testing.assert_allclose(np.array(joints[-1]["LineStrips3D:strips"][0]),
+                               arm_joints(best), atol=1e-6)
+    summary = rows["/best"][-1]["TextDocument:text"][0]
+    assert f"## Best: #{best_id}" in summary and "* joints: 4" in summary
+    assert "/robot/terrain" not in rows and not any(e.startswith("/robot") for e in rows)
+    assert ("3D", "best arm", "arm") in blueprint_views(path)  # the view's own view
+    assert verify(path).returncode == 0
+
+
+def test_a_failing_hook_never_ends_the_run_and_a_task_without_one_draws_nothing(
+        tmp_path: Path) -> None:
+    task = DrawnArm(dof=3, resolution=8, broken=True)
+    with pytest.warns(RuntimeWarning, match="could not log the best .*ZeroDivisionError"):
+        opt, result, path = run(task, tmp_path / "broken", 48)
+    opt.close()
+    rows = read_rows(path)
+    assert len(rows["/metrics/best_fitness"]) == len(result.metrics)
+    assert any("ERROR" in str(row) for row in rows["/events"])
+    assert rows["/arm/base"] and "/arm/joints" not in rows
+    plain = qdmod.tasks.Arm(dof=3, resolution=8)
+    assert plain.genome_view(replay_fps=30.0) is None  # the default hook: no drawing
+    opt, result, path = run(plain, tmp_path / "plain", 48)
+    opt.close()
+    rows = read_rows(path)
+    assert rows["/best"] and rows["/lineage"] and not any(
+        e.startswith(("/arm", "/robot", "/genome")) for e in rows)
+    assert not any(kind == "3D" for kind, _, _ in blueprint_views(path))
 
 
 def test_every_strategy(tmp_path: Path) -> None:

@@ -1,0 +1,88 @@
+"""The paper's robot-task parameters per strategy: one table, used by the plan of the
+paper's runs (:mod:`qdmod.paper.plan`) and by ``qdmod run --task locomotion``.
+
+The paper gives each strategy its own representation parameters (its table of
+experiment parameters): the morphological mutation probability ``p_morph``, the
+controller mutation probability ``p_ctrl`` and the controller mutation ``sigma``, the
+same on the robot task and on its surrogate. The robot package itself knows nothing of
+the paper: :class:`~qdmod.robots.Locomotion` takes these as ordinary parameters.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from qdmod.strategies.registry import strategy_class
+from qdmod.task import Task
+from qdmod.tasks import make, task_spec
+
+#: The tasks a suite can run, by the name their runs record: the robot task and its
+#: surrogate (a formula instead of the physics, :mod:`qdmod.robots.surrogate`).
+ROBOT_TASK = "locomotion"
+SURROGATE_TASK = "surrogate-locomotion"
+#: The tasks the paper's parameters are for.
+ROBOT_TASKS = (ROBOT_TASK, SURROGATE_TASK)
+
+#: The paper's robot-task parameters per strategy (by registered strategy name).
+PAPER_TASK_PARAMS: dict[str, dict[str, float]] = {
+    "map-elites": {"p_morph": 0.4, "p_ctrl": 1.0, "sigma": 0.005},
+    "nsga2": {"p_morph": 0.2, "p_ctrl": 1.0, "sigma": 0.01},
+    "ga": {"p_morph": 0.2, "p_ctrl": 1.0, "sigma": 0.01},
+}
+
+
+def paper_strategy(strategy: str) -> str:
+    """The registered name of ``strategy`` (a name or alias such as ``"qdsa"``), which
+    the paper must compare.
+
+    Raises
+    ------
+    ValueError
+        ``strategy`` is unknown, or not one of the paper's (the message names them).
+    """
+    name = strategy_class(strategy).name
+    if name not in PAPER_TASK_PARAMS:
+        raise ValueError(f"the paper has no parameters for strategy {strategy!r}; "
+                         f"it has {sorted(PAPER_TASK_PARAMS)}")
+    return name
+
+
+def paper_task_params(strategy: str, task: str = ROBOT_TASK) -> dict[str, float]:
+    """The parameters the paper gives ``strategy`` on ``task``, or ``{}`` when it gives
+    none: a task other than the robot task and its surrogate, or a strategy the paper
+    does not compare (a plugin).
+
+    Parameters
+    ----------
+    strategy : str
+        A registered strategy name or alias.
+    task : str
+        A registered task name or alias.
+
+    Raises
+    ------
+    ValueError
+        ``strategy`` or ``task`` is not registered.
+    """
+    name = strategy_class(strategy).name
+    if task_spec(task).name not in ROBOT_TASKS or name not in PAPER_TASK_PARAMS:
+        return {}
+    return dict(PAPER_TASK_PARAMS[name])
+
+
+def paper_task(strategy: str, task: str = ROBOT_TASK, **params: Any) -> Task:
+    """The robot task (or its surrogate) with the paper's parameters for ``strategy``.
+
+    ``params`` (``terrain``, ``sim_seconds``, ...) go to :func:`qdmod.tasks.make` and
+    override the paper's.
+
+    Raises
+    ------
+    ValueError
+        ``strategy`` is not one of the paper's, or ``task`` is not a robot task.
+    """
+    name = paper_strategy(strategy)
+    if task_spec(task).name not in ROBOT_TASKS:
+        raise ValueError(f"the paper's parameters are for the tasks {list(ROBOT_TASKS)}, "
+                         f"not {task!r}")
+    return make(task, **{**PAPER_TASK_PARAMS[name], **params})
