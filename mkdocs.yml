@@ -83,6 +83,6 @@ nav:
       - Analysis: api/analysis.md
       - Rerun viewer: api/viewer.md
       - Evaluation: api/evaluation.md
-      - Benchmark suite: api/bench.md
+      - The paper's experiments: api/paper.md
       - Errors and packaging: api/errors.md
   - Changelog: changelog.md

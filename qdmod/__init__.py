@@ -14,7 +14,7 @@ from qdmod.result import Result
 from qdmod.robots.encoding import MorphologyError
 from qdmod.robots.registration import register_env as _register_env
 from qdmod.run_state import RunState
-from qdmod.task import Evaluations, Task
+from qdmod.task import Evaluations, GenomeView, Task
 
 #: qdmod's version, the one place it is written (pyproject.toml reads it from here).
 __version__ = "0.2.0.dev0"
@@ -35,6 +35,7 @@ __all__ = [
     "Checkpointer",
     "DescriptorSpace",
     "Evaluations",
+    "GenomeView",
     "Individuals",
     "LineageError",
     "LineageRecorder",

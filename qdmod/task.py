@@ -131,8 +131,9 @@ class GenomeView:
     def blueprint(self) -> Any:
         """The viewer's view of :attr:`entity_path` (a ``rerun.blueprint`` view);
         default a 3D view."""
-        import rerun.blueprint as rrb
+        from qdmod.optional import require
 
+        rrb = require("rerun.blueprint", extra="rerun", purpose="the Rerun viewer")
         return rrb.Spatial3DView(origin=self.entity_path, name=self.title)
 
     def log_scene(self, recording: Any) -> None:

@@ -93,7 +93,10 @@ class Locomotion(Task):
         if physics is None:
             physics = DEFAULT_PHYSICS
         elif isinstance(physics, Mapping):
-            physics = Physics.from_config(dict(physics))
+            try:
+                physics = Physics.from_config(dict(physics))
+            except (TypeError, ValueError) as exc:
+                raise type(exc)(f"physics: {exc}") from None
         if not isinstance(physics, Physics):
             raise TypeError(f"physics must be a qdmod.robots.Physics or its config() dict, "
                             f"got {physics!r}")

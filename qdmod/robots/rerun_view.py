@@ -28,14 +28,17 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
-import rerun as rr
-import rerun.blueprint as rrb
 
+from qdmod.optional import optional_import
 from qdmod.robots.builder import COLOURS
 from qdmod.robots.geometry import Realisation, realise
 from qdmod.robots.morphology import Morphology
 from qdmod.robots.terrains import Terrain, make_terrain
 from qdmod.task import GenomeView
+
+with optional_import("rerun", extra="rerun", purpose="the robot's drawing in the Rerun viewer"):
+    import rerun as rr
+    import rerun.blueprint as rrb
 
 if TYPE_CHECKING:
     from qdmod.robots.locomotion import Locomotion

@@ -4,6 +4,7 @@ from qdmod.strategies.base import Strategy
 from qdmod.strategies.ga import GA
 from qdmod.strategies.map_elites import MapElites
 from qdmod.strategies.nsga2 import NSGA2
+from qdmod.strategies.population_strategy import PopulationStrategy
 from qdmod.strategies.registry import (
     available_strategies,
     make_strategy,
@@ -15,6 +16,7 @@ __all__ = [
     "GA",
     "NSGA2",
     "MapElites",
+    "PopulationStrategy",
     "Strategy",
     "available_strategies",
     "make_strategy",
