@@ -1,5 +1,7 @@
-"""qdmod's performance suite: one module per benchmark, run as ``qdmod bench perf`` (one
-table) or one at a time as ``python -m benchmarks.NAME`` (its own, longer report).
+"""qdmod's performance suite: one module per benchmark.
+
+The benchmarks run together as ``qdmod bench perf`` (one table) or one at a time as
+``python -m benchmarks.NAME`` (its own, longer report).
 
 Each module measures and returns plain rows and has a ``main()`` command line:
 :mod:`~benchmarks.robot_eval` (robot evaluation cost per size and terrain),

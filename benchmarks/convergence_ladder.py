@@ -1,4 +1,4 @@
-"""Is a robot's fitness disagreement with the strict reference non-convergence, or chaos?
+"""Whether a robot's fitness disagreement with the strict reference is non-convergence or chaos.
 
 ``qdmod audit``'s *converged* check compares a robot's median fitness over five starts
 0.1 mm apart with the same under ``Physics.strict()``. This replays robots on a ladder

@@ -1,6 +1,7 @@
-"""Parallel efficiency: robot evaluations per second in-process, with 1 and 2 local
-worker processes and on a 2-worker Dask cluster on this machine; and Dask's per-task
-overhead.
+"""Parallel efficiency: robot evaluations per second, and Dask's per-task overhead.
+
+The rates are measured in-process, with 1 and 2 local worker processes and on a 2-worker
+Dask cluster on this machine.
 
 Every backend evaluates the same random robots in each repeat (same results, bit for
 bit: checked); each repeat draws new robots, so that Dask cannot answer from its cache

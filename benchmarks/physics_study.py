@@ -46,8 +46,10 @@ from qdmod.robots.simulation import World
 
 def candidate(iterations: int, cone: bool = False, anchors: bool = False,
               timestep: float = TIMESTEP) -> Physics:
-    """A candidate of the study: qdmod's physics with these solver and friction settings
-    (every one given, whatever the defaults are)."""
+    """A candidate of the study: qdmod's physics with these solver and friction settings.
+
+    Every setting is given, whatever the defaults are.
+    """
     return Physics(timestep=timestep, solver_iterations=iterations, cone_friction=cone,
                    friction_anchors=anchors)
 
@@ -117,8 +119,10 @@ PLANS: dict[str, dict] = {
 
 
 def _stepped_cost(world: World, morphology, layout, steps: int) -> float:
-    """Seconds inside ``stepSimulation`` over ``steps`` steps of the robot built from
-    ``layout``, its controllers running."""
+    """Seconds inside ``stepSimulation`` over ``steps`` steps of the robot built from ``layout``.
+
+    The robot's controllers run during the steps.
+    """
     import time
 
     import pybullet as p

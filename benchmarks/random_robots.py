@@ -89,8 +89,9 @@ def realised_robot(rng: np.random.Generator, modules: int, servos: int,
 
 
 def ten_five(rng: np.random.Generator) -> Morphology:
-    """A random robot that realises 10 modules, 5 of them servos (see
-    :func:`realised_robot`).
+    """A random robot that realises 10 modules, 5 of them servos.
+
+    See :func:`realised_robot`.
 
     Parameters
     ----------

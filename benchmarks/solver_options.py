@@ -1,4 +1,4 @@
-"""PyBullet's other solver options against qdmod 0.1's gliders: do they stop the glide?
+"""PyBullet's other solver options against qdmod 0.1's gliders: whether they stop the glide.
 
 The elites that qdmod 0.1's physics let glide (``tests/robots/data/legacy_elites.json``) are
 made still (every controller amplitude 0) and simulated for 20 s after a 10 s settle

@@ -17,7 +17,7 @@ from qdmod.checks import positive_int_argument
 
 
 def _positive_seconds(text: str) -> float:
-    """argparse type: a finite number of seconds > 0."""
+    """An argparse type: a finite number of seconds > 0."""
     try:
         value = float(text)
     except ValueError:
@@ -56,7 +56,7 @@ SIZE_OPTIONS: dict[str, tuple[str, dict[str, Any]]] = {
 
 
 def _parts(text: str) -> list[str]:
-    """argparse type of ``--only``."""
+    """The argparse type of ``--only``."""
     try:
         return parse_parts(text)
     except ValueError as exc:
@@ -64,7 +64,7 @@ def _parts(text: str) -> list[str]:
 
 
 def _out_path(text: str) -> Path:
-    """argparse type of ``--out``: a .csv or .md path."""
+    """The argparse type of ``--out``: a .csv or .md path."""
     path = Path(text)
     if path.suffix.lower() not in SUFFIXES:
         raise argparse.ArgumentTypeError(f"expected FILE.csv or FILE.md, got {text!r}")

@@ -51,8 +51,10 @@ class ProgressBar(Callback):
         )
 
     def on_batch(self, optimizer: Optimizer, batch: Individuals, metrics: dict[str, Any]) -> None:
-        """Advances the bar by the batch and shows best fitness and coverage; a last
-        batch past the budget raises the total instead of overflowing it."""
+        """Advances the bar by the batch and shows best fitness and coverage.
+
+        A last batch past the budget raises the total instead of overflowing it.
+        """
         if self._bar is not None:
             if self._bar.total is not None and self._bar.n + len(batch) > self._bar.total:
                 self._bar.total = self._bar.n + len(batch)

@@ -36,8 +36,10 @@ READABLE_VERSIONS = (1, 2)
 
 
 class CheckpointError(QdmodError, RuntimeError):
-    """A checkpoint that is missing, unreadable or not a qdmod checkpoint (a
-    :class:`~qdmod.errors.QdmodError` and, as before, a ``RuntimeError``)."""
+    """A checkpoint that is missing, unreadable or not a qdmod checkpoint.
+
+    A :class:`~qdmod.errors.QdmodError` and, as before, a ``RuntimeError``.
+    """
 
 
 def _show(value: Any) -> str:

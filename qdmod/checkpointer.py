@@ -14,7 +14,9 @@ if TYPE_CHECKING:
 
 
 class Checkpointer(Callback):
-    """Writes :meth:`Optimizer.checkpoint <qdmod.Optimizer.checkpoint>` every ``every``
+    """Writes a checkpoint every ``every`` batches and when the run ends.
+
+    It calls :meth:`Optimizer.checkpoint <qdmod.Optimizer.checkpoint>` every ``every``
     batches and when :meth:`~qdmod.Optimizer.run` ends; :meth:`Optimizer.resume
     <qdmod.Optimizer.resume>` continues from the latest.
 
@@ -67,4 +69,5 @@ class Checkpointer(Callback):
         optimizer.checkpoint()
 
     def __repr__(self) -> str:
+        """The checkpointer as its constructor call, ``Checkpointer(every=K)``."""
         return f"Checkpointer(every={self.every})"

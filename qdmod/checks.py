@@ -1,5 +1,7 @@
-"""Argument checks shared across qdmod: type predicates that reject bools, and checks
-whose messages name the parameter and the value.
+"""Argument checks shared across qdmod.
+
+Type predicates that reject bools, and checks whose messages name the parameter and the
+value.
 
 The rule: an argument of the wrong type is a ``TypeError`` (for an integer parameter,
 any non-integer, ``True`` and ``2.0`` included: :func:`check_int`), one of the right type
@@ -27,12 +29,12 @@ def is_real(value: Any) -> bool:
 
 def check_int(name: str, value: Any, minimum: int | None = None,
               maximum: int | None = None) -> int:
-    """``value`` as an int if it is an integer (numpy's included, not a bool) in
-    ``[minimum, maximum]``.
+    """``value`` as an int if it is an integer in ``[minimum, maximum]``.
 
-    This is qdmod's one rule for integer arguments: a value that is not an integer
-    (a bool, a float such as ``2.0``, a string) is a ``TypeError``; an integer out of
-    range is a ``ValueError``. Both messages name the parameter and the value.
+    NumPy integers are included, bools are not. This is qdmod's one rule for integer
+    arguments: a value that is not an integer (a bool, a float such as ``2.0``, a string)
+    is a ``TypeError``; an integer out of range is a ``ValueError``. Both messages name
+    the parameter and the value.
 
     Parameters
     ----------
@@ -107,7 +109,7 @@ def check_non_negative(name: str, value: Any) -> float:
 
 
 def positive_int_argument(text: str) -> int:
-    """argparse ``type=``: the text as an integer >= 1, or argparse's usage error."""
+    """An argparse ``type=``: the text as an integer >= 1, or argparse's usage error."""
     import argparse
 
     try:

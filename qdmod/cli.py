@@ -35,9 +35,11 @@ def _task_names() -> list[str]:
 
 
 def task_from_args(args: argparse.Namespace) -> Task:
-    """The task of ``qdmod run``: :func:`qdmod.tasks.make` with the options the task
-    takes (:data:`TASK_OPTIONS`) over the paper's parameters for the strategy on the
-    robot tasks (:func:`qdmod.paper.paper_task_params`)."""
+    """The task of ``qdmod run``, made by :func:`qdmod.tasks.make`.
+
+    It is made with the options the task takes (:data:`TASK_OPTIONS`) over the paper's
+    parameters for the strategy on the robot tasks (:func:`qdmod.paper.paper_task_params`).
+    """
     spec = task_spec(args.task)
     accepted = spec.parameters()
     params = paper_task_params(args.strategy, spec.name)
@@ -107,8 +109,10 @@ def _strategy_name(text: str) -> str:
 
 
 def _one_line(text: str) -> str:
-    """``text`` with newlines and other unprintable characters escaped, so an error
-    message stays on one line whatever the argument that caused it."""
+    """``text`` with newlines and other unprintable characters escaped.
+
+    An error message then stays on one line whatever the argument that caused it.
+    """
     return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
 
 
@@ -134,9 +138,12 @@ def _add_analyse_command(commands: Any) -> argparse.ArgumentParser:
 
 
 def _add_optional_command(commands: Any, name: str, add: Callable[[Any], Any]) -> None:
-    """Adds the sub-command ``name`` with ``add(commands)``; if defining it needs an
-    optional dependency that is missing, adds a stand-in that takes any arguments and
-    reports which extra to install (so the other commands work without it)."""
+    """Adds the sub-command ``name`` with ``add(commands)``.
+
+    If defining it needs an optional dependency that is missing, adds a stand-in that
+    takes any arguments and reports which extra to install (so the other commands work
+    without it).
+    """
     try:
         add(commands)
     except MissingDependencyError as exc:

@@ -61,6 +61,7 @@ class DescriptorSpace:
     qd_offset: float = 0.0
 
     def __post_init__(self) -> None:
+        """Checks the fields and stores them as tuples (the reachable mask as a bool array)."""
         object.__setattr__(self, "names", tuple(self.names))
         object.__setattr__(self, "lower", tuple(float(v) for v in self.lower))
         object.__setattr__(self, "upper", tuple(float(v) for v in self.upper))

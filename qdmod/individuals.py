@@ -84,6 +84,7 @@ class Individuals:
     errors: np.ndarray | None = None
 
     def __post_init__(self) -> None:
+        """Checks that ``parents``, ``operators`` and every other field have a row per genome."""
         n = len(self.genomes)
         if self.parents.shape != (n, 2):
             raise ValueError(f"parents must have shape ({n}, 2), got {self.parents.shape}")
@@ -126,6 +127,7 @@ class Individuals:
         return cls(genomes=genomes, parents=parent_ids, operators=ops)
 
     def __len__(self) -> int:
+        """The number of individuals."""
         return len(self.genomes)
 
     @property

@@ -44,15 +44,20 @@ RESUMABLE_CALLBACKS: dict[str, type[LineageRecorder] | type[Checkpointer]] = {
 
 
 def _fresh_copy(seed: np.random.SeedSequence) -> np.random.SeedSequence:
-    """``seed`` as it was before anything spawned from it (a strategy's setup spawns), so
-    that setting a strategy up again gives the same streams."""
+    """``seed`` as it was before anything spawned from it (a strategy's setup spawns).
+
+    Setting a strategy up again then gives the same streams.
+    """
     return np.random.SeedSequence(seed.entropy, spawn_key=seed.spawn_key,
                                   pool_size=seed.pool_size)
 
 
 def _ordered(callbacks: list[Callback]) -> list[Callback]:
-    """The lineage recorder first, the checkpointer next (so that a checkpoint counts
-    the batch just recorded), then every other callback in the given order."""
+    """The lineage recorder first, the checkpointer next, then every other callback in order.
+
+    The checkpointer follows the recorder so that a checkpoint counts the batch just
+    recorded; the other callbacks keep the order they were given in.
+    """
     def rank(callback: Callback) -> int:
         return 0 if isinstance(callback, LineageRecorder) else \
             1 if isinstance(callback, Checkpointer) else 2
@@ -165,8 +170,11 @@ class Optimizer:
         lineage_genomes: bool | None,
         checkpoint_every: int | None,
     ) -> list[Callback]:
-        """The user's callbacks with the lineage recorder and checkpointer that
-        ``lineage=`` and ``checkpoint_every=`` ask for, in :func:`_ordered` order."""
+        """The user's callbacks with the lineage recorder and checkpointer, in order.
+
+        The recorder and checkpointer are those ``lineage=`` and ``checkpoint_every=`` ask
+        for; the order is that of :func:`_ordered`.
+        """
         recorders = [c for c in callbacks if isinstance(c, LineageRecorder)]
         checkpointers = [c for c in callbacks if isinstance(c, Checkpointer)]
         if len(recorders) > 1 or len(checkpointers) > 1:
@@ -369,8 +377,10 @@ class Optimizer:
         return result
 
     def _fit_initial_population(self, budget: int) -> None:
-        """Makes the initial population fit a first budget smaller than it (see
-        :meth:`run`)."""
+        """Makes the initial population fit a first budget smaller than it.
+
+        See :meth:`run`.
+        """
         init = getattr(self.strategy, "init_size", None)
         if self.evaluations or self._pending is not None or not is_integer(init) \
                 or init <= budget or self._strategy_seed is None:
@@ -485,8 +495,11 @@ class Optimizer:
         )
 
     def close(self) -> None:
-        """Releases the evaluation backend and closes the lineage store (removing it if
-        it was in a temporary directory: give a ``run_dir`` to keep it)."""
+        """Releases the evaluation backend and closes the lineage store.
+
+        The store is removed if it was in a temporary directory: give a ``run_dir`` to
+        keep it.
+        """
         self._evaluator.close()
         for callback in self.callbacks:
             close = getattr(callback, "close", None)
@@ -494,12 +507,15 @@ class Optimizer:
                 close()
 
     def __enter__(self) -> Optimizer:
+        """The optimizer, closed on leaving a ``with`` block."""
         return self
 
     def __exit__(self, *exc: object) -> None:
+        """Closes the optimizer (:meth:`close`) on leaving a ``with`` block."""
         self.close()
 
     def __repr__(self) -> str:
+        """The strategy, task, seed and evaluations so far, as ``Optimizer(...)``."""
         return (
             f"Optimizer(strategy={self.strategy!r}, task={self.task!r}, seed={self.seed}, "
             f"evaluations={self.evaluations})"
@@ -507,8 +523,11 @@ class Optimizer:
 
 
 def _check_state(state: dict[str, Any]) -> None:
-    """The ``read_checkpoint`` check: ``state`` must make a :class:`RunState` whose
-    callbacks' states are good (so a bad latest checkpoint falls back to the previous)."""
+    """The ``read_checkpoint`` check: ``state`` must make a good :class:`RunState`.
+
+    Its callbacks' states must be good too, so that a bad latest checkpoint falls back to
+    the previous.
+    """
     run_state = RunState.from_dict(state)
     for key, value in run_state.callbacks.items():
         if key not in RESUMABLE_CALLBACKS:

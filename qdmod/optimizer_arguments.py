@@ -71,8 +71,11 @@ def check_arguments(
     lineage_genomes: Any,
     checkpoint_every: Any,
 ) -> None:
-    """Raises the ``TypeError`` or ``ValueError`` naming the first bad argument of
-    :class:`~qdmod.Optimizer` (callbacks and initial genomes are checked apart)."""
+    """Raises the ``TypeError`` or ``ValueError`` naming the first bad Optimizer argument.
+
+    The arguments are those of :class:`~qdmod.Optimizer`; callbacks and initial genomes
+    are checked apart.
+    """
     if not isinstance(task, Task):
         raise TypeError(f"task must be a qdmod.Task, got {task!r}")
     if seed is not None:
@@ -95,8 +98,11 @@ def check_arguments(
 
 
 def check_workers(workers: Any) -> None:
-    """Raises ``TypeError`` unless ``workers`` is an integer (not a bool), ``ValueError``
-    unless it is positive."""
+    """Raises unless ``workers`` is a positive integer.
+
+    ``TypeError`` unless it is an integer (not a bool), ``ValueError`` unless it is
+    positive.
+    """
     check_int("workers", workers, 1)
 
 
@@ -110,6 +116,8 @@ def check_run_dir(run_dir: Any, optional: bool = False) -> None:
 
 
 def check_evaluations(evaluations: Any) -> int:
-    """``evaluations`` as an int if it is a positive integer (a bool or a float is a
-    ``TypeError``, an integer below 1 a ``ValueError``)."""
+    """``evaluations`` as an int if it is a positive integer.
+
+    A bool or a float is a ``TypeError``, an integer below 1 a ``ValueError``.
+    """
     return check_int("evaluations", evaluations, 1)

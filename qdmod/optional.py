@@ -94,8 +94,9 @@ def missing_dependency(module: str, *, extra: str, purpose: str,
 
 @contextmanager
 def optional_import(module: str, *, extra: str, purpose: str) -> Iterator[None]:
-    """A block of imports of the optional package ``module``: an ``ImportError`` inside
-    becomes a :class:`MissingDependencyError` naming the extra.
+    """A block of imports of the optional package ``module``.
+
+    An ``ImportError`` inside becomes a :class:`MissingDependencyError` naming the extra.
 
     For ``from package import name`` at the top of a module::
 

@@ -123,8 +123,10 @@ _CHECKS: tuple[tuple[str, Any, str], ...] = (
 
 
 def _upgraded(state: dict[str, Any]) -> dict[str, Any]:
-    """A state in the layout of :meth:`RunState.to_dict`, from the layout before it
-    (checkpoint version 1)."""
+    """A state in the layout of :meth:`RunState.to_dict`, from the layout before it.
+
+    The layout before it is that of checkpoint version 1.
+    """
     if state.get("version") != 1 or "metrics" not in state:
         return state
     state = dict(state)

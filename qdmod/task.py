@@ -35,6 +35,7 @@ class Evaluations:
     errors: np.ndarray | None = None
 
     def __len__(self) -> int:
+        """The number of evaluations."""
         return len(self.fitness)
 
 
@@ -88,13 +89,16 @@ class Task(ABC):
         )
 
     def config(self) -> dict[str, Any]:
-        """The task's name and constructor parameters, as JSON-serialisable values
-        (saved with every run; ``qdmod.tasks.make(**config)`` makes the task again)."""
+        """The task's name and constructor parameters, as JSON-serialisable values.
+
+        Saved with every run; ``qdmod.tasks.make(**config)`` makes the task again.
+        """
         return {"name": self.name}
 
     def genome_view(self, **options: Any) -> GenomeView | None:
-        """How the Rerun viewer draws this task's genomes, or None (the default: the
-        viewer draws none).
+        """How the Rerun viewer draws this task's genomes, or None (the default).
+
+        With None, the viewer draws no genomes.
 
         The optional drawing hook, as gymnasium's ``Env.render``:
         :class:`~qdmod.viewer.RerunLogger` calls it once per recording and, if it gets
@@ -111,7 +115,8 @@ class Task(ABC):
         return None
 
     @abstractmethod
-    def __repr__(self) -> str: ...
+    def __repr__(self) -> str:
+        """The task as its constructor call, e.g. ``Sphere(dim=2, resolution=50, sigma=0.1)``."""
 
 
 class GenomeView:
@@ -129,8 +134,10 @@ class GenomeView:
     title: str = "best genome"
 
     def blueprint(self) -> Any:
-        """The viewer's view of :attr:`entity_path` (a ``rerun.blueprint`` view);
-        default a 3D view."""
+        """The viewer's view of :attr:`entity_path` (a ``rerun.blueprint`` view).
+
+        By default a 3D view.
+        """
         import rerun.blueprint as rrb
 
         return rrb.Spatial3DView(origin=self.entity_path, name=self.title)

@@ -1,5 +1,7 @@
-"""The versions of qdmod and of the packages a run's results depend on, as a run records
-them (``config.json``'s ``versions``)."""
+"""The versions of qdmod and of the packages a run's results depend on, as a run records them.
+
+They are recorded in ``config.json``'s ``versions``.
+"""
 
 from __future__ import annotations
 

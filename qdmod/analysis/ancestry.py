@@ -94,8 +94,10 @@ class Genealogy:
         return np.flatnonzero(seen)
 
     def ancestor_matrix(self, member_ids: Sequence[int]) -> sparse.csr_matrix:
-        """``(members, individuals)`` 0/1 matrix: entry ``(i, r)`` is 1 when row ``r``
-        is an ancestor of member ``i`` (itself excluded).
+        """The ``(members, individuals)`` 0/1 ancestor matrix.
+
+        Entry ``(i, r)`` is 1 when row ``r`` is an ancestor of member ``i`` (itself
+        excluded).
 
         All members are walked back together, one generation per sparse product, so
         the cost grows with the total size of the ancestries, not with Python loops.

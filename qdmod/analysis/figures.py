@@ -410,11 +410,11 @@ def ancestors_and_age(table: pd.DataFrame, names: Sequence[str] | None = None) -
 
 
 def ancestry_qd_metrics(table: pd.DataFrame, names: Sequence[str] | None = None) -> Figure:
-    """Ancestry coverage of the reachable cells (left) and ancestry QD-score (right) over
-    evaluations.
+    """Ancestry coverage and ancestry QD-score over evaluations.
 
-    Each individual's ancestors are projected into the grid (best ancestor per cell);
-    the figure shows the population means, mean and 95% CI over runs.
+    The left panel shows the ancestry coverage of the reachable cells, the right one the
+    ancestry QD-score. Each individual's ancestors are projected into the grid (best
+    ancestor per cell); the figure shows the population means, mean and 95% CI over runs.
     """
     styles = _table_styles(table, names)
     fig, axes = _figure(ncols=2)

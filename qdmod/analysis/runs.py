@@ -171,9 +171,11 @@ def load_runs(directories: Iterable[str | Path]) -> RunGroups:
 
 
 def run_physics(run: Run) -> Any:
-    """The robot physics settings (:class:`qdmod.robots.Physics`) a run was simulated
-    under, or None for a run of another task. Robot runs of qdmod 0.1 recorded none:
-    they used :data:`qdmod.robots.LEGACY_PHYSICS`."""
+    """The robot physics settings a run was simulated under, or None for a run of another task.
+
+    The settings are a :class:`qdmod.robots.Physics`. Robot runs of qdmod 0.1 recorded
+    none: they used :data:`qdmod.robots.LEGACY_PHYSICS`.
+    """
     task = run.config.get("task") or {}
     if task.get("name") != "locomotion":
         return None

@@ -1,6 +1,8 @@
-"""Statistics of the paper: pairwise Mann-Whitney U tests with Holm correction,
-confidence intervals over repetitions, and the linear model that predicts a run's
-maximum fitness from the QD metrics of its ancestry.
+"""Statistics of the paper: significance tests, confidence intervals and a linear model.
+
+Pairwise Mann-Whitney U tests with Holm correction, confidence intervals over
+repetitions, and the linear model that predicts a run's maximum fitness from the QD
+metrics of its ancestry.
 """
 
 from __future__ import annotations
@@ -144,8 +146,9 @@ def mean_ci(values: Sequence[float] | np.ndarray, confidence: float = 0.95,
 
 @dataclass(frozen=True)
 class FitnessModel:
-    """The linear model ``max_fitness ~ 1 + log(ancestry coverage) + ancestry QD-score``,
-    the coverage of the reachable cells by default.
+    """The linear model ``max_fitness ~ 1 + log(ancestry coverage) + ancestry QD-score``.
+
+    The ancestry coverage is that of the reachable cells by default.
 
     Attributes
     ----------

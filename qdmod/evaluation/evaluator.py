@@ -181,8 +181,11 @@ class Evaluator:
         return _concat(parts)
 
     def _check_workers_start(self) -> None:
-        """Raises if a fresh pool's workers die before running anything: then no genome
-        is to blame, and recording every genome as failed would only hide the cause."""
+        """Raises if a fresh pool's workers die before running anything.
+
+        Then no genome is to blame, and recording every genome as failed would only hide
+        the cause.
+        """
         if self._owned is None:
             return
         try:
@@ -206,7 +209,9 @@ class Evaluator:
             self._executor = None
 
     def __enter__(self) -> Evaluator:
+        """The evaluator, closed on leaving a ``with`` block."""
         return self
 
     def __exit__(self, *exc: object) -> None:
+        """Closes the evaluator (:meth:`close`) on leaving a ``with`` block."""
         self.close()

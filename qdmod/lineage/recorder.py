@@ -73,10 +73,10 @@ class LineageRecorder(Callback):
     @classmethod
     def from_state(cls, state: dict[str, Any], batches: int,
                    run_dir: Path | None = None) -> LineageRecorder:
-        """Reopens a recorder from :meth:`state`, dropping batches recorded after
-        ``batches`` (those a crash left beyond the checkpoint).
+        """Reopens a recorder from :meth:`state`, dropping batches recorded after ``batches``.
 
-        A relative path is taken relative to ``run_dir``.
+        Those are the batches a crash left beyond the checkpoint. A relative path is
+        taken relative to ``run_dir``.
 
         Raises
         ------

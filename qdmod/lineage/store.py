@@ -62,8 +62,10 @@ _BATCH_COLUMNS = ("batch", "evaluation", "size", "ids", "parents", "births", "fi
 
 
 class LineageError(QdmodError, RuntimeError):
-    """A lineage file that cannot be opened or does not hold a qdmod lineage (a
-    :class:`~qdmod.errors.QdmodError` and, as before, a ``RuntimeError``)."""
+    """A lineage file that cannot be opened or does not hold a qdmod lineage.
+
+    A :class:`~qdmod.errors.QdmodError` and, as before, a ``RuntimeError``.
+    """
 
 
 def _pack(array: np.ndarray, dtype: type) -> bytes:
@@ -376,9 +378,11 @@ class LineageStore:
         self._closed = True
 
     def __enter__(self) -> LineageStore:
+        """The store, closed on leaving a ``with`` block."""
         return self
 
     def __exit__(self, *exc: object) -> None:
+        """Closes the store (:meth:`close`) on leaving a ``with`` block."""
         self.close()
 
     # -- reading -------------------------------------------------------------------
@@ -470,8 +474,10 @@ class LineageStore:
         return self._frame(order, columns, genomes)
 
     def individual(self, id_: int, genomes: bool = True) -> pd.Series:
-        """One individual's row; ``KeyError`` if it was never recorded (``TypeError``
-        if ``id_`` is not an integer)."""
+        """One individual's row; ``KeyError`` if it was never recorded.
+
+        ``TypeError`` if ``id_`` is not an integer.
+        """
         id_ = check_int("id_", id_)
         columns = self._columns()
         rows = np.flatnonzero(columns.ids == id_)
@@ -564,8 +570,10 @@ class LineageStore:
         return frame
 
     def __len__(self) -> int:
+        """The number of individuals recorded, over all batches."""
         value = self._conn.execute("SELECT SUM(size) FROM batches").fetchone()[0]
         return 0 if value is None else int(value)
 
     def __repr__(self) -> str:
+        """The store as ``LineageStore('path')``."""
         return f"LineageStore({str(self.path)!r})"

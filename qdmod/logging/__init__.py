@@ -1,5 +1,7 @@
-"""Deprecated alias of :mod:`qdmod.viewer` (the old name shadowed the standard library's
-``logging`` in tracebacks and in ``from . import logging``); removed in qdmod 0.3.
+"""Deprecated alias of :mod:`qdmod.viewer`; removed in qdmod 0.3.
+
+The old name shadowed the standard library's ``logging`` in tracebacks and in
+``from . import logging``.
 
 ``import qdmod.logging`` warns once and gives :mod:`qdmod.viewer`'s names; its
 submodules (``qdmod.logging.rerun_logger``, ...) are the same module objects as

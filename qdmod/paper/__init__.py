@@ -1,5 +1,7 @@
-"""The paper's experiments (``qdmod bench paper``): the study of stepping stones in
-quality-diversity for modular robots, its scales, ablations, report and figures.
+"""The paper's experiments (``qdmod bench paper``).
+
+The study of stepping stones in quality-diversity for modular robots, with its scales,
+ablations, report and figures.
 
 :mod:`~qdmod.paper.scales` (smoke, small, medium and paper sizes, with the paper's
 ratios), :mod:`~qdmod.paper.task_params` (the paper's robot-task parameters per

@@ -1,5 +1,8 @@
-"""``qdmod bench``: the paper's experiments (this package) and the performance suite
-(``benchmarks/`` of the source checkout)."""
+"""``qdmod bench``: the paper's experiments and the performance suite.
+
+The paper's experiments are this package; the performance suite is ``benchmarks/`` of
+the source checkout.
+"""
 
 from __future__ import annotations
 
@@ -15,8 +18,11 @@ SOURCE_ROOT = Path(__file__).resolve().parents[2]
 
 
 def performance_suite() -> ModuleType | None:
-    """``benchmarks.suite`` of the source checkout qdmod runs from, or None if qdmod is
-    installed without one (the suite is not part of the package)."""
+    """``benchmarks.suite`` of the source checkout qdmod runs from, or None without one.
+
+    None if qdmod is installed without a source checkout: the suite is not part of the
+    package.
+    """
     if not (SOURCE_ROOT / "benchmarks" / "suite.py").is_file():
         return None
     if str(SOURCE_ROOT) not in sys.path:

@@ -83,11 +83,13 @@ def add_paper_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _check_suite(out: Path, scale: str, running: bool = True,
                  task: str = ROBOT_TASK, ablations: tuple[str, ...] = ()) -> dict[str, Any]:
-    """The output directory's record (scale, task, ablations, physics, commands, wall
-    time); refuses to mix scales, tasks or ablations, or to add runs under other robot
-    physics settings than the directory's (a record without physics settings is from
-    qdmod 0.1, whose physics was :data:`~qdmod.robots.physics.LEGACY_PHYSICS`; one
-    without a task is of the robot task, one without ablations has none)."""
+    """The output directory's record (scale, task, ablations, physics, commands, wall time).
+
+    Refuses to mix scales, tasks or ablations, or to add runs under other robot physics
+    settings than the directory's. A record without physics settings is from qdmod 0.1,
+    whose physics was :data:`~qdmod.robots.physics.LEGACY_PHYSICS`; one without a task is
+    of the robot task, one without ablations has none.
+    """
     from qdmod.robots.physics import DEFAULT_PHYSICS, Physics
 
     path = out / SUITE_FILE
@@ -119,8 +121,10 @@ def _check_suite(out: Path, scale: str, running: bool = True,
 
 def _share_runs(out: Path, base: Path, scale: Any, experiments: tuple[str, ...], task: str,
                 specs: list[Any]) -> None:
-    """``--runs-from``: checks that ``base`` is the same suite without ablations, then
-    links its runs that ``specs`` leave unchanged."""
+    """``--runs-from``: links the runs of ``base`` that ``specs`` leave unchanged.
+
+    It first checks that ``base`` is the same suite without ablations.
+    """
     from qdmod.paper.runner import share_unchanged_runs
 
     if not specs or not specs[0].ablations:

@@ -1,6 +1,8 @@
-"""Figures of the benchmark suite beyond :mod:`qdmod.analysis.figures`: the transfer
-experiment's final fitness per terrain, the parameter sweep's grid per strategy, and the
-paper's best-robots figure."""
+"""Figures of the benchmark suite beyond :mod:`qdmod.analysis.figures`.
+
+The transfer experiment's final fitness per terrain, the parameter sweep's grid per
+strategy, and the paper's best-robots figure.
+"""
 
 from __future__ import annotations
 
@@ -120,8 +122,9 @@ class RobotPanel:
 
 
 def best_robots(panels: Sequence[RobotPanel], strategies: Sequence[str]) -> Figure:
-    """The paper's best-robots figure: per strategy (a row), the best robot of each of its
-    best runs, with its fitness and descriptors.
+    """The paper's best-robots figure: per strategy, the best robot of each of its best runs.
+
+    Each strategy is a row; each robot is shown with its fitness and descriptors.
 
     Parameters
     ----------

@@ -28,8 +28,10 @@ ALPHA = 0.05
 
 
 def smallest_p(n_a: int, n_b: int, comparisons: int = 1) -> float:
-    """The smallest Holm-corrected two-sided Mann-Whitney U p-value samples of sizes
-    ``n_a`` and ``n_b`` can reach (exact test, no ties) among ``comparisons`` tests.
+    """The smallest Holm-corrected two-sided Mann-Whitney U p-value two samples can reach.
+
+    The samples are of sizes ``n_a`` and ``n_b`` (exact test, no ties), and the p-value is
+    Holm-corrected among ``comparisons`` tests.
 
     Below ``alpha`` or not, it says whether a test can detect a difference at all: two
     runs against two can never give p < 0.05 (the smallest p is 1/3).

@@ -101,12 +101,11 @@ def performance_runs(scale: Scale) -> list[RunSpec]:
 
 
 def transfer_runs(scale: Scale) -> list[RunSpec]:
-    """Transfer runs: each strategy continues its own population, and SOFO and MOFD
-    continue QDSA's, on each new terrain.
+    """Transfer runs: on each new terrain, each strategy continues its own population.
 
-    A MAP-Elites transfer starts from every elite of its source (its first batch is the
-    whole archive); SOFO and MOFD start from their usual population size, filled with
-    the source's best individuals first.
+    SOFO and MOFD also continue QDSA's. A MAP-Elites transfer starts from every elite of
+    its source (its first batch is the whole archive); SOFO and MOFD start from their
+    usual population size, filled with the source's best individuals first.
     """
     runs = []
     n = min(scale.transfer_repetitions, scale.repetitions)
@@ -189,8 +188,10 @@ def all_runs(scale: Scale) -> list[RunSpec]:
 
 
 def scales_markdown(scales: dict[str, Scale]) -> str:
-    """The scales side by side, budget by budget and ratio by ratio, as a markdown table
-    (``docs/reproducing-the-paper.md``)."""
+    """The scales side by side, budget by budget and ratio by ratio, as a markdown table.
+
+    The table of ``docs/reproducing-the-paper.md``.
+    """
     def row(name: str, cell) -> str:
         return f"| {name} | " + " | ".join(cell(s) for s in scales.values()) + " |"
 

@@ -114,8 +114,9 @@ BEST_RUNS = 3
 
 def best_robot_panels(root: Path, specs: Sequence[RunSpec], table: pd.DataFrame,
                       runs: int = BEST_RUNS) -> list[RobotPanel]:
-    """The best robot of each of the ``runs`` best performance runs per strategy, with a
-    still from the project's own replay under the suite's physics.
+    """The best robot of each of the ``runs`` best performance runs per strategy.
+
+    Each robot comes with a still from the project's own replay under the suite's physics.
 
     A robot that cannot be pictured (unstable once replayed, or no genome recorded) gets
     a panel saying why instead of stopping the report.
@@ -207,9 +208,11 @@ def _performance(root: Path, specs: Sequence[RunSpec], table: pd.DataFrame, out:
 
 
 def _ancestry_over_time(root: Path, specs: Sequence[RunSpec]) -> pd.DataFrame:
-    """The performance runs' stepping-stone metrics over evaluations: the table the
-    performance analysis wrote (``performance/ancestry.csv``) when it covers exactly
-    the complete runs, else computed anew."""
+    """The performance runs' stepping-stone metrics over evaluations.
+
+    The table the performance analysis wrote (``performance/ancestry.csv``) when it
+    covers exactly the complete runs, else computed anew.
+    """
     dirs = [run_directory(root, s) for s in specs
             if s.experiment == "performance" and is_complete(root, s)]
     written = root / "performance" / ANCESTRY_FILE
@@ -407,8 +410,9 @@ def _header(scale: Scale, commands: Sequence[str], table: pd.DataFrame, wall_sec
 def write_report(root: str | Path, scale: Scale, specs: Sequence[RunSpec], *,
                  commands: Sequence[str] = (), wall_seconds: float = 0.0,
                  formats: Sequence[str] = ("png", "pdf")) -> Path:
-    """Writes ``root/report.md``, its figures, ``runs.csv``, ``findings.csv`` and
-    ``summary.md`` (the report's header and findings, without figures).
+    """Writes ``root/report.md``, its figures, ``runs.csv``, ``findings.csv`` and ``summary.md``.
+
+    ``summary.md`` holds the report's header and findings, without figures.
 
     Parameters
     ----------

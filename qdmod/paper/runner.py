@@ -45,12 +45,13 @@ def is_complete(root: str | Path, spec: RunSpec) -> bool:
 
 def share_unchanged_runs(root: str | Path, base: str | Path, specs: list[RunSpec],
                          base_specs: list[RunSpec]) -> list[str]:
-    """Links into ``root`` the complete runs of the suite at ``base`` that ``specs`` would
-    repeat exactly: those the suite's ablations leave unchanged (the spec of the same key
-    in ``base_specs``, the unablated plan, equal but for the ablations' names), and
-    whose source run, for a transfer, is unchanged too. An ablated suite then runs only
-    what its defects change. Each link is a relative symbolic link; a run already under
-    ``root`` is left alone.
+    """Links into ``root`` the complete runs of the suite at ``base`` that ``specs`` repeat exactly.
+
+    Those are the runs the suite's ablations leave unchanged (the spec of the same key in
+    ``base_specs``, the unablated plan, equal but for the ablations' names) and whose
+    source run, for a transfer, is unchanged too. An ablated suite then runs only what its
+    defects change. Each link is a relative symbolic link; a run already under ``root`` is
+    left alone.
 
     Returns
     -------
@@ -104,8 +105,10 @@ def final_genomes(directory: str | Path, task: Task) -> np.ndarray:
 
 
 def make_task(spec: RunSpec) -> Task:
-    """The task of ``spec`` (the robot task or its surrogate), made by name with
-    :func:`qdmod.tasks.make`."""
+    """The task of ``spec`` (the robot task or its surrogate), made by name.
+
+    It is made with :func:`qdmod.tasks.make`.
+    """
     return make(spec.task, terrain=spec.terrain, **spec.task_params)
 
 

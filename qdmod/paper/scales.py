@@ -1,5 +1,6 @@
-"""The sizes the paper's experiments run at: smoke (CI), small (one laptop), medium (a
-cluster) and paper.
+"""The sizes the paper's experiments run at: smoke, small, medium and paper.
+
+Smoke is for CI, small for one laptop, medium for a cluster, and paper is the paper's own.
 
 The paper's own budgets (DESIGN.md): 100 000 evaluations per run in batches of 200,
 initial populations of 200 (SOFO, MOFD) and 1000 (QDSA), SOFO's elitism 10, 20 s of
@@ -85,6 +86,7 @@ class Scale:
     sweep_evaluations: int = 100_000
 
     def __post_init__(self) -> None:
+        """Checks that QDSA's initial population is smaller than every run's budget."""
         smallest = min(self.evaluations, self.transfer_evaluations, self.sweep_evaluations)
         if max(self.init_size.values()) >= smallest:
             raise ValueError(f"scale {self.name!r}: QDSA's initial population "
@@ -135,8 +137,10 @@ class Scale:
         return params
 
     def to_dict(self) -> dict[str, Any]:
-        """The scale as JSON-serialisable data (recorded with the results), with the
-        initial populations and elitism it derives."""
+        """The scale as JSON-serialisable data, recorded with the results.
+
+        The data include the initial populations and elitism the scale derives.
+        """
         return {**asdict(self), "init_size": self.init_size, "elitism": self.elitism}
 
 

@@ -1,5 +1,7 @@
-"""The paper's robot-task parameters per strategy: one table, used by the plan of the
-paper's runs (:mod:`qdmod.paper.plan`) and by ``qdmod run --task locomotion``.
+"""The paper's robot-task parameters per strategy, in one table.
+
+The table is used by the plan of the paper's runs (:mod:`qdmod.paper.plan`) and by
+``qdmod run --task locomotion``.
 
 The paper gives each strategy its own representation parameters (its table of
 experiment parameters): the morphological mutation probability ``p_morph``, the
@@ -32,8 +34,9 @@ PAPER_TASK_PARAMS: dict[str, dict[str, float]] = {
 
 
 def paper_strategy(strategy: str) -> str:
-    """The registered name of ``strategy`` (a name or alias such as ``"qdsa"``), which
-    the paper must compare.
+    """The registered name of ``strategy``, which must be one the paper compares.
+
+    ``strategy`` is a name or alias such as ``"qdsa"``.
 
     Raises
     ------
@@ -48,9 +51,10 @@ def paper_strategy(strategy: str) -> str:
 
 
 def paper_task_params(strategy: str, task: str = ROBOT_TASK) -> dict[str, float]:
-    """The parameters the paper gives ``strategy`` on ``task``, or ``{}`` when it gives
-    none: a task other than the robot task and its surrogate, or a strategy the paper
-    does not compare (a plugin).
+    """The parameters the paper gives ``strategy`` on ``task``, or ``{}`` when it gives none.
+
+    It gives none for a task other than the robot task and its surrogate, and for a
+    strategy the paper does not compare (a plugin).
 
     Parameters
     ----------

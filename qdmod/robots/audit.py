@@ -232,9 +232,12 @@ class RobotAudit:
 
     @property
     def reproducible(self) -> bool:
-        """Whether the fitness from the recorded start is within the tolerance of the
-        median over :data:`STARTS` (not a lucky start of a chaotic robot); True when
-        there is no fitness to compare (an unstable replay)."""
+        """Whether the fitness from the recorded start is within the tolerance of the median.
+
+        The median is over :data:`STARTS`: a pass means the recorded start is not a lucky
+        start of a chaotic robot. True when there is no fitness to compare (an unstable
+        replay).
+        """
         if not (math.isfinite(self.fitness) and math.isfinite(self.median_fitness)):
             return True
         return converged(self.fitness, self.median_fitness)
@@ -258,8 +261,7 @@ class RobotAudit:
 
     @property
     def verdict(self) -> str:
-        """"trusted", or "rejected: " and the failed checks (and why a replay was
-        unstable)."""
+        """"trusted", or "rejected: " and the failed checks (and why a replay was unstable)."""
         if self.trusted:
             return "trusted"
         text = "rejected: " + ", ".join(self.failed)
@@ -293,8 +295,10 @@ def audit_robot(morphology: Morphology, physics: Physics, terrain: str = "flat",
                 sim_seconds: float = 20.0, warmup_seconds: float = 2.0,
                 terrain_params: dict[str, float] | None = None,
                 worlds: dict[Physics, World] | None = None) -> RobotAudit:
-    """Replays one robot (as is, still, from the :data:`STARTS` under the audited and the
-    strict settings) and runs the checks.
+    """Replays one robot and runs the checks.
+
+    The robot is replayed as is, still, and from the :data:`STARTS` under the audited and
+    the strict settings.
 
     Parameters
     ----------

@@ -87,6 +87,7 @@ class ShapeCache:
         self.created = 0
 
     def __len__(self) -> int:
+        """The number of shapes made so far."""
         return len(self._shapes)
 
     def get(self, key: ShapeKey) -> int:
@@ -126,8 +127,11 @@ COLOURS = {"rect": (0.2, 0.4, 0.8, 1.0), "servo_base": (0.9, 0.5, 0.1, 1.0),
 
 
 def _visual(client: int, piece: Piece) -> int:
-    """A visual shape of the piece's boxes coloured by part (grey merged boxes when a
-    piece has more boxes than a compound shape holds)."""
+    """A visual shape of the piece's boxes, coloured by part.
+
+    The boxes are merged, in grey, when a piece has more boxes than a compound shape
+    holds.
+    """
     boxes = piece.local_boxes()
     if len(boxes) <= MAX_LINK_BOXES:
         half = [h.tolist() for _, h, _ in boxes]

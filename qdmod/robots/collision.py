@@ -239,8 +239,11 @@ def _module_pairs(realisation: Realisation, prune: bool = True, merge: bool = Tr
 
 def _can_merge(a: list[int], b: list[int], member: list[int], excluded: np.ndarray,
                reach: np.ndarray) -> bool:
-    """Whether pieces ``a`` and ``b`` (box lists) can be one piece: no other piece would
-    then need its collisions both on (a reachable pair) and off (an excluded pair)."""
+    """Whether pieces ``a`` and ``b`` (box lists) can be one piece.
+
+    They can if no other piece would then need its collisions both on (a reachable pair)
+    and off (an excluded pair).
+    """
     both = a + b
     labels = np.array(member)
     return not set(labels[excluded[both].any(0)]) & set(labels[reach[both].any(0)])
@@ -427,8 +430,11 @@ def reachable_across(joints: Sequence[tuple[Sequence[PlacedBox], Sequence[Placed
 
 def _turned_gaps(ca: np.ndarray, ra: np.ndarray, ha: np.ndarray, cb: np.ndarray,
                  rb: np.ndarray, hb: np.ndarray, angles: np.ndarray) -> np.ndarray:
-    """``(p, k)`` separations of ``p`` box pairs, the second box of pair ``q`` turned
-    about +Z by each of ``angles[q]`` (``(p, k)``)."""
+    """``(p, k)`` separations of ``p`` box pairs, the second box turned ``k`` ways.
+
+    The second box of pair ``q`` is turned about +Z by each of ``angles[q]`` (``angles``
+    is ``(p, k)``).
+    """
     turn = rotation_z(angles)                                          # (p, k, 3, 3)
     moved_c = np.einsum("pkab,pb->pka", turn, cb)                      # (p, k, 3)
     moved_r = np.einsum("pkab,pbc->pkac", turn, rb)                    # (p, k, 3, 3)

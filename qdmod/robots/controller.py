@@ -36,6 +36,7 @@ class WaveController:
     offset: float = 0.0
 
     def __post_init__(self) -> None:
+        """Checks that every parameter is a finite number in :data:`BOUNDS`; stores floats."""
         for name, value in zip(PARAMETERS, astuple(self), strict=True):
             lo, hi = BOUNDS[name]
             if isinstance(value, bool) or not isinstance(

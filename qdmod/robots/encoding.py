@@ -81,8 +81,9 @@ _REQUIRED_NODE_KEYS = ("type", "rotation", "children")
 
 
 class MorphologyError(QdmodError, ValueError):
-    """A morphology, or its JSON document, is malformed or breaks a limit (a
-    :class:`~qdmod.errors.QdmodError` and, as before, a ``ValueError``).
+    """A morphology, or its JSON document, is malformed or breaks a limit.
+
+    A :class:`~qdmod.errors.QdmodError` and, as before, a ``ValueError``.
 
     The message names the problem and, where it applies, the path of faces from the
     root to the module concerned (for example ``"root.front.left: ..."``).

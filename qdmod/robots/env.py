@@ -126,8 +126,11 @@ class ModularRobotEnv(gym.Env):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-        """Builds the robot afresh at the terrain's start; ``options["morphology"]``
-        replaces it. The physics is deterministic: the seed only seeds ``np_random``."""
+        """Builds the robot afresh at the terrain's start.
+
+        ``options["morphology"]`` replaces it. The physics is deterministic: the seed
+        only seeds ``np_random``.
+        """
         super().reset(seed=seed)
         if options and options.get("morphology") is not None:
             self.morphology = _morphology(options["morphology"])

@@ -121,8 +121,9 @@ class Locomotion(Task):
 
     @classmethod
     def paper(cls, strategy: str, terrain: str = "flat", **kwargs: Any) -> Locomotion:
-        """Deprecated (removed in qdmod 0.3): use :func:`qdmod.paper.paper_task`, where
-        the paper's parameters per strategy now live.
+        """Deprecated (removed in qdmod 0.3): use :func:`qdmod.paper.paper_task`.
+
+        The paper's parameters per strategy now live in :mod:`qdmod.paper`.
 
         ``Locomotion.paper(strategy, terrain, **kwargs)`` is
         ``qdmod.paper.paper_task(strategy, "locomotion", terrain=terrain, **kwargs)``
@@ -142,7 +143,7 @@ class Locomotion(Task):
 
     @property
     def world(self) -> World:
-        """This process's World (built on first use, then kept)."""
+        """The World of this process (built on first use, then kept)."""
         if self._world is None:
             self._world = World(self.terrain, physics=self.physics, **self.terrain_params)
         return self._world
@@ -187,8 +188,9 @@ class Locomotion(Task):
 
     def genome_view(self, replay_fps: float = 30.0, terrain_view: float = 2.5,
                     **options: Any) -> RobotView:
-        """The robot walking on its terrain, for the Rerun viewer
-        (:class:`~qdmod.robots.rerun_view.RobotView`; imports Rerun only now).
+        """The robot walking on its terrain, for the Rerun viewer.
+
+        A :class:`~qdmod.robots.rerun_view.RobotView`; Rerun is imported only now.
 
         Parameters
         ----------
@@ -204,8 +206,10 @@ class Locomotion(Task):
         return RobotView(self, replay_fps=replay_fps, terrain_view=terrain_view)
 
     def config(self) -> dict[str, Any]:
-        """Parameters of this task (the representation's are saved separately); the
-        physics as its :meth:`~qdmod.robots.physics.Physics.config` dict."""
+        """Parameters of this task (the representation's are saved separately).
+
+        The physics is given as its :meth:`~qdmod.robots.physics.Physics.config` dict.
+        """
         return {
             "name": self.name,
             "terrain": self.terrain,
@@ -233,11 +237,13 @@ class Locomotion(Task):
         return cls(params.pop("terrain", "flat"), **params)
 
     def __getstate__(self) -> dict[str, Any]:
+        """The state to pickle: all but the World, which each process builds for itself."""
         state = self.__dict__.copy()
         state["_world"] = None  # each process builds its own
         return state
 
     def __setstate__(self, state: dict[str, Any]) -> None:
+        """Restores a pickled task; one pickled by qdmod 0.1 gets its legacy physics."""
         if "physics" not in state:  # pickled by qdmod 0.1: it simulated the legacy way
             timestep = state.pop("timestep", LEGACY_PHYSICS.timestep)
             state["physics"] = Physics.from_config(None, timestep)
@@ -250,6 +256,7 @@ class Locomotion(Task):
             self._world = None
 
     def __repr__(self) -> str:
+        """The task as ``Locomotion(terrain=..., sim_seconds=..., warmup_seconds=...)``."""
         return (f"Locomotion(terrain={self.terrain!r}, sim_seconds={self.sim_seconds}, "
                 f"warmup_seconds={self.warmup_seconds})")
 

@@ -321,6 +321,7 @@ class MorphologyRepresentation(ObjectRepresentation):
         return encoding.body_json(parent) != encoding.body_json(child)
 
     def __repr__(self) -> str:
+        """The representation as its constructor call with the parameters of :meth:`config`."""
         args = ", ".join(f"{k}={v!r}" for k, v in self.config().items() if k != "name")
         return f"{type(self).__name__}({args})"
 

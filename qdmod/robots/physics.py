@@ -77,6 +77,7 @@ class Physics:
     max_penetration: float | None = 0.02
 
     def __post_init__(self) -> None:
+        """Checks every setting and stores the numbers as floats (the iterations as an int)."""
         if not (is_real(self.timestep) and 0 < self.timestep <= 0.1):
             raise ValueError(f"timestep must be a number of seconds in (0, 0.1], "
                              f"got {self.timestep!r}")
@@ -111,12 +112,14 @@ class Physics:
         return 0.1 if self.servo_gain is None else self.servo_gain * self.timestep
 
     def strict(self) -> Physics:
-        """The reference these settings are checked against: the same model with finer
-        numerics. Twice the solver iterations, half the step, a residual threshold a
-        hundred times smaller, and the per-step error reductions converted so that the
-        same fraction of an error is corrected per *second* (two steps of ``e'`` correct
-        what one step of ``e`` did: ``e' = 1 - sqrt(1 - e)``). The servo gain is per
-        second already (qdmod 0.1's per-step gain stays per step)."""
+        """The reference these settings are checked against: the same model with finer numerics.
+
+        Twice the solver iterations, half the step, a residual threshold a hundred times
+        smaller, and the per-step error reductions converted so that the same fraction of
+        an error is corrected per *second* (two steps of ``e'`` correct what one step of
+        ``e`` did: ``e' = 1 - sqrt(1 - e)``). The servo gain is per second already (qdmod
+        0.1's per-step gain stays per step).
+        """
         def half(erp: float) -> float:
             return 1.0 - (1.0 - erp) ** 0.5
 
@@ -145,8 +148,9 @@ class Physics:
     @classmethod
     def from_config(cls, config: dict[str, Any] | None, timestep: float | None = None
                     ) -> Physics:
-        """The settings a run recorded; None (a run of qdmod 0.1) gives
-        :data:`LEGACY_PHYSICS` with that run's ``timestep``.
+        """The settings a run recorded.
+
+        None (a run of qdmod 0.1) gives :data:`LEGACY_PHYSICS` with that run's ``timestep``.
 
         Raises
         ------

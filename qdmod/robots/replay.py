@@ -60,8 +60,11 @@ def render_frames(
     terrain_params: dict[str, float] | None = None,
     physics: Physics | None = None,
 ) -> tuple[list[np.ndarray], SimulationResult]:
-    """Frames of the robot's evaluation at ``fps`` frames per simulated second, under
-    ``physics`` (a run's own settings; the default ones if None)."""
+    """Frames of the robot's evaluation at ``fps`` frames per simulated second.
+
+    The robot is simulated under ``physics`` (a run's own settings; the default ones if
+    None).
+    """
     fps = check_int("fps", fps, 1, 240)
     frames: list[np.ndarray] = []
     with World(terrain, physics=physics, **(terrain_params or {})) as world:
@@ -80,8 +83,11 @@ def robot_picture(morphology: Morphology, terrain: str = "flat", warmup_seconds:
                   width: int = 480, height: int = 360,
                   terrain_params: dict[str, float] | None = None,
                   physics: Physics | None = None) -> np.ndarray:
-    """A still of the robot standing on ``terrain`` once settled (after the warm-up of its
-    evaluation, under ``physics``), as an ``(height, width, 3)`` uint8 image."""
+    """A still of the robot standing on ``terrain`` once settled.
+
+    An ``(height, width, 3)`` uint8 image, taken after the warm-up of the robot's
+    evaluation, under ``physics``.
+    """
     frames: list[np.ndarray] = []
     with World(terrain, physics=physics, **(terrain_params or {})) as world:
         last = max(1, round(warmup_seconds / world.timestep)) - 1

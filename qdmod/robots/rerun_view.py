@@ -1,6 +1,8 @@
-"""The robot task's drawing in the Rerun viewer: the best robot's boxes per link on its
-terrain, and its gait, re-simulated (:meth:`Locomotion.genome_view
-<qdmod.robots.locomotion.Locomotion.genome_view>` returns a :class:`RobotView`).
+"""The robot task's drawing in the Rerun viewer.
+
+The best robot's boxes per link on its terrain, and its gait, re-simulated
+(:meth:`Locomotion.genome_view <qdmod.robots.locomotion.Locomotion.genome_view>` returns
+a :class:`RobotView`).
 
 Entities (under ``robot/``):
 
@@ -120,8 +122,9 @@ def terrain_boxes(terrain: Terrain, view: float = 2.5
 
 
 class RobotView(GenomeView):
-    """The robot task's :class:`~qdmod.task.GenomeView`: the entities of the module
-    docstring, in a 3D view looking at the start.
+    """The robot task's :class:`~qdmod.task.GenomeView`.
+
+    It draws the entities of the module docstring, in a 3D view looking at the start.
 
     Parameters
     ----------
@@ -161,8 +164,10 @@ class RobotView(GenomeView):
 
     def log_genome(self, genome: Morphology, recording: rr.RecordingStream,
                    timelines: dict[str, int]) -> list[str]:
-        """Re-simulates ``genome`` and logs its boxes, gait and trail; returns its body
-        and replay lines for the summary of the best."""
+        """Re-simulates ``genome`` and logs its boxes, gait and trail.
+
+        Returns its body and replay lines for the summary of the best.
+        """
         task = self.task
         every = max(1, round(1.0 / (task.timestep * self.replay_fps)))
         result = task.simulate(genome, record_every=every)

@@ -203,18 +203,22 @@ class World:
             raise RuntimeError("this World is closed")
 
     def __enter__(self) -> World:
+        """The World, closed on leaving a ``with`` block."""
         return self
 
     def __exit__(self, *exc: object) -> None:
+        """Closes the World (:meth:`close`) on leaving a ``with`` block."""
         self.close()
 
     def __del__(self) -> None:
+        """Closes the World when it is garbage-collected."""
         try:
             self.close()
         except Exception:  # interpreter shutdown: pybullet may already be gone
             pass
 
     def __repr__(self) -> str:
+        """The World as ``World(terrain=..., client=...)``."""
         return f"World(terrain={self.terrain!r}, client={self.client})"
 
 

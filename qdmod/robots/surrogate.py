@@ -1,5 +1,7 @@
-"""A cheap stand-in for the robot task, to study the search and the genealogy analysis at
-the paper's budget; never a stand-in for the physics in a reported result.
+"""A cheap stand-in for the robot task, to study the search and the genealogy analysis.
+
+It makes such studies affordable at the paper's budget; it is never a stand-in for the
+physics in a reported result.
 
 :class:`SurrogateLocomotion` has the genome, the operators, the realisation, the
 descriptors and the reachable cells of :class:`~qdmod.robots.locomotion.Locomotion`; only
@@ -143,4 +145,5 @@ class SurrogateLocomotion(Locomotion):
         return {**super().config(), "name": self.name}
 
     def __repr__(self) -> str:
+        """The task as ``SurrogateLocomotion(sim_seconds=...)``."""
         return f"SurrogateLocomotion(sim_seconds={self.sim_seconds})"

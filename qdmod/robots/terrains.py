@@ -76,6 +76,7 @@ class Terrain:
     kind = "terrain"
 
     def __post_init__(self) -> None:
+        """Checks that every dimension is a finite, non-negative number."""
         for f in fields(self):
             value = getattr(self, f.name)
             if isinstance(value, bool) or not isinstance(value, int | float):
@@ -192,6 +193,7 @@ class WallTerrain(Terrain):
     kind = "wall"
 
     def __post_init__(self) -> None:
+        """Checks the dimensions, and that platform, ditch and wall fit in order in the extent."""
         super().__post_init__()
         outer_ditch = self.platform_half_size + self.ditch_width
         if not (0 < self.platform_half_size < outer_ditch <= self.wall_distance
@@ -238,6 +240,7 @@ class RippleTerrain(Terrain):
     kind = "ripple"
 
     def __post_init__(self) -> None:
+        """Checks the dimensions: rings of positive size, apart, and all within the extent."""
         object.__setattr__(self, "rings", check_int("terrain 'ripple': rings", self.rings, 1))
         super().__post_init__()
         if (self.first_radius <= self.thickness or self.spacing <= self.thickness
@@ -289,8 +292,11 @@ class RippleTerrain(Terrain):
         return [box for ring in range(int(self.rings)) for box in self._ring(ring)]
 
     def body_groups(self) -> list[list[StaticBox]]:
-        """Each ring in its arcs (see :meth:`arcs`); the first arc of every ring spans
-        -45 to 45 degrees, so no arc's bounding box covers the start."""
+        """Each ring in its arcs (see :meth:`arcs`).
+
+        The first arc of every ring spans -45 to 45 degrees, so no arc's bounding box
+        covers the start.
+        """
         groups = []
         for ring in range(int(self.rings)):
             boxes = self._ring(ring)

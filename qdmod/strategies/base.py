@@ -49,8 +49,10 @@ class Strategy(ABC):
         self.init_size = init_size
 
     def _validate(self) -> None:
-        """Checks the parameters; called by :meth:`setup`, raises ``TypeError`` (a wrong
-        type) or ``ValueError`` (a wrong value)."""
+        """Checks the parameters; called by :meth:`setup`.
+
+        Raises ``TypeError`` (a wrong type) or ``ValueError`` (a wrong value).
+        """
         for name in ("batch_size", "init_size"):
             check_int(name, getattr(self, name), 1)
 
@@ -84,8 +86,10 @@ class Strategy(ABC):
         """The current population (the archive's elites for archive-based strategies)."""
 
     def seed_population(self, genomes: np.ndarray) -> None:
-        """Starts the run from ``genomes`` instead of random ones, e.g. to continue a
-        finished population on a new terrain (the paper's transfer runs).
+        """Starts the run from ``genomes`` instead of random ones.
+
+        For example, to continue a finished population on a new terrain (the paper's
+        transfer runs).
 
         The first batch takes ``init_size`` genomes from ``genomes`` in order, cycling
         when there are fewer (so put the best first); they have no parents in the new
@@ -122,6 +126,7 @@ class Strategy(ABC):
         return {k: v for k, v in vars(self).items() if not k.startswith("_")}
 
     def __repr__(self) -> str:
+        """The strategy as its constructor call with the parameters of :meth:`params`."""
         args = ", ".join(f"{k}={v!r}" for k, v in self.params().items())
         return f"{type(self).__name__}({args})"
 

@@ -214,7 +214,7 @@ class CuriosityEmitter(EmitterBase):
         return Individuals.offspring(genomes, self._pending.ids, operators)
 
     def ask(self) -> np.ndarray:
-        """pyribs' ask: the genomes of the next batch (as :meth:`ask_offspring` makes them).
+        """The pyribs ask: the genomes of the next batch (as :meth:`ask_offspring` makes them).
 
         Returns
         -------
@@ -231,7 +231,7 @@ class CuriosityEmitter(EmitterBase):
         add_info: dict[str, np.ndarray],
         **fields: ArrayLike,
     ) -> None:
-        """pyribs' tell: updates curiosity from the outcome of the last asked batch.
+        """The pyribs tell: updates curiosity from the outcome of the last asked batch.
 
         Call it after the batch was added to the archive, row for row, as
         ``Scheduler.tell`` does. New elites start at 0; each parent that is still an

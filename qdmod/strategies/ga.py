@@ -164,8 +164,10 @@ class GA(PopulationStrategy):
         self._pending: Individuals | None = None
 
     def _validate(self) -> None:
-        """Checks every parameter, raising ``TypeError`` (a wrong type) or ``ValueError``
-        (a wrong value) naming the bad one."""
+        """Checks every parameter, raising an error that names the bad one.
+
+        The error is a ``TypeError`` (a wrong type) or a ``ValueError`` (a wrong value).
+        """
         super()._validate()
         check_int("tournament_size", self.tournament_size, 1)
         check_int("elitism", self.elitism, 0)

@@ -1,5 +1,7 @@
-"""Tasks by name: the registry (:func:`make`, :func:`register_task`, :func:`from_config`)
-and the reference tasks, cheap vectorised benchmarks for testing and comparing strategies.
+"""Tasks by name: the registry and the reference tasks.
+
+The registry is :func:`make`, :func:`register_task` and :func:`from_config`; the
+reference tasks are cheap vectorised benchmarks for testing and comparing strategies.
 
 Built in: ``sphere`` (:class:`Sphere`), ``arm`` (:class:`Arm`), ``locomotion``
 (:class:`qdmod.robots.Locomotion`) and ``surrogate-locomotion``, alias ``surrogate``

@@ -93,4 +93,5 @@ class Arm(Task):
                 "sigma": self.sigma}
 
     def __repr__(self) -> str:
+        """The task as ``Arm(dof=..., resolution=..., sigma=...)``."""
         return f"Arm(dof={self.dof}, resolution={self.resolution}, sigma={self.sigma})"

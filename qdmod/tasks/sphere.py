@@ -103,4 +103,5 @@ class Sphere(Task):
                 "sigma": self.sigma}
 
     def __repr__(self) -> str:
+        """The task as ``Sphere(dim=..., resolution=..., sigma=...)``."""
         return f"Sphere(dim={self.dim}, resolution={self.resolution}, sigma={self.sigma})"

@@ -59,6 +59,7 @@ class FitnessRange:
     source: str = "given"
 
     def __post_init__(self) -> None:
+        """Checks that ``low`` and ``high`` are finite and ``low < high``."""
         if not (np.isfinite(self.low) and np.isfinite(self.high) and self.low < self.high):
             raise ValueError(f"fitness range needs finite low < high, got "
                              f"({self.low}, {self.high})")

@@ -334,9 +334,11 @@ class RerunLogger(Callback):
         self._reset()
 
     def __enter__(self) -> RerunLogger:
+        """The logger, closed on leaving a ``with`` block."""
         return self
 
     def __exit__(self, *exc: object) -> None:
+        """Closes the logger (:meth:`close`) on leaving a ``with`` block."""
         self.close()
 
     # -- callback hooks ----------------------------------------------------------------
