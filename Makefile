@@ -4,7 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: setup run test lint docs bench clean
+.PHONY: setup run test lint typecheck docs bench clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -24,6 +24,9 @@ test: $(STAMP)  ## the test suite
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
+
+typecheck: $(STAMP)  ## mypy over qdmod/ (settings in pyproject.toml)
+	$(BIN)/mypy
 
 docs: $(STAMP)  ## the documentation site, warnings as errors (HTML in build/site/)
 	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict

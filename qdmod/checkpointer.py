@@ -53,7 +53,7 @@ class Checkpointer(Callback):
     @staticmethod
     def check_state(state: dict[str, Any]) -> None:
         """Raises ``ValueError`` unless ``state`` holds a period that is an int >= 1."""
-        every = state.get("every")
+        every: Any = state.get("every")
         if not is_integer(every) or every < 1:
             raise ValueError(f"its 'checkpoint_every' must be >= 1, got {every!r}")
 

@@ -7,7 +7,7 @@ import sys
 import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import TYPE_CHECKING, Any, NoReturn
 
 import qdmod
 from qdmod.errors import MissingDependencyError, QdmodError
@@ -17,6 +17,9 @@ from qdmod.paper.task_params import paper_task_params
 from qdmod.strategies.registry import available_strategies
 from qdmod.task import Task
 from qdmod.tasks import available_tasks, task_spec
+
+if TYPE_CHECKING:  # imported only when --rerun asks for it (rerun-sdk is optional)
+    from qdmod.viewer import RerunLogger
 
 #: ``qdmod run`` options that set task parameters: option (its ``dest``) -> the
 #: parameter names it may set; it sets the first one the task takes (``--dim`` is the
@@ -237,7 +240,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _rerun_logger(args: argparse.Namespace) -> qdmod.Callback | None:
+def _rerun_logger(args: argparse.Namespace) -> RerunLogger | None:
     """The RerunLogger that the --rerun flags ask for, or None."""
     if not (args.rerun or args.rerun_save or args.rerun_connect):
         return None
@@ -258,7 +261,7 @@ def _run(args: argparse.Namespace) -> int:
             client.close()
 
 
-def _optimise(args: argparse.Namespace, task: Task, logger: qdmod.Callback | None,
+def _optimise(args: argparse.Namespace, task: Task, logger: RerunLogger | None,
               client: Any) -> int:
     """Runs, saves and summarises one ``qdmod run`` (``client``: a Dask client or None)."""
     params = {
@@ -331,7 +334,12 @@ def _replay(args: argparse.Namespace) -> int:
             raise ValueError(f"{args.source} has no lineage.sqlite to take the genome from")
         ident = args.id
         if ident is None:
-            ident = int(run.population.loc[run.population["fitness"].idxmax(), "id"])
+            population = run.population
+            if population is None:
+                raise ValueError(f"{args.source} has no population.csv to take the best "
+                                 "robot from: give --id")
+            # pandas-stubs type idxmax() as Hashable, which .loc does not take
+            ident = int(population.loc[population["fitness"].idxmax(), "id"])  # type: ignore[index, call-overload]
         try:
             genome_text = run.lineage.individual(ident, genomes=True)["genome"]
         except KeyError:

@@ -4,15 +4,18 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
+from numpy.typing import DTypeLike
 from ribs.archives import GridArchive
+from ribs.typing import FieldDesc
 
 from qdmod.checks import check_int
 from qdmod.individuals import Individuals
 
 #: Extra per-elite fields every qdmod archive stores beside the solution.
-ARCHIVE_FIELDS: dict[str, tuple[tuple[int, ...], type]] = {
+ARCHIVE_FIELDS: FieldDesc = {
     "id": ((), np.int64),
     "parents": ((2,), np.int64),
     "birth": ((), np.int64),
@@ -25,6 +28,7 @@ def archive_fields(batch: Individuals) -> dict[str, np.ndarray]:
 
     ``archive.add(batch.genomes, batch.fitness, batch.descriptors, **archive_fields(batch))``
     """
+    assert batch.ids is not None and batch.births is not None  # an evaluated batch has them
     return {
         "id": batch.ids,
         "parents": batch.parents,
@@ -89,7 +93,7 @@ class DescriptorSpace:
         lower: float,
         upper: float,
         resolution: int,
-        **kwargs: object,
+        **kwargs: Any,
     ) -> DescriptorSpace:
         """The same bounds and resolution on every descriptor."""
         d = len(names)
@@ -113,7 +117,7 @@ class DescriptorSpace:
     def make_archive(
         self,
         solution_dim: int | tuple[int, ...],
-        solution_dtype: object,
+        solution_dtype: DTypeLike,
         seed: int | None = None,
     ) -> GridArchive:
         """A new, empty ``ribs.archives.GridArchive`` over this space.

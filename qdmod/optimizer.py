@@ -7,7 +7,7 @@ import warnings
 from collections.abc import Iterable, Sequence
 from concurrent.futures import Executor
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import pandas as pd
@@ -145,7 +145,8 @@ class Optimizer:
         seed_sequence = np.random.SeedSequence(seed)
         self.state = RunState(
             strategy=made, task=task,
-            seed=int(seed_sequence.entropy),  # type: ignore[arg-type]
+            # A SeedSequence made from an int or None has an int entropy.
+            seed=int(cast(int, seed_sequence.entropy)),
             seed_sequence=seed_sequence,
             initial_genomes=0 if seeds is None else len(seeds),
         )
@@ -182,7 +183,7 @@ class Optimizer:
             raise ValueError("a Checkpointer needs a run_dir to write checkpoints to")
         own: list[Callback] = []
         if lineage is not False and not recorders:
-            path = None if lineage is True else Path(lineage)  # type: ignore[arg-type]
+            path = None if lineage is True else Path(lineage)
             own.append(LineageRecorder(path, genomes=lineage_genomes))
         if checkpoint_every is not None:
             own.append(Checkpointer(checkpoint_every))
@@ -322,13 +323,15 @@ class Optimizer:
 
     def _record(self, batch: Individuals) -> dict[str, Any]:
         ok = batch.ok
+        fitness = batch.fitness
+        assert fitness is not None  # _tell has just filled it in
         row: dict[str, Any] = {
             "batch": self.state.batches,
             "evaluations": self.state.evaluations,
             **archive_metrics(self.strategy.archive, self.task.descriptor_space),
             "batch_size": len(batch),
             "batch_failed": int(len(batch) - ok.sum()),
-            "batch_best_fitness": float(batch.fitness[ok].max()) if ok.any() else np.nan,
+            "batch_best_fitness": float(fitness[ok].max()) if ok.any() else np.nan,
             "elapsed_s": time.perf_counter() - self._started,
         }
         self.state.metrics.append(row)
@@ -371,7 +374,7 @@ class Optimizer:
     def _fit_initial_population(self, budget: int) -> None:
         """Makes the initial population fit a first budget smaller than it (see
         :meth:`run`)."""
-        init = getattr(self.strategy, "init_size", None)
+        init: Any = getattr(self.strategy, "init_size", None)
         if self.evaluations or self._pending is not None or not is_integer(init) \
                 or init <= budget or self._strategy_seed is None:
             return
@@ -384,8 +387,9 @@ class Optimizer:
                       f"population of {init}: the initial population is {budget}",
                       UserWarning, stacklevel=3)
         self.strategy.init_size = budget
-        if getattr(self.strategy, "elitism", 0) > budget:
-            self.strategy.elitism = budget
+        strategy: Any = self.strategy  # elitism is an attribute of some strategies only
+        if getattr(strategy, "elitism", 0) > budget:
+            strategy.elitism = budget
         self.strategy.setup(self.task, _fresh_copy(self._strategy_seed))
 
     # -- checkpoints ---------------------------------------------------------------
@@ -402,7 +406,8 @@ class Optimizer:
         state.elapsed = time.perf_counter() - self._started if state.next_id else 0.0
         state.callbacks = {
             key: callback.state(self.run_dir) for callback in self.callbacks
-            if (key := getattr(callback, "state_key", None)) in RESUMABLE_CALLBACKS
+            if isinstance(callback, LineageRecorder | Checkpointer)
+            and (key := callback.state_key) in RESUMABLE_CALLBACKS
         }
         return write_checkpoint(path, state.to_dict())
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 from collections import Counter
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Literal, cast
 
 import numpy as np
 import pandas as pd
@@ -87,7 +88,7 @@ def _band(ax: Axes, x: np.ndarray, values: np.ndarray, style: Mapping[str, str])
     ax.fill_between(x, ci.low, ci.high, color=style["color"], alpha=0.25, lw=0)
 
 
-def _scientific(ax: Axes, axis: str = "both") -> None:
+def _scientific(ax: Axes, axis: Literal["both", "x", "y"] = "both") -> None:
     """Scientific tick labels for very small or large values (no overlapping digits)."""
     ax.ticklabel_format(axis=axis, style="sci", scilimits=(-3, 4), useMathText=True)
 
@@ -297,7 +298,8 @@ def _reachable_2d(space: DescriptorSpace) -> np.ndarray | None:
         return None
     mask = space.reachable
     if space.dim > 2:
-        mask = mask.any(axis=tuple(range(2, space.dim)))
+        # reduced over the axes past the first two: still an array
+        mask = cast(np.ndarray, mask.any(axis=tuple(range(2, space.dim))))
     return mask.reshape(_grid_shape(space))
 
 
@@ -528,8 +530,8 @@ def _draw_tree(ax: Axes, graph: AncestryGraph, pos: Mapping[int, tuple[float, fl
     ax.scatter(xy[:, 0], xy[:, 1], s=size, c=colours, edgecolors="black", linewidths=0.6,
                zorder=2)
     root = ids.index(graph.root)
-    ax.scatter(*xy[root], s=size * 1.9, facecolors="none", edgecolors="black", linewidths=1.6,
-               zorder=2)
+    ax.scatter(xy[root, 0], xy[root, 1], s=size * 1.9, facecolors="none", edgecolors="black",
+               linewidths=1.6, zorder=2)
     fontsize = float(np.clip(radius * 0.8, 4.5, 8))
     for (x, y), generation, f in zip(xy, graph.nodes["batch"].tolist(), fitness, strict=True):
         shade = cmap(norm(f)) if np.isfinite(f) else (0.8, 0.8, 0.8, 1.0)
@@ -581,7 +583,7 @@ def _zoom_box(cells: np.ndarray, space: DescriptorSpace) -> tuple[float, float, 
         a, b = centres[:, axis].min(), centres[:, axis].max()
         pad = max(3.5 * width, 0.2 * (b - a))
         box += [max(lo, a - pad), min(hi, b + pad)]
-    return tuple(box)  # type: ignore[return-value]
+    return tuple(box)
 
 
 def _draw_projection(ax: Axes, graph: AncestryGraph, space: DescriptorSpace,
@@ -598,7 +600,8 @@ def _draw_projection(ax: Axes, graph: AncestryGraph, space: DescriptorSpace,
     coords = np.unravel_index(nodes["cell"].to_numpy(np.int64), space.resolution)
     best = pd.DataFrame({"x": coords[0], "y": coords[1] if space.dim > 1 else 0,
                          "f": nodes["fitness"].to_numpy(np.float64)}).groupby(["x", "y"])["f"]
-    for (i, j), f in best.max().items():
+    maxima = best.max()
+    for (i, j), f in zip(maxima.index, maxima, strict=True):
         values[i, j] = f
     _draw_grid(ax, values, space, cmap, norm)
     cell = dict(zip(graph.nodes["id"].tolist(), graph.nodes["cell"].tolist(), strict=True))
@@ -606,7 +609,8 @@ def _draw_projection(ax: Axes, graph: AncestryGraph, space: DescriptorSpace,
              zip(graph.edges["parent"], graph.edges["child"], graph.edges["changed"],
                  strict=True) if cell[int(p)] != cell[int(c)] and min(cell[int(p)],
                                                                      cell[int(c)]) >= 0}
-    halo = [patheffects.withStroke(linewidth=3, foreground="white")]
+    halo: list[patheffects.AbstractPathEffect] = [
+        patheffects.withStroke(linewidth=3, foreground="white")]
     for a, b in sorted(moves):
         start, end = _cell_centres(np.array([a, b]), space)
         arrow = FancyArrowPatch(tuple(start), tuple(end), arrowstyle="-|>", mutation_scale=10,

@@ -16,6 +16,7 @@ note, for runs that lack them.
 from __future__ import annotations
 
 import argparse
+import functools
 import re
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
@@ -233,7 +234,7 @@ def _performance_section(groups: RunGroups, report: _Report, grids: bool,
         ("count", "niches_runs", "Number of runs that filled each niche."),
     ):
         report.figure(name, caption,
-                      lambda s=statistic: figures.niche_heatmaps(groups, s, space))
+                      functools.partial(figures.niche_heatmaps, groups, statistic, space))
 
 
 def _lineage_groups(groups: RunGroups, report: _Report) -> RunGroups:
@@ -296,7 +297,7 @@ def _lineage_section(groups: RunGroups, report: _Report, evaluations: Sequence[i
         report.figure(f"ancestry_tree_{_safe_name(strategy)}",
                       f"{strategy}: ancestry of the best individual of run {best.name}'s "
                       "final population, and its projection into the repertoire.",
-                      lambda r=best: figures.ancestry_tree(r, space=space))
+                      functools.partial(figures.ancestry_tree, best, space=space))
 
 
 def analyse(

@@ -82,7 +82,7 @@ class Run:
         """
         if self._task is None:
             params = dict(self.config.get("task") or {})
-            name = params.get("name")
+            name: Any = params.get("name")  # any JSON value: task_spec refuses a non-str
             try:
                 task_spec(name)
             except (TypeError, ValueError):
@@ -485,7 +485,8 @@ def ancestry_graph(
         final = store.final_population()
         if not len(final) or final["fitness"].isna().all():
             raise ValueError(f"run {run.path} has no evaluated final population")
-        individual = int(final.loc[final["fitness"].idxmax(), "id"])
+        # pandas-stubs type idxmax() as Hashable, which .loc does not take
+        individual = int(final.loc[final["fitness"].idxmax(), "id"])  # type: ignore[index, call-overload]
     frame = store.individuals(genomes=True).set_index("id", drop=False)
     if int(individual) not in frame.index:
         raise KeyError(f"individual {individual} is not in {store.path}")

@@ -137,7 +137,9 @@ class LineageRecorder(Callback):
         strategy = optimizer.strategy
         changes = strategy.membership_changes()
         if changes is None:
-            current = np.sort(strategy.population().ids)
+            ids = strategy.population().ids
+            assert ids is not None  # the population holds told rows, which have ids
+            current = np.sort(ids)
             entered = np.setdiff1d(current, self._previous_ids, assume_unique=True)
             left = np.setdiff1d(self._previous_ids, current, assume_unique=True)
             self._previous_ids = current

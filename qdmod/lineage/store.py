@@ -254,6 +254,10 @@ class LineageStore:
         self._check_writable()
         if membership not in EVENTS:
             raise ValueError(f"membership must be one of {sorted(EVENTS)}, got {membership!r}")
+        # an evaluated batch has every column
+        assert batch.ids is not None and batch.births is not None
+        assert batch.fitness is not None and batch.descriptors is not None
+        assert batch.status is not None and batch.errors is not None
         errors = {
             str(i): str(batch.errors[i])
             for i in np.flatnonzero(batch.status != "ok").tolist()

@@ -69,7 +69,7 @@ def sweep_grid(frame: pd.DataFrame, strategies: Sequence[str],
     image = None
     for ax, strategy in zip(axes, strategies, strict=True):
         grid = np.full((len(s_values), len(p_values)), np.nan)
-        for (name, p, s), value in means.items():
+        for (name, p, s), value in zip(means.index, means, strict=True):
             if name == strategy:
                 grid[np.searchsorted(s_values, s), np.searchsorted(p_values, p)] = value
         image = ax.imshow(grid, origin="lower", cmap="viridis", vmin=low,

@@ -77,7 +77,8 @@ def _p_text(tests: pd.DataFrame) -> str:
 def _powered(tests: pd.DataFrame, pairs: pd.DataFrame) -> bool:
     """Whether every test in ``pairs`` could reach significance among all ``tests``."""
     m = int(tests["p"].notna().sum())
-    return all(smallest_p(int(r.n_a), int(r.n_b), m) < ALPHA for r in pairs.itertuples())
+    return all(smallest_p(int(n_a), int(n_b), m) < ALPHA
+               for n_a, n_b in zip(pairs["n_a"], pairs["n_b"], strict=True))
 
 
 def best_of(claim: str, frame: pd.DataFrame, column: str, winner: str,

@@ -68,7 +68,7 @@ def _ancestry_means(directory: Path, spec: RunSpec) -> dict[str, float]:
     finally:
         store.close()
     means = per_member.drop(columns=["id", "fitness"]).mean(numeric_only=True)
-    return {name: float(value) for name, value in means.items()}
+    return {str(name): float(value) for name, value in means.items()}
 
 
 def run_table(root: str | Path, specs: Sequence[RunSpec]) -> pd.DataFrame:
@@ -336,7 +336,9 @@ def _sweep(table: pd.DataFrame, out: Path, formats: Sequence[str]
              .agg(["mean", "count"]).reset_index()
              .rename(columns={"mean": "mean best fitness (m)", "count": "runs"}))
     models = sweep_models(sweep)
-    best = {r.strategy: (r.best_p_morph, r.best_sigma) for r in models.itertuples()}
+    best = {strategy: (p_morph, sigma) for strategy, p_morph, sigma
+            in zip(models["strategy"], models["best_p_morph"], models["best_sigma"],
+                   strict=True)}
     lines += [markdown_table(means), "",
               "Linear model per strategy over the grid (R² is left out when the model "
               "has as many coefficients as runs); the circled cell is its best "

@@ -46,6 +46,7 @@ class GaussianVector(Representation):
         self.lower = None if lower is None else np.broadcast_to(lower, (self.dim,)).copy()
         self.upper = None if upper is None else np.broadcast_to(upper, (self.dim,)).copy()
 
+    # read-only, derived from dim, over the base class's plain attribute
     @property
     def solution_dim(self) -> int:  # type: ignore[override]
         """Genome length, as the archive's ``solution_dim``."""

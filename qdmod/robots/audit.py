@@ -48,6 +48,7 @@ from qdmod.robots.morphology import Module, Morphology
 from qdmod.robots.physics import Physics
 from qdmod.robots.separation import separation
 from qdmod.robots.simulation import STATUS_OK, Robot, SimulationResult, World, simulate
+from qdmod.robots.terrains import make_terrain
 
 #: Largest root displacement (m) of a robot with all amplitudes 0 over
 #: :data:`STILL_SECONDS` once it has settled.
@@ -118,11 +119,11 @@ class PenetrationProbe:
     def __init__(self, realisation: Realisation) -> None:
         groups = realisation.links
         boxes, group_of = [], []
-        for group in groups:
-            inv = group.frame.inverse()
-            for box in group.boxes:
+        for link in groups:
+            inv = link.frame.inverse()
+            for box in link.boxes:
                 boxes.append((inv.compose(box.frame), box))
-                group_of.append(group.index)
+                group_of.append(link.index)
         parent = {m.index: m.parent for m in realisation.modules}
         module = np.array([b.module for _, b in boxes], dtype=int)
         group = np.array(group_of, dtype=int)
@@ -316,7 +317,8 @@ def audit_robot(morphology: Morphology, physics: Physics, terrain: str = "flat",
 
     def world(settings: Physics) -> World:
         if settings not in worlds:
-            worlds[settings] = World(terrain, physics=settings, **(terrain_params or {}))
+            worlds[settings] = World(make_terrain(terrain, **(terrain_params or {})),
+                                     physics=settings)
         return worlds[settings]
 
     try:
@@ -409,6 +411,7 @@ def run_robots(run_dir: str | Path, top: int = 10, ids: Sequence[int] | None = N
                 if ident in known:
                     rows.append(table[table["id"] == ident].iloc[0].to_dict())
                     continue
+                assert run.lineage is not None  # else the extra ids raised above
                 try:
                     record = run.lineage.individual(ident, genomes=True)
                 except KeyError:

@@ -36,6 +36,7 @@ Physics of a built robot
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
@@ -210,7 +211,9 @@ def build(client: int, realisation: Realisation, offset: np.ndarray, cache: Shap
     vis = [_visual(client, piece) if visuals else -1 for piece in pieces]
     base_mass, base_com, base_q, _ = inertials[0]
     world = Frame.translation(offset).compose(pieces[0].frame)
-    relative = [pieces[q.parent].frame.inverse().compose(q.frame) for q in pieces[1:]]
+    # every piece past the base has a parent
+    relative = [pieces[cast(int, q.parent)].frame.inverse().compose(q.frame)
+                for q in pieces[1:]]
     body = p.createMultiBody(
         baseMass=base_mass,
         baseCollisionShapeIndex=shapes[0],

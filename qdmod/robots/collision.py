@@ -39,6 +39,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from itertools import combinations
+from typing import cast
 
 import numpy as np
 
@@ -215,8 +216,8 @@ def _module_pairs(realisation: Realisation, prune: bool = True, merge: bool = Tr
         base = position[id(m.boxes[0])]
         touching = [m.boxes[1]] + [c.boxes[0] for c in modules if c.parent == m.index]
         for box in touching:
-            k = position[id(box)]
-            excluded[base, k] = excluded[k, base] = True
+            other = position[id(box)]
+            excluded[base, other] = excluded[other, base] = True
     excluded &= reach
     reach &= ~excluded
     # Pieces: start from one box each, merge greedily within each rigid group while no
@@ -225,7 +226,7 @@ def _module_pairs(realisation: Realisation, prune: bool = True, merge: bool = Tr
     pieces_of = {k: [k] for k in range(n)}
     for g in groups:
         labels: list[int] = []
-        for k in np.flatnonzero(group == g.index):
+        for k in np.flatnonzero(group == g.index).tolist():
             for label in labels if merge else ():
                 if _can_merge(pieces_of[label], [k], member, excluded, reach):
                     pieces_of[label].append(k)
@@ -410,7 +411,7 @@ def reachable_across(joints: Sequence[tuple[Sequence[PlacedBox], Sequence[Placed
     # angles that left them undecided: everywhere else they are already known apart.
     coarse = np.arange(-limit, limit + COARSE_STEP / 2, COARSE_STEP)
     gap = _turned_gaps(ca, ra, ha, cb, rb, hb, np.broadcast_to(coarse, (len(i), len(coarse))))
-    hit = (gap <= margin).any(-1)
+    hit = cast(np.ndarray, (gap <= margin).any(-1))  # (pairs,): reduced over the angles
     close = (gap <= (margin + far_b * COARSE_STEP)[:, None]) & ~hit[:, None]
     pair, sample = np.nonzero(close)
     if len(pair):

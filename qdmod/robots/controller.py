@@ -66,7 +66,7 @@ class WaveController:
         return np.clip(raw, -JOINT_LIMIT, JOINT_LIMIT)
 
 
-def targets(parameters: np.ndarray, t: float) -> np.ndarray:
+def targets(parameters: np.ndarray, t: float | np.ndarray) -> np.ndarray:
     """Joint targets of many controllers at once.
 
     Parameters

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import json
-from typing import Any, ClassVar
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -22,6 +22,7 @@ from qdmod.robots.morphology import MAX_MODULES, Morphology
 from qdmod.robots.physics import Physics
 from qdmod.robots.registration import ENV_ID
 from qdmod.robots.simulation import Robot, World, instability
+from qdmod.robots.terrains import make_terrain
 
 __all__ = ["ENV_ID", "ModularRobotEnv"]
 
@@ -79,7 +80,8 @@ class ModularRobotEnv(gym.Env):
         Simulator settings (:data:`~qdmod.robots.physics.DEFAULT_PHYSICS` by default).
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 30}
+    # an instance attribute in gymnasium's Env: __init__ sets this env's own render_fps
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 30}  # noqa: RUF012
 
     def __init__(
         self,
@@ -101,7 +103,7 @@ class ModularRobotEnv(gym.Env):
         self.width, self.height = check_int("width", width, 1), check_int("height", height, 1)
         self.morphology = two_servo_walker() if morphology is None else _morphology(morphology)
         self.render_mode = render_mode
-        self.world = World(terrain, physics=physics, **(terrain_params or {}))
+        self.world = World(make_terrain(terrain, **(terrain_params or {})), physics=physics)
         self.metadata = {**self.metadata,
                          "render_fps": round(1.0 / (self.world.timestep * frame_skip))}
         n = self.max_joints

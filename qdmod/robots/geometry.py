@@ -38,8 +38,10 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from qdmod.robots.modules import (
     FACES,
@@ -89,7 +91,7 @@ class Frame:
         return cls(np.eye(3), np.zeros(3))
 
     @classmethod
-    def translation(cls, offset: Sequence[float]) -> Frame:
+    def translation(cls, offset: ArrayLike) -> Frame:
         """A pure translation by ``offset`` ``(3,)``."""
         return cls(np.eye(3), np.asarray(offset, dtype=float))
 
@@ -260,7 +262,8 @@ class Realisation:
     @property
     def joints(self) -> tuple[PlacedModule, ...]:
         """The realised servos, in joint order (:meth:`Morphology.walk` order)."""
-        return tuple(self.modules[link.servo] for link in self.links[1:])
+        # every link past the base is moved by a servo
+        return tuple(self.modules[cast(int, link.servo)] for link in self.links[1:])
 
     @property
     def controllers(self) -> np.ndarray:
@@ -511,8 +514,11 @@ def realise(morphology: Morphology, max_modules: int = MAX_MODULES,
             if face not in free_face_names(pm.kind, pm.parent is None):
                 raise ValueError(f"a {pm.kind} module has no free face {face!r} "
                                  f"(faces: {free_face_names(pm.kind, pm.parent is None)})")
-            part_frame = pm.joint_frame if pm.kind == SERVO else pm.frame
-            link = pm.moving_link if pm.kind == SERVO else pm.link
+            if pm.kind == SERVO:
+                assert pm.joint_frame is not None and pm.moving_link is not None  # a servo's
+                part_frame, link = pm.joint_frame, pm.moving_link
+            else:
+                part_frame, link = pm.frame, pm.link
             frame = child_frame(part_frame, face, pm.kind, module.rotation)
         index = len(placed)
         boxes, joint_frame = module_boxes(module.kind, frame, index)

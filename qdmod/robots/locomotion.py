@@ -73,6 +73,7 @@ class Locomotion(Task):
     """
 
     name = "locomotion"
+    representation: MorphologyRepresentation
 
     def __init__(
         self,
@@ -144,7 +145,8 @@ class Locomotion(Task):
     def world(self) -> World:
         """This process's World (built on first use, then kept)."""
         if self._world is None:
-            self._world = World(self.terrain, physics=self.physics, **self.terrain_params)
+            self._world = World(make_terrain(self.terrain, **self.terrain_params),
+                                physics=self.physics)
         return self._world
 
     def simulate(self, genome: Morphology, record_every: int | None = None) -> SimulationResult:
@@ -281,6 +283,6 @@ def evaluate(
     physics = DEFAULT_PHYSICS if physics is None else physics
     key = (json.dumps([terrain, sorted(terrain_params.items())]), physics)
     if key not in _WORLDS:
-        _WORLDS[key] = World(terrain, physics=physics, **terrain_params)
+        _WORLDS[key] = World(make_terrain(terrain, **terrain_params), physics=physics)
     return simulate(_WORLDS[key], morphology, sim_seconds, warmup_seconds,
                     record_every=record_every)

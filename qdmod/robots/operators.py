@@ -41,12 +41,11 @@ Edge-case rules
 from __future__ import annotations
 
 import json
-from numbers import Real
 from typing import Any
 
 import numpy as np
 
-from qdmod.checks import check_int, check_non_negative
+from qdmod.checks import check_int, check_non_negative, is_real
 from qdmod.representation import ObjectRepresentation
 from qdmod.robots import encoding
 from qdmod.robots.controller import LOWER, UPPER, WaveController
@@ -91,7 +90,7 @@ def bounce_back(values: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.
 
 
 def _check_probability(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, Real) or not 0 <= value <= 1:
+    if not is_real(value) or not 0 <= value <= 1:
         raise ValueError(f"{name} must be a probability in [0, 1], got {value!r}")
     return float(value)
 
@@ -373,6 +372,7 @@ class MorphologyRepresentation(ObjectRepresentation):
         """Gaussian noise scaled by each parameter's range, bounced back into the bounds."""
         scale = self.sigma * (UPPER - LOWER)
         for servo in m.servos():
+            assert servo.controller is not None  # the parent is valid: its servos have one
             values = servo.controller.as_array() + rng.normal(0.0, scale)
             servo.controller = WaveController.from_array(bounce_back(values, LOWER, UPPER))
 

@@ -22,6 +22,7 @@ with optional_import("PIL", extra="robots", purpose="the robot replay (qdmod rep
 from qdmod.robots.morphology import Morphology
 from qdmod.robots.physics import Physics
 from qdmod.robots.simulation import Robot, SimulationResult, World, simulate
+from qdmod.robots.terrains import make_terrain
 
 
 def camera_frame(robot: Robot, width: int = 480, height: int = 360,
@@ -44,7 +45,7 @@ def terrain_picture(terrain: str = "flat", width: int = 800, height: int = 500,
     """An overview of a terrain with the two-servo walker at the start, as a uint8 image."""
     from qdmod.robots.examples import two_servo_walker
 
-    with World(terrain, **(terrain_params or {})) as world:
+    with World(make_terrain(terrain, **(terrain_params or {}))) as world:
         robot = world.add(two_servo_walker(), visuals=True)
         return camera_frame(robot, width, height, distance=distance, yaw=30.0, pitch=pitch)
 
@@ -64,7 +65,7 @@ def render_frames(
     ``physics`` (a run's own settings; the default ones if None)."""
     fps = check_int("fps", fps, 1, 240)
     frames: list[np.ndarray] = []
-    with World(terrain, physics=physics, **(terrain_params or {})) as world:
+    with World(make_terrain(terrain, **(terrain_params or {})), physics=physics) as world:
         every = max(1, round(1.0 / (world.timestep * fps)))
 
         def grab(robot: Robot, k: int) -> None:
@@ -83,7 +84,7 @@ def robot_picture(morphology: Morphology, terrain: str = "flat", warmup_seconds:
     """A still of the robot standing on ``terrain`` once settled (after the warm-up of its
     evaluation, under ``physics``), as an ``(height, width, 3)`` uint8 image."""
     frames: list[np.ndarray] = []
-    with World(terrain, physics=physics, **(terrain_params or {})) as world:
+    with World(make_terrain(terrain, **(terrain_params or {})), physics=physics) as world:
         last = max(1, round(warmup_seconds / world.timestep)) - 1
 
         def grab(robot: Robot, k: int) -> None:

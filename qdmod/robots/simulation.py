@@ -399,8 +399,9 @@ def instability(robot: Robot, terrain: Terrain) -> str | None:
                 f"(|x|, |y| <= {terrain.extent} m, z in [{terrain.floor:.3g} - margin, "
                 f"{terrain.top:.3g} + margin])")
     limit = robot.world.physics.max_penetration
-    contacts = (p.getContactPoints(bodyA=robot.body, physicsClientId=robot._client)
-                if limit is not None else None)
+    if limit is None:
+        return None
+    contacts = p.getContactPoints(bodyA=robot.body, physicsClientId=robot._client)
     if contacts:
         deepest = min(contacts, key=lambda c: c[8])
         if -deepest[8] > limit:
@@ -455,12 +456,12 @@ def simulate(world: World, morphology: Morphology | Realisation, sim_seconds: fl
     t = np.arange(n_total, dtype=np.float64) * dt
     targets = wave_targets(realisation.controllers, t[:, None]).tolist()  # (n_total, joints)
     # Steps where something happens besides control and physics; plain steps in between.
-    marks = {0, n_warm, n_total, *range(0, n_total, CHECK_EVERY)}
+    marked = {0, n_warm, n_total, *range(0, n_total, CHECK_EVERY)}
     if record_every is not None:
-        marks.update(range(0, n_total, record_every))
+        marked.update(range(0, n_total, record_every))
     if on_step is not None:
-        marks.update(range(n_total))
-    marks = sorted(marks)
+        marked.update(range(n_total))
+    marks = sorted(marked)
     times: list[float] = []
     poses: list[np.ndarray] = []
     error = None
@@ -508,6 +509,7 @@ def simulate(world: World, morphology: Morphology | Realisation, sim_seconds: fl
     if error is not None:
         return SimulationResult(math.nan, (rects, servos), STATUS_UNSTABLE, error, info,
                                 trajectory)
+    assert start is not None and end is not None  # the loop reached n_total
     displacement = end[:2] - start[:2]
     info.update(displacement=displacement, start=start, end=end)
     fitness = float(math.hypot(displacement[0], displacement[1]))

@@ -61,6 +61,7 @@ def _subtree_links(realisation: Realisation) -> list[list[int]]:
     """For each link, the links it carries (itself and its descendants)."""
     children: dict[int, list[int]] = {}
     for link in realisation.links[1:]:
+        assert link.parent is not None  # only the base has no parent
         children.setdefault(link.parent, []).append(link.index)
     out = []
     for link in realisation.links:
@@ -92,6 +93,7 @@ def surrogate_fitness(realisation: Realisation, sim_seconds: float = 20.0) -> fl
         swing = max(0.0, min(abs(amplitude), JOINT_LIMIT - abs(offset)))
         if swing * frequency > MAX_SPEED:
             swing = MAX_SPEED / frequency
+        assert servo.moving_link is not None and servo.joint_frame is not None  # a servo's
         moved = [b for i in carried[servo.moving_link] for b in link_boxes[i]]
         mass = sum(b.mass for b in moved)
         centre = sum(b.mass * b.frame.position for b in moved) / mass

@@ -32,6 +32,7 @@ Kinds
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, fields
 from functools import cached_property
 
@@ -114,7 +115,7 @@ class Terrain:
         """``(3,)`` translation from the robot frame (ground ``z = 0``) to the world."""
         return np.array([0.0, 0.0, self.spawn_height])
 
-    def contains(self, position: np.ndarray) -> bool:
+    def contains(self, position: Sequence[float] | np.ndarray) -> bool:
         """Whether a point ``(3,)`` lies within the terrain area."""
         x, y, z = position
         return bool(abs(x) <= self.extent and abs(y) <= self.extent

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import NamedTuple, cast
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -125,6 +125,11 @@ class CuriosityEmitter(EmitterBase):
         self._initialised = False
         self._initial_genomes = initial_genomes
         self.last_inserted = np.empty(0, dtype=bool)
+
+    @property
+    def archive(self) -> GridArchive:
+        """The archive the emitter draws from and tells (a ``GridArchive``)."""
+        return cast(GridArchive, self._archive)  # pyribs types it as its ArchiveBase
 
     @property
     def stores_ids(self) -> bool:
@@ -299,7 +304,8 @@ class CuriosityEmitter(EmitterBase):
         self, draw: _Draw, added: np.ndarray, cells: np.ndarray, ids: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
         """Inserted children and surviving parents, read from the archive's ids."""
-        index, elite_ids = self.archive.data(["index", "id"], return_type="tuple")
+        # pyribs types the tuple as tuple[np.ndarray], one array whatever the fields
+        index, elite_ids = self.archive.data(["index", "id"], return_type="tuple")  # type: ignore[misc]
         elite = np.full(self.archive.cells, NO_PARENT, dtype=np.int64)
         elite[index] = elite_ids
         inserted = np.zeros(len(cells), dtype=bool)

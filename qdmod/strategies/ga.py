@@ -231,6 +231,7 @@ class GA(PopulationStrategy):
                 f"ask() called twice: tell() the batch of {len(self._pending)} "
                 "individuals from the previous ask() first"
             )
+        assert self._rng is not None  # made by setup(), as _require_setup() checked
         if self._population is None:
             genomes = self._first_genomes(task, self.init_size, self._rng)
             batch = Individuals.offspring(genomes, operators="init")
@@ -242,6 +243,9 @@ class GA(PopulationStrategy):
     def _offspring(self, task: Task) -> Individuals:
         """``batch_size`` offspring of the population, by tournament, crossover, mutation."""
         population = self._population
+        # ask() calls this once the population is told (so with ids), after setup()
+        assert population is not None and population.ids is not None
+        assert self._rng is not None and self._random is not None
         n = self.batch_size
         crossed = self._rng.random(n) < self.p_crossover
         members = _members(_selection_fitness(population))
@@ -311,6 +315,7 @@ class GA(PopulationStrategy):
         pop_members = _members(_selection_fitness(population))
         off_members = _members(_selection_fitness(offspring))
         ok = population.ok
+        assert self._random is not None  # made by setup(), before any tell()
         with swapped_global_random(self._random):  # selBest draws nothing; kept uniform
             pop_ranked = [m.row for m in tools.selBest(pop_members, len(pop_members))]
             elites = [row for row in pop_ranked if ok[row]][: self.elitism]

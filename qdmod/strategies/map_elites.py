@@ -118,12 +118,16 @@ class MapElites(Strategy):
         archive by id.
         """
         ok = batch.ok
+        # a told batch is evaluated and has ids (the Optimizer fills them in)
+        assert batch.fitness is not None and batch.descriptors is not None
+        assert batch.ids is not None
         n = len(batch)
         status = np.zeros(n, dtype=np.int32)
         value = np.full(n, np.nan)
         previous = np.full(n, NO_PARENT, dtype=np.int64)
         if ok.any():
             good = batch if ok.all() else batch.take(ok)
+            assert good.fitness is not None and good.descriptors is not None
             occupied, before = self._archive.retrieve(good.descriptors)
             previous[ok] = np.where(occupied, before["id"], NO_PARENT)
             add_info = self._archive.add(

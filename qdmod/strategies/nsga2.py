@@ -17,7 +17,7 @@ from __future__ import annotations
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from pymoo.algorithms.moo.nsga2 import NSGA2 as PymooNSGA2
@@ -94,6 +94,12 @@ def _member(individual: Individual) -> _Member:
     return individual.X[0]
 
 
+def _told_id(member: _Member) -> int:
+    # pymoo mates and keeps only members that tell() has given their ids
+    assert member.id is not None
+    return member.id
+
+
 def _variables(members: list[_Member]) -> np.ndarray:
     """The ``(n, 1)`` object array pymoo stores as X."""
     return object_array(members).reshape(-1, 1)
@@ -160,7 +166,7 @@ class _Crossover(Crossover):
         self.variation = variation
         self.p_crossover = prob
 
-    def do(  # type: ignore[override]
+    def do(
         self,
         problem: Problem,
         pop: Population,
@@ -172,7 +178,7 @@ class _Crossover(Crossover):
         matings = pop if parents is None else pop[parents]
         first = [_member(ind) for ind in matings[:, 0]]
         second = [_member(ind) for ind in matings[:, 1]]
-        children = [_Member(a.genome, (a.id, NO_PARENT), "mutation") for a in first]
+        children = [_Member(a.genome, (_told_id(a), NO_PARENT), "mutation") for a in first]
         crossed = np.flatnonzero(self.variation.rng.random(len(first)) < self.p_crossover)
         if len(crossed):
             genomes = self.variation.representation.crossover(
@@ -181,7 +187,8 @@ class _Crossover(Crossover):
                 self.variation.rng,
             )
             for k, genome in zip(crossed, genomes, strict=True):
-                children[k] = _Member(genome, (first[k].id, second[k].id), "crossover")
+                children[k] = _Member(genome, (_told_id(first[k]), _told_id(second[k])),
+                                      "crossover")
         return Population.new("X", _variables(children))
 
 
@@ -192,7 +199,7 @@ class _Mutation(Mutation):
         super().__init__(prob=1.0)
         self.variation = variation
 
-    def do(  # type: ignore[override]
+    def do(
         self, problem: Problem, pop: Population, *args: Any, **kwargs: Any
     ) -> Population:
         members = [_member(ind) for ind in pop]
@@ -229,7 +236,7 @@ class _DiversitySurvival(RankAndCrowding):
         super().__init__()
         self.stale = stale
 
-    def _do(  # type: ignore[override]
+    def _do(
         self,
         problem: Problem,
         pop: Population,
@@ -244,13 +251,16 @@ class _DiversitySurvival(RankAndCrowding):
         evaluated = [m for m in members if m.ok]
         if evaluated:
             fitness = np.array([m.fitness for m in evaluated])
-            descriptors = np.stack([m.descriptors for m in evaluated])
+            # an ok member has the descriptors that tell() gave it
+            descriptors = np.stack([cast(np.ndarray, m.descriptors) for m in evaluated])
             current = diversity(descriptors)
             if self.stale:
+                kept = []
                 for member, values in zip(evaluated, current, strict=True):
                     if member.diversity is None:
                         member.diversity = values
-                current = np.stack([m.diversity for m in evaluated])
+                    kept.append(member.diversity)
+                current = np.stack(kept)
             objectives[ok] = -np.column_stack([fitness, current])
         pop.set("F", objectives)
 
@@ -498,6 +508,8 @@ class NSGA2(PopulationStrategy):
         ]
         if missing:
             raise ValueError(f"batch must be evaluated and have ids; missing {missing}")
+        assert batch.ids is not None and batch.fitness is not None  # checked just above
+        assert batch.descriptors is not None
         ok = batch.ok & np.isfinite(batch.fitness) & np.isfinite(batch.descriptors).all(axis=1)
         for ind, row in zip(off, range(len(batch)), strict=True):
             member = _member(ind)
@@ -511,8 +523,9 @@ class NSGA2(PopulationStrategy):
         )
         self._pending = None
         self._algorithm.tell(infills=off)
+        assert merged.ids is not None  # the population and the batch have ids
         row_of = {int(i): row for row, i in enumerate(merged.ids)}
-        survivors = [row_of[_member(ind).id] for ind in self._algorithm.pop]
+        survivors = [row_of[_told_id(_member(ind))] for ind in self._algorithm.pop]
         self._set_population(merged.take(np.array(survivors, dtype=np.int64)))
 
     def population(self) -> Individuals:
@@ -525,10 +538,10 @@ class NSGA2(PopulationStrategy):
             :meth:`tell`). It may hold failed rows only while fewer than ``init_size``
             individuals have evaluated successfully.
         """
-        self._require_setup()
+        task = self._require_setup()
         if self._population is not None:
             return self._population
-        d = self._task.descriptor_space.dim
+        d = task.descriptor_space.dim
         return Individuals(
             genomes=self._variation.empty(),
             parents=np.empty((0, 2), dtype=np.int64),
@@ -552,7 +565,7 @@ class NSGA2(PopulationStrategy):
             descriptor (``(n,)`` float64), as computed at the last survival over the
             parents and offspring it ranked; NaN for failed rows.
         """
-        self._require_setup()
+        task = self._require_setup()
         pop = self._algorithm.pop if self._population is not None else Population.empty()
         objectives = -np.asarray(pop.get("F"), dtype=np.float64).reshape(
             len(pop), self._algorithm.problem.n_obj
@@ -562,6 +575,6 @@ class NSGA2(PopulationStrategy):
             "rank": np.asarray(pop.get("rank"), dtype=np.int64).reshape(len(pop)),
             "crowding": np.asarray(pop.get("crowding"), dtype=np.float64).reshape(len(pop)),
         }
-        for j, name in enumerate(self._task.descriptor_space.names):
+        for j, name in enumerate(task.descriptor_space.names):
             extras[f"diversity_{name}"] = objectives[:, 1 + j]
         return extras

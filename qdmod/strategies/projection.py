@@ -20,5 +20,6 @@ def project_population(
     archive = space.make_archive(representation.solution_dim, representation.solution_dtype)
     ok = population.take(population.ok)
     if len(ok):
+        assert ok.fitness is not None and ok.descriptors is not None  # an evaluated batch
         archive.add(ok.genomes, ok.fitness, ok.descriptors, **archive_fields(ok))
     return archive

@@ -22,6 +22,7 @@ shown while there is room for them (otherwise on hover only).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 import pandas as pd
@@ -89,7 +90,8 @@ def _layout(nodes: pd.DataFrame, edges: pd.DataFrame) -> dict[int, tuple[float, 
     for parent, child in zip(edges["parent"].tolist(), edges["child"].tolist(), strict=True):
         children.setdefault(parent, []).append(child)
     position: dict[int, tuple[float, float]] = {}
-    for depth, column in nodes.groupby("depth", sort=True):
+    for group, column in nodes.groupby("depth", sort=True):
+        depth = cast(int, group)  # a value of the int column "depth"
         ids = column["id"].tolist()
         if depth > 0:
             def key(i: int) -> tuple[float, int]:
@@ -110,8 +112,10 @@ def _fit(position: dict[int, tuple[float, float]]) -> tuple[dict[int, tuple[floa
     extent = np.maximum(high - low, 1e-9)
     scale = np.minimum(1.0, np.array([WIDTH, HEIGHT]) / extent)
     centre = (low + high) / 2
-    fitted = {i: tuple(float(v) for v in (np.array(p) - centre) * scale)
-              for i, p in position.items()}
+    fitted: dict[int, tuple[float, float]] = {}
+    for i, p in position.items():
+        x, y = (np.array(p) - centre) * scale
+        fitted[i] = (float(x), float(y))
     room = scale[0] * COLUMN >= LABEL_COLUMN and scale[1] * ROW >= LABEL_ROW
     return fitted, bool(room)
 

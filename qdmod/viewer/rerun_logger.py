@@ -194,7 +194,8 @@ class RerunLogger(Callback):
         if budget is not None and not 0 < budget <= 1:
             raise ValueError(f"budget must be in (0, 1] or None, got {budget!r}")
         if fitness_range is not None:
-            FitnessRange(*map(float, fitness_range))  # fail now on a bad range
+            low, high = map(float, fitness_range)
+            FitnessRange(low, high)  # fail now on a bad range
         self.spawn = bool(spawn) or (connect is None and save is None and recording is None)
         self.connect = connect
         self.save = None if save is None else Path(save)
@@ -291,9 +292,11 @@ class RerunLogger(Callback):
                                             colors=[LABEL_COLOUR], show_labels=True),
                 static=True)
         if self.fitness_range is not None:
-            self._range = FitnessRange(*map(float, self.fitness_range), source="given")
-        elif getattr(task, "fitness_range", None) is not None:
-            self._range = FitnessRange(*map(float, task.fitness_range), source="task")
+            low, high = map(float, self.fitness_range)
+            self._range = FitnessRange(low, high, source="given")
+        elif (task_range := getattr(task, "fitness_range", None)) is not None:
+            low, high = map(float, task_range)  # an optional attribute of a task
+            self._range = FitnessRange(low, high, source="task")
         if self._range is not None:
             self._log_colour_bar(rec, space.resolution[0])
         if self._view is not None:
@@ -356,6 +359,7 @@ class RerunLogger(Callback):
         rec.set_time("sim_time", duration=0.0)
         if self._range is None:
             ok = batch.ok
+            assert batch.fitness is not None  # a told batch is evaluated
             self._range = FitnessRange.from_values(
                 batch.fitness[ok], floor=optimizer.task.descriptor_space.qd_offset)
             if self._range is not None:
@@ -427,6 +431,7 @@ class RerunLogger(Callback):
                                              value_range=value_range))
         rec.log("archive/heatmap", rr.Image(heatmap_image(grid, space, self._range)))
         new = np.zeros(len(batch), dtype=bool)
+        assert batch.descriptors is not None  # a told batch is evaluated
         if len(batch) and batch.ids is not None:
             new = np.isin(batch.ids, data["id"])
         positions = descriptor_pixels(batch.descriptors[new], space) if new.any() else \

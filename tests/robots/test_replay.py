@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from PIL import Image
 
 import qdmod
 from qdmod.cli import main
+from qdmod.lineage.store import LineageStore
 from qdmod.robots.encoding import to_json
 from qdmod.robots.examples import two_servo_walker
 from qdmod.robots.replay import render_frames, save_frames
@@ -44,3 +46,21 @@ def test_replay_command_renders_the_best_robot_of_a_run(tmp_path, capsys) -> Non
     assert len(list((tmp_path / "w").glob("*.png"))) == 22
     assert "frames" in capsys.readouterr().out
     assert main(["replay", str(tmp_path / "missing.json")]) == 2
+
+
+def test_replay_of_a_run_without_population_csv_asks_for_an_id(tmp_path, capsys) -> None:
+    # it fell on run.population being None with an AttributeError, not a qdmod error
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "metrics.csv").write_text("batch,evaluations\n0,6\n")
+    (run / "config.json").write_text('{"strategy": "map-elites", "task": {"name": "locomotion"}}')
+    LineageStore(run / "lineage.sqlite", ["rect_modules", "servo_modules"]).close()
+    assert main(["replay", str(run)]) == 2
+    assert "no population.csv" in capsys.readouterr().err
+
+
+def test_terrain_params_are_only_terrain_parameters() -> None:
+    # World's own keywords were filled from them: rebuild_every was taken silently
+    for name in ("rebuild_every", "physics"):
+        with pytest.raises(ValueError, match="unknown parameter"):
+            render_frames(two_servo_walker(), sim_seconds=0.1, terrain_params={name: 1})

@@ -105,6 +105,9 @@ def test_constructor_only_stores_parameters(tmp_path: Path) -> None:
     assert RerunLogger().spawn  # no sink given: spawn a viewer
     with pytest.raises(ValueError):
         RerunLogger(save=tmp_path / "x.rrd", fitness_range=(1.0, 0.0))
+    # a third value was taken as the range's source, and failed only in on_start
+    with pytest.raises(ValueError):
+        RerunLogger(save=tmp_path / "x.rrd", fitness_range=(0.0, 1.0, 2.0))
     with pytest.raises(ValueError):
         RerunLogger(save=tmp_path / "x.rrd", budget=0.0)
 
