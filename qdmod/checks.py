@@ -11,6 +11,7 @@ but out of range a ``ValueError``.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from numbers import Integral, Real
 from typing import Any
 
@@ -108,15 +109,27 @@ def check_non_negative(name: str, value: Any) -> float:
     return float(value)
 
 
-def positive_int_argument(text: str) -> int:
-    """An argparse ``type=``: the text as an integer >= 1, or argparse's usage error."""
+def int_argument(minimum: int) -> Callable[[str], int]:
+    """An argparse ``type=`` parsing an integer of at least ``minimum``.
+
+    The parser it returns raises argparse's usage error, naming what was expected and
+    the text given.
+    """
     import argparse
 
-    try:
-        value = int(text)
-    except ValueError:
-        value = 0
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
-    return value
+    wanted = "a positive integer" if minimum == 1 else f"an integer >= {minimum}"
 
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {wanted}, got {text!r}") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"expected {wanted}, got {value}")
+        return value
+
+    return parse
+
+
+#: An argparse ``type=``: an integer >= 1.
+positive_int_argument = int_argument(1)

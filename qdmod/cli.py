@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, NoReturn
 
 import qdmod
+from qdmod.checks import int_argument
 from qdmod.errors import MissingDependencyError, QdmodError
 from qdmod.evaluation.cluster import connect_scheduler
 from qdmod.paper.bench_command import add_bench_command, run_bench
@@ -54,24 +55,8 @@ def task_from_args(args: argparse.Namespace) -> Task:
     return qdmod.tasks.make(spec.name, **params)
 
 
-def _int_at_least(minimum: int) -> Callable[[str], int]:
-    """An argparse type: an integer of at least ``minimum``."""
-    wanted = "a positive integer" if minimum == 1 else f"an integer >= {minimum}"
-
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected {wanted}, got {text!r}") from None
-        if value < minimum:
-            raise argparse.ArgumentTypeError(f"expected {wanted}, got {value}")
-        return value
-
-    return parse
-
-
-_positive_int = _int_at_least(1)
-_non_negative_int = _int_at_least(0)
+_positive_int = int_argument(1)
+_non_negative_int = int_argument(0)
 
 
 def _seconds(text: str) -> float:
