@@ -45,14 +45,16 @@ def add_bench_command(subparsers: Any) -> argparse.ArgumentParser:
     add_compare_arguments(suites.add_parser(
         "compare", help="which of the paper's findings depend on the ablated defects: "
                         "suites with and without --ablation side by side"))
-    perf = suites.add_parser(
-        "perf", help="the performance suite: prints a table of the library's costs "
-                     "(needs a source checkout)")
+    help_text = "the performance suite: prints a table of the library's costs (needs a " \
+                "source checkout)"
     suite = performance_suite()
     if suite is None:
-        perf.add_argument("perf_args", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
+        # Without the suite its options are unknown: take every word as a positional
+        # (no prefix characters), so that run_bench can say what is missing.
+        perf = suites.add_parser("perf", help=help_text, prefix_chars="\0", add_help=False)
+        perf.add_argument("perf_args", nargs="*", help=argparse.SUPPRESS)
     else:
-        suite.add_perf_arguments(perf)
+        suite.add_perf_arguments(suites.add_parser("perf", help=help_text))
     return bench
 
 

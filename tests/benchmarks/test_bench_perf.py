@@ -6,6 +6,7 @@ import contextlib
 import dataclasses
 import io
 import math
+from pathlib import Path
 
 import pandas as pd
 import pytest
@@ -148,3 +149,19 @@ def test_targets_and_table_formatting() -> None:
     text = markdown(frame)
     assert "b\\|c" in text and "12346" in text and "| no " in text
     assert len({len(line) for line in text.splitlines()}) == 1  # aligned columns
+
+
+def test_qdmod_bench_perf_runs_the_checkouts_suite_and_says_so_without_one(
+        monkeypatch, tmp_path, capsys) -> None:
+    from qdmod.paper import bench_command
+
+    suite = bench_command.performance_suite()
+    assert suite is not None
+    assert Path(suite.__file__).resolve() == \
+        Path(__file__).resolve().parents[2] / "benchmarks" / "suite.py"
+    # An installed qdmod without a checkout beside it: a one-line error, exit status 2.
+    monkeypatch.setattr(bench_command, "SOURCE_ROOT", tmp_path)
+    assert bench_command.performance_suite() is None
+    assert main(["bench", "perf", "--quick"]) == 2
+    err = capsys.readouterr().err
+    assert "the performance suite lives in benchmarks/ of a qdmod source checkout" in err
