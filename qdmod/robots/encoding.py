@@ -562,6 +562,24 @@ def from_dict(
     return morphology
 
 
+class _DuplicateKey(Exception):
+    """A key that a JSON object of a morphology document holds twice."""
+
+
+def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    """The ``object_pairs_hook`` of ``json.loads``: the object, refusing a key twice.
+
+    Plain ``json`` keeps the last value of a repeated key, which silently drops a child
+    module.
+    """
+    out: dict[str, Any] = {}
+    for key, value in pairs:
+        if key in out:
+            raise _DuplicateKey(key)
+        out[key] = value
+    return out
+
+
 def from_json(
     text: str | bytes,
     max_modules: int | None = None,
@@ -584,12 +602,16 @@ def from_json(
     Raises
     ------
     MorphologyError
-        For text that is not JSON, and for everything :func:`from_dict` rejects.
+        For text that is not JSON, an object holding a key twice (a face with two
+        children), and for everything :func:`from_dict` rejects.
     """
     if not isinstance(text, str | bytes | bytearray):
         raise MorphologyError(f"morphology JSON must be text, got {type(text).__name__}")
     try:
-        data = json.loads(text)
+        data = json.loads(text, object_pairs_hook=_unique_keys)
+    except _DuplicateKey as duplicate:
+        raise MorphologyError(f"morphology JSON holds the key {duplicate.args[0]!r} twice "
+                              f"in one object (e.g. two children on one face)") from None
     except (ValueError, RecursionError) as error:
         raise MorphologyError(f"malformed morphology JSON: {error}") from None
     return from_dict(data, max_modules=max_modules, max_depth=max_depth)

@@ -464,3 +464,15 @@ def test_corrupted_documents_give_a_morphology_error(m: Morphology,
     except MorphologyError:
         return
     validate(back, max_modules=None, max_depth=None)
+
+
+def test_a_face_with_two_children_is_an_error_naming_the_key() -> None:
+    text = to_json(sample())
+    top = text.index('"top":')
+    # The root's "top" child written a second time, as a second "front": json would
+    # keep the last "front" and silently drop the servo and its child.
+    child = text[top + len('"top":'):text.index("}", text.index("children", top)) + 2]
+    twice = text[:top] + '"front":' + child + "," + text[top:]
+    with pytest.raises(MorphologyError, match="holds the key 'front' twice"):
+        from_json(twice)
+    assert from_json(text) == sample()
