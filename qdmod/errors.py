@@ -10,6 +10,8 @@ error qdmod itself reports about its inputs, files and installation:
   cannot be opened or holds no qdmod lineage;
 - :class:`qdmod.robots.encoding.MorphologyError`, also a ``ValueError``: a malformed
   robot genome or morphology document;
+- :class:`qdmod.run_files.RunFolderError`, also a ``ValueError``: a file of a run
+  folder that cannot be read as what it should be (the message names the file);
 - :class:`MissingDependencyError`, also an ``ImportError``: an optional dependency that
   is not installed (:mod:`qdmod.optional`).
 
@@ -30,9 +32,10 @@ if TYPE_CHECKING:  # imported on first use at run time (see __getattr__)
     from qdmod.checkpoint import CheckpointError
     from qdmod.lineage.store import LineageError
     from qdmod.robots.encoding import MorphologyError
+    from qdmod.run_files import RunFolderError
 
 __all__ = ["CheckpointError", "LineageError", "MissingDependencyError", "MorphologyError",
-           "QdmodError"]
+           "QdmodError", "RunFolderError"]
 
 
 class QdmodError(Exception):
@@ -87,6 +90,7 @@ _ELSEWHERE = {
     "CheckpointError": "qdmod.checkpoint",
     "LineageError": "qdmod.lineage.store",
     "MorphologyError": "qdmod.robots.encoding",
+    "RunFolderError": "qdmod.run_files",
 }
 
 

@@ -58,6 +58,8 @@ def test_every_error_class_in_qdmod_derives_from_qdmod_error() -> None:
     found = {}
     for path in sorted(QDMOD_DIR.rglob("*.py")):
         for name, bases in defined.findall(path.read_text()):
+            if name.startswith("_"):  # private control flow, caught where it is raised
+                continue
             if re.search(r"Error|Exception", bases) or name.endswith("Error"):
                 found[name] = path
     assert set(found) >= {"QdmodError", "CheckpointError", "LineageError",

@@ -9,7 +9,6 @@ the strategy each recorded; the table functions turn the groups into long tables
 
 from __future__ import annotations
 
-import json
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,6 +22,7 @@ from qdmod.descriptor_space import DescriptorSpace
 from qdmod.individuals import NO_PARENT
 from qdmod.lineage.store import LineageStore
 from qdmod.representation import Representation
+from qdmod.run_files import read_csv, read_json
 from qdmod.task import Task
 from qdmod.tasks import available_tasks, from_config, task_spec
 
@@ -100,8 +100,13 @@ class Run:
             self.lineage.close()
 
 
-def _read_csv(path: Path) -> pd.DataFrame | None:
-    return pd.read_csv(path) if path.is_file() else None
+#: The columns of ``metrics.csv`` that the analysis reads.
+METRICS_READ = ("evaluations", "best_fitness", "coverage", "qd_score")
+
+
+def _read_csv(path: Path, required: tuple[str, ...] = ()) -> pd.DataFrame | None:
+    """The table in ``path`` if the file exists, else None (see :func:`read_csv`)."""
+    return read_csv(path, required) if path.is_file() else None
 
 
 def load_run(directory: str | Path) -> Run:
@@ -120,16 +125,20 @@ def load_run(directory: str | Path) -> Run:
     ------
     FileNotFoundError
         Not a directory, or no ``metrics.csv`` in it.
+    qdmod.run_files.RunFolderError
+        A file of the run that cannot be read: the message names it and the problem
+        (``config.json`` that is not valid JSON, ``metrics.csv`` without its columns,
+        ...).
     """
     path = Path(directory)
     if not path.is_dir():
         raise FileNotFoundError(f"no run directory {path}")
-    metrics = _read_csv(path / "metrics.csv")
+    metrics = _read_csv(path / "metrics.csv", METRICS_READ)
     if metrics is None:
         raise FileNotFoundError(f"{path} is not a qdmod run directory (no metrics.csv)")
     config: dict[str, Any] = {}
     if (path / "config.json").is_file():
-        config = json.loads((path / "config.json").read_text())
+        config = read_json(path / "config.json")
     lineage = None
     if (path / "lineage.sqlite").is_file():
         lineage = LineageStore(path / "lineage.sqlite", readonly=True)

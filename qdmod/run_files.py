@@ -1,0 +1,77 @@
+"""Reading a run folder's files, with errors that name the file and what is wrong.
+
+A run folder is shared, copied and edited by hand; whatever is wrong with one of its
+files, reading it is either right or a :class:`RunFolderError` naming the file, never a
+bare ``json`` or pandas traceback (``Expecting value: line 1 column 1 (char 0)``,
+``KeyError: 'best_fitness'``).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from qdmod.errors import QdmodError
+
+
+class RunFolderError(QdmodError, ValueError):
+    """A file of a run folder that cannot be read as what it should be.
+
+    The message names the file and the problem, in one line.
+    """
+
+
+def read_json(path: Path) -> dict[str, Any]:
+    """The JSON object in ``path``.
+
+    Raises
+    ------
+    RunFolderError
+        If the file cannot be read, is not valid JSON (the message gives the line and
+        column) or holds something other than an object.
+    """
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise RunFolderError(f"{path} cannot be read: {_reason(exc)}") from None
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise RunFolderError(f"{path} is not valid JSON (line {exc.lineno}, column "
+                             f"{exc.colno}: {exc.msg})") from None
+    except RecursionError:
+        raise RunFolderError(f"{path} is not valid JSON (nested too deeply)") from None
+    if not isinstance(value, dict):
+        raise RunFolderError(f"{path} must hold a JSON object, not "
+                             f"{type(value).__name__}")
+    return value
+
+
+def read_csv(path: Path, required: Sequence[str] = ()) -> pd.DataFrame:
+    """The table in the CSV file ``path``, with at least the ``required`` columns.
+
+    Raises
+    ------
+    RunFolderError
+        If the file cannot be read, is empty, is not a CSV table, or lacks a required
+        column (the message names the missing ones).
+    """
+    try:
+        frame = pd.read_csv(path)
+    except pd.errors.EmptyDataError:
+        raise RunFolderError(f"{path} is empty") from None
+    except (OSError, UnicodeDecodeError, pd.errors.ParserError, ValueError) as exc:
+        raise RunFolderError(f"{path} is not a readable CSV table: {_reason(exc)}") from None
+    missing = [column for column in required if column not in frame.columns]
+    if missing:
+        raise RunFolderError(f"{path} lacks the column(s) {', '.join(missing)}")
+    return frame
+
+
+def _reason(exc: BaseException) -> str:
+    """``exc``'s message on one line."""
+    return " ".join(str(exc).split()) or type(exc).__name__
