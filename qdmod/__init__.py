@@ -5,7 +5,7 @@ from qdmod.callbacks import Callback, ProgressBar
 from qdmod.checkpoint import CheckpointError
 from qdmod.checkpointer import Checkpointer
 from qdmod.descriptor_space import DescriptorSpace
-from qdmod.errors import MissingDependencyError, QdmodError
+from qdmod.errors import ClusterLostError, MissingDependencyError, QdmodError
 from qdmod.individuals import Individuals
 from qdmod.lineage import LineageError, LineageRecorder
 from qdmod.optimizer import Optimizer
@@ -33,6 +33,7 @@ __all__ = [
     "Callback",
     "CheckpointError",
     "Checkpointer",
+    "ClusterLostError",
     "DescriptorSpace",
     "Evaluations",
     "GenomeView",

@@ -6,7 +6,9 @@ the GA's Python ``random``, pymoo's), the task, the Optimizer's counters and met
 and the state of the run's lineage recorder and checkpointer. It is written to a
 temporary file in the same directory, flushed with ``fsync`` and renamed over the old
 one, so a crash at any moment leaves either the previous or the new checkpoint, never a
-broken one.
+broken one. The temporary file of a writer killed mid-write (``.checkpoint-PID-XXXX``) is
+removed by the next :func:`write_checkpoint` or :func:`read_checkpoint` in its directory
+(:func:`remove_stale_temporaries`).
 
 Checkpoints are pickles: only load those you wrote (as with any pickle).
 """
@@ -15,7 +17,9 @@ from __future__ import annotations
 
 import os
 import pickle
+import re
 import tempfile
+import time
 import warnings
 from collections.abc import Callable
 from pathlib import Path
@@ -33,6 +37,16 @@ FORMAT = "qdmod.checkpoint"
 VERSION = 2
 #: The versions this qdmod reads.
 READABLE_VERSIONS = (1, 2)
+
+
+#: Prefix of the temporary file a checkpoint is written to before its rename.
+TEMPORARY_PREFIX = ".checkpoint-"
+#: A temporary file's name: the prefix, the writer's process id (since this version),
+#: then random characters.
+_TEMPORARY = re.compile(re.escape(TEMPORARY_PREFIX) + r"(?:(\d+)-)?")
+#: When this process loaded qdmod's checkpoints (about when it started): a temporary file
+#: without a process id and older than this is a leftover.
+_LOADED = time.time()
 
 
 class CheckpointError(QdmodError, RuntimeError):
@@ -58,19 +72,78 @@ def _previous(path: Path) -> Path:
         path.with_name(path.stem + ".previous" + path.suffix)
 
 
+def _writer_is_gone(name: str, modified: float) -> bool:
+    """Whether the temporary file ``name`` (modified at ``modified``) is a leftover."""
+    match = _TEMPORARY.match(name)
+    if match is None:
+        return False
+    if match.group(1) is None:  # written before temporary names held the writer's pid
+        return modified < _LOADED
+    pid = int(match.group(1))
+    if pid == os.getpid():  # this process writes one checkpoint at a time
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    except OSError:  # a live process of another user
+        return False
+    return False
+
+
+def remove_stale_temporaries(directory: str | Path) -> list[Path]:
+    """Removes the checkpoint temporary files of writers killed mid-write.
+
+    A temporary file (``.checkpoint-PID-XXXX``) is stale when the process that wrote it
+    (PID, on this host) is no longer alive, or it is this process's own; one named the
+    older way (``.checkpoint-XXXX``) when it is older than this process. Called by
+    :func:`write_checkpoint` and :func:`read_checkpoint`, so a run or resume cleans up
+    after a killed one. Files that cannot be removed are left alone.
+
+    Parameters
+    ----------
+    directory : str or Path
+        The run directory.
+
+    Returns
+    -------
+    list of Path
+        The files removed.
+    """
+    removed: list[Path] = []
+    try:
+        entries = list(os.scandir(directory))
+    except OSError:
+        return removed
+    for entry in entries:
+        if not entry.name.startswith(TEMPORARY_PREFIX):
+            continue
+        try:
+            if entry.is_file(follow_symlinks=False) and \
+                    _writer_is_gone(entry.name, entry.stat(follow_symlinks=False).st_mtime):
+                os.unlink(entry.path)
+                removed.append(Path(entry.path))
+        except OSError:
+            continue
+    return removed
+
+
 def write_checkpoint(path: str | Path, state: dict[str, Any]) -> Path:
     """Writes ``state`` to ``path`` atomically (temporary file, fsync, rename).
 
     The checkpoint it replaces is kept beside it (:data:`PREVIOUS_NAME`). If writing
     fails (disk full, read-only directory) a :class:`CheckpointError` names the file
-    and the existing checkpoints are left as they were.
+    and the existing checkpoints are left as they were. Temporary files left by a killed
+    writer are removed first (:func:`remove_stale_temporaries`).
     """
     path = Path(path)
     payload = {"format": FORMAT, "version": VERSION, **state}
     tmp: str | None = None
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=".checkpoint-", dir=path.parent)
+        remove_stale_temporaries(path.parent)
+        fd, tmp = tempfile.mkstemp(prefix=f"{TEMPORARY_PREFIX}{os.getpid()}-",
+                                   dir=path.parent)
         with os.fdopen(fd, "wb") as f:
             pickle.dump(payload, f, protocol=5)
             f.flush()
@@ -104,7 +177,8 @@ def read_checkpoint(
 
     With ``fall_back``, a missing, truncated or corrupt latest checkpoint is reported
     as a warning naming it, and the previous checkpoint is read instead (if it is
-    good; otherwise the error names both files).
+    good; otherwise the error names both files). Temporary files left in its directory
+    by a killed writer are removed (:func:`remove_stale_temporaries`).
 
     Parameters
     ----------
@@ -127,6 +201,7 @@ def read_checkpoint(
     path = Path(path)
     if path.is_dir():
         path = path / CHECKPOINT_NAME
+    remove_stale_temporaries(path.parent)
     try:
         return _read(path, check)
     except CheckpointError as latest:

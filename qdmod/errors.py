@@ -11,7 +11,9 @@ error qdmod itself reports about its inputs, files and installation:
 - :class:`qdmod.robots.encoding.MorphologyError`, also a ``ValueError``: a malformed
   robot genome or morphology document;
 - :class:`MissingDependencyError`, also an ``ImportError``: an optional dependency that
-  is not installed (:mod:`qdmod.optional`).
+  is not installed (:mod:`qdmod.optional`);
+- :class:`ClusterLostError`, also a ``RuntimeError``: the Dask scheduler (or the
+  connection to it) was lost during a run, which then stops instead of waiting forever.
 
 The errors live beside the code that raises them; this module re-exports them (importing
 them only when asked for, so ``import qdmod.errors`` stays cheap), and ``qdmod`` exports
@@ -31,8 +33,8 @@ if TYPE_CHECKING:  # imported on first use at run time (see __getattr__)
     from qdmod.lineage.store import LineageError
     from qdmod.robots.encoding import MorphologyError
 
-__all__ = ["CheckpointError", "LineageError", "MissingDependencyError", "MorphologyError",
-           "QdmodError"]
+__all__ = ["CheckpointError", "ClusterLostError", "LineageError", "MissingDependencyError",
+           "MorphologyError", "QdmodError"]
 
 
 class QdmodError(Exception):
@@ -79,6 +81,19 @@ class MissingDependencyError(QdmodError, ImportError):
         self.package = package
         self.extra = extra
         self.purpose = purpose
+
+
+class ClusterLostError(QdmodError, RuntimeError):
+    """The Dask scheduler, or the connection to it, was lost during a run.
+
+    Raised by :class:`~qdmod.evaluation.Evaluator` (and so by ``Optimizer.run`` and
+    ``qdmod run --scheduler``) when the client has not been connected to its scheduler
+    for the evaluator's ``cluster_timeout`` (60 s by default, or the
+    ``QDMOD_CLUSTER_TIMEOUT`` environment variable), or has closed itself. The batch in
+    flight is lost; everything checkpointed before it is not: the run continues from its
+    last checkpoint with ``qdmod resume RUN_DIR`` (on a new cluster with ``--scheduler``,
+    or locally).
+    """
 
 
 #: The errors defined elsewhere, by the module that defines them (imported on first use:

@@ -23,6 +23,7 @@ ERRORS = [
     (LineageError, RuntimeError, "qdmod.lineage.store"),
     (MorphologyError, ValueError, "qdmod.robots.encoding"),
     (qdmod.MissingDependencyError, ImportError, "qdmod.errors"),
+    (qdmod.ClusterLostError, RuntimeError, "qdmod.errors"),
 ]
 
 

@@ -13,19 +13,42 @@ workers pull work as they free up: robot evaluations vary about tenfold in cost,
 few large fixed chunks leave one worker idle at the end of every batch.
 
 Batches are order-preserving: row ``i`` of the result belongs to genome ``i``.
+
+Waiting for a batch is done in short slices, so that Ctrl-C stops a run at any moment,
+and, on Dask, so that a lost scheduler stops the run with a
+:class:`~qdmod.errors.ClusterLostError` after ``cluster_timeout`` seconds
+(:data:`CLUSTER_TIMEOUT`, or the ``QDMOD_CLUSTER_TIMEOUT`` environment variable) instead
+of waiting forever. A local pool's workers exit when the main process dies, even by
+SIGKILL (:func:`_die_with_main_process`).
 """
 
 from __future__ import annotations
 
+import ctypes
 import itertools
+import math
 import multiprocessing
+import os
+import signal
+import sys
+import threading
+import time
 import uuid
 from collections import OrderedDict
-from concurrent.futures import BrokenExecutor, Executor, Future, ProcessPoolExecutor
+from concurrent.futures import (
+    FIRST_COMPLETED,
+    BrokenExecutor,
+    Executor,
+    Future,
+    ProcessPoolExecutor,
+    wait,
+)
+from typing import Any
 
 import numpy as np
 
 from qdmod.checks import check_int
+from qdmod.errors import ClusterLostError
 from qdmod.evaluation.safe import evaluate_safely
 from qdmod.evaluation.validate import failed_evaluations
 from qdmod.task import Evaluations, Task
@@ -36,6 +59,98 @@ from qdmod.task import Evaluations, Task
 # suite on one pool or cluster) keeps only the most recent few, closing the others.
 _WORKER_TASKS: OrderedDict[str, Task] = OrderedDict()
 _WORKER_TASKS_KEPT = 4
+
+
+#: Seconds a Dask client may stay disconnected from its scheduler before the run stops
+#: with a :class:`~qdmod.errors.ClusterLostError`; the ``QDMOD_CLUSTER_TIMEOUT``
+#: environment variable overrides it, and so does ``Evaluator(cluster_timeout=...)``.
+CLUSTER_TIMEOUT = 60.0
+#: The environment variable that sets the default ``cluster_timeout``.
+CLUSTER_TIMEOUT_ENV = "QDMOD_CLUSTER_TIMEOUT"
+#: Seconds of each wait for results, between two checks of the cluster (and chances
+#: for Ctrl-C).
+_WAIT_SLICE = 0.25
+#: Linux's ``PR_SET_PDEATHSIG`` (``<sys/prctl.h>``).
+_PR_SET_PDEATHSIG = 1
+#: Seconds between two checks of a pool worker's watchdog that the main process lives.
+_WATCH_INTERVAL = 1.0
+
+
+def default_cluster_timeout() -> float:
+    """The default ``cluster_timeout``: ``QDMOD_CLUSTER_TIMEOUT`` if set, else 60 s.
+
+    Raises
+    ------
+    ValueError
+        ``QDMOD_CLUSTER_TIMEOUT`` is not a positive number of seconds.
+    """
+    text = os.environ.get(CLUSTER_TIMEOUT_ENV, "").strip()
+    if not text:
+        return CLUSTER_TIMEOUT
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0):
+        raise ValueError(f"{CLUSTER_TIMEOUT_ENV}={text!r} is not a positive number of "
+                         "seconds")
+    return value
+
+
+def _die_with_main_process(main_pid: int) -> None:
+    """Pool-worker initializer: the worker exits when the main process dies.
+
+    A SIGKILLed main process runs no clean-up, and its workers (hundreds of MB each
+    with a simulator) would live on. On Linux the kernel kills the worker when its
+    parent dies (``prctl(PR_SET_PDEATHSIG, SIGKILL)``; the pool spawns its workers
+    directly from the main process). Everywhere, and in case ``prctl`` is missing or
+    the worker's parent is not the main process (a forkserver), a daemon thread checks
+    every second that the main process is alive and exits the worker if it is not.
+
+    Parameters
+    ----------
+    main_pid : int
+        The process id of the process that made the pool.
+    """
+    parent = os.getppid()
+    if sys.platform.startswith("linux") and parent == main_pid:
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+        except (OSError, AttributeError):  # no prctl: the watchdog alone
+            pass
+    if not _alive_process(main_pid, parent):  # it died before prctl took effect
+        os._exit(1)
+    threading.Thread(target=_watch_main_process, args=(main_pid, parent), daemon=True,
+                     name="qdmod-watch-main-process").start()
+
+
+def _alive_process(main_pid: int, parent: int) -> bool:
+    """Whether the main process lives (and this process was not orphaned)."""
+    if os.getppid() != parent:  # reparented: the parent died (a zombie still "exists")
+        return False
+    try:
+        os.kill(main_pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # exists, but not ours to signal
+        return True
+    return True
+
+
+def _watch_main_process(main_pid: int, parent: int) -> None:
+    """The watchdog thread of :func:`_die_with_main_process`."""
+    while _alive_process(main_pid, parent):
+        time.sleep(_WATCH_INTERVAL)
+    os._exit(1)
+
+
+def _new_pool(workers: int) -> ProcessPoolExecutor:
+    """A local pool of ``workers`` spawned processes that die with this process."""
+    return ProcessPoolExecutor(max_workers=workers,
+                               mp_context=multiprocessing.get_context("spawn"),
+                               initializer=_die_with_main_process,
+                               initargs=(os.getpid(),))
 
 
 def evaluate_chunk(token: str, task: Task, genomes: np.ndarray) -> Evaluations:
@@ -81,6 +196,13 @@ class Evaluator:
         Each batch is cut into about ``n * chunks_per_worker`` chunks, ``n`` being the
         executor's worker count (a Dask cluster's total threads, asked at every batch
         as workers come and go) or ``workers``.
+    cluster_timeout : float, optional
+        With a Dask client: seconds the client may stay disconnected from its scheduler
+        before :meth:`evaluate` raises :class:`~qdmod.errors.ClusterLostError` (the run
+        then resumes from its last checkpoint). None: :func:`default_cluster_timeout`,
+        60 s unless the ``QDMOD_CLUSTER_TIMEOUT`` environment variable says otherwise.
+        A client that closes itself (after failing to reconnect for its own ``timeout``,
+        30 s for ``qdmod run --scheduler``) stops the run at once.
     """
 
     def __init__(
@@ -89,9 +211,18 @@ class Evaluator:
         workers: int = 1,
         executor: Executor | None = None,
         chunks_per_worker: int = 16,
+        cluster_timeout: float | None = None,
     ) -> None:
         self.workers = check_int("workers", workers, 1)
         self.chunks_per_worker = check_int("chunks_per_worker", chunks_per_worker, 1)
+        if cluster_timeout is None:
+            cluster_timeout = default_cluster_timeout()
+        if isinstance(cluster_timeout, bool) or not isinstance(cluster_timeout, int | float) \
+                or not (math.isfinite(cluster_timeout) and cluster_timeout > 0):
+            raise ValueError(f"cluster_timeout must be a positive number of seconds, got "
+                             f"{cluster_timeout!r}")
+        self.cluster_timeout = float(cluster_timeout)
+        self._lost_since: float | None = None  # when the Dask client was last seen connected
         self.task = task
         self._token = uuid.uuid4().hex
         self._owned: Executor | None = None
@@ -103,9 +234,7 @@ class Evaluator:
             executor = executor.get_executor()
         self._executor = executor
         if executor is None and self.workers > 1:
-            self._owned = ProcessPoolExecutor(
-                max_workers=self.workers, mp_context=multiprocessing.get_context("spawn")
-            )
+            self._owned = _new_pool(self.workers)
             self._executor = self._owned
 
     @property
@@ -123,11 +252,13 @@ class Evaluator:
         bounds = np.linspace(0, len(genomes), n_chunks + 1).astype(int)
         chunks = [(a, b) for a, b in itertools.pairwise(bounds) if b > a]
         futures = [self._submit(genomes[a:b]) for a, b in chunks]
+        self._wait(futures)
         parts = []
         for (a, b), future in zip(chunks, futures, strict=True):
             try:
                 parts.append(future.result())
             except Exception:
+                self._check_cluster(wait=True)  # a lost cluster is no genome's fault
                 # Not a genome's error (evaluate_safely records those): the worker died
                 # or the backend failed. Find the genomes responsible one at a time.
                 parts.append(self._isolate(genomes[a:b]))
@@ -136,10 +267,11 @@ class Evaluator:
     def _worker_count(self) -> int:
         """How many workers the executor has (at least ``workers``)."""
         count = self.workers
-        client = getattr(self._executor, "_client", None)  # dask's ClientExecutor
-        if client is not None:
+        client = self._dask_client()
+        if client is not None and client.status == "running":
             try:
-                count = max(count, sum(client.nthreads().values()))
+                timeout = min(10.0, self.cluster_timeout)
+                count = max(count, sum(client.nthreads(callback_timeout=timeout).values()))
             except Exception:  # a scheduler that cannot answer: keep the hint
                 pass
         max_workers = getattr(self._executor, "_max_workers", None)  # stdlib pools
@@ -147,8 +279,61 @@ class Evaluator:
             count = max(count, max_workers)
         return count
 
+    def _dask_client(self) -> Any:
+        """The Dask client behind the executor, or None."""
+        return getattr(self._executor, "_client", None)  # dask's ClientExecutor
+
+    def _check_cluster(self, wait: bool = False) -> None:
+        """Raises :class:`~qdmod.errors.ClusterLostError` if the Dask cluster is lost.
+
+        Lost: the client has closed (it gave up reconnecting), or it has not been
+        connected for :attr:`cluster_timeout` seconds. With ``wait``, a client that is
+        reconnecting is waited for (in short slices) until it is connected again or
+        lost.
+        """
+        client = self._dask_client()
+        if client is None:
+            return
+        while True:
+            status = client.status
+            if status == "running":
+                self._lost_since = None
+                return
+            now = time.monotonic()
+            if self._lost_since is None:
+                self._lost_since = now
+            address = getattr(getattr(client, "scheduler", None), "address", None) or "?"
+            if status in ("closing", "closed"):
+                reason = ("the Dask client is closed (as it does after failing to "
+                          "reconnect for its own timeout)")
+            elif now - self._lost_since >= self.cluster_timeout:
+                reason = (f"no connection for {self.cluster_timeout:g} s (set by "
+                          f"cluster_timeout or {CLUSTER_TIMEOUT_ENV})")
+            elif wait:
+                time.sleep(_WAIT_SLICE)
+                continue
+            else:
+                return
+            raise ClusterLostError(
+                f"lost the Dask scheduler at {address}: {reason}. The batch being "
+                "evaluated is lost, everything checkpointed before it is not: continue "
+                "the run from its last checkpoint with `qdmod resume RUN_DIR` (or "
+                "Optimizer.resume), on a new cluster with --scheduler or locally")
+
+    def _wait(self, futures: list[Future]) -> None:
+        """Waits until every future is done, in short slices.
+
+        Between slices Ctrl-C can interrupt, and a lost Dask cluster raises
+        :class:`~qdmod.errors.ClusterLostError` (see :meth:`_check_cluster`).
+        """
+        pending = {f for f in futures if not f.done()}
+        while pending:
+            _, pending = wait(pending, timeout=_WAIT_SLICE, return_when=FIRST_COMPLETED)
+            self._check_cluster()
+
     def _submit(self, genomes: np.ndarray) -> Future:
         assert self._executor is not None
+        self._check_cluster(wait=True)
         try:
             return self._executor.submit(evaluate_chunk, self._token, self.task, genomes)
         except BrokenExecutor:
@@ -159,9 +344,7 @@ class Evaluator:
         """Replaces a process pool broken by a dying worker (user executors are kept)."""
         if self._owned is not None:
             self._owned.shutdown(wait=False, cancel_futures=True)
-            self._owned = ProcessPoolExecutor(
-                max_workers=self.workers, mp_context=multiprocessing.get_context("spawn")
-            )
+            self._owned = _new_pool(self.workers)
             self._executor = self._owned
 
     def _isolate(self, genomes: np.ndarray) -> Evaluations:
@@ -169,9 +352,12 @@ class Evaluator:
         d = self.task.descriptor_space.dim
         parts = []
         for i in range(len(genomes)):
+            future = self._submit(genomes[i : i + 1])
+            self._wait([future])
             try:
-                parts.append(self._submit(genomes[i : i + 1]).result())
+                parts.append(future.result())
             except Exception as exc:
+                self._check_cluster(wait=True)
                 if isinstance(exc, BrokenExecutor):
                     self._restart_pool()
                     self._check_workers_start()
