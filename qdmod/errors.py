@@ -13,7 +13,9 @@ error qdmod itself reports about its inputs, files and installation:
 - :class:`qdmod.run_files.RunFolderError`, also a ``ValueError``: a file of a run
   folder that cannot be read as what it should be (the message names the file);
 - :class:`MissingDependencyError`, also an ``ImportError``: an optional dependency that
-  is not installed (:mod:`qdmod.optional`).
+  is not installed (:mod:`qdmod.optional`);
+- :class:`ClusterLostError`, also a ``RuntimeError``: the Dask scheduler (or the
+  connection to it) was lost during a run, which then stops instead of waiting forever.
 
 The errors live beside the code that raises them; this module re-exports them (importing
 them only when asked for, so ``import qdmod.errors`` stays cheap), and ``qdmod`` exports
@@ -34,8 +36,8 @@ if TYPE_CHECKING:  # imported on first use at run time (see __getattr__)
     from qdmod.robots.encoding import MorphologyError
     from qdmod.run_files import RunFolderError
 
-__all__ = ["CheckpointError", "LineageError", "MissingDependencyError", "MorphologyError",
-           "QdmodError", "RunFolderError"]
+__all__ = ["CheckpointError", "ClusterLostError", "LineageError", "MissingDependencyError",
+           "MorphologyError", "QdmodError", "RunFolderError"]
 
 
 class QdmodError(Exception):
@@ -82,6 +84,19 @@ class MissingDependencyError(QdmodError, ImportError):
         self.package = package
         self.extra = extra
         self.purpose = purpose
+
+
+class ClusterLostError(QdmodError, RuntimeError):
+    """The Dask scheduler, or the connection to it, was lost during a run.
+
+    Raised by :class:`~qdmod.evaluation.Evaluator` (and so by ``Optimizer.run`` and
+    ``qdmod run --scheduler``) when the client has not been connected to its scheduler
+    for the evaluator's ``cluster_timeout`` (60 s by default, or the
+    ``QDMOD_CLUSTER_TIMEOUT`` environment variable), or has closed itself. The batch in
+    flight is lost; everything checkpointed before it is not: the run continues from its
+    last checkpoint with ``qdmod resume RUN_DIR`` (on a new cluster with ``--scheduler``,
+    or locally).
+    """
 
 
 #: The errors defined elsewhere, by the module that defines them (imported on first use:
