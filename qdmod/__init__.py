@@ -13,6 +13,7 @@ from qdmod.representation import ObjectRepresentation, Representation
 from qdmod.result import Result
 from qdmod.robots.encoding import MorphologyError
 from qdmod.robots.registration import register_env as _register_env
+from qdmod.run_lock import RunLockedError
 from qdmod.run_state import RunState
 from qdmod.task import Evaluations, GenomeView, Task
 
@@ -48,6 +49,7 @@ __all__ = [
     "Representation",
     "RerunLogger",
     "Result",
+    "RunLockedError",
     "RunState",
     "Task",
     "__version__",

@@ -15,6 +15,7 @@ from qdmod.errors import MissingDependencyError, QdmodError
 from qdmod.evaluation.cluster import connect_scheduler
 from qdmod.paper.bench_command import add_bench_command, run_bench
 from qdmod.paper.task_params import paper_task_params
+from qdmod.run_lock import LOCK_NAME, check_unlocked, empty_run_dir
 from qdmod.strategies.registry import available_strategies
 from qdmod.task import Task
 from qdmod.tasks import available_tasks, task_spec
@@ -173,7 +174,12 @@ def build_parser() -> argparse.ArgumentParser:
                      help="local worker processes (with --scheduler: chunks per batch hint)")
     run.add_argument("--scheduler", default=None, metavar="ADDRESS",
                      help="evaluate on an existing Dask cluster, e.g. tcp://127.0.0.1:8786")
-    run.add_argument("--out", type=_out_dir, required=True, help="output directory")
+    run.add_argument("--out", type=_out_dir, required=True,
+                     help="output directory: new or empty (see --overwrite); while the "
+                          "run goes on, OUT/run.lock keeps other runs and resumes out")
+    run.add_argument("--overwrite", action="store_true",
+                     help="empty a non-empty --out first (a finished or abandoned run): "
+                          "without it, a non-empty --out is an error")
     run.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     run.add_argument("--no-lineage", action="store_true",
                      help="do not record the lineage (OUT/lineage.sqlite)")
@@ -242,7 +248,18 @@ def _rerun_logger(args: argparse.Namespace) -> RerunLogger | None:
                        save=args.rerun_save or args.out / RECORDING_NAME)
 
 
+def _holds_files(directory: Path) -> bool:
+    """Whether ``directory`` exists and holds anything but a lock file."""
+    return directory.is_dir() and any(e.name != LOCK_NAME for e in directory.iterdir())
+
+
 def _run(args: argparse.Namespace) -> int:
+    if not args.overwrite and _holds_files(args.out):
+        check_unlocked(args.out)  # a run still going there: the error names it
+        print(f"qdmod run: error: {_one_line(f'--out {args.out} is not empty')} (give "
+              f"--overwrite to replace what is in it, or continue a run there with "
+              f"'qdmod resume {_one_line(str(args.out))}')", file=sys.stderr)
+        return 2
     task = task_from_args(args)
     logger = _rerun_logger(args)
     client = connect_scheduler(args.scheduler)
@@ -273,6 +290,8 @@ def _optimise(args: argparse.Namespace, task: Task, logger: RerunLogger | None,
         callbacks=[] if logger is None else [logger],
         checkpoint_every=args.checkpoint_every,
     ) as opt:
+        if args.overwrite:  # holding the folder's lock, before the run writes to it
+            empty_run_dir(args.out)
         try:
             result = opt.run(args.evaluations, progress=not args.no_progress)
         finally:

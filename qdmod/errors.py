@@ -8,6 +8,8 @@ error qdmod itself reports about its inputs, files and installation:
   is missing, corrupt or not a qdmod checkpoint;
 - :class:`qdmod.lineage.LineageError`, also a ``RuntimeError``: a lineage file that
   cannot be opened or holds no qdmod lineage;
+- :class:`qdmod.run_lock.RunLockedError`, also a ``RuntimeError``: a run folder that
+  another run or resume is writing to (the message names it);
 - :class:`qdmod.robots.encoding.MorphologyError`, also a ``ValueError``: a malformed
   robot genome or morphology document;
 - :class:`MissingDependencyError`, also an ``ImportError``: an optional dependency that
@@ -30,9 +32,10 @@ if TYPE_CHECKING:  # imported on first use at run time (see __getattr__)
     from qdmod.checkpoint import CheckpointError
     from qdmod.lineage.store import LineageError
     from qdmod.robots.encoding import MorphologyError
+    from qdmod.run_lock import RunLockedError
 
 __all__ = ["CheckpointError", "LineageError", "MissingDependencyError", "MorphologyError",
-           "QdmodError"]
+           "QdmodError", "RunLockedError"]
 
 
 class QdmodError(Exception):
@@ -87,6 +90,7 @@ _ELSEWHERE = {
     "CheckpointError": "qdmod.checkpoint",
     "LineageError": "qdmod.lineage.store",
     "MorphologyError": "qdmod.robots.encoding",
+    "RunLockedError": "qdmod.run_lock",
 }
 
 

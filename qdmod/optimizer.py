@@ -30,6 +30,7 @@ from qdmod.optimizer_arguments import (
     check_workers,
 )
 from qdmod.result import Result, copy_archive
+from qdmod.run_lock import RunLock
 from qdmod.run_state import RunState
 from qdmod.strategies.base import Strategy
 from qdmod.strategies.registry import make_strategy
@@ -99,7 +100,11 @@ class Optimizer:
     callbacks : iterable of Callback
         Called at the start, after every batch and at the end of :meth:`run`.
     run_dir : str or Path, optional
-        Directory of the run: the lineage store is ``run_dir/lineage.sqlite``.
+        Directory of the run (made if missing, and removed again by :meth:`close` if
+        nothing was written to it): the lineage store is
+        ``run_dir/lineage.sqlite``. The Optimizer holds the folder's lock
+        (``run_dir/run.lock``, see :mod:`qdmod.run_lock`) from its creation until
+        :meth:`close`: one writer per run folder.
     lineage : bool or str or Path
         Record every individual and membership event in a
         :class:`~qdmod.lineage.LineageStore` (True, the default; in ``run_dir`` or else
@@ -114,6 +119,12 @@ class Optimizer:
         Start from these genomes instead of random ones (e.g. a finished run's
         population, to continue it on another terrain); see
         :meth:`Strategy.seed_population <qdmod.strategies.Strategy.seed_population>`.
+
+    Raises
+    ------
+    qdmod.run_lock.RunLockedError
+        If another Optimizer, in this process or another, holds ``run_dir`` (the
+        message names it: pid, host, since when).
     """
 
     def __init__(
@@ -159,7 +170,13 @@ class Optimizer:
         self.callbacks = callbacks
         self._strategy_seed: np.random.SeedSequence | None = seed_sequence.spawn(1)[0]
         made.setup(task, _fresh_copy(self._strategy_seed))
-        self._evaluator = Evaluator(task, workers=workers, executor=executor)
+        # The folder's lock before anything can write into it; argument checks first.
+        self._run_lock = None if self.run_dir is None else RunLock.acquire(self.run_dir)
+        try:
+            self._evaluator = Evaluator(task, workers=workers, executor=executor)
+        except BaseException:
+            self._release_lock()
+            raise
         self._pending: Individuals | None = None
         self._started = 0.0  # wall clock of the first ask()
 
@@ -438,8 +455,14 @@ class Optimizer:
         Evaluation backend and callbacks are chosen anew; the run's lineage recorder
         and checkpointer are rebuilt from the checkpoint.
 
+        The resumed Optimizer holds the folder's lock (``run_dir/run.lock``) until
+        :meth:`close`, as a new one does.
+
         Raises
         ------
+        qdmod.run_lock.RunLockedError
+            If another Optimizer (a run still going, another resume) holds ``run_dir``;
+            the message names it. Nothing in ``run_dir`` is changed then.
         qdmod.checkpoint.CheckpointError
             If there is no checkpoint, or it (and the previous one) is corrupt, not a
             qdmod checkpoint, or lacks an entry or has one of the wrong type; the
@@ -454,10 +477,19 @@ class Optimizer:
             raise ValueError("resume() rebuilds the run's LineageRecorder and Checkpointer "
                              "from its checkpoint: do not pass them as callbacks")
         run_dir = Path(run_dir)
-        state = RunState.from_dict(read_checkpoint(run_dir, check=_check_state))
-        own = [RESUMABLE_CALLBACKS[key].from_state(value, state.batches, run_dir)
-               for key, value in state.callbacks.items()]
+        # A missing folder is left to read_checkpoint's error ("no checkpoint at ...").
+        run_lock = RunLock.acquire(run_dir, create=False) if run_dir.is_dir() else None
+        try:
+            state = RunState.from_dict(read_checkpoint(run_dir, check=_check_state))
+            own = [RESUMABLE_CALLBACKS[key].from_state(value, state.batches, run_dir)
+                   for key, value in state.callbacks.items()]
+            evaluator = Evaluator(state.task, workers=workers, executor=executor)
+        except BaseException:
+            if run_lock is not None:
+                run_lock.release()
+            raise
         opt = cls.__new__(cls)
+        opt._run_lock = run_lock
         opt.state = state
         opt.run_dir = run_dir
         opt.callbacks = _ordered([*own, *user_callbacks])
@@ -465,7 +497,7 @@ class Optimizer:
         opt._strategy_seed = None
         opt._pending = None
         opt._started = time.perf_counter() - state.elapsed
-        opt._evaluator = Evaluator(state.task, workers=workers, executor=executor)
+        opt._evaluator = evaluator
         return opt
 
     # -- results -------------------------------------------------------------------
@@ -500,16 +532,26 @@ class Optimizer:
         )
 
     def close(self) -> None:
-        """Releases the evaluation backend and closes the lineage store.
+        """Releases the evaluation backend, closes the lineage store and frees the run folder.
 
         The store is removed if it was in a temporary directory: give a ``run_dir`` to
-        keep it.
+        keep it. The run folder's lock is released last, so another writer may take the
+        folder once this returns.
         """
-        self._evaluator.close()
-        for callback in self.callbacks:
-            close = getattr(callback, "close", None)
-            if isinstance(callback, LineageRecorder) and callable(close):
-                close()
+        try:
+            self._evaluator.close()
+            for callback in self.callbacks:
+                close = getattr(callback, "close", None)
+                if isinstance(callback, LineageRecorder) and callable(close):
+                    close()
+        finally:
+            self._release_lock()
+
+    def _release_lock(self) -> None:
+        """Releases the run folder's lock, if this Optimizer holds one."""
+        run_lock = getattr(self, "_run_lock", None)
+        if run_lock is not None:
+            run_lock.release()
 
     def __enter__(self) -> Optimizer:
         """The optimizer, closed on leaving a ``with`` block."""

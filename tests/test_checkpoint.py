@@ -78,6 +78,7 @@ def test_checkpoints_are_atomic_and_bad_ones_are_clear_errors(tmp_path) -> None:
     opt.run(120)
     assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".checkpoint")] == []
     assert read_checkpoint(tmp_path)["evaluations"] == 120
+    opt.close()  # frees the run folder for the resumes below (one writer at a time)
     (tmp_path / "checkpoint.pkl").write_bytes(b"\x80\x05garbage")
     (tmp_path / "checkpoint.previous.pkl").write_bytes(b"not a pickle")
     with pytest.raises(CheckpointError, match=r"checkpoint\.pkl is corrupt.*previous\.pkl"):

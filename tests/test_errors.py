@@ -22,6 +22,7 @@ ERRORS = [
     (CheckpointError, RuntimeError, "qdmod.checkpoint"),
     (LineageError, RuntimeError, "qdmod.lineage.store"),
     (MorphologyError, ValueError, "qdmod.robots.encoding"),
+    (qdmod.RunLockedError, RuntimeError, "qdmod.run_lock"),
     (qdmod.MissingDependencyError, ImportError, "qdmod.errors"),
 ]
 

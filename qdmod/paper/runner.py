@@ -3,7 +3,9 @@
 A run's directory holds its checkpoint while it runs and ``complete.json`` once its
 result is saved. Running a spec again skips a complete run, resumes one with a
 checkpoint (bit for bit as if it had never stopped) and restarts one that died before
-its first checkpoint.
+its first checkpoint. The Optimizer holds the run directory's lock
+(:mod:`qdmod.run_lock`) while it runs and saves, so two suites sharing a directory never
+write to one run at once: the second gets a :class:`~qdmod.run_lock.RunLockedError`.
 """
 
 from __future__ import annotations
@@ -11,7 +13,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
-import shutil
 import time
 from concurrent.futures import Executor
 from pathlib import Path
@@ -24,6 +25,7 @@ from qdmod.checkpoint import CHECKPOINT_NAME
 from qdmod.individuals import object_array
 from qdmod.optimizer import Optimizer
 from qdmod.paper.plan import RunSpec
+from qdmod.run_lock import empty_run_dir
 from qdmod.task import Task
 from qdmod.tasks import make
 
@@ -146,8 +148,6 @@ def execute(
         optimizer = Optimizer.resume(directory, workers=workers, executor=executor)
     else:
         status = "ran"
-        if directory.exists():  # died before its first checkpoint: nothing to keep
-            shutil.rmtree(directory)
         task = make_task(spec)
         params = dict(spec.strategy_params)
         seeds = None
@@ -160,16 +160,18 @@ def execute(
             strategy_params=params, run_dir=directory, checkpoint_every=CHECKPOINT_EVERY,
             initial_genomes=seeds,
         )
-    with optimizer:
+        # Died before its first checkpoint: nothing to keep (emptied holding the lock).
+        empty_run_dir(directory)
+    with optimizer:  # the result and complete.json are written holding the lock too
         result = optimizer.run(spec.evaluations)
-    result.save(directory)
-    last = result.metrics.iloc[-1]
-    summary = {
-        "key": spec.key,
-        "evaluations": int(last["evaluations"]),
-        "best_fitness": float(last["best_fitness"]),
-        "run_seconds": float(last["elapsed_s"]),
-        "source": spec.source,
-    }
-    (directory / COMPLETE).write_text(json.dumps(summary, indent=2) + "\n")
+        result.save(directory)
+        last = result.metrics.iloc[-1]
+        summary = {
+            "key": spec.key,
+            "evaluations": int(last["evaluations"]),
+            "best_fitness": float(last["best_fitness"]),
+            "run_seconds": float(last["elapsed_s"]),
+            "source": spec.source,
+        }
+        (directory / COMPLETE).write_text(json.dumps(summary, indent=2) + "\n")
     return {**summary, "status": status, "seconds": time.perf_counter() - start}
