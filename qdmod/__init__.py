@@ -14,6 +14,7 @@ from qdmod.result import Result
 from qdmod.robots.encoding import MorphologyError
 from qdmod.robots.registration import register_env as _register_env
 from qdmod.run_files import RunFolderError
+from qdmod.run_lock import RunLockedError
 from qdmod.run_state import RunState
 from qdmod.task import Evaluations, GenomeView, Task
 
@@ -51,6 +52,7 @@ __all__ = [
     "RerunLogger",
     "Result",
     "RunFolderError",
+    "RunLockedError",
     "RunState",
     "Task",
     "__version__",

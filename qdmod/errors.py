@@ -8,6 +8,8 @@ error qdmod itself reports about its inputs, files and installation:
   is missing, corrupt or not a qdmod checkpoint;
 - :class:`qdmod.lineage.LineageError`, also a ``RuntimeError``: a lineage file that
   cannot be opened or holds no qdmod lineage;
+- :class:`qdmod.run_lock.RunLockedError`, also a ``RuntimeError``: a run folder that
+  another run or resume is writing to (the message names it);
 - :class:`qdmod.robots.encoding.MorphologyError`, also a ``ValueError``: a malformed
   robot genome or morphology document;
 - :class:`qdmod.run_files.RunFolderError`, also a ``ValueError``: a file of a run
@@ -35,9 +37,10 @@ if TYPE_CHECKING:  # imported on first use at run time (see __getattr__)
     from qdmod.lineage.store import LineageError
     from qdmod.robots.encoding import MorphologyError
     from qdmod.run_files import RunFolderError
+    from qdmod.run_lock import RunLockedError
 
 __all__ = ["CheckpointError", "ClusterLostError", "LineageError", "MissingDependencyError",
-           "MorphologyError", "QdmodError", "RunFolderError"]
+           "MorphologyError", "QdmodError", "RunFolderError", "RunLockedError"]
 
 
 class QdmodError(Exception):
@@ -106,6 +109,7 @@ _ELSEWHERE = {
     "LineageError": "qdmod.lineage.store",
     "MorphologyError": "qdmod.robots.encoding",
     "RunFolderError": "qdmod.run_files",
+    "RunLockedError": "qdmod.run_lock",
 }
 
 
