@@ -138,6 +138,7 @@ def write_checkpoint(path: str | Path, state: dict[str, Any]) -> Path:
     """
     path = Path(path)
     payload = {"format": FORMAT, "version": VERSION, **state}
+    existed = path.exists()
     tmp: str | None = None
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -154,8 +155,9 @@ def write_checkpoint(path: str | Path, state: dict[str, Any]) -> Path:
     except OSError as exc:
         if tmp is not None:
             Path(tmp).unlink(missing_ok=True)
-        raise CheckpointError(f"could not write checkpoint {path}: {exc}; the previous "
-                              "checkpoint is intact") from exc
+        kept = ("the previous checkpoint is intact" if existed else
+                "there is no earlier checkpoint to resume from")
+        raise CheckpointError(f"could not write checkpoint {path}: {exc}; {kept}") from exc
     except BaseException:
         if tmp is not None:
             Path(tmp).unlink(missing_ok=True)

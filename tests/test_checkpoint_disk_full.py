@@ -237,3 +237,22 @@ def test_saving_results_on_a_full_disk_names_the_file_and_keeps_the_saved_ones(
     assert len(pd.read_csv(out / "population.csv")) == 10
     assert len(pd.read_csv(out / "archive.csv")) > 0
     assert json.loads((out / "config.json").read_text())["evaluations"] == 40
+
+
+def test_a_first_checkpoint_that_does_not_fit_says_there_is_none_to_resume_from(
+        tmp_path: Path) -> None:
+    script = textwrap.dedent(f"""
+        import resource, signal
+        from qdmod.checkpoint import CheckpointError, write_checkpoint
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a short write fails with EFBIG
+        resource.setrlimit(resource.RLIMIT_FSIZE, (4096, resource.RLIM_INFINITY))
+        try:
+            write_checkpoint({str(tmp_path / CHECKPOINT_NAME)!r}, {{"big": b"x" * 100_000}})
+        except CheckpointError as exc:
+            print(exc)
+    """)
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          timeout=60)
+    assert done.stdout.strip().endswith(
+        "File too large; there is no earlier checkpoint to resume from"), done
+    assert list(tmp_path.iterdir()) == []
