@@ -25,6 +25,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from qdmod.checks import shown
 from qdmod.errors import QdmodError
 
 #: File name of a run's checkpoint inside its run directory.
@@ -54,17 +55,6 @@ class CheckpointError(QdmodError, RuntimeError):
 
     A :class:`~qdmod.errors.QdmodError` and, as before, a ``RuntimeError``.
     """
-
-
-def _show(value: Any) -> str:
-    """A short ``repr`` (huge ints and long texts cut), safe for an error message."""
-    if isinstance(value, int) and value.bit_length() > 64:
-        return f"an integer of {value.bit_length()} bits"
-    try:
-        text = repr(value)
-    except Exception:
-        text = f"<{type(value).__name__}>"
-    return text if len(text) <= 80 else text[:77] + "..."
 
 
 def _previous(path: Path) -> Path:
@@ -232,7 +222,7 @@ def _read(path: Path, check: Callable[[dict[str, Any]], None] | None = None) -> 
     if not isinstance(state, dict) or state.get("format") != FORMAT:
         raise CheckpointError(f"{path} is not a qdmod checkpoint")
     if state.get("version") not in READABLE_VERSIONS:
-        raise CheckpointError(f"checkpoint {path} has version {_show(state.get('version'))}, "
+        raise CheckpointError(f"checkpoint {path} has version {shown(state.get('version'))}, "
                               f"this qdmod reads versions "
                               f"{', '.join(map(str, READABLE_VERSIONS))}")
     if check is not None:

@@ -60,9 +60,9 @@ def check_int(name: str, value: Any, minimum: int | None = None,
     """
     wanted = _integer_range(minimum, maximum)
     if not is_integer(value):
-        raise TypeError(f"{name} must be {wanted}, got {_show(value)}")
+        raise TypeError(f"{name} must be {wanted}, got {shown(value)}")
     if (minimum is not None and value < minimum) or (maximum is not None and value > maximum):
-        raise ValueError(f"{name} must be {wanted}, got {_show(value)}")
+        raise ValueError(f"{name} must be {wanted}, got {shown(value)}")
     return int(value)
 
 
@@ -77,7 +77,7 @@ def _integer_range(minimum: int | None, maximum: int | None) -> str:
     return "an integer"
 
 
-def _show(value: Any) -> str:
+def shown(value: Any) -> str:
     """``repr(value)``, huge integers and long texts cut, for an error message."""
     if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 64:
         return f"an integer of {value.bit_length()} bits"
