@@ -141,6 +141,7 @@ def test_lineage_off_and_existing_store_refused(tmp_path) -> None:
     assert opt.run(1200).lineage is None
     first = qdmod.Optimizer("ga", qdmod.tasks.Sphere(dim=4), seed=1, run_dir=tmp_path)
     first.run(200)
+    first.close()  # the run folder's lock is free again, its lineage store is not
     second = qdmod.Optimizer("ga", qdmod.tasks.Sphere(dim=4), seed=1, run_dir=tmp_path)
     with pytest.raises(FileExistsError, match="already exists"):
         second.run(200)
