@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 import qdmod
-from qdmod.analysis import load_run
+from qdmod.analysis import load_run, load_runs
 from qdmod.cli import main
 from qdmod.run_files import RunFolderError, read_csv, read_json
 
@@ -50,7 +50,7 @@ def test_a_damaged_metrics_table_is_an_error_naming_the_file(finished, tmp_path,
     metrics = copy / "metrics.csv"
     metrics.write_text(damage(metrics.read_text()))
     with pytest.raises(RunFolderError, match=message):
-        load_run(copy)
+        load_runs([copy])  # as qdmod analyse reads it
 
 
 def test_qdmod_analyse_reports_it_in_one_line(finished, tmp_path, capsys) -> None:

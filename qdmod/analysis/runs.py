@@ -109,13 +109,17 @@ def _read_csv(path: Path, required: tuple[str, ...] = ()) -> pd.DataFrame | None
     return read_csv(path, required) if path.is_file() else None
 
 
-def load_run(directory: str | Path) -> Run:
+def load_run(directory: str | Path, required_metrics: Sequence[str] = ("evaluations",)
+             ) -> Run:
     """Loads a run directory.
 
     Parameters
     ----------
     directory : str or Path
         A directory written by :meth:`qdmod.Result.save` (``metrics.csv`` required).
+    required_metrics : sequence of str
+        The columns ``metrics.csv`` must have (:func:`load_runs`, for the analysis,
+        asks for :data:`METRICS_READ`).
 
     Returns
     -------
@@ -133,7 +137,7 @@ def load_run(directory: str | Path) -> Run:
     path = Path(directory)
     if not path.is_dir():
         raise FileNotFoundError(f"no run directory {path}")
-    metrics = _read_csv(path / "metrics.csv", METRICS_READ)
+    metrics = _read_csv(path / "metrics.csv", tuple(required_metrics))
     if metrics is None:
         raise FileNotFoundError(f"{path} is not a qdmod run directory (no metrics.csv)")
     config: dict[str, Any] = {}
@@ -165,7 +169,7 @@ def load_runs(directories: Iterable[str | Path]) -> RunGroups:
     Strategies keep the order in which they first appear; runs keep theirs. Run names
     are the directory names, made unique (``parent/name``) where two coincide.
     """
-    runs = [load_run(d) for d in directories]
+    runs = [load_run(d, METRICS_READ) for d in directories]
     if not runs:
         raise ValueError("no run directories given")
     check_same_physics(runs)
