@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, NoReturn
 
 import qdmod
-from qdmod.checks import int_argument
+from qdmod.checks import int_argument, positive_int_argument
 from qdmod.errors import MissingDependencyError, QdmodError
 from qdmod.evaluation.cluster import connect_scheduler
 from qdmod.paper.bench_command import add_bench_command, run_bench
@@ -56,7 +56,7 @@ def task_from_args(args: argparse.Namespace) -> Task:
     return qdmod.tasks.make(spec.name, **params)
 
 
-_positive_int = int_argument(1)
+_positive_int = positive_int_argument
 _non_negative_int = int_argument(0)
 
 

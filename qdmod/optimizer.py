@@ -540,10 +540,8 @@ class Optimizer:
         """
         try:
             self._evaluator.close()
-            for callback in self.callbacks:
-                close = getattr(callback, "close", None)
-                if isinstance(callback, LineageRecorder) and callable(close):
-                    close()
+            if self.lineage is not None:
+                self.lineage.close()
         finally:
             self._release_lock()
 
