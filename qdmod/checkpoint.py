@@ -1,16 +1,24 @@
 """Atomic checkpoints of a run: everything needed to continue it bit for bit.
 
-A checkpoint is a pickle (protocol 5) of a :class:`~qdmod.run_state.RunState` as a dict:
-the strategy (with its archive, curiosity scores and every random generator: numpy's,
-the GA's Python ``random``, pymoo's), the task, the Optimizer's counters and metrics,
-and the state of the run's lineage recorder and checkpointer. It is written to a
+A checkpoint (``checkpoint.npz``, version 3) is a :class:`~qdmod.run_state.RunState` as
+data only: one NumPy ``.npz`` holding a JSON document and arrays
+(:mod:`qdmod.safe_state`), read with ``allow_pickle=False``, so reading a checkpoint can
+never run code, whoever wrote it. It holds the strategy (its registered name, parameters
+and state: archive, curiosity scores, population, every random generator: numpy's, the
+GA's Python ``random``, pymoo's), the task's config, the Optimizer's counters and
+metrics, and the state of the run's lineage recorder and checkpointer.
+
+A third-party strategy or task that cannot be described as data is stored as a pickle
+inside it only if its class opts in (``pickled_state = True``); loading such a
+checkpoint, and the pickled checkpoints of qdmod before 0.2 (``checkpoint.pkl``,
+versions 1 and 2), needs ``trust=True`` (``qdmod resume --trust-checkpoint``).
+
+It is written to a
 temporary file in the same directory, flushed with ``fsync`` and renamed over the old
 one, so a crash at any moment leaves either the previous or the new checkpoint, never a
 broken one. The temporary file of a writer killed mid-write (``.checkpoint-PID-XXXX``) is
 removed by the next :func:`write_checkpoint` or :func:`read_checkpoint` in its directory
 (:func:`remove_stale_temporaries`).
-
-Checkpoints are pickles: only load those you wrote (as with any pickle).
 """
 
 from __future__ import annotations
@@ -27,17 +35,22 @@ from typing import Any
 
 from qdmod.checks import shown
 from qdmod.errors import QdmodError
+from qdmod.safe_state import StateError, UntrustedStateError, read_state_file, write_state_file
 
 #: File name of a run's checkpoint inside its run directory.
-CHECKPOINT_NAME = "checkpoint.pkl"
+CHECKPOINT_NAME = "checkpoint.npz"
 #: The checkpoint before the latest, kept so a damaged latest one costs K batches only.
-PREVIOUS_NAME = "checkpoint.previous.pkl"
+PREVIOUS_NAME = "checkpoint.previous.npz"
+#: File name of the pickled checkpoints of qdmod before 0.2 (versions 1 and 2).
+LEGACY_NAME = "checkpoint.pkl"
 FORMAT = "qdmod.checkpoint"
-#: The version written; 2 holds a :class:`~qdmod.run_state.RunState` (batch counter and
-#: callback states), 1 the layout before it.
-VERSION = 2
-#: The versions this qdmod reads.
-READABLE_VERSIONS = (1, 2)
+#: The version written: 3 is data only (JSON and arrays); 2 and 1 were pickles of a
+#: :class:`~qdmod.run_state.RunState` and of the layout before it.
+VERSION = 3
+#: The versions this qdmod reads (1 and 2 only when trusted).
+READABLE_VERSIONS = (1, 2, 3)
+#: The versions that are pickles.
+PICKLED_VERSIONS = (1, 2)
 
 
 #: Prefix of the temporary file a checkpoint is written to before its rename.
@@ -57,9 +70,33 @@ class CheckpointError(QdmodError, RuntimeError):
     """
 
 
+class UntrustedCheckpointError(CheckpointError):
+    """A checkpoint that holds a pickle, read without ``trust=True``.
+
+    Reading it could run code; the message says how to load it if you wrote it.
+    """
+
+
 def _previous(path: Path) -> Path:
-    return path.with_name(PREVIOUS_NAME) if path.name == CHECKPOINT_NAME else \
-        path.with_name(path.stem + ".previous" + path.suffix)
+    if path.name == CHECKPOINT_NAME:
+        return path.with_name(PREVIOUS_NAME)
+    if path.name == LEGACY_NAME:
+        return path.with_name("checkpoint.previous.pkl")
+    return path.with_name(path.stem + ".previous" + path.suffix)
+
+
+def checkpoint_path(run_dir: str | Path) -> Path:
+    """The checkpoint of the run in ``run_dir``: ``checkpoint.npz``, else a legacy pickle.
+
+    A folder written by qdmod before 0.2 holds ``checkpoint.pkl`` only; that is returned
+    when there is no ``checkpoint.npz`` (reading it needs ``trust=True``).
+    """
+    run_dir = Path(run_dir)
+    path = run_dir / CHECKPOINT_NAME
+    legacy = run_dir / LEGACY_NAME
+    if not path.exists() and not (run_dir / PREVIOUS_NAME).exists() and legacy.exists():
+        return legacy
+    return path
 
 
 def _writer_is_gone(name: str, modified: float) -> bool:
@@ -119,11 +156,13 @@ def remove_stale_temporaries(directory: str | Path) -> list[Path]:
 
 
 def write_checkpoint(path: str | Path, state: dict[str, Any]) -> Path:
-    """Writes ``state`` to ``path`` atomically (temporary file, fsync, rename).
+    """Writes ``state`` (a :mod:`qdmod.safe_state` tree) to ``path`` atomically.
 
-    The checkpoint it replaces is kept beside it (:data:`PREVIOUS_NAME`). If writing
-    fails (disk full, read-only directory) a :class:`CheckpointError` names the file
-    and the existing checkpoints are left as they were. Temporary files left by a killed
+    It goes to a temporary file, is flushed with fsync, then renamed. The checkpoint
+    it replaces is kept beside it (:data:`PREVIOUS_NAME`). If writing fails (disk full,
+    read-only directory) a :class:`CheckpointError` names the file and the existing
+    checkpoints are left as they were; so does a state that holds something other than
+    data (:class:`~qdmod.safe_state.StateError`). Temporary files left by a killed
     writer are removed first (:func:`remove_stale_temporaries`).
     """
     path = Path(path)
@@ -136,7 +175,7 @@ def write_checkpoint(path: str | Path, state: dict[str, Any]) -> Path:
         fd, tmp = tempfile.mkstemp(prefix=f"{TEMPORARY_PREFIX}{os.getpid()}-",
                                    dir=path.parent)
         with os.fdopen(fd, "wb") as f:
-            pickle.dump(payload, f, protocol=5)
+            write_state_file(f, payload)
             f.flush()
             os.fsync(f.fileno())
         if path.exists():
@@ -148,6 +187,10 @@ def write_checkpoint(path: str | Path, state: dict[str, Any]) -> Path:
         kept = ("the previous checkpoint is intact" if existed else
                 "there is no earlier checkpoint to resume from")
         raise CheckpointError(f"could not write checkpoint {path}: {exc}; {kept}") from exc
+    except StateError as exc:
+        if tmp is not None:
+            Path(tmp).unlink(missing_ok=True)
+        raise CheckpointError(f"could not write checkpoint {path}: {exc}") from None
     except BaseException:
         if tmp is not None:
             Path(tmp).unlink(missing_ok=True)
@@ -164,8 +207,12 @@ def read_checkpoint(
     path: str | Path,
     fall_back: bool = True,
     check: Callable[[dict[str, Any]], None] | None = None,
+    trust: bool = False,
 ) -> dict[str, Any]:
     """Reads a checkpoint written by :func:`write_checkpoint`; clear errors otherwise.
+
+    A checkpoint of version 3 is data only and reads as a :mod:`qdmod.safe_state` tree. A
+    pickled one (``checkpoint.pkl`` of qdmod before 0.2) is read only with ``trust``.
 
     With ``fall_back``, a missing, truncated or corrupt latest checkpoint is reported
     as a warning naming it, and the previous checkpoint is read instead (if it is
@@ -182,9 +229,14 @@ def read_checkpoint(
         Called with each state read; it raises ``ValueError`` or ``TypeError`` for one
         whose content is wrong (missing keys, wrong types), which then counts as a
         corrupt checkpoint.
+    trust : bool
+        Whether to unpickle a pickled checkpoint. Unpickling can run any code: only for
+        checkpoints you wrote.
 
     Raises
     ------
+    UntrustedCheckpointError
+        A pickled checkpoint (or one holding a pickled part) without ``trust``.
     CheckpointError
         Naming the file(s) and the problem.
     """
@@ -192,16 +244,18 @@ def read_checkpoint(
         raise TypeError(f"path must be a str or os.PathLike, got {path!r}")
     path = Path(path)
     if path.is_dir():
-        path = path / CHECKPOINT_NAME
+        path = checkpoint_path(path)
     remove_stale_temporaries(path.parent)
     try:
-        return _read(path, check)
+        return _read(path, check, trust)
+    except UntrustedCheckpointError:
+        raise
     except CheckpointError as latest:
         previous = _previous(path)
         if not fall_back or not previous.exists():
             raise
         try:
-            state = _read(previous, check)
+            state = _read(previous, check, trust)
         except CheckpointError as older:
             raise CheckpointError(f"{latest}; and {older}") from latest
         warnings.warn(f"{latest}; resuming from the previous checkpoint {previous}",
@@ -209,26 +263,61 @@ def read_checkpoint(
         return state
 
 
-def _read(path: Path, check: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
+def _read(path: Path, check: Callable[[dict[str, Any]], None] | None = None,
+          trust: bool = False) -> dict[str, Any]:
     if not path.exists():
         raise CheckpointError(f"no checkpoint at {path}")
-    try:
-        with open(path, "rb") as f:
-            state = pickle.load(f)
-    except Exception as exc:
-        reason = " ".join(str(exc).split())  # one line, whatever pickle said
-        raise CheckpointError(f"checkpoint {path} is corrupt or unreadable: "
-                              f"{type(exc).__name__}: {reason}") from exc
+    state = _load_pickle(path, trust) if _is_pickle(path) else _load_data(path)
     if not isinstance(state, dict) or state.get("format") != FORMAT:
         raise CheckpointError(f"{path} is not a qdmod checkpoint")
     if state.get("version") not in READABLE_VERSIONS:
         raise CheckpointError(f"checkpoint {path} has version {shown(state.get('version'))}, "
                               f"this qdmod reads versions "
                               f"{', '.join(map(str, READABLE_VERSIONS))}")
+    if state["version"] in PICKLED_VERSIONS and not _is_pickle(path):
+        raise CheckpointError(f"{path} claims version {state['version']}, a pickle, but "
+                              "holds data")
     if check is not None:
         try:
             check(state)
+        except UntrustedStateError as exc:
+            raise UntrustedCheckpointError(f"checkpoint {path}: {exc}") from None
         except (ValueError, TypeError) as exc:
             raise CheckpointError(f"checkpoint {path} is not a usable qdmod checkpoint: "
                                   f"{exc}") from None
     return state
+
+
+def _is_pickle(path: Path) -> bool:
+    """Whether ``path`` starts like a pickle (protocol 2 or later) rather than a zip."""
+    try:
+        with open(path, "rb") as f:
+            return f.read(1) == b"\x80"
+    except OSError:
+        return False
+
+
+def _load_data(path: Path) -> Any:
+    try:
+        return read_state_file(path)
+    except StateError as exc:
+        raise CheckpointError(f"checkpoint {path} is corrupt or unreadable: {exc}") from None
+    except OSError as exc:
+        raise CheckpointError(f"checkpoint {path} cannot be read: {exc.strerror or exc}") \
+            from None
+
+
+def _load_pickle(path: Path, trust: bool) -> Any:
+    if not trust:
+        raise UntrustedCheckpointError(
+            f"checkpoint {path} is a pickle (written by qdmod before 0.2, or holding a "
+            "part that opted in to pickled_state), and unpickling can run any code: load "
+            "it only if you wrote it, with trust_checkpoint=True "
+            "(qdmod resume --trust-checkpoint)")
+    try:
+        with open(path, "rb") as f:
+            return pickle.load(f)
+    except Exception as exc:
+        reason = " ".join(str(exc).split())  # one line, whatever pickle said
+        raise CheckpointError(f"checkpoint {path} is corrupt or unreadable: "
+                              f"{type(exc).__name__}: {reason}") from exc

@@ -184,7 +184,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--no-lineage", action="store_true",
                      help="do not record the lineage (OUT/lineage.sqlite)")
     run.add_argument("--checkpoint-every", type=_positive_int, default=10, metavar="K",
-                     help="write OUT/checkpoint.pkl every K batches and at the end "
+                     help="write OUT/checkpoint.npz every K batches and at the end "
                           "(continue with `qdmod resume OUT`)")
     run.add_argument("--rerun", action="store_true",
                      help="show the run live in a new Rerun viewer (needs a display)")

@@ -13,7 +13,7 @@ import numpy as np
 import pandas as pd
 
 from qdmod.callbacks import Callback, ProgressBar
-from qdmod.checkpoint import CHECKPOINT_NAME, read_checkpoint, write_checkpoint
+from qdmod.checkpoint import CHECKPOINT_NAME, PICKLED_VERSIONS, read_checkpoint, write_checkpoint
 from qdmod.checkpointer import Checkpointer
 from qdmod.checks import is_integer
 from qdmod.evaluation.evaluator import Evaluator
@@ -113,7 +113,7 @@ class Optimizer:
         Store every genome in the lineage; None uses the representation's default
         (on for robots, off for cheap real vectors).
     checkpoint_every : int, optional
-        Write ``run_dir/checkpoint.pkl`` every this many batches and at the end of
+        Write ``run_dir/checkpoint.npz`` every this many batches and at the end of
         :meth:`run` (needs ``run_dir``); :meth:`resume` continues from it.
     initial_genomes : sequence or numpy.ndarray, optional
         Start from these genomes instead of random ones (e.g. a finished run's
@@ -422,7 +422,7 @@ class Optimizer:
     # -- checkpoints ---------------------------------------------------------------
 
     def checkpoint(self, path: str | Path | None = None) -> Path:
-        """Writes a checkpoint (default ``run_dir/checkpoint.pkl``) between two batches."""
+        """Writes a checkpoint (default ``run_dir/checkpoint.npz``) between two batches."""
         if self._pending is not None:
             raise RuntimeError("cannot checkpoint with a batch asked but not told")
         if path is None:
@@ -436,7 +436,7 @@ class Optimizer:
             if isinstance(callback, LineageRecorder | Checkpointer)
             and (key := callback.state_key) in RESUMABLE_CALLBACKS
         }
-        return write_checkpoint(path, state.to_dict())
+        return write_checkpoint(path, state.to_data())
 
     @classmethod
     def resume(
@@ -446,8 +446,14 @@ class Optimizer:
         workers: int = 1,
         executor: Executor | Any | None = None,
         callbacks: Iterable[Callback] = (),
+        trust_checkpoint: bool = False,
     ) -> Optimizer:
         """Continues the run whose checkpoint is in ``run_dir``.
+
+        The checkpoint is data only and reading it runs no code. One that holds a pickle
+        (a qdmod 0.1 checkpoint, or a third-party strategy or task that opted in to
+        ``pickled_state``) is loaded only with ``trust_checkpoint=True``: unpickling can
+        run any code, so pass it only for run folders you wrote.
 
         Batches recorded in the lineage after the checkpoint (by a run that crashed)
         are dropped and redone, so the resumed run ends exactly as an uninterrupted
@@ -463,6 +469,8 @@ class Optimizer:
         qdmod.run_lock.RunLockedError
             If another Optimizer (a run still going, another resume) holds ``run_dir``;
             the message names it. Nothing in ``run_dir`` is changed then.
+        qdmod.checkpoint.UntrustedCheckpointError
+            If the checkpoint holds a pickle and ``trust_checkpoint`` is False.
         qdmod.checkpoint.CheckpointError
             If there is no checkpoint, or it (and the previous one) is corrupt, not a
             qdmod checkpoint, or lacks an entry or has one of the wrong type; the
@@ -480,7 +488,10 @@ class Optimizer:
         # A missing folder is left to read_checkpoint's error ("no checkpoint at ...").
         run_lock = RunLock.acquire(run_dir, create=False) if run_dir.is_dir() else None
         try:
-            state = RunState.from_dict(read_checkpoint(run_dir, check=_check_state))
+            loaded: list[RunState] = []
+            read_checkpoint(run_dir, check=lambda data: loaded.append(
+                _checked_state(data, bool(trust_checkpoint))), trust=bool(trust_checkpoint))
+            state = loaded[-1]
             own = [RESUMABLE_CALLBACKS[key].from_state(value, state.batches, run_dir)
                    for key, value in state.callbacks.items()]
             evaluator = Evaluator(state.task, workers=workers, executor=executor)
@@ -567,17 +578,22 @@ class Optimizer:
         )
 
 
-def _check_state(state: dict[str, Any]) -> None:
-    """The ``read_checkpoint`` check: ``state`` must make a good :class:`RunState`.
+def _checked_state(state: dict[str, Any], trust: bool) -> RunState:
+    """The ``read_checkpoint`` check: the good :class:`RunState` that ``state`` makes.
 
-    Its callbacks' states must be good too, so that a bad latest checkpoint falls back to
-    the previous.
+    A version 3 checkpoint is data (:meth:`RunState.from_data`), an older one a pickled
+    dict. Its callbacks' states must be good too, so that a bad latest checkpoint falls
+    back to the previous.
     """
-    run_state = RunState.from_dict(state)
+    if state.get("version") in PICKLED_VERSIONS:
+        run_state = RunState.from_dict(state)
+    else:
+        run_state = RunState.from_data(state, trust=trust)
     for key, value in run_state.callbacks.items():
         if key not in RESUMABLE_CALLBACKS:
             raise ValueError(f"it has state for an unknown callback {key!r}")
         RESUMABLE_CALLBACKS[key].check_state(value)
+    return run_state
 
 
 __all__ = ["OK", "RESUMABLE_CALLBACKS", "Optimizer"]

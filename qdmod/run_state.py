@@ -1,16 +1,29 @@
-"""The state of a run between two batches: what a checkpoint holds and resume rebuilds."""
+"""The state of a run between two batches: what a checkpoint holds and resume rebuilds.
+
+:meth:`RunState.to_data` gives it as data only (a :mod:`qdmod.safe_state` tree: the task
+as its config, the strategy as its registered name, parameters and
+:meth:`~qdmod.strategies.Strategy.state_dict`), which is what a checkpoint stores;
+:meth:`RunState.from_data` rebuilds the task and strategy from it. A task or strategy
+that cannot be described so is stored as a pickle only if its class opts in
+(``pickled_state = True``), and such a state is rebuilt only with ``trust=True``.
+"""
 
 from __future__ import annotations
 
 import dataclasses
+import pickle
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from qdmod.checks import is_integer, is_real
+from qdmod.safe_state import StateError, UntrustedStateError
 from qdmod.strategies.base import Strategy
 from qdmod.task import Task
+
+#: What a state holds in place of an object that opted in to being pickled.
+PICKLED = "pickle"
 
 
 @dataclass
@@ -66,6 +79,61 @@ class RunState:
     def to_dict(self) -> dict[str, Any]:
         """The state as a dict of its fields (shallow: the strategy is not copied)."""
         return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+
+    def to_data(self) -> dict[str, Any]:
+        """The state as data (a :mod:`qdmod.safe_state` tree), as a checkpoint stores it.
+
+        Raises
+        ------
+        qdmod.safe_state.StateError
+            The task is not registered (so its config cannot rebuild it) or the strategy
+            implements no ``state_dict``, and its class does not opt in to
+            ``pickled_state``; or a state holds something that is not data.
+        """
+        data = self.to_dict()
+        data["task"] = _task_data(self.task)
+        data["strategy"] = _strategy_data(self.strategy)
+        sequence = self.seed_sequence
+        data["seed_sequence"] = {"entropy": sequence.entropy, "spawn_key": sequence.spawn_key,
+                                 "pool_size": sequence.pool_size,
+                                 "n_children_spawned": sequence.n_children_spawned}
+        return data
+
+    @classmethod
+    def from_data(cls, data: dict[str, Any], trust: bool = False) -> RunState:
+        """Rebuilds the RunState that :meth:`to_data` described, and checks it.
+
+        The task is made from its config, the strategy from its registered name and
+        parameters, set up with the task, and given its saved state.
+
+        Parameters
+        ----------
+        data : dict
+            What :meth:`to_data` returned (read back from a checkpoint).
+        trust : bool
+            Whether to unpickle a task or strategy stored as a pickle (their classes opted
+            in to ``pickled_state``). Unpickling can run any code: only for states you
+            wrote.
+
+        Raises
+        ------
+        UntrustedStateError
+            The state holds a pickle and ``trust`` is False.
+        ValueError
+            Naming the first missing, wrongly typed or malformed entry (a
+            :class:`~qdmod.safe_state.StateError` for a part that does not rebuild).
+        """
+        if not isinstance(data, dict):
+            raise ValueError(f"it must be a dict, got {type(data).__name__}")
+        for name in ("task", "strategy", "seed_sequence"):
+            if name not in data:
+                raise ValueError(f"it has no {name!r}")
+        state = dict(data)
+        state["seed_sequence"] = _seed_sequence(data["seed_sequence"])
+        state["task"] = _task_from_data(data["task"], trust)
+        state["strategy"] = _strategy_from_data(data["strategy"], state["task"],
+                                                state["seed_sequence"], trust)
+        return cls.from_dict(state)
 
     @classmethod
     def from_dict(cls, state: dict[str, Any]) -> RunState:
@@ -149,3 +217,115 @@ def _upgraded(state: dict[str, Any]) -> dict[str, Any]:
     state.setdefault("budget", None)
     state.pop("run_dir", None)
     return state
+
+
+def _pickled(obj: Any, what: str) -> dict[str, Any]:
+    if not getattr(type(obj), "pickled_state", False):
+        raise StateError(what)
+    return {PICKLED: np.frombuffer(pickle.dumps(obj, protocol=5), dtype=np.uint8)}
+
+
+def _unpickled(data: dict[str, Any], kind: str, trust: bool) -> Any:
+    if not trust:
+        raise UntrustedStateError(
+            f"its {kind} is stored as a pickle (its class opted in to pickled_state), and "
+            "unpickling can run any code: load it only if you wrote it, with "
+            "trust_checkpoint=True (qdmod resume --trust-checkpoint)")
+    payload = data[PICKLED]
+    if not isinstance(payload, np.ndarray) or payload.dtype != np.uint8:
+        raise StateError(f"its pickled {kind} is not a byte array")
+    try:
+        return pickle.loads(payload.tobytes())
+    except Exception as exc:  # whatever the unpickled code raised
+        raise StateError(f"its pickled {kind} does not load: {type(exc).__name__}: "
+                         f"{exc}") from None
+
+
+def _task_data(task: Task) -> dict[str, Any]:
+    """The task as its config, if its name makes the same class again; else a pickle."""
+    from qdmod.tasks.registry import task_spec
+
+    config = task.config()
+    try:
+        factory = task_spec(config["name"]).load()
+    except (TypeError, ValueError, KeyError, ImportError):
+        factory = None
+    if factory is not None and (not isinstance(factory, type) or type(task) is factory):
+        return {"config": config}
+    return _pickled(task, f"the task {type(task).__name__} is not registered under its name "
+                          f"{config.get('name')!r}, so a checkpoint cannot rebuild it from "
+                          "its config; register it (qdmod.tasks.register_task) or set "
+                          "pickled_state = True on its class")
+
+
+def _task_from_data(data: Any, trust: bool) -> Task:
+    from qdmod.tasks.registry import from_config
+
+    if isinstance(data, dict) and PICKLED in data:
+        return _unpickled(data, "task", trust)
+    if not isinstance(data, dict) or not isinstance(data.get("config"), dict):
+        raise StateError("its 'task' must hold the task's config")
+    try:
+        return from_config(data["config"])
+    except (TypeError, ValueError, ImportError) as exc:
+        raise StateError(f"its task config does not make a task: {exc}") from None
+
+
+def _strategy_data(strategy: Strategy) -> dict[str, Any]:
+    """The strategy as its registered name, parameters and state; else a pickle."""
+    from qdmod.strategies.registry import strategy_class
+
+    try:
+        registered = strategy_class(strategy.name) is type(strategy)
+    except (TypeError, ValueError, KeyError):
+        registered = False
+    if registered:
+        try:
+            state = strategy.state_dict()
+        except NotImplementedError as exc:
+            if not type(strategy).pickled_state:
+                raise StateError(str(exc)) from None
+        else:
+            return {"name": strategy.name, "params": strategy.params(), "state": state}
+    return _pickled(strategy, f"the strategy {type(strategy).__name__} "
+                              + ("implements no state_dict()" if registered else
+                                 f"is not registered under its name {strategy.name!r}")
+                              + ", so a checkpoint cannot store it as data; implement "
+                              "state_dict() and load_state_dict() (and register it), or set "
+                              "pickled_state = True on its class")
+
+
+def _strategy_from_data(data: Any, task: Task, seed: np.random.SeedSequence,
+                        trust: bool) -> Strategy:
+    from qdmod.strategies.registry import strategy_class
+
+    if isinstance(data, dict) and PICKLED in data:
+        return _unpickled(data, "strategy", trust)
+    if not isinstance(data, dict) or not all(k in data for k in ("name", "params", "state")):
+        raise StateError("its 'strategy' must hold a name, params and state")
+    if not isinstance(data["params"], dict):
+        raise StateError("its strategy params must be a dict")
+    try:
+        strategy = strategy_class(data["name"])(**data["params"])
+        # the Optimizer's strategy seed; load_state_dict then sets every generator
+        strategy.setup(task, np.random.SeedSequence(
+            seed.entropy, spawn_key=(*seed.spawn_key, 0), pool_size=seed.pool_size))
+        strategy.load_state_dict(data["state"])
+    except StateError:
+        raise
+    except (TypeError, ValueError, KeyError, IndexError, AttributeError) as exc:
+        raise StateError(f"its strategy {data['name']!r} does not rebuild from its state: "
+                         f"{type(exc).__name__}: {exc}") from None
+    return strategy
+
+
+def _seed_sequence(data: Any) -> np.random.SeedSequence:
+    if isinstance(data, np.random.SeedSequence):
+        return data
+    try:
+        sequence = np.random.SeedSequence(data["entropy"], spawn_key=tuple(data["spawn_key"]),
+                                          pool_size=data["pool_size"],
+                                          n_children_spawned=data["n_children_spawned"])
+    except (TypeError, ValueError, KeyError) as exc:
+        raise StateError(f"its 'seed_sequence' is malformed: {exc}") from None
+    return sequence

@@ -43,6 +43,11 @@ class Strategy(ABC):
     membership: ClassVar[str] = "population"
     #: Genomes the first batch is drawn from instead of random ones (:meth:`seed_population`).
     _initial_genomes: np.ndarray | None = None
+    #: Opt-in for a strategy whose state is not data (no :meth:`state_dict`): its
+    #: checkpoints then hold it as a pickle, and loading one needs
+    #: ``trust_checkpoint=True`` (``qdmod resume --trust-checkpoint``), since unpickling
+    #: can run code. Off by default, and for every built-in strategy.
+    pickled_state: ClassVar[bool] = False
 
     def __init__(self, *, batch_size: int, init_size: int) -> None:
         self.batch_size = batch_size
@@ -120,6 +125,35 @@ class Strategy(ABC):
     def population_extras(self) -> dict[str, np.ndarray]:
         """Strategy-specific per-individual columns for :meth:`population` (e.g. curiosity)."""
         return {}
+
+    def state_dict(self) -> dict[str, Any]:
+        """The strategy's state between two batches, as data (a :mod:`qdmod.safe_state` tree).
+
+        Everything :meth:`load_state_dict` needs to continue bit for bit: random
+        generators (:func:`~qdmod.safe_state.generator_state`), the archive or
+        population, and the genomes as their JSON (:func:`~qdmod.safe_state.genomes_state`).
+        Checkpoints store it without pickle, so loading one can never run code.
+
+        The default raises ``NotImplementedError``: a strategy that does not implement it
+        cannot be checkpointed, unless it opts in to :attr:`pickled_state`.
+        """
+        raise NotImplementedError(
+            f"{type(self).__name__} does not implement state_dict(), so its runs cannot be "
+            "checkpointed; implement state_dict() and load_state_dict(), or set "
+            "pickled_state = True to checkpoint it as a pickle")
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restores what :meth:`state_dict` returned, into a strategy just :meth:`setup`.
+
+        The strategy was built with the same parameters and set up with the same task;
+        after this call it continues exactly as the strategy that gave ``state``.
+
+        Raises
+        ------
+        ValueError
+            ``state`` lacks an entry or has one of the wrong kind (the message names it).
+        """
+        raise NotImplementedError(f"{type(self).__name__} does not implement load_state_dict()")
 
     def params(self) -> dict[str, Any]:
         """The constructor parameters (JSON-serialisable), as saved with a run."""

@@ -14,12 +14,14 @@ import random
 from collections.abc import Iterator
 from contextlib import contextmanager
 from numbers import Real
+from typing import Any
 
 import numpy as np
 from deap import base, tools
 
 from qdmod.checks import check_int
 from qdmod.individuals import NO_PARENT, Individuals
+from qdmod.safe_state import StateError, generator_from_state, generator_state
 from qdmod.strategies.population_strategy import PopulationStrategy
 from qdmod.strategies.registry import register_strategy
 from qdmod.task import Task
@@ -331,6 +333,40 @@ class GA(PopulationStrategy):
             population.take(np.array(rest, dtype=np.intp)),
         ]
         return Individuals.concat(parts)
+
+    def state_dict(self) -> dict[str, Any]:
+        """The population, both generators' states and any seeded genomes, as data.
+
+        Raises
+        ------
+        RuntimeError
+            Before :meth:`setup`, or with a batch asked but not told.
+        """
+        self._require_setup()
+        if self._pending is not None:
+            raise RuntimeError("the GA's state is taken between batches, not with one asked")
+        assert self._rng is not None and self._random is not None  # made by setup()
+        return {**self._population_state(), "rng": generator_state(self._rng),
+                "random": self._random.getstate()}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restores :meth:`state_dict` into this GA, just set up with the same task.
+
+        Raises
+        ------
+        qdmod.safe_state.StateError
+            A missing or malformed entry.
+        """
+        self._require_setup()
+        if not isinstance(state, dict) or "rng" not in state or "random" not in state:
+            raise StateError("the GA's state must hold 'rng' and 'random'")
+        self._load_population_state(state)
+        self._rng = generator_from_state(state["rng"])
+        assert self._random is not None  # made by setup()
+        try:
+            self._random.setstate(state["random"])
+        except (TypeError, ValueError) as exc:
+            raise StateError(f"the GA's 'random' state is malformed: {exc}") from None
 
     def population(self) -> Individuals:
         """The current population: the evaluated rows as told, elites first.

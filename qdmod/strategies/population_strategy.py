@@ -7,6 +7,13 @@ from typing import Any
 from ribs.archives import GridArchive
 
 from qdmod.individuals import Individuals
+from qdmod.safe_state import (
+    StateError,
+    genomes_from_state,
+    genomes_state,
+    individuals_from_state,
+    individuals_state,
+)
 from qdmod.strategies.base import Strategy
 from qdmod.strategies.projection import project_population
 from qdmod.task import Task
@@ -54,7 +61,7 @@ class PopulationStrategy(Strategy):
             raise RuntimeError(f"call {type(self).__name__}.setup(task, seed) first")
         return self._task
 
-    def _set_population(self, population: Individuals) -> None:
+    def _set_population(self, population: Individuals | None) -> None:
         """Makes ``population`` the current one; :attr:`archive` is rebuilt on next read."""
         self._population = population
         self._projection = None
@@ -82,6 +89,30 @@ class PopulationStrategy(Strategy):
             else:
                 self._projection = project_population(self._population, space, representation)
         return self._projection
+
+    def _population_state(self) -> dict[str, Any]:
+        """The population and any seeded genomes, as data (part of :meth:`state_dict`)."""
+        task = self._require_setup()
+        representation = task.representation
+        return {
+            "population": None if self._population is None
+            else individuals_state(self._population, representation),
+            "initial_genomes": None if self._initial_genomes is None
+            else genomes_state(self._initial_genomes, representation),
+        }
+
+    def _load_population_state(self, state: dict[str, Any]) -> None:
+        """Restores what :meth:`_population_state` recorded (part of :meth:`load_state_dict`)."""
+        task = self._require_setup()
+        representation = task.representation
+        for key in ("population", "initial_genomes"):
+            if key not in state:
+                raise StateError(f"{self.name} state has no {key!r}")
+        population, seeds = state["population"], state["initial_genomes"]
+        self._set_population(None if population is None
+                             else individuals_from_state(population, representation))
+        self._initial_genomes = None if seeds is None else genomes_from_state(seeds,
+                                                                              representation)
 
     def __getstate__(self) -> dict[str, Any]:
         """The state to pickle (checkpoints): all but the projection, which is rebuilt."""
