@@ -2,7 +2,7 @@
 
 from qdmod import evaluation, representations, robots, strategies, tasks
 from qdmod.callbacks import Callback, ProgressBar
-from qdmod.checkpoint import CheckpointError
+from qdmod.checkpoint import CheckpointError, UntrustedCheckpointError
 from qdmod.checkpointer import Checkpointer
 from qdmod.descriptor_space import DescriptorSpace
 from qdmod.errors import ClusterLostError, MissingDependencyError, QdmodError
@@ -16,6 +16,7 @@ from qdmod.robots.registration import register_env as _register_env
 from qdmod.run_files import RunFolderError
 from qdmod.run_lock import RunLockedError
 from qdmod.run_state import RunState
+from qdmod.safe_state import StateError, UntrustedStateError
 from qdmod.task import Evaluations, GenomeView, Task
 
 #: qdmod's version, the one place it is written (pyproject.toml reads it from here).
@@ -54,7 +55,10 @@ __all__ = [
     "RunFolderError",
     "RunLockedError",
     "RunState",
+    "StateError",
     "Task",
+    "UntrustedCheckpointError",
+    "UntrustedStateError",
     "__version__",
     "evaluation",
     "representations",

@@ -289,12 +289,13 @@ def _read(path: Path, check: Callable[[dict[str, Any]], None] | None = None,
 
 
 def _is_pickle(path: Path) -> bool:
-    """Whether ``path`` starts like a pickle (protocol 2 or later) rather than a zip."""
+    """Whether ``path`` starts like a pickle (protocols 2 to 5) rather than a zip."""
     try:
         with open(path, "rb") as f:
-            return f.read(1) == b"\x80"
+            head = f.read(2)
     except OSError:
         return False
+    return len(head) == 2 and head[0] == 0x80 and 2 <= head[1] <= 5
 
 
 def _load_data(path: Path) -> Any:

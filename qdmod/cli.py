@@ -202,6 +202,11 @@ def build_parser() -> argparse.ArgumentParser:
     resume.add_argument("--scheduler", default=None, metavar="ADDRESS",
                         help="continue on the Dask cluster at ADDRESS (tcp://HOST:PORT)")
     resume.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    resume.add_argument("--trust-checkpoint", action="store_true",
+                        help="load a checkpoint that holds a pickle (qdmod 0.1's "
+                             "checkpoint.pkl, or a strategy that opted in to "
+                             "pickled_state); unpickling can run any code, so only for "
+                             "run folders you wrote")
     _add_optional_command(commands, "analyse", _add_analyse_command)
     _add_optional_command(commands, "bench", add_bench_command)
     replay = commands.add_parser(
@@ -310,8 +315,8 @@ def _optimise(args: argparse.Namespace, task: Task, logger: RerunLogger | None,
 def _resume(args: argparse.Namespace) -> int:
     client = connect_scheduler(args.scheduler)
     try:
-        with qdmod.Optimizer.resume(args.run_dir, workers=args.workers,
-                                    executor=client) as opt:
+        with qdmod.Optimizer.resume(args.run_dir, workers=args.workers, executor=client,
+                                    trust_checkpoint=args.trust_checkpoint) as opt:
             budget = args.evaluations or opt.budget
             if budget is None:
                 raise ValueError(f"{args.run_dir}: give --evaluations, the checkpoint "

@@ -5,7 +5,13 @@ catches the built-in type keeps working, and ``except qdmod.QdmodError`` catches
 error qdmod itself reports about its inputs, files and installation:
 
 - :class:`qdmod.checkpoint.CheckpointError`, also a ``RuntimeError``: a checkpoint that
-  is missing, corrupt or not a qdmod checkpoint;
+  is missing, corrupt or not a qdmod checkpoint; its subclass
+  :class:`qdmod.checkpoint.UntrustedCheckpointError`: a checkpoint holding a pickle, read
+  without ``trust_checkpoint=True``;
+- :class:`qdmod.safe_state.StateError`, also a ``ValueError``: a run state that cannot
+  be stored as data, or a stored one that does not rebuild; its subclass
+  :class:`qdmod.safe_state.UntrustedStateError`: one holding a pickle, read without
+  ``trust``;
 - :class:`qdmod.lineage.LineageError`, also a ``RuntimeError``: a lineage file that
   cannot be opened or holds no qdmod lineage;
 - :class:`qdmod.run_lock.RunLockedError`, also a ``RuntimeError``: a run folder that
@@ -33,14 +39,16 @@ import importlib
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:  # imported on first use at run time (see __getattr__)
-    from qdmod.checkpoint import CheckpointError
+    from qdmod.checkpoint import CheckpointError, UntrustedCheckpointError
     from qdmod.lineage.store import LineageError
     from qdmod.robots.encoding import MorphologyError
     from qdmod.run_files import RunFolderError
     from qdmod.run_lock import RunLockedError
+    from qdmod.safe_state import StateError, UntrustedStateError
 
 __all__ = ["CheckpointError", "ClusterLostError", "LineageError", "MissingDependencyError",
-           "MorphologyError", "QdmodError", "RunFolderError", "RunLockedError"]
+           "MorphologyError", "QdmodError", "RunFolderError", "RunLockedError", "StateError",
+           "UntrustedCheckpointError", "UntrustedStateError"]
 
 
 class QdmodError(Exception):
@@ -110,6 +118,9 @@ _ELSEWHERE = {
     "MorphologyError": "qdmod.robots.encoding",
     "RunFolderError": "qdmod.run_files",
     "RunLockedError": "qdmod.run_lock",
+    "StateError": "qdmod.safe_state",
+    "UntrustedCheckpointError": "qdmod.checkpoint",
+    "UntrustedStateError": "qdmod.safe_state",
 }
 
 

@@ -31,7 +31,7 @@ from qdmod.optimizer_arguments import (
 )
 from qdmod.result import Result, copy_archive
 from qdmod.run_lock import RunLock
-from qdmod.run_state import RunState
+from qdmod.run_state import RunState, checkpoint_problem
 from qdmod.strategies.base import Strategy
 from qdmod.strategies.registry import make_strategy
 from qdmod.task import Evaluations, Task
@@ -152,6 +152,10 @@ class Optimizer:
                                         lineage_genomes, checkpoint_every)
         seeds = None if initial_genomes is None else check_genomes(task, initial_genomes)
         made = make_strategy(strategy, **(strategy_params or {}))
+        if any(isinstance(c, Checkpointer) for c in callbacks):
+            problem = checkpoint_problem(made, task)
+            if problem is not None:
+                raise ValueError(f"this run cannot be checkpointed: {problem}")
         # A name without an init_size means the strategy's default initial population,
         # which run() may shrink to a smaller budget; any other is the user's choice.
         self._default_init_size = (isinstance(strategy, str)

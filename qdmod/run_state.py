@@ -219,6 +219,45 @@ def _upgraded(state: dict[str, Any]) -> dict[str, Any]:
     return state
 
 
+def checkpoint_problem(strategy: Strategy, task: Task) -> str | None:
+    """Why a run of ``strategy`` on ``task`` could not be checkpointed, or None.
+
+    It can be when each of them is data (a registered task; a registered strategy that
+    implements ``state_dict``) or opts in to ``pickled_state``. The Optimizer asks before
+    a run with checkpoints starts, so the problem shows before any evaluation.
+    """
+    from qdmod.strategies.registry import strategy_class
+    from qdmod.tasks.registry import task_spec
+
+    cls = type(strategy)
+    if not cls.pickled_state:
+        try:
+            registered = strategy_class(strategy.name) is cls
+        except (TypeError, ValueError, KeyError):
+            registered = False
+        if not registered:
+            return (f"the strategy {cls.__name__} is not registered under its name "
+                    f"{strategy.name!r}, so a checkpoint cannot rebuild it: register it "
+                    "(qdmod.strategies.register_strategy) or set pickled_state = True on "
+                    "its class")
+        if cls.state_dict is Strategy.state_dict:
+            return (f"the strategy {cls.__name__} implements no state_dict(), so a "
+                    "checkpoint cannot store it as data: implement state_dict() and "
+                    "load_state_dict(), or set pickled_state = True on its class")
+    if not getattr(type(task), "pickled_state", False):
+        name = task.config().get("name")
+        try:
+            factory = task_spec(name).load()
+        except (TypeError, ValueError, ImportError):
+            factory = None
+        if factory is None or (isinstance(factory, type) and type(task) is not factory):
+            return (f"the task {type(task).__name__} is not registered under its name "
+                    f"{name!r}, so a checkpoint cannot rebuild it from its config: "
+                    "register it (qdmod.tasks.register_task) or set pickled_state = True "
+                    "on its class")
+    return None
+
+
 def _pickled(obj: Any, what: str) -> dict[str, Any]:
     if not getattr(type(obj), "pickled_state", False):
         raise StateError(what)

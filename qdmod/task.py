@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -62,6 +62,11 @@ class Task(ABC):
 
     #: Short name used in configurations and on the command line.
     name: str = "task"
+    #: Opt-in for a task that is not registered under its name (so its :meth:`config`
+    #: cannot rebuild it): its runs' checkpoints then hold it as a pickle, and loading
+    #: one needs ``trust_checkpoint=True``. Off by default; registered tasks are stored as
+    #: their config.
+    pickled_state: ClassVar[bool] = False
     #: Random / mutate / crossover for this task's genome type.
     representation: Representation
     #: Descriptor bounds and grid.

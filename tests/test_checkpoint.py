@@ -79,9 +79,9 @@ def test_checkpoints_are_atomic_and_bad_ones_are_clear_errors(tmp_path) -> None:
     assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".checkpoint")] == []
     assert read_checkpoint(tmp_path)["evaluations"] == 120
     opt.close()  # frees the run folder for the resumes below (one writer at a time)
-    (tmp_path / "checkpoint.pkl").write_bytes(b"\x80\x05garbage")
-    (tmp_path / "checkpoint.previous.pkl").write_bytes(b"not a pickle")
-    with pytest.raises(CheckpointError, match=r"checkpoint\.pkl is corrupt.*previous\.pkl"):
+    (tmp_path / "checkpoint.npz").write_bytes(b"PK\x03\x04garbage")
+    (tmp_path / "checkpoint.previous.npz").write_bytes(b"not a checkpoint")
+    with pytest.raises(CheckpointError, match=r"checkpoint\.npz is corrupt.*previous\.npz"):
         qdmod.Optimizer.resume(tmp_path)
     with pytest.raises(CheckpointError, match="no checkpoint"):
         qdmod.Optimizer.resume(tmp_path / "nowhere")
@@ -123,11 +123,11 @@ def test_a_damaged_latest_checkpoint_falls_back_to_the_previous_one(tmp_path) ->
         opt.step()
     opt.close()
     assert read_checkpoint(tmp_path)["evaluations"] == 240
-    latest = tmp_path / "checkpoint.pkl"
+    latest = tmp_path / "checkpoint.npz"
     latest.write_bytes(latest.read_bytes()[:100])  # truncated, as by a full disk
     with pytest.raises(CheckpointError, match="corrupt"):
         read_checkpoint(tmp_path, fall_back=False)
-    with pytest.warns(RuntimeWarning, match=r"checkpoint\.pkl is corrupt.*previous"):
+    with pytest.warns(RuntimeWarning, match=r"checkpoint\.npz is corrupt.*previous"):
         resumed = qdmod.Optimizer.resume(tmp_path)
     assert resumed.evaluations == 160
     whole = qdmod.Optimizer("ga", task, seed=8, run_dir=tmp_path / "whole",
@@ -141,6 +141,6 @@ def test_a_checkpoint_that_cannot_be_written_is_a_clear_error(tmp_path) -> None:
     blocker = tmp_path / "not-a-directory"
     blocker.write_text("a file where the run directory should be")
     with pytest.raises(CheckpointError, match="could not write checkpoint"):
-        write_checkpoint(blocker / "checkpoint.pkl", {"evaluations": 1})
-    good = write_checkpoint(tmp_path / "checkpoint.pkl", {"evaluations": 2})
+        write_checkpoint(blocker / "checkpoint.npz", {"evaluations": 1})
+    good = write_checkpoint(tmp_path / "checkpoint.npz", {"evaluations": 2})
     assert read_checkpoint(good)["evaluations"] == 2

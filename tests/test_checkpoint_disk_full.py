@@ -77,7 +77,7 @@ SCENARIOS = textwrap.dedent("""
     # 1. The second checkpoint does not fit: no file may grow beyond the first one.
     run_dir = os.path.join(root, "checkpoint")
     def fill_up(opt):
-        path = os.path.join(run_dir, "checkpoint.pkl")
+        path = os.path.join(run_dir, "checkpoint.npz")
         report["good_digest"] = digest(path)
         limit(os.path.getsize(path) + 1)
     stop(qdmod.Optimizer("map-elites", task(), seed=seed, run_dir=run_dir,
@@ -89,7 +89,7 @@ SCENARIOS = textwrap.dedent("""
     sizes = []
     class Sizes(qdmod.Callback):
         def on_batch(self, opt, batch, metrics):
-            sizes.append(os.path.getsize(os.path.join(opt.run_dir, "checkpoint.pkl")))
+            sizes.append(os.path.getsize(os.path.join(opt.run_dir, "checkpoint.npz")))
     opt = qdmod.Optimizer("map-elites", task(), seed=seed, run_dir=os.path.join(root, "ref"),
                           checkpoint_every=1, callbacks=[Sizes()], strategy_params=params)
     opt.run(total)

@@ -25,6 +25,9 @@ ERRORS = [
     (qdmod.RunLockedError, RuntimeError, "qdmod.run_lock"),
     (qdmod.MissingDependencyError, ImportError, "qdmod.errors"),
     (qdmod.ClusterLostError, RuntimeError, "qdmod.errors"),
+    (qdmod.UntrustedCheckpointError, RuntimeError, "qdmod.checkpoint"),
+    (qdmod.StateError, ValueError, "qdmod.safe_state"),
+    (qdmod.UntrustedStateError, ValueError, "qdmod.safe_state"),
 ]
 
 
@@ -78,9 +81,9 @@ def test_qdmod_error_catches_a_corrupt_checkpoint(tmp_path: Path) -> None:
                           strategy_params={"init_size": 4, "batch_size": 4, "elitism": 1})
     opt.run(8)
     opt.close()
-    (run_dir / CHECKPOINT_NAME).write_bytes(b"\x80\x05 not a pickle")
+    (run_dir / CHECKPOINT_NAME).write_bytes(b"PK\x03\x04 not a checkpoint")
     (run_dir / PREVIOUS_NAME).unlink()
-    with pytest.raises(qdmod.QdmodError, match=r"checkpoint\.pkl is corrupt") as info:
+    with pytest.raises(qdmod.QdmodError, match=r"checkpoint\.npz is corrupt") as info:
         qdmod.Optimizer.resume(run_dir)
     assert type(info.value) is CheckpointError
 

@@ -168,7 +168,7 @@ def places(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     (root / "empty").mkdir()
     (root / "a-file").write_text("hello")
     (root / "garbage").mkdir()
-    (root / "garbage" / "checkpoint.pkl").write_bytes(b"\x80\x05garbage")
+    (root / "garbage" / "checkpoint.npz").write_bytes(b"PK\x03\x04garbage")
     (root / "garbage" / "metrics.csv").write_text("")
     (root / "garbage" / "config.json").write_text("{not json")
     (root / "garbage" / "lineage.sqlite").write_bytes(b"SQLite format 2\x00junk")
@@ -222,12 +222,19 @@ def test_resume_of_a_non_resumable_directory_exits_2(
 
 @pytest.mark.parametrize("place, message", [
     ("missing", r"no checkpoint at .*no/such/dir"),
-    ("empty", r"no checkpoint at .*empty/checkpoint\.pkl"),
-    ("garbage", r"checkpoint .*garbage/checkpoint\.pkl is corrupt"),
-    ("wrong-pickle", r"checkpoint .*checkpoint\.pkl is not a usable qdmod checkpoint: it has "
-                     r"no 'strategy'"),
-    ("robot-run", r"no checkpoint at .*robot-run/checkpoint\.pkl"),
+    ("empty", r"no checkpoint at .*empty/checkpoint\.npz"),
+    ("garbage", r"checkpoint .*garbage/checkpoint\.npz is corrupt"),
+    ("wrong-pickle", r"checkpoint .*wrong-pickle/checkpoint\.pkl is a pickle .*"
+                     r"--trust-checkpoint\)$"),
+    ("robot-run", r"no checkpoint at .*robot-run/checkpoint\.npz"),
 ])
+def test_a_trusted_pickle_is_read_and_its_content_checked(
+        places: dict[str, Path], capsys: pytest.CaptureFixture[str]) -> None:
+    line = fails_cleanly(["resume", str(places["wrong-pickle"]), "--trust-checkpoint"], capsys)
+    assert re.search(r"checkpoint\.pkl is not a usable qdmod checkpoint: it has no "
+                     r"'strategy'", line), line
+
+
 def test_resume_errors_name_the_checkpoint(place: str, message: str,
                                            places: dict[str, Path],
                                            capsys: pytest.CaptureFixture[str]) -> None:

@@ -10,6 +10,7 @@ were).
 
 from __future__ import annotations
 
+import io
 import math
 import multiprocessing
 import os
@@ -30,6 +31,7 @@ from hypothesis import strategies as st
 
 import qdmod
 from qdmod.checkpoint import CHECKPOINT_NAME, PREVIOUS_NAME, CheckpointError
+from qdmod.safe_state import encode, read_state_file, write_state_file
 
 FUZZ = settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 FEW = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow,
@@ -500,9 +502,7 @@ def finished_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[s
                           strategy_params={"init_size": 8, "batch_size": 8})
     opt.run(24)
     opt.close()
-    with open(run_dir / CHECKPOINT_NAME, "rb") as f:
-        state = pickle.load(f)
-    return run_dir, state
+    return run_dir, read_state_file(run_dir / CHECKPOINT_NAME)
 
 
 def copy_run(source: Path, target: Path) -> Path:
@@ -513,31 +513,49 @@ def copy_run(source: Path, target: Path) -> Path:
     return target
 
 
+#: Values a checkpoint can hold (data), of every kind but the right one.
 junk = st.one_of(st.none(), st.booleans(), st.integers(-3, 3), st.floats(allow_nan=True),
                  st.text(max_size=4), st.lists(st.integers(), max_size=2),
                  st.dictionaries(st.text(max_size=3), st.integers(), max_size=2),
-                 st.just(object()), st.just(qdmod.tasks.Sphere(dim=2)))
+                 st.just(np.arange(3)), st.just((1, "a")))
+
+
+def as_file(state: Any) -> bytes:
+    """``state`` as the bytes of a checkpoint file (JSON and arrays)."""
+    buffer = io.BytesIO()
+    write_state_file(buffer, state)
+    return buffer.getvalue()
 
 
 @st.composite
 def garbage_checkpoints(draw: st.DrawFn, state: dict[str, Any]) -> tuple[bytes, str]:
-    """The bytes of a bad checkpoint.pkl, and what its error must mention."""
-    kind = draw(st.sampled_from(["bytes", "truncated", "not a dict", "format", "version",
-                                 "missing", "wrong type", "wrong type", "wrong type"]))
-    if kind == "bytes":  # a few tiny byte strings are valid pickles, of something else
-        return draw(st.binary(max_size=64)), "corrupt|not a qdmod checkpoint"
-    good = pickle.dumps(state, protocol=5)
+    """The bytes of a bad checkpoint.npz, and what its error must mention."""
+    kind = draw(st.sampled_from(["bytes", "truncated", "flipped", "pickle", "not a dict",
+                                 "format", "version", "missing", "wrong type", "wrong type",
+                                 "wrong type"]))
+    if kind == "bytes":
+        return draw(st.binary(max_size=64)), "corrupt"
+    good = as_file(state)
     if kind == "truncated":
         return good[:draw(st.integers(0, len(good) - 1))], "corrupt"
+    if kind == "flipped":
+        at = draw(st.integers(0, len(good) - 1))
+        flipped = good[:at] + bytes([good[at] ^ draw(st.integers(1, 255))]) + good[at + 1:]
+        if _decodes_to(flipped, state):  # a byte no reader uses (a zip header's date)
+            return good[:len(good) // 2], "corrupt"
+        return flipped, "corrupt"
+    if kind == "pickle":
+        return pickle.dumps({"format": "qdmod.checkpoint", "version": 2}), "is a pickle"
     if kind == "not a dict":
-        return pickle.dumps(draw(junk)), "not a qdmod checkpoint"
+        return as_file(draw(junk)), "not a qdmod checkpoint"
     changed = dict(state)
     if kind == "format":
         changed["format"] = draw(junk)
-        return pickle.dumps(changed), "not a qdmod checkpoint"
+        return as_file(changed), "not a qdmod checkpoint"
     if kind == "version":
-        changed["version"] = draw(junk.filter(lambda v: v not in (1, 2)))
-        return pickle.dumps(changed), "version"
+        changed["version"] = draw(junk.filter(lambda v: not isinstance(v, int) or v not in
+                                              (1, 2, 3)))
+        return as_file(changed), "version"
     key = draw(st.sampled_from(["strategy", "task", "seed", "seed_sequence", "next_id",
                                 "evaluations", "batches", "metrics", "callbacks",
                                 "initial_genomes", "budget", "elapsed"]))
@@ -545,7 +563,19 @@ def garbage_checkpoints(draw: st.DrawFn, state: dict[str, Any]) -> tuple[bytes, 
         del changed[key]
     else:
         changed[key] = draw(junk.filter(lambda v: not _fits(key, v)))
-    return pickle.dumps(changed), key
+    return as_file(changed), key
+
+
+def _decodes_to(payload: bytes, state: dict[str, Any]) -> bool:
+    """Whether ``payload`` reads as a checkpoint holding exactly ``state``."""
+    try:
+        read = read_state_file(io.BytesIO(payload))
+    except (qdmod.StateError, OSError):
+        return False
+    (doc, arrays), (want_doc, want_arrays) = encode(read), encode(state)
+    return doc == want_doc and arrays.keys() == want_arrays.keys() and all(
+        a.dtype == want_arrays[k].dtype and a.tobytes() == want_arrays[k].tobytes()
+        for k, a in arrays.items())
 
 
 def _fits(key: str, value: Any) -> bool:
@@ -563,8 +593,6 @@ def _fits(key: str, value: Any) -> bool:
         return value == {}  # a run without lineage or checkpointer
     if key == "metrics":
         return isinstance(value, list) and all(isinstance(v, dict) for v in value)
-    if key == "task":
-        return isinstance(value, qdmod.Task)
     return False
 
 
@@ -598,10 +626,14 @@ def test_a_garbage_latest_checkpoint_falls_back_to_the_previous_one(
         (run_dir / CHECKPOINT_NAME).write_bytes(payload)
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            opt = qdmod.Optimizer.resume(run_dir)
+            try:
+                opt = qdmod.Optimizer.resume(run_dir)
+            except qdmod.UntrustedCheckpointError:
+                # a pickle is never read, so there is nothing to fall back from
+                assert payload.startswith(b"\x80")
+                return
         assert any(CHECKPOINT_NAME in str(w.message) for w in caught)
-        with open(run_dir / PREVIOUS_NAME, "rb") as f:
-            assert opt.evaluations == pickle.load(f)["evaluations"] == 24
+        assert opt.evaluations == read_state_file(run_dir / PREVIOUS_NAME)["evaluations"] == 24
         opt.close()
 
 

@@ -14,7 +14,13 @@ import pandas as pd
 import pytest
 
 import qdmod
-from qdmod.checkpoint import read_checkpoint, write_checkpoint
+from qdmod.checkpoint import (
+    CHECKPOINT_NAME,
+    LEGACY_NAME,
+    PREVIOUS_NAME,
+    read_checkpoint,
+    write_checkpoint,
+)
 from qdmod.checkpointer import Checkpointer
 from qdmod.lineage import LineageRecorder
 from qdmod.run_state import RunState
@@ -133,20 +139,29 @@ def test_run_state_round_trips_and_reads_the_layout_before_it(tmp_path) -> None:
                           strategy_params=PARAMS)
     opt.run(80)
     opt.close()
-    state = read_checkpoint(tmp_path)
-    again = RunState.from_dict(state)
+    data = read_checkpoint(tmp_path)
+    again = RunState.from_data(data)
     assert (again.batches, again.evaluations, again.next_id) == (4, 80, 80)
-    assert pickle.dumps(again.to_dict()["metrics"]) == pickle.dumps(state["metrics"])
+    assert pickle.dumps(again.to_dict()["metrics"]) == pickle.dumps(data["metrics"])
+    assert isinstance(again.strategy, qdmod.strategies.GA) and again.strategy.batch_size == 20
 
-    # The layout of checkpoint version 1: lineage and period at the top, no counter.
+    # The pickled layout of checkpoint version 1 (qdmod 0.1): lineage and period at the
+    # top, no counter, in checkpoint.pkl. It is read only when trusted.
+    state = {"format": "qdmod.checkpoint", **again.to_dict()}
     old = {k: v for k, v in state.items() if k not in ("batches", "callbacks")}
-    old.update(version=1, lineage=state["callbacks"]["lineage"], checkpoint_every=2,
+    old.update(version=1, lineage=data["callbacks"]["lineage"], checkpoint_every=2,
                run_dir=str(tmp_path))
     old["lineage"]["path"] = str(tmp_path / "lineage.sqlite")
-    write_checkpoint(tmp_path / "checkpoint.pkl", old)
-    resumed = qdmod.Optimizer.resume(tmp_path)
+    for name in (CHECKPOINT_NAME, PREVIOUS_NAME):
+        (tmp_path / name).unlink()
+    (tmp_path / LEGACY_NAME).write_bytes(pickle.dumps(old, protocol=5))
+    with pytest.raises(qdmod.UntrustedCheckpointError, match=r"checkpoint\.pkl is a pickle"):
+        qdmod.Optimizer.resume(tmp_path)
+    resumed = qdmod.Optimizer.resume(tmp_path, trust_checkpoint=True)
     assert (resumed.batches, resumed.checkpoint_every) == (4, 2)
     assert len(resumed.run(120).lineage.individuals()) == 120
+    resumed.close()
+    assert (tmp_path / CHECKPOINT_NAME).is_file()  # it goes on as data
 
 
 @pytest.mark.parametrize("bad, message", [
@@ -165,9 +180,9 @@ def test_a_checkpoint_with_a_bad_run_state_is_refused_naming_the_entry(tmp_path,
     opt.run(20)
     opt.close()
     state = {**read_checkpoint(tmp_path), **bad}
-    (tmp_path / "checkpoint.previous.pkl").unlink()
-    write_checkpoint(tmp_path / "checkpoint.pkl", state)
-    (tmp_path / "checkpoint.previous.pkl").unlink()
+    (tmp_path / PREVIOUS_NAME).unlink()
+    write_checkpoint(tmp_path / CHECKPOINT_NAME, state)
+    (tmp_path / PREVIOUS_NAME).unlink()
     with pytest.raises(qdmod.checkpoint.CheckpointError, match=message):
         qdmod.Optimizer.resume(tmp_path)
 

@@ -58,7 +58,7 @@ def start_holder(out: Path) -> subprocess.Popen:
     while time.time() < deadline and proc.poll() is None:
         try:
             holder = json.loads((out / LOCK_NAME).read_text())
-            if holder["pid"] == proc.pid and (out / "checkpoint.pkl").is_file():
+            if holder["pid"] == proc.pid and (out / "checkpoint.npz").is_file():
                 return proc
         except (OSError, ValueError, KeyError):
             pass
@@ -91,7 +91,7 @@ def test_a_second_run_and_a_resume_fail_while_the_first_runs(tmp_path, reference
             assert holder in err and str(out) in err and "in use by" in err, err
             assert socket.gethostname() in err and "since" in err, err
             assert proc.poll() is None, "the holder ended while stopped"
-        assert (out / "checkpoint.pkl").is_file()  # --overwrite emptied nothing
+        assert (out / "checkpoint.npz").is_file()  # --overwrite emptied nothing
     finally:
         os.kill(proc.pid, signal.SIGCONT)
     stdout, stderr = proc.communicate(timeout=600)
@@ -190,7 +190,7 @@ def test_the_lock_is_released_when_the_process_ends_without_close(tmp_path) -> N
         keep = opt  # never closed
     """)
     subprocess.run([sys.executable, "-c", script], check=True, timeout=300)
-    assert (run_dir / "checkpoint.pkl").is_file() and not (run_dir / LOCK_NAME).exists()
+    assert (run_dir / "checkpoint.npz").is_file() and not (run_dir / LOCK_NAME).exists()
     qdmod.Optimizer.resume(run_dir).close()
 
 

@@ -55,7 +55,7 @@ def test_a_killed_scheduler_stops_the_run_in_bounded_time_and_it_resumes(tmp_pat
              "--checkpoint-every", "1", "--scheduler", address, "--out", str(out)],
             env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         procs.append(run)
-        _wait_for(lambda: (out / "checkpoint.pkl").exists() or run.poll() is not None, 240,
+        _wait_for(lambda: (out / "checkpoint.npz").exists() or run.poll() is not None, 240,
                   "the first checkpoint")
         assert run.poll() is None, run.communicate()
         scheduler.kill()  # kill -9, mid-batch
