@@ -247,7 +247,7 @@ def checkpoint_problem(strategy: Strategy, task: Task) -> str | None:
     if not getattr(type(task), "pickled_state", False):
         name = task.config().get("name")
         try:
-            factory = task_spec(name).load()
+            factory = task_spec(name).load() if isinstance(name, str) else None
         except (TypeError, ValueError, ImportError):
             factory = None
         if factory is None or (isinstance(factory, type) and type(task) is not factory):

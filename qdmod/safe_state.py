@@ -187,8 +187,8 @@ def write_state_file(file: Any, tree: Any) -> None:
     """
     document, arrays = encode(tree)
     text = json.dumps(document, allow_nan=False, separators=(",", ":"))
-    payload = {DOCUMENT.removesuffix(".json"): np.frombuffer(text.encode(), dtype=np.uint8),
-               **arrays}
+    payload: dict[str, Any] = {
+        DOCUMENT.removesuffix(".json"): np.frombuffer(text.encode(), dtype=np.uint8), **arrays}
     np.savez(file, **payload)
 
 
