@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import NamedTuple, cast
+from typing import Any, NamedTuple, cast
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -11,6 +11,13 @@ from ribs.emitters import EmitterBase
 
 from qdmod.individuals import NO_PARENT, Individuals
 from qdmod.representation import Representation
+from qdmod.safe_state import (
+    StateError,
+    generator_from_state,
+    generator_state,
+    genomes_from_state,
+    genomes_state,
+)
 from qdmod.strategies.base import initial_genomes
 
 SELECTIONS = ("curiosity", "uniform")
@@ -148,6 +155,84 @@ class CuriosityEmitter(EmitterBase):
             mutation has one); None when no batch is pending.
         """
         return None if self._pending is None else self._pending.cells
+
+    def state_dict(self) -> dict[str, Any]:
+        """The emitter's own state between two batches, as data (a :mod:`qdmod.safe_state` tree).
+
+        That is every cell's curiosity, the generator's state, whether the first batch
+        was asked, the inserted mask of the last told batch and any initial genomes not
+        asked yet (as their JSON for object genomes). The archive is not part of it (it
+        is shared: :func:`~qdmod.strategies.archive_state.archive_state` records it), nor
+        are the constructor's parameters. Nothing in it is shared with the emitter.
+
+        Raises
+        ------
+        RuntimeError
+            With a batch asked but not told (its drawn parents are not recorded).
+        """
+        if self._pending is not None:
+            raise RuntimeError("the emitter's state is taken between batches, not with a "
+                               "batch asked but not told")
+        seeds = self._initial_genomes
+        return {
+            "curiosity": self.curiosity.copy(),
+            "rng": generator_state(self._rng),
+            "initialised": bool(self._initialised),
+            "last_inserted": self.last_inserted.copy(),
+            "initial_genomes": None if seeds is None
+            else genomes_state(seeds.copy(), self.representation),
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restores :meth:`state_dict` into this emitter, built with the same parameters.
+
+        The emitter must be on an archive of the same cells (the archive's own state is
+        restored separately); no batch may be pending.
+
+        Raises
+        ------
+        qdmod.safe_state.StateError
+            A missing or malformed entry, named.
+        RuntimeError
+            With a batch asked but not told.
+        """
+        if self._pending is not None:
+            raise RuntimeError("load_state_dict() with a batch asked but not told")
+        if not isinstance(state, dict):
+            raise StateError(f"the emitter's state must be a dict, got {type(state).__name__}")
+        missing = [k for k in ("curiosity", "rng", "initialised", "last_inserted",
+                               "initial_genomes") if k not in state]
+        if missing:
+            raise StateError(f"the emitter's state has no {', '.join(map(repr, missing))}")
+        curiosity = state["curiosity"]
+        if not isinstance(curiosity, np.ndarray) or curiosity.dtype != self.curiosity.dtype \
+                or curiosity.shape != self.curiosity.shape:
+            raise StateError(f"the emitter's 'curiosity' must be a {self.curiosity.dtype} "
+                             f"array of shape {self.curiosity.shape}, got {_described(curiosity)}")
+        inserted = state["last_inserted"]
+        if not isinstance(inserted, np.ndarray) or inserted.dtype != np.bool_ or \
+                inserted.ndim != 1:
+            raise StateError(f"the emitter's 'last_inserted' must be a 1-d bool array, got "
+                             f"{_described(inserted)}")
+        initialised = state["initialised"]
+        if not isinstance(initialised, bool | np.bool_):
+            raise StateError(f"the emitter's 'initialised' must be a bool, got {initialised!r}")
+        seeds = state["initial_genomes"]
+        try:
+            genomes = None if seeds is None else genomes_from_state(seeds, self.representation)
+        except StateError as exc:
+            raise StateError(f"the emitter's 'initial_genomes': {exc}") from None
+        except (TypeError, ValueError, KeyError) as exc:
+            raise StateError(f"the emitter's 'initial_genomes' do not load: "
+                             f"{type(exc).__name__}: {exc}") from None
+        if genomes is not None and len(genomes) == 0:
+            raise StateError("the emitter's 'initial_genomes' must be None or not empty")
+        rng = generator_from_state(state["rng"])
+        self.curiosity = curiosity.copy()
+        self._rng = rng
+        self._initialised = bool(initialised)
+        self.last_inserted = inserted.copy()
+        self._initial_genomes = None if genomes is None else genomes.copy()
 
     def _select(self, n: int) -> dict[str, np.ndarray]:
         """``n`` parents: the archive's fields of each, as ``sample_elites`` returns them."""
@@ -332,3 +417,10 @@ class CuriosityEmitter(EmitterBase):
         has = draw.cells != NO_PARENT
         alive = has & ~taken[np.where(has, draw.cells, 0)]
         return inserted, alive
+
+
+def _described(value: Any) -> str:
+    """An array by its dtype and shape, anything else by its type."""
+    if isinstance(value, np.ndarray):
+        return f"dtype {value.dtype} shape {value.shape}"
+    return f"a {type(value).__name__}"

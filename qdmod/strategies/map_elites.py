@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from ribs.archives import GridArchive
 
 from qdmod.checks import check_int, is_real
 from qdmod.descriptor_space import archive_fields
 from qdmod.individuals import NO_PARENT, OK, Individuals
+from qdmod.safe_state import StateError, genomes_from_state, genomes_state
+from qdmod.strategies.archive_state import archive_state, load_archive_state
 from qdmod.strategies.base import Strategy
 from qdmod.strategies.curiosity_emitter import SELECTIONS, CuriosityEmitter
 from qdmod.strategies.registry import register_strategy
@@ -101,6 +105,13 @@ class MapElites(Strategy):
         )
         self._initial_genomes = None
 
+    def _require_setup(self) -> CuriosityEmitter:
+        """The emitter; raises ``RuntimeError`` before :meth:`setup`."""
+        emitter: CuriosityEmitter | None = vars(self).get("_emitter")
+        if emitter is None:
+            raise RuntimeError(f"call {type(self).__name__}.setup(task, seed) first")
+        return emitter
+
     @property
     def emitter(self) -> CuriosityEmitter:
         """The emitter (its ``curiosity`` array holds every cell's score)."""
@@ -144,6 +155,80 @@ class MapElites(Strategy):
         inserted = self._emitter.last_inserted
         left = previous[inserted]
         self._entered, self._left = batch.ids[inserted], left[left != NO_PARENT]
+
+    def state_dict(self) -> dict[str, Any]:
+        """The archive, the emitter and the last membership changes, as data.
+
+        The entries are ``archive`` (:func:`~qdmod.strategies.archive_state.archive_state`:
+        every array of its store, its sampling generator, best elite and statistics),
+        ``emitter`` (:meth:`CuriosityEmitter.state_dict
+        <qdmod.strategies.curiosity_emitter.CuriosityEmitter.state_dict>`: curiosity,
+        its generator, the initial genomes not asked yet), ``entered`` and ``left``
+        (:meth:`membership_changes`) and ``initial_genomes`` (genomes given to
+        :meth:`seed_population` after :meth:`setup`, normally None). Genomes that are
+        objects are stored as their representation's JSON.
+
+        Raises
+        ------
+        RuntimeError
+            Before :meth:`setup`, or with a batch asked but not told.
+        """
+        emitter = self._require_setup()
+        representation = emitter.representation
+        return {
+            "archive": archive_state(self._archive, representation),
+            "emitter": emitter.state_dict(),
+            "entered": np.array(self._entered, dtype=np.int64),
+            "left": np.array(self._left, dtype=np.int64),
+            "initial_genomes": None if self._initial_genomes is None
+            else genomes_state(self._initial_genomes.copy(), representation),
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restores :meth:`state_dict` into this strategy, just set up with the same task.
+
+        The archive that :meth:`setup` built is overwritten in place (its construction
+        parameters, from the task, must match the saved ones), so it continues exactly
+        as the saved one. After an error, set the strategy up again before using it.
+
+        Raises
+        ------
+        qdmod.safe_state.StateError
+            A missing or malformed entry, or an archive of another shape (named).
+        RuntimeError
+            Before :meth:`setup`.
+        """
+        emitter = self._require_setup()
+        representation = emitter.representation
+        if not isinstance(state, dict):
+            raise StateError(f"the map-elites state must be a dict, got {type(state).__name__}")
+        missing = [k for k in ("archive", "emitter", "entered", "left", "initial_genomes")
+                   if k not in state]
+        if missing:
+            raise StateError(f"the map-elites state has no {', '.join(map(repr, missing))}")
+        changes = {}
+        for key in ("entered", "left"):
+            ids = state[key]
+            if not isinstance(ids, np.ndarray) or ids.dtype != np.int64 or ids.ndim != 1:
+                raise StateError(f"the map-elites state's {key!r} must be a 1-d int64 array "
+                                 f"of ids, got {ids!r}")
+            changes[key] = ids.copy()
+        seeds = state["initial_genomes"]
+        try:
+            genomes = None if seeds is None else genomes_from_state(seeds, representation)
+        except (TypeError, ValueError, KeyError) as exc:  # StateError is a ValueError
+            raise StateError(f"the map-elites state's 'initial_genomes' do not load: "
+                             f"{exc}") from None
+        try:
+            load_archive_state(self._archive, state["archive"], representation)
+        except StateError as exc:
+            raise StateError(f"the map-elites state's 'archive': {exc}") from None
+        try:
+            emitter.load_state_dict(state["emitter"])
+        except StateError as exc:
+            raise StateError(f"the map-elites state's 'emitter': {exc}") from None
+        self._entered, self._left = changes["entered"], changes["left"]
+        self._initial_genomes = genomes
 
     @property
     def archive(self) -> GridArchive:
