@@ -303,7 +303,8 @@ def test_the_pyribs_internals_it_reads_are_pinned() -> None:
     assert isinstance(archive._rng, np.random.Generator)
     assert list(archive._store._fields) == ["solution", "objective", "measures", "threshold",
                                             "id", "parents", "birth", "operator"]
-    assert ribs.__version__ == "0.12.2", "re-check the internals above for this pyribs"
+    # pyproject pins ribs to 0.12.x; a new minor version needs these internals re-read
+    assert ribs.__version__.startswith("0.12."), "re-check the internals above for this pyribs"
 
 
 def test_an_archive_with_unknown_state_is_refused() -> None:
