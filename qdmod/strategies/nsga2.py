@@ -10,6 +10,10 @@ pymoo runs in ask/tell form on opaque genomes: the problem has a single variable
 ``dtype=object`` that holds, per pymoo individual, a small record with the genome, the
 qdmod id it was given and the ids of its parents. Variation goes only through the task's
 :class:`~qdmod.representation.Representation`.
+
+A checkpoint stores pymoo's state as data (:meth:`NSGA2.state_dict`): its counters, its
+generator and its individuals as columns, which :meth:`NSGA2.load_state_dict` builds
+into new pymoo individuals; nothing is pickled.
 """
 
 from __future__ import annotations
@@ -35,6 +39,13 @@ from pymoo.operators.survival.rank_and_crowding import RankAndCrowding
 
 from qdmod.individuals import NO_PARENT, Individuals, object_array
 from qdmod.representation import Representation
+from qdmod.safe_state import (
+    StateError,
+    generator_from_state,
+    generator_state,
+    genomes_from_state,
+    genomes_state,
+)
 from qdmod.strategies.base import initial_genomes
 from qdmod.strategies.population_strategy import PopulationStrategy
 from qdmod.strategies.registry import register_strategy
@@ -346,6 +357,149 @@ class _Algorithm(PymooNSGA2):
         return batch[:size]
 
 
+# -- the state as data (checkpoints) ------------------------------------------------
+
+#: What pymoo keeps in an individual's ``data`` dict, as the dtype a state stores it in:
+#: the front and crowding distance of the last survival that ranked it (read by the
+#: tournament), and the generation that made it. An individual may lack some (an
+#: offspring that survival did not reach has no rank).
+_DATA_COLUMNS: dict[str, type[np.generic]] = {
+    "rank": np.int64, "crowding": np.float64, "n_gen": np.int64, "n_iter": np.int64,
+}
+
+
+def _entry(state: Any, key: str, where: str) -> Any:
+    """``state[key]``; a :class:`StateError` naming ``where.key`` if it is not there."""
+    path = f"{where}.{key}" if where else key
+    if not isinstance(state, dict):
+        raise StateError(f"the NSGA-II state's {where or 'root'!r} must be a dict, got "
+                         f"{type(state).__name__}")
+    if key not in state:
+        raise StateError(f"the NSGA-II state has no {path!r}")
+    return state[key]
+
+
+def _column(state: Any, key: str, where: str, kinds: str, shape: tuple[int, ...]
+            ) -> np.ndarray:
+    """The array ``state[key]``, checked to have a dtype kind in ``kinds`` and ``shape``."""
+    value = _entry(state, key, where)
+    if not isinstance(value, np.ndarray) or value.dtype.kind not in kinds \
+            or value.shape != shape:
+        got = (f"dtype {value.dtype}, shape {value.shape}" if isinstance(value, np.ndarray)
+               else type(value).__name__)
+        raise StateError(f"the NSGA-II state's '{where}.{key}' must be an array of shape "
+                         f"{shape} (dtype kind {kinds!r}), got {got}")
+    return value
+
+
+def _value(state: Any, key: str, where: str, types: tuple[type, ...],
+           optional: bool = False) -> Any:
+    """The plain value ``state[key]``, checked to be one of ``types`` (or None)."""
+    value = _entry(state, key, where)
+    if value is None and optional:
+        return None
+    if not isinstance(value, types) or (bool not in types and isinstance(value, bool)):
+        names = " or ".join(t.__name__ for t in types) + (" or None" if optional else "")
+        raise StateError(f"the NSGA-II state's '{where}.{key}' must be {names}, got "
+                         f"{value!r}")
+    return value
+
+
+def _members_state(table: list[Individual], n_obj: int, d: int) -> dict[str, Any]:
+    """Individuals of pymoo as columns: all their :class:`_Member` fields but the genome.
+
+    Beside them, each one's objectives ``F`` and pymoo's ``data`` (:data:`_DATA_COLUMNS`).
+    """
+    members = [_member(ind) for ind in table]
+    n = len(members)
+    diversity = np.full((n, d), np.nan)
+    has_diversity = np.zeros(n, dtype=bool)
+    objectives = np.empty((n, n_obj))
+    data = {key: {"values": np.zeros(n, dtype=dtype), "present": np.zeros(n, dtype=bool)}
+            for key, dtype in _DATA_COLUMNS.items()}
+    for row, (ind, member) in enumerate(zip(table, members, strict=True)):
+        if member.diversity is not None:
+            diversity[row], has_diversity[row] = member.diversity, True
+        f = np.asarray(ind.F, dtype=np.float64)
+        if f.shape != (n_obj,):
+            raise StateError(f"pymoo individual {row} has objectives of shape {f.shape}, "
+                             f"not ({n_obj},): the NSGA-II state takes it between batches")
+        objectives[row] = f
+        # What is not stored must be what a new Individual has: qdmod never evaluates
+        # through pymoo, so constraints and the evaluated set stay empty.
+        if len(ind.evaluated) or np.size(ind.G) or np.size(ind.H):
+            raise StateError(f"pymoo individual {row} has constraints or evaluated values, "
+                             "which the NSGA-II state does not store")
+        for key, value in ind.data.items():
+            if key not in data:
+                raise StateError(f"pymoo individual {row} holds {key!r}, which the NSGA-II "
+                                 f"state does not store (it stores {sorted(data)})")
+            data[key]["values"][row], data[key]["present"][row] = value, True
+    return {
+        "parents": np.array([m.parents for m in members], dtype=np.int64).reshape(n, 2),
+        "operators": object_array([m.operator for m in members]),
+        "ids": np.array([_told_id(m) for m in members], dtype=np.int64),
+        "fitness": np.array([m.fitness for m in members], dtype=np.float64),
+        "descriptors": np.array([cast(np.ndarray, m.descriptors) for m in members],
+                                dtype=np.float64).reshape(n, d),
+        "ok": np.array([m.ok for m in members], dtype=bool),
+        "diversity": diversity,
+        "has_diversity": has_diversity,
+        "F": objectives,
+        "data": data,
+    }
+
+
+def _members_from_state(state: Any, genomes: list[Any], n_obj: int, d: int
+                        ) -> Population:
+    """The pymoo individuals :func:`_members_state` recorded, with ``genomes``."""
+    where = "pymoo.individuals"
+    n = len(genomes)
+    parents = _column(state, "parents", where, "i", (n, 2))
+    operators = _column(state, "operators", where, "O", (n,))
+    if not all(isinstance(op, str) for op in operators):
+        raise StateError(f"the NSGA-II state's '{where}.operators' must hold strings")
+    ids = _column(state, "ids", where, "i", (n,))
+    fitness = _column(state, "fitness", where, "f", (n,))
+    descriptors = _column(state, "descriptors", where, "f", (n, d))
+    ok = _column(state, "ok", where, "b", (n,))
+    diversity = _column(state, "diversity", where, "f", (n, d))
+    has_diversity = _column(state, "has_diversity", where, "b", (n,))
+    objectives = _column(state, "F", where, "f", (n, n_obj))
+    data = _entry(state, "data", where)
+    columns = {}
+    for key, dtype in _DATA_COLUMNS.items():
+        column = _entry(data, key, f"{where}.data")
+        kind = np.dtype(dtype).kind
+        columns[key] = (_column(column, "values", f"{where}.data.{key}", kind, (n,)),
+                        _column(column, "present", f"{where}.data.{key}", "b", (n,)))
+    unknown = sorted(set(data) - set(_DATA_COLUMNS))
+    if unknown:
+        raise StateError(f"the NSGA-II state's '{where}.data' has unknown entries {unknown}")
+
+    members = [
+        _Member(
+            genome,
+            (int(parents[row, 0]), int(parents[row, 1])),
+            str(operators[row]),
+            int(ids[row]),
+            float(fitness[row]),
+            np.array(descriptors[row], dtype=np.float64),
+            bool(ok[row]),
+            np.array(diversity[row], dtype=np.float64) if has_diversity[row] else None,
+        )
+        for row, genome in enumerate(genomes)
+    ]
+    individuals = Population.new("X", _variables(members)) if n else Population.empty()
+    for row, ind in enumerate(individuals):
+        ind.F = np.array(objectives[row], dtype=np.float64)
+        for key, (values, present) in columns.items():
+            if present[row]:
+                value = values[row]
+                ind.data[key] = int(value) if value.dtype.kind == "i" else value
+    return individuals
+
+
 @register_strategy("nsga2", aliases=("mofd",))
 class NSGA2(PopulationStrategy):
     """NSGA-II on fitness plus one diversity objective per descriptor (the paper's MOFD).
@@ -527,6 +681,207 @@ class NSGA2(PopulationStrategy):
         row_of = {int(i): row for row, i in enumerate(merged.ids)}
         survivors = [row_of[_told_id(_member(ind))] for ind in self._algorithm.pop]
         self._set_population(merged.take(np.array(survivors, dtype=np.int64)))
+
+    def state_dict(self) -> dict[str, Any]:
+        """The strategy's state between two batches, as data (no pickle).
+
+        It holds the population and any seeded genomes (as
+        :class:`~qdmod.strategies.PopulationStrategy` records them), the genomes the
+        first draw will still take, both random generators (the variation's and pymoo's),
+        and pymoo's NSGA-II as it stands: its counters and termination, and every
+        individual it refers to (its population, the last batch it was told, its
+        optimum) with what pymoo reads from them next (objectives ``F``, ``rank`` and
+        ``crowding``, the generation that made them) and the qdmod record each carries
+        (ids, parents, operator, evaluation, and the diversity kept by
+        ``stale_diversity``). The population's genomes are stored once, with the
+        population; only those of the last batch's offspring that did not survive are
+        stored beside it.
+
+        Returns
+        -------
+        dict
+            A :mod:`qdmod.safe_state` tree for :meth:`load_state_dict`.
+
+        Raises
+        ------
+        RuntimeError
+            Before :meth:`setup`, or with a batch asked but not told.
+        """
+        self._require_setup()
+        if self._pending is not None:
+            raise RuntimeError(
+                "the NSGA-II state is taken between batches, not with one asked"
+            )
+        representation = self._variation.representation
+        seeds = self._algorithm.initialization.sampling.seeds
+        return {
+            **self._population_state(),
+            "rng": generator_state(self._variation.rng),
+            "sampling_seeds": None if seeds is None
+            else genomes_state(seeds, representation),
+            "pymoo": self._pymoo_state(),
+        }
+
+    def _pymoo_state(self) -> dict[str, Any]:
+        """The part of :meth:`state_dict` that is pymoo's NSGA-II."""
+        algorithm = self._algorithm
+        task = self._require_setup()
+        pop = algorithm.pop
+        # Every individual pymoo refers to, once: the population first (in its order,
+        # which is the order of self._population), then the rest of the last batch.
+        table: list[Individual] = [] if pop is None else list(pop)
+        row_of = {id(ind): row for row, ind in enumerate(table)}
+
+        def rows(individuals: Population | None) -> np.ndarray | None:
+            if individuals is None:
+                return None
+            out = []
+            for ind in individuals:
+                if id(ind) not in row_of:
+                    row_of[id(ind)] = len(table)
+                    table.append(ind)
+                out.append(row_of[id(ind)])
+            return np.array(out, dtype=np.int64)
+
+        off, opt = rows(algorithm.off), rows(algorithm.opt)
+        n_pop = None if pop is None else len(pop)
+        members = _members_state(table, algorithm.problem.n_obj, task.descriptor_space.dim)
+        if not np.array_equal(members["ids"][: n_pop or 0], self._population_ids()):
+            raise RuntimeError("pymoo's population is not the strategy's population")
+        extra = [_member(ind).genome for ind in table[n_pop or 0:]]
+        genomes = self._variation.stack(extra) if extra else self._variation.empty()
+        termination = algorithm.termination
+        return {
+            "random_state": generator_state(algorithm.random_state),
+            "is_initialized": bool(algorithm.is_initialized),
+            "n_iter": None if algorithm.n_iter is None else int(algorithm.n_iter),
+            "n_eval": int(algorithm.evaluator.n_eval),
+            "start_time": algorithm.start_time,
+            "force_termination": bool(termination.force_termination),
+            "termination_perc": float(termination.perc),
+            "callback_initialized": bool(algorithm.callback.is_initialized),
+            "display_initialized": bool(algorithm.display.is_initialized),
+            "n_pop": n_pop,
+            "off": off,
+            "opt": opt,
+            "individuals": members,
+            "other_genomes": genomes_state(genomes, self._variation.representation),
+        }
+
+    def _population_ids(self) -> np.ndarray:
+        """The ids of the population's rows, in order (none before the first tell)."""
+        population = self._population
+        if population is None or population.ids is None:
+            return np.empty(0, dtype=np.int64)
+        return population.ids
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restores :meth:`state_dict` into this strategy, just set up with the same task.
+
+        pymoo's individuals are built anew from the data (``Population.new``); nothing is
+        unpickled. Afterwards the strategy asks and ranks exactly as the one that gave
+        ``state`` would have.
+
+        Parameters
+        ----------
+        state : dict
+            What :meth:`state_dict` returned, possibly through a state file.
+
+        Raises
+        ------
+        qdmod.safe_state.StateError
+            A missing or malformed entry (the message names it), or a state that does not
+            fit this strategy's parameters or task. The strategy is then left as
+            :meth:`setup` made it.
+        """
+        task = self._require_setup()
+        if not isinstance(state, dict):
+            raise StateError(f"the NSGA-II state must be a dict, got {type(state).__name__}")
+        before = self._population, self._initial_genomes
+        try:
+            self._load_population_state(state)
+            rng = generator_from_state(_entry(state, "rng", ""))
+            seeds = _entry(state, "sampling_seeds", "")
+            sampling_seeds = None if seeds is None else genomes_from_state(
+                seeds, task.representation
+            )
+            parsed = self._pymoo_from_state(_entry(state, "pymoo", ""))
+        except StateError:
+            self._set_population(before[0])
+            self._initial_genomes = before[1]
+            raise
+        self._variation.rng = rng
+        self._algorithm.initialization.sampling.seeds = sampling_seeds
+        algorithm = self._algorithm
+        for name, value in parsed.pop("termination").items():
+            setattr(algorithm.termination, name, value)
+        algorithm.callback.is_initialized = parsed.pop("callback_initialized")
+        algorithm.display.is_initialized = parsed.pop("display_initialized")
+        algorithm.evaluator.n_eval = parsed.pop("n_eval")
+        for name, value in parsed.items():  # random_state, counters, pop, off, opt
+            setattr(algorithm, name, value)
+        self._pending = None
+
+    def _pymoo_from_state(self, state: Any) -> dict[str, Any]:
+        """The pymoo part of :meth:`load_state_dict`, checked and built but not yet set."""
+        task = self._require_setup()
+        where = "pymoo"
+        n_pop = _value(state, "n_pop", where, (int,), optional=True)
+        is_initialized = _value(state, "is_initialized", where, (bool,))
+        population = self._population
+        if (n_pop is None) != (population is None) or is_initialized != (n_pop is not None):
+            raise StateError("the NSGA-II state's pymoo population, its 'is_initialized' and "
+                             "its qdmod population disagree")
+        if population is not None and len(population) != n_pop:
+            raise StateError(f"the NSGA-II state's pymoo population has {n_pop} individuals, "
+                             f"its qdmod population {len(population)}")
+        if n_pop is not None and n_pop != self.init_size:
+            raise StateError(f"the NSGA-II state has a population of {n_pop}, but this "
+                             f"strategy's init_size is {self.init_size}")
+        n_pop = n_pop or 0
+        others = genomes_from_state(_entry(state, "other_genomes", where), task.representation)
+        genomes: list[Any] = []
+        if population is not None:
+            genomes = [np.array(g) if isinstance(g, np.ndarray) else g
+                       for g in population.genomes]
+        genomes.extend(others)
+        individuals = _members_from_state(
+            _entry(state, "individuals", where), genomes, self._algorithm.problem.n_obj,
+            task.descriptor_space.dim,
+        )
+        ids = np.array([_told_id(_member(ind)) for ind in individuals[:n_pop]],
+                       dtype=np.int64)
+        if not np.array_equal(ids, self._population_ids()):
+            raise StateError("the NSGA-II state's pymoo population is not its qdmod "
+                             "population (their ids differ)")
+
+        def subset(key: str) -> Population | None:
+            index = _entry(state, key, where)
+            if index is None:
+                return None
+            if not isinstance(index, np.ndarray) or index.dtype.kind != "i" \
+                    or index.ndim != 1 or not np.all((index >= 0) & (index < len(genomes))):
+                raise StateError(f"the NSGA-II state's '{where}.{key}' must be an int array "
+                                 f"of rows of its {len(genomes)} individuals, or None")
+            return individuals[index]
+
+        start_time = _value(state, "start_time", where, (float, int), optional=True)
+        return {
+            "random_state": generator_from_state(_entry(state, "random_state", where)),
+            "is_initialized": is_initialized,
+            "n_iter": _value(state, "n_iter", where, (int,), optional=True),
+            "n_eval": _value(state, "n_eval", where, (int,)),
+            "start_time": start_time,
+            "termination": {
+                "force_termination": _value(state, "force_termination", where, (bool,)),
+                "perc": float(_value(state, "termination_perc", where, (float, int))),
+            },
+            "callback_initialized": _value(state, "callback_initialized", where, (bool,)),
+            "display_initialized": _value(state, "display_initialized", where, (bool,)),
+            "pop": None if population is None else individuals[np.arange(n_pop)],
+            "off": subset("off"),
+            "opt": subset("opt"),
+        }
 
     def population(self) -> Individuals:
         """The current population, in pymoo's order, as evaluated rows.
