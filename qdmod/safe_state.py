@@ -306,7 +306,7 @@ def individuals_state(batch: Any, representation: Any) -> dict[str, Any]:
 
 def _texts(column: np.ndarray) -> np.ndarray:
     out = np.empty(len(column), dtype=object)
-    out[:] = [None if e is None or isinstance(e, str) else str(e) for e in column]
+    out[:] = [e if e is None or isinstance(e, str) else str(e) for e in column]
     return out
 
 

@@ -228,18 +228,18 @@ def test_resume_of_a_non_resumable_directory_exits_2(
                      r"--trust-checkpoint\)$"),
     ("robot-run", r"no checkpoint at .*robot-run/checkpoint\.npz"),
 ])
-def test_a_trusted_pickle_is_read_and_its_content_checked(
-        places: dict[str, Path], capsys: pytest.CaptureFixture[str]) -> None:
-    line = fails_cleanly(["resume", str(places["wrong-pickle"]), "--trust-checkpoint"], capsys)
-    assert re.search(r"checkpoint\.pkl is not a usable qdmod checkpoint: it has no "
-                     r"'strategy'", line), line
-
-
 def test_resume_errors_name_the_checkpoint(place: str, message: str,
                                            places: dict[str, Path],
                                            capsys: pytest.CaptureFixture[str]) -> None:
     line = fails_cleanly(["resume", str(places[place])], capsys)
     assert line.startswith("qdmod: error: ") and re.search(message, line), line
+
+
+def test_a_trusted_pickle_is_read_and_its_content_checked(
+        places: dict[str, Path], capsys: pytest.CaptureFixture[str]) -> None:
+    line = fails_cleanly(["resume", str(places["wrong-pickle"]), "--trust-checkpoint"], capsys)
+    assert re.search(r"checkpoint\.pkl is not a usable qdmod checkpoint: it has no "
+                     r"'strategy'", line), line
 
 
 @FUZZ

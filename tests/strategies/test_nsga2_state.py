@@ -198,8 +198,6 @@ def test_a_loaded_state_continues_bit_for_bit(task_name: str, stale: bool, dupli
         assert all(d is not None for d in diversities)
 
 
-@pytest.mark.xfail(strict=True, reason="qdmod.safe_state._texts turns every str error into "
-                   "None (it reads `None if e is None or isinstance(e, str) else str(e)`)")
 def test_failed_rows_of_the_population_keep_their_error_text(tmp_path: Path) -> None:
     task = make_task("sphere")
     original = NSGA2(batch_size=6, init_size=8)
