@@ -4,7 +4,7 @@ A checkpoint must not be a pickle: run folders are shared, and unpickling a craf
 file runs whatever it names. Instead every piece of a run's state (random generators,
 archives, populations, strategy state, genomes as their JSON) is a *state tree* of
 
-* ``None``, ``bool``, ``int``, ``float``, ``str``;
+* ``None``, ``bool``, ``int``, ``float``, ``str``, ``bytes``;
 * NumPy scalars and arrays of a numeric, boolean or string dtype (kept exactly: dtype,
   shape and bits);
 * object arrays whose items are such plain values (``None``, ``str``, numbers), as the
@@ -89,6 +89,9 @@ def _encode(value: Any, arrays: dict[str, np.ndarray], where: str) -> Any:
         return value if math.isfinite(value) else {_TAG: "float", "value": repr(value)}
     if isinstance(value, np.ndarray):
         return _encode_array(value, arrays, where)
+    if isinstance(value, bytes):
+        return {_TAG: "bytes",
+                "array": _encode_array(np.frombuffer(value, dtype=np.uint8), arrays, where)}
     if isinstance(value, np.generic):
         array = _encode_array(np.asarray(value), arrays, where)
         return {_TAG: "scalar", "array": array}
@@ -151,6 +154,8 @@ def _decode(value: Any, arrays: dict[str, np.ndarray], where: str) -> Any:
             return arrays[value["name"]]
         if kind == "scalar":
             return _decode(value["array"], arrays, where)[()]
+        if kind == "bytes":
+            return _decode(value["array"], arrays, where).tobytes()
         if kind == "float":
             return float(value["value"])
         if kind == "tuple":

@@ -100,7 +100,8 @@ def test_state_trees_round_trip_exactly_and_refuse_objects() -> None:
             "keys": {1: "a", (2, 3): "b"}, "scalar": np.float32(1.5), "bool": np.bool_(True),
             "array": np.arange(6, dtype=np.int16).reshape(2, 3), "text": np.array(["a", "bc"]),
             "objects": np.array(["mutation", None, 3], dtype=object),
-            "rng": np.random.default_rng(7).bit_generator.state, "tag": {"__qdmod__": 1}}
+            "rng": np.random.default_rng(7).bit_generator.state, "tag": {"__qdmod__": 1},
+            "bytes": b"\x00\x80pickle?"}
     buffer = io.BytesIO()
     write_state_file(buffer, tree)
     back = read_state_file(io.BytesIO(buffer.getvalue()))
@@ -112,6 +113,7 @@ def test_state_trees_round_trip_exactly_and_refuse_objects() -> None:
     assert back["text"].tolist() == ["a", "bc"]
     assert back["objects"].dtype == object and back["objects"].tolist() == ["mutation", None, 3]
     assert back["rng"] == tree["rng"] and back["tag"] == {"__qdmod__": 1}
+    assert back["bytes"] == b"\x00\x80pickle?"
     for bad, where in [({"a": [1, object()]}, r"state\.a\[1\] is a builtins\.object"),
                        ({"b": np.array([TASK], dtype=object)}, r"state\.b\[0\] is a Sphere"),
                        ({"c": len}, "state.c is a builtins.builtin_function_or_method")]:
