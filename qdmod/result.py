@@ -53,6 +53,10 @@ class Result:
     def save(self, directory: str | Path) -> Path:
         """Writes ``archive.csv``, ``population.csv``, ``metrics.csv`` and ``config.json``.
 
+        ``archive.csv`` holds an object genome (a robot morphology) as its
+        representation's text form (the morphology JSON), real-vector genomes as columns
+        ``solution_0``, ...
+
         Real-vector genomes are also written as ``population_genomes.npy`` (row ``i`` is
         the genome of population row ``i``), other genomes as ``population_genomes.jsonl``
         (line ``i``: the representation's text form); ``population.csv`` leaves the
@@ -70,6 +74,10 @@ class Result:
             if not target.exists() or not target.samefile(self.lineage.path):
                 _write_atomically(target, self.lineage.copy_to)
         archive = self.archive.data(return_type="pandas")
+        if "solution" in archive.columns and self.representation is not None:
+            # object genomes (robot morphologies) as their JSON, not their Python repr
+            archive["solution"] = [self.representation.serialize(g).replace("\n", " ")
+                                   for g in archive["solution"]]
         _write_atomically(out / "archive.csv", lambda p: archive.to_csv(p, index=False))
         _write_atomically(out / "metrics.csv", lambda p: self.metrics.to_csv(p, index=False))
         population = self.population.drop(columns=["genome"], errors="ignore")
