@@ -3,10 +3,15 @@
 A checkpoint (``checkpoint.npz``, version 3) is a :class:`~qdmod.run_state.RunState` as
 data only: one NumPy ``.npz`` holding a JSON document and arrays
 (:mod:`qdmod.safe_state`), read with ``allow_pickle=False``, so reading a checkpoint can
-never run code, whoever wrote it. It holds the strategy (its registered name, parameters
-and state: archive, curiosity scores, population, every random generator: numpy's, the
-GA's Python ``random``, pymoo's), the task's config, the Optimizer's counters and
-metrics, and the state of the run's lineage recorder and checkpointer.
+never run code, whoever wrote it. It holds the SHA-256 of its document and arrays,
+checked on every read: a checkpoint changed after it was written is a corrupt one (the
+previous checkpoint is then read instead, with a warning). Checkpoints verify
+themselves rather than appear in the run folder's manifest (see :mod:`qdmod.manifest`).
+
+It holds the strategy (its registered name, parameters and state: archive, curiosity
+scores, population, every random generator: numpy's, the GA's Python ``random``,
+pymoo's), the task's config, the Optimizer's counters and metrics, and the state of the
+run's lineage recorder and checkpointer.
 
 A third-party strategy or task that cannot be described as data is stored as a pickle
 inside it only if its class opts in (``pickled_state = True``); loading such a

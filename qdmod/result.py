@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 import copy
+import functools
 import json
-import os
-import sqlite3
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -16,7 +15,12 @@ import pandas as pd
 from ribs.archives import GridArchive
 
 from qdmod.lineage.store import LineageStore
+from qdmod.manifest import save_files
 from qdmod.representation import Representation
+from qdmod.run_files import write_atomically
+
+#: File name of a run's configuration inside its run directory.
+CONFIG_NAME = "config.json"
 
 
 @dataclass
@@ -58,6 +62,9 @@ class Result:
         (line ``i``: the representation's text form); ``population.csv`` leaves the
         genome out.
         The lineage store is copied to ``lineage.sqlite`` unless it is already there.
+        ``manifest.json`` records the SHA-256 and size of every file written (but the
+        lineage store, which checksums its own batches; see :mod:`qdmod.manifest`), so
+        ``qdmod analyse``, ``replay`` and ``resume`` notice a file changed afterwards.
 
         Each file is written to a temporary file beside it and renamed over it, so a
         full disk or a read-only directory leaves every file either as it was or
@@ -68,12 +75,13 @@ class Result:
         if self.lineage is not None:
             target = out / "lineage.sqlite"
             if not target.exists() or not target.samefile(self.lineage.path):
-                _write_atomically(target, self.lineage.copy_to)
+                write_atomically(target, self.lineage.copy_to)
+        writers: dict[str, Callable[[Path], Any]] = {}
         archive = self.archive.data(return_type="pandas")
-        _write_atomically(out / "archive.csv", lambda p: archive.to_csv(p, index=False))
-        _write_atomically(out / "metrics.csv", lambda p: self.metrics.to_csv(p, index=False))
+        writers["archive.csv"] = lambda p: archive.to_csv(p, index=False)
+        writers["metrics.csv"] = lambda p: self.metrics.to_csv(p, index=False)
         population = self.population.drop(columns=["genome"], errors="ignore")
-        _write_atomically(out / "population.csv", lambda p: population.to_csv(p, index=False))
+        writers["population.csv"] = lambda p: population.to_csv(p, index=False)
         if "genome" in self.population and len(self.population):
             genomes = self.population["genome"].to_list()
             if isinstance(genomes[0], np.ndarray) and genomes[0].dtype != object:
@@ -83,19 +91,29 @@ class Result:
                     with open(path, "wb") as f:
                         np.save(f, stacked)
 
-                _write_atomically(out / "population_genomes.npy", write_npy)
+                writers["population_genomes.npy"] = write_npy
             elif self.representation is not None:
                 lines = [self.representation.serialize(g).replace("\n", " ") for g in genomes]
-                _write_atomically(out / "population_genomes.jsonl",
-                                  lambda p: p.write_text("\n".join(lines) + "\n"))
-
-        def write_config(path: Path) -> None:
-            with open(path, "w") as f:
-                json.dump(self.config, f, indent=2, default=_json_default)
-                f.write("\n")
-
-        _write_atomically(out / "config.json", write_config)
+                writers["population_genomes.jsonl"] = \
+                    lambda p: p.write_text("\n".join(lines) + "\n")
+        writers[CONFIG_NAME] = functools.partial(write_config, config=self.config)
+        save_files(out, writers)
         return out
+
+
+def write_config(path: Path, config: dict[str, Any]) -> None:
+    """Writes a run's ``config`` to ``path`` as indented JSON (NumPy values as numbers).
+
+    Parameters
+    ----------
+    path : Path
+        The file to write.
+    config : dict
+        JSON-serialisable but for NumPy scalars and arrays.
+    """
+    with open(path, "w") as f:
+        json.dump(config, f, indent=2, default=_json_default)
+        f.write("\n")
 
 
 def copy_archive(archive: GridArchive) -> GridArchive:
@@ -120,24 +138,6 @@ def copy_archive(archive: GridArchive) -> GridArchive:
     solutions = archive.data("solution")
     shared = {id(g): g for g in solutions} if solutions.dtype == object else {}
     return copy.deepcopy(archive, shared)
-
-
-def _write_atomically(path: Path, write: Callable[[Path], Any]) -> None:
-    """Runs ``write(temporary path)``, then renames the file over ``path``.
-
-    On failure (disk full, read-only directory) the temporary file is removed, ``path``
-    is left as it was, and the ``OSError`` names ``path``.
-    """
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    except (OSError, sqlite3.Error) as exc:
-        tmp.unlink(missing_ok=True)
-        errno = getattr(exc, "errno", None)
-        reason = getattr(exc, "strerror", None) or str(exc)
-        raise OSError(errno, f"could not write {path}: {reason}; it is left as it "
-                             "was") from exc
 
 
 def _json_default(value: Any) -> Any:

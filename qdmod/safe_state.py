@@ -13,8 +13,11 @@ archives, populations, strategy state, genomes as their JSON) is a *state tree* 
 
 :func:`encode` turns a tree into one JSON document plus named arrays, :func:`decode`
 turns them back, and :func:`write_state_file` / :func:`read_state_file` store them in
-one NumPy ``.npz`` file read with ``allow_pickle=False``. Genomes that are Python objects
-(robot morphologies) go through their representation's JSON (:func:`genomes_state`).
+one NumPy ``.npz`` file read with ``allow_pickle=False``, beside the SHA-256 of the
+document and every array (:func:`state_digest`), which reading checks: a file changed
+after it was written is a :class:`StateError`, never a different state. Genomes that
+are Python objects (robot morphologies) go through their representation's JSON
+(:func:`genomes_state`).
 
 Anything else (a class instance, a function, an object array of objects) is a
 :class:`StateError` naming where in the tree it is, when the state is written, not when
@@ -23,10 +26,10 @@ it is read.
 
 from __future__ import annotations
 
+import hashlib
 import io
 import json
 import math
-import zipfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -37,13 +40,15 @@ from qdmod.errors import QdmodError
 
 __all__ = ["StateError", "UntrustedStateError", "decode", "encode", "generator_from_state",
            "generator_state", "genomes_from_state", "genomes_state", "individuals_from_state",
-           "individuals_state", "read_state_file", "write_state_file"]
+           "individuals_state", "read_state_file", "state_digest", "write_state_file"]
 
 #: The key under which a special value (array, tuple, dict with non-string keys, NumPy
 #: scalar, non-finite float) is tagged in the JSON document.
 _TAG = "__qdmod__"
 #: The member of a state file that holds the JSON document.
 DOCUMENT = "state.json"
+#: The member of a state file that holds :func:`state_digest` of the others (hex, ASCII).
+DIGEST = "sha256"
 
 
 class StateError(QdmodError, ValueError):
@@ -174,11 +179,36 @@ def _hashable(key: Any) -> Any:
     return key.item() if isinstance(key, np.ndarray) and key.ndim == 0 else key
 
 
+def state_digest(members: dict[str, np.ndarray]) -> str:
+    """The SHA-256 of a state file's members: each one's name, dtype, shape and bytes.
+
+    Parameters
+    ----------
+    members : dict
+        Member name -> array (the document's UTF-8 bytes as ``uint8`` and the arrays),
+        without :data:`DIGEST`.
+
+    Returns
+    -------
+    str
+        64 hex digits; the members' order does not matter.
+    """
+    digest = hashlib.sha256(b"qdmod.state\0")
+    for name in sorted(members):
+        array = np.ascontiguousarray(members[name])
+        header = json.dumps([name, array.dtype.str, list(array.shape)]).encode()
+        data = array.tobytes()
+        for part in (header, data):
+            digest.update(len(part).to_bytes(8, "little"))
+            digest.update(part)
+    return digest.hexdigest()
+
+
 def write_state_file(file: Any, tree: Any) -> None:
     """Writes ``tree`` to ``file`` (a path or a binary file) as one ``.npz``.
 
     The archive holds :data:`DOCUMENT`, the JSON document as UTF-8 bytes, beside the
-    arrays.
+    arrays, and :data:`DIGEST`, their SHA-256 (:func:`state_digest`).
 
     Raises
     ------
@@ -189,20 +219,30 @@ def write_state_file(file: Any, tree: Any) -> None:
     text = json.dumps(document, allow_nan=False, separators=(",", ":"))
     payload = {DOCUMENT.removesuffix(".json"): np.frombuffer(text.encode(), dtype=np.uint8),
                **arrays}
-    np.savez(file, **payload)
+    members: dict[str, Any] = {**payload, DIGEST: np.frombuffer(
+        state_digest(payload).encode(), dtype=np.uint8)}
+    np.savez(file, **members)  # (no allow_pickle: NumPy < 2.1 would store it as a member)
 
 
-def read_state_file(file: str | Path | io.BufferedIOBase) -> Any:
+def read_state_file(file: str | Path | io.BufferedIOBase, require_digest: bool = True) -> Any:
     """The state tree in a file written by :func:`write_state_file`.
 
     The file is read with ``allow_pickle=False``: whatever it holds, reading it runs no
-    code of its own.
+    code of its own. Its members are checked against the SHA-256 it holds.
+
+    Parameters
+    ----------
+    file : str, Path or binary file
+        The ``.npz`` file.
+    require_digest : bool
+        Whether a file without a SHA-256 (written before there was one) is an error.
 
     Raises
     ------
     StateError
-        The file is not such an archive, is truncated or corrupt (a zip CRC that does not
-        match), or its document does not decode.
+        The file is not such an archive, is truncated or corrupt (a zip CRC or its
+        SHA-256 that does not match), has no SHA-256 (with ``require_digest``), or its
+        document does not decode.
     OSError
         The file cannot be opened.
     """
@@ -210,9 +250,18 @@ def read_state_file(file: str | Path | io.BufferedIOBase) -> Any:
     try:
         with np.load(file, allow_pickle=False) as npz:
             arrays = {name: npz[name] for name in npz.files}
-    except (ValueError, EOFError, zipfile.BadZipFile, zipfile.LargeZipFile, KeyError) as exc:
+    except OSError:
+        raise
+    except Exception as exc:  # a malformed file, whatever part of it (data only: no code ran)
         raise StateError(f"not a qdmod state file ({type(exc).__name__}: "
                          f"{' '.join(str(exc).split())})") from None
+    recorded = arrays.pop(DIGEST, None)
+    if recorded is None:
+        if require_digest:
+            raise StateError(f"it holds no SHA-256 (no {DIGEST} member) to check it against")
+    elif recorded.dtype != np.uint8 or recorded.ndim != 1 \
+            or recorded.tobytes() != state_digest(arrays).encode():
+        raise StateError("it does not match its SHA-256: it was changed after it was written")
     text = arrays.pop(key, None)
     if text is None or text.dtype != np.uint8 or text.ndim != 1:
         raise StateError(f"not a qdmod state file (no {DOCUMENT})")

@@ -1,4 +1,9 @@
-"""A run folder's files that cannot be read give one-line errors naming the file."""
+"""A run folder's files that cannot be read give one-line errors naming the file.
+
+The copies damaged here have no manifest (as a folder of qdmod before 0.2, or one edited
+by hand with its manifest removed): the readers' own errors are tested, which the
+manifest check (tests/test_manifest.py) would otherwise report first.
+"""
 
 from __future__ import annotations
 
@@ -21,6 +26,13 @@ def finished(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out
 
 
+def unchecked_copy(finished: Path, target: Path) -> Path:
+    """A copy of the run folder ``finished`` without its manifest."""
+    copy = shutil.copytree(finished, target)
+    (copy / "manifest.json").unlink()
+    return copy
+
+
 @pytest.mark.parametrize("text, message", [
     ("", r"config\.json is not valid JSON \(line 1, column 1: Expecting value\)"),
     ('{"strategy": "ga",\n "seed": }', r"config\.json is not valid JSON \(line 2, column 10"),
@@ -29,7 +41,7 @@ def finished(tmp_path_factory: pytest.TempPathFactory) -> Path:
 ])
 def test_a_bad_config_is_an_error_naming_the_file_and_where(finished, tmp_path, text,
                                                             message) -> None:
-    copy = shutil.copytree(finished, tmp_path / "copy")
+    copy = unchecked_copy(finished, tmp_path / "copy")
     target = copy / "config.json"
     target.write_bytes(text) if isinstance(text, bytes) else target.write_text(text)
     with pytest.raises(RunFolderError, match=message):
@@ -46,7 +58,7 @@ def test_a_bad_config_is_an_error_naming_the_file_and_where(finished, tmp_path, 
 ])
 def test_a_damaged_metrics_table_is_an_error_naming_the_file(finished, tmp_path, damage,
                                                              message) -> None:
-    copy = shutil.copytree(finished, tmp_path / "copy")
+    copy = unchecked_copy(finished, tmp_path / "copy")
     metrics = copy / "metrics.csv"
     metrics.write_text(damage(metrics.read_text()))
     with pytest.raises(RunFolderError, match=message):
@@ -54,7 +66,7 @@ def test_a_damaged_metrics_table_is_an_error_naming_the_file(finished, tmp_path,
 
 
 def test_qdmod_analyse_reports_it_in_one_line(finished, tmp_path, capsys) -> None:
-    copy = shutil.copytree(finished, tmp_path / "copy")
+    copy = unchecked_copy(finished, tmp_path / "copy")
     (copy / "config.json").write_text("{")
     assert main(["analyse", str(copy), "--out", str(tmp_path / "report")]) != 0
     err = capsys.readouterr().err.strip()

@@ -21,6 +21,7 @@ from qdmod.analysis.ancestry import ancestry_over_time, cell_index
 from qdmod.descriptor_space import DescriptorSpace
 from qdmod.individuals import NO_PARENT
 from qdmod.lineage.store import LineageStore
+from qdmod.manifest import verify
 from qdmod.representation import Representation
 from qdmod.run_files import read_csv, read_json
 from qdmod.task import Task
@@ -100,6 +101,10 @@ class Run:
             self.lineage.close()
 
 
+#: The files of a run directory that :func:`load_run` reads and checks against the
+#: manifest (the lineage store checks its own batches).
+RUN_FILES = ("config.json", "metrics.csv", "archive.csv", "population.csv")
+
 #: The columns of ``metrics.csv`` that the analysis reads.
 METRICS_READ = ("evaluations", "best_fitness", "coverage", "qd_score")
 
@@ -132,11 +137,15 @@ def load_run(directory: str | Path, required_metrics: Sequence[str] = ("evaluati
     qdmod.run_files.RunFolderError
         A file of the run that cannot be read: the message names it and the problem
         (``config.json`` that is not valid JSON, ``metrics.csv`` without its columns,
-        ...).
+        ...); or one of :data:`RUN_FILES` that differs from what the run wrote, by the
+        folder's manifest (:func:`qdmod.manifest.verify`).
+    qdmod.lineage.LineageError
+        ``lineage.sqlite`` cannot be opened; its batches are checked as they are read.
     """
     path = Path(directory)
     if not path.is_dir():
         raise FileNotFoundError(f"no run directory {path}")
+    verify(path, RUN_FILES)
     metrics = _read_csv(path / "metrics.csv", tuple(required_metrics))
     if metrics is None:
         raise FileNotFoundError(f"{path} is not a qdmod run directory (no metrics.csv)")

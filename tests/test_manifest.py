@@ -1,0 +1,225 @@
+"""A run folder's manifest: the SHA-256 and size of every file the run wrote, checked.
+
+A saved run lists its files; a changed, truncated, deleted or unlisted file, or a
+damaged manifest, is a one-line RunFolderError naming it (and ``qdmod analyse`` exits 2
+with it); a folder without a manifest is read without the check; and a process killed
+at each rename of a save (a real SIGKILL, at the exact moment, through an audit hook in
+a forked child) leaves a folder whose every file verifies.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+import signal
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+import qdmod
+from qdmod.analysis import load_run
+from qdmod.cli import main
+from qdmod.manifest import MANIFEST_NAME, read_manifest, verify
+from qdmod.run_files import RunFolderError
+
+PARAMS = {"init_size": 20, "batch_size": 20}
+#: What Result.save writes for a real-vector task, besides the lineage store.
+SAVED = ["archive.csv", "config.json", "metrics.csv", "population.csv",
+         "population_genomes.npy"]
+
+
+@pytest.fixture(scope="module")
+def finished(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A finished GA run (with checkpoints and lineage), saved."""
+    out = tmp_path_factory.mktemp("run") / "r"
+    with qdmod.Optimizer("ga", qdmod.tasks.Arm(dof=4), seed=1, run_dir=out,
+                         checkpoint_every=2, strategy_params=PARAMS) as opt:
+        opt.run(100).save(out)
+    return out
+
+
+def sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def test_a_saved_run_lists_every_file_it_wrote_but_lineage_lock_and_checkpoints(
+        finished: Path) -> None:
+    document = json.loads((finished / MANIFEST_NAME).read_text())
+    assert document["format"] == "qdmod.manifest" and "pending" not in document
+    assert sorted(document["files"]) == SAVED
+    for name, entry in document["files"].items():
+        assert entry == {"sha256": sha256(finished / name),
+                         "size": (finished / name).stat().st_size}, name
+    on_disk = {p.name for p in finished.iterdir()}
+    assert on_disk - set(SAVED) == {MANIFEST_NAME, "lineage.sqlite", "checkpoint.npz",
+                                    "checkpoint.previous.npz"}
+    assert verify(finished, [*SAVED, "population_genomes.jsonl"]) is True
+
+
+def flip_middle(path: Path) -> None:
+    data = bytearray(path.read_bytes())
+    data[len(data) // 2] ^= 0x01
+    path.write_bytes(bytes(data))
+
+
+@pytest.mark.parametrize("damage, message", [
+    (flip_middle, r"metrics\.csv does not match its SHA-256 in .*manifest\.json: it was "
+                  r"changed after the run wrote it; restore it from a copy, or re-run the run"),
+    (lambda p: p.write_bytes(p.read_bytes()[:100]),
+     r"metrics\.csv has 100 bytes, not the \d+ recorded in .*manifest\.json: it was "
+     r"truncated or extended"),
+    (lambda p: p.write_bytes(p.read_bytes() + b"1,2,3\n"), r"truncated or extended"),
+    (lambda p: p.write_bytes(b""), r"metrics\.csv has 0 bytes"),
+    (Path.unlink, r"metrics\.csv is missing, but .*manifest\.json lists it: it was deleted"),
+])
+def test_a_damaged_file_is_a_one_line_error_naming_it_and_what_to_do(
+        finished: Path, tmp_path: Path, damage, message, capsys) -> None:
+    copy = shutil.copytree(finished, tmp_path / "copy")
+    damage(copy / "metrics.csv")
+    with pytest.raises(RunFolderError, match=message):
+        verify(copy, ["config.json", "metrics.csv"])
+    with pytest.raises(RunFolderError, match=message):
+        load_run(copy)
+    assert verify(copy, ["config.json", "archive.csv"])  # the others are fine
+    capsys.readouterr()
+    try:
+        code = main(["analyse", str(copy), "--out", str(tmp_path / "report")])
+    except SystemExit as exit_:  # argparse: a missing metrics.csv is no run directory
+        code = exit_.code
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.splitlines()) == 1 and "metrics.csv" in err, err
+    assert "Traceback" not in err and not (tmp_path / "report" / "report.md").exists()
+
+
+def test_a_file_the_run_did_not_write_is_not_taken_for_one_it_did(finished: Path,
+                                                                  tmp_path: Path) -> None:
+    copy = shutil.copytree(finished, tmp_path / "copy")
+    (copy / "population_genomes.jsonl").write_text("{}\n")
+    with pytest.raises(RunFolderError, match=r"population_genomes\.jsonl is not listed in "
+                                             r".*manifest\.json: the run did not write it"):
+        verify(copy, ["population_genomes.jsonl"])
+
+
+@pytest.mark.parametrize("damage, message", [
+    (lambda text: text.replace('"size": ', '"size": 1', 1),
+     r"manifest\.json is not a usable manifest: it does not match its own SHA-256"),
+    (lambda text: text[: len(text) // 2], r"manifest\.json is not valid JSON"),
+    (lambda text: "", r"manifest\.json is not valid JSON"),
+    (lambda text: text.replace("qdmod.manifest", "qdmod.manifesto"),
+     r"manifest\.json is not a usable manifest: it is not a qdmod manifest"),
+])
+def test_a_damaged_manifest_is_reported_as_such(finished: Path, tmp_path: Path, damage,
+                                                message) -> None:
+    copy = shutil.copytree(finished, tmp_path / "copy")
+    manifest = copy / MANIFEST_NAME
+    manifest.write_text(damage(manifest.read_text()))
+    with pytest.raises(RunFolderError, match=message):
+        verify(copy, ["metrics.csv"])
+
+
+def test_a_folder_without_a_manifest_is_read_without_the_check(finished: Path,
+                                                              tmp_path: Path) -> None:
+    copy = shutil.copytree(finished, tmp_path / "copy")
+    (copy / MANIFEST_NAME).unlink()
+    (copy / "archive.csv").write_text("index,objective\n0,1.0\n")  # as qdmod 0.1 would
+    assert verify(copy, SAVED) is False
+    assert len(load_run(copy).archive) == 1
+
+
+#: Saves a second, longer result over a first one in copies of a folder, each in a forked
+#: child killed (SIGKILL, from an audit hook) just before its K-th rename.
+KILL_AT_EACH_RENAME = textwrap.dedent("""
+    import os, shutil, signal, sys
+    import qdmod
+
+    root = sys.argv[1]
+    params = {"init_size": 20, "batch_size": 20}
+    with qdmod.Optimizer("ga", qdmod.tasks.Arm(dof=4), seed=1, lineage=False,
+                         strategy_params=params) as opt:
+        first = opt.run(60)
+        second = opt.run(120)
+    first.save(os.path.join(root, "old"))
+    second.save(os.path.join(root, "new"))
+    renames = 7  # the pending manifest, five files, the final manifest
+    for k in range(renames + 1):
+        folder = os.path.join(root, f"kill-{k}")
+        shutil.copytree(os.path.join(root, "old"), folder)
+        pid = os.fork()
+        if pid == 0:
+            seen = []
+            def hook(event, args, k=k):
+                if event == "os.rename" and str(args[1]).startswith(folder):
+                    seen.append(args[1])
+                    if len(seen) == k + 1:
+                        os.kill(os.getpid(), signal.SIGKILL)
+            sys.addaudithook(hook)
+            second.save(folder)
+            os._exit(0)
+        _, status = os.waitpid(pid, 0)
+        print(k, os.waitstatus_to_exitcode(status), flush=True)
+""")
+
+
+def test_a_save_killed_at_any_rename_leaves_a_folder_that_verifies(tmp_path: Path) -> None:
+    done = subprocess.run([sys.executable, "-c", KILL_AT_EACH_RENAME, str(tmp_path)],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    codes = dict(line.split() for line in done.stdout.splitlines())
+    assert all(codes[str(k)] == str(-signal.SIGKILL) for k in range(7)), codes
+    assert codes["7"] == "0"  # there is no 8th rename: that save finished
+    old, new = tmp_path / "old", tmp_path / "new"
+    with qdmod.Optimizer("ga", qdmod.tasks.Arm(dof=4), seed=1, lineage=False,
+                         strategy_params=PARAMS) as opt:
+        opt.run(60)
+        second = opt.run(120)  # the same result again: the run is deterministic
+    mixed = 0
+    for k in range(8):
+        folder = tmp_path / f"kill-{k}"
+        assert verify(folder, SAVED), k
+        states = {name: "old" if (folder / name).read_bytes() == (old / name).read_bytes()
+                  else "new" if (folder / name).read_bytes() == (new / name).read_bytes()
+                  else "other" for name in SAVED}
+        assert "other" not in states.values(), (k, states)
+        mixed += len(set(states.values())) > 1
+        manifest = read_manifest(folder)
+        assert manifest is not None and bool(manifest.pending) == (0 < k < 7), k
+        load_run(folder)
+        # Saving again (as the resumed run does) removes the killed save's temporary
+        # files and leaves every file new and a manifest with nothing pending.
+        second.save(folder)
+        assert sorted(p.name for p in folder.iterdir()) == sorted([*SAVED, MANIFEST_NAME])
+        assert all((folder / n).read_bytes() == (new / n).read_bytes() for n in SAVED
+                   if n != "metrics.csv")  # metrics hold wall-clock times
+        assert not read_manifest(folder).pending and verify(folder, SAVED)
+    assert mixed == 4  # the kills between the renames of the five files
+
+
+def test_a_checkpoint_changed_consistently_still_fails_its_own_sha256(finished: Path,
+                                                                      tmp_path: Path) -> None:
+    """A rewritten npz (valid zip, good CRCs) with one value changed: only the SHA-256
+    it holds tells; resume falls back to the previous checkpoint with a warning."""
+    import numpy as np
+
+    from qdmod.checkpoint import CheckpointError, read_checkpoint
+
+    copy = shutil.copytree(finished, tmp_path / "copy")
+    latest = copy / "checkpoint.npz"
+    with np.load(latest, allow_pickle=False) as npz:
+        members = {name: npz[name].copy() for name in npz.files}
+    assert "sha256" in members
+    document = json.loads(members["state"].tobytes())
+    document["evaluations"] += 1
+    members["state"] = np.frombuffer(json.dumps(document).encode(), dtype=np.uint8)
+    with open(latest, "wb") as f:
+        np.savez(f, **members)
+    with pytest.raises(CheckpointError, match=r"checkpoint\.npz is corrupt or unreadable: "
+                                              r"it does not match its SHA-256"):
+        read_checkpoint(latest, fall_back=False)
+    with pytest.warns(RuntimeWarning, match=r"does not match its SHA-256.*; resuming from the "
+                                            r"previous checkpoint"):
+        with qdmod.Optimizer.resume(copy) as opt:
+            assert opt.evaluations == 80  # the checkpoint before the last (every 2 batches)
