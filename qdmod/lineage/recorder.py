@@ -13,7 +13,7 @@ import numpy as np
 
 from qdmod.callbacks import Callback
 from qdmod.individuals import Individuals
-from qdmod.lineage.store import LineageStore
+from qdmod.lineage.store import LineageError, LineageStore
 
 if TYPE_CHECKING:
     from qdmod.optimizer import Optimizer
@@ -53,6 +53,7 @@ class LineageRecorder(Callback):
         self.genomes = genomes
         self.store: LineageStore | None = None
         self._previous_ids = np.empty(0, dtype=np.int64)
+        self._checksum: str | None = None  # that of the last batch recorded
         self._temporary: Path | None = None  # a directory this recorder made and removes
 
     def state(self, run_dir: Path | None = None) -> dict[str, Any]:
@@ -60,6 +61,9 @@ class LineageRecorder(Callback):
 
         The path is stored relative to ``run_dir`` when the store is inside it, so a
         run folder that is moved or copied records into its own store when resumed.
+        ``checksum`` is that of the last batch recorded (the head of the store's chain
+        of batch checksums), by which resume knows the store is the one this state
+        describes.
         """
         path = self.path
         if path is not None and run_dir is not None:
@@ -68,7 +72,7 @@ class LineageRecorder(Callback):
             except ValueError:
                 pass
         return {"path": None if path is None else str(path), "genomes": self.genomes,
-                "previous_ids": self._previous_ids}
+                "previous_ids": self._previous_ids, "checksum": self._checksum}
 
     @classmethod
     def from_state(cls, state: dict[str, Any], batches: int,
@@ -78,10 +82,19 @@ class LineageRecorder(Callback):
         Those are the batches a crash left beyond the checkpoint. A relative path is
         taken relative to ``run_dir``.
 
+        The store must hold the ``batches`` batches the checkpoint counted, intact (their
+        checksums are checked) and ending in the batch the checkpoint recorded.
+
         Raises
         ------
         ValueError
             If ``state`` lacks an entry or has one of the wrong type.
+        qdmod.lineage.LineageError
+            If the store is missing or empty although the checkpoint counts batches in
+            it, holds fewer batches (it was deleted or replaced after the checkpoint),
+            holds a batch that does not match its checksum, or holds another run's
+            batches; or if it cannot be opened or written (a full disk). The message
+            names the file (and the batch).
         """
         cls.check_state(state)
         path = Path(state["path"])
@@ -89,10 +102,50 @@ class LineageRecorder(Callback):
             path = Path(run_dir) / path
         recorder = cls(path, genomes=state["genomes"])
         recorder._previous_ids = np.asarray(state["previous_ids"], dtype=np.int64)
-        if recorder.path is not None and recorder.path.exists():
-            recorder.store = LineageStore(recorder.path)
-            recorder.store.truncate(batches)
+        recorder._checksum = state.get("checksum")
+        if recorder.path is None:
+            return recorder
+        present = recorder.path.is_file() and recorder.path.stat().st_size > 0
+        if not present:
+            if batches:
+                what = "empty" if recorder.path.exists() else "missing"
+                raise LineageError(
+                    f"lineage store {recorder.path} is {what}, but the checkpoint counts "
+                    f"{batches} batches in it: it was deleted or replaced after the run wrote "
+                    "it; restore it from a copy, or re-run the run")
+            return recorder
+        store = LineageStore(recorder.path)
+        try:
+            recorder._check_store(store, batches, state.get("checksum"))
+            store.truncate(batches)
+        except BaseException:
+            store.close()
+            raise
+        recorder.store = store
+        if recorder._checksum is None and batches:  # a checkpoint from before checksums
+            recorder._checksum = store.batch_checksum(batches - 1)
         return recorder
+
+    @staticmethod
+    def _check_store(store: LineageStore, batches: int, checksum: str | None) -> None:
+        """Raises LineageError unless ``store`` holds the checkpoint's ``batches`` batches.
+
+        They must be intact and end in the batch whose checksum the checkpoint recorded
+        (``checksum``; None: not recorded).
+        """
+        held = store.batches
+        if held < batches:
+            raise LineageError(
+                f"lineage store {store.path} holds {held} batches, but the checkpoint counts "
+                f"{batches}: it was deleted, replaced or truncated after the run wrote it; "
+                "restore it from a copy, or re-run the run")
+        store.verify(batches)
+        if checksum is not None and batches and store.batch_checksum(batches - 1) not in (
+                checksum, None):
+            raise LineageError(
+                f"lineage store {store.path} is not the one the checkpoint was written with "
+                f"(its batch {batches - 1} differs): it was replaced after the run wrote it; "
+                "restore it from a copy, or re-run the run")
 
     @staticmethod
     def check_state(state: dict[str, Any]) -> None:
@@ -105,6 +158,28 @@ class LineageRecorder(Callback):
         if state["genomes"] is not None and not isinstance(state["genomes"], bool):
             raise ValueError(f"its lineage 'genomes' must be a bool or None, "
                              f"got {state['genomes']!r}")
+        checksum = state.get("checksum")
+        if checksum is not None and not isinstance(checksum, str):
+            raise ValueError(f"its lineage 'checksum' must be a str or None, got {checksum!r}")
+
+    def target(self, optimizer: Optimizer) -> Path | None:
+        """The store this recorder writes to for ``optimizer`` (None: a temporary one)."""
+        if self.path is not None:
+            return self.path
+        return None if optimizer.run_dir is None else optimizer.run_dir / LINEAGE_NAME
+
+    def on_start(self, optimizer: Optimizer) -> None:
+        """Refuses, before the run writes anything, a new store where one already is.
+
+        Raises
+        ------
+        FileExistsError
+            If the store's path holds a lineage store (of another run) and this recorder
+            has not opened it (a resumed recorder has).
+        """
+        path = self.target(optimizer)
+        if self.store is None and path is not None:
+            _refuse_existing(path)
 
     def _open(self, optimizer: Optimizer) -> LineageStore:
         if self.path is None:
@@ -113,9 +188,7 @@ class LineageRecorder(Callback):
             else:
                 self._temporary = Path(tempfile.mkdtemp(prefix="qdmod-run-"))
                 self.path = self._temporary / LINEAGE_NAME
-        if self.path.exists() and self.path.stat().st_size > 0:
-            raise FileExistsError(f"lineage store {self.path} already exists; "
-                                  "choose another run directory or lineage path")
+        _refuse_existing(self.path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         store = LineageStore(self.path, list(optimizer.task.descriptor_space.names))
         if self._temporary is not None:
@@ -149,7 +222,7 @@ class LineageRecorder(Callback):
         if self.genomes:
             serialise = optimizer.task.representation.serialize
             genomes = [serialise(g) for g in batch.genomes]
-        self.store.write_batch(
+        self._checksum = self.store.write_batch(
             batch,
             batch_index=int(metrics["batch"]),
             evaluation=int(metrics["evaluations"]),
@@ -159,9 +232,21 @@ class LineageRecorder(Callback):
             genomes=genomes,
         )
 
+    @property
+    def temporary(self) -> bool:
+        """Whether the store is in a temporary directory (removed by :meth:`close`)."""
+        return self._temporary is not None
+
     def close(self) -> None:
         """Closes the store; removes it if it was in a temporary directory."""
         if self.store is not None:
             self.store.close()
         if self._temporary is not None:
             shutil.rmtree(self._temporary, ignore_errors=True)
+
+
+def _refuse_existing(path: Path) -> None:
+    """Raises ``FileExistsError`` if ``path`` holds a lineage store (a non-empty file)."""
+    if path.exists() and path.stat().st_size > 0:
+        raise FileExistsError(f"lineage store {path} already exists; "
+                              "choose another run directory or lineage path")

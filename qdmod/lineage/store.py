@@ -3,6 +3,15 @@
 One file per run, in WAL mode, one transaction per batch: a run killed at any moment
 leaves a store that opens and holds every batch committed before the kill.
 
+Every batch is stored with a checksum: the SHA-256 of its row as stored, chained to the
+checksum of the batch before it (:func:`row_checksum`), so a changed, removed or
+reordered batch breaks the chain from there on. Every read of the batches checks them,
+:meth:`LineageStore.verify` checks them all, and :meth:`qdmod.Optimizer.resume` checks the
+batches up to its checkpoint against the checksum the checkpoint recorded, so a store
+replaced by another run's is noticed too. The ``meta`` table is sealed the same way
+(``meta_sha256``). A store written before checksums (schema version 1) is read without
+the check; writing to it adds the column, and the batches written from then on have one.
+
 Writing a row per individual costs SQLite a few microseconds each, more than a cheap
 task's whole evaluation, so the run writes one row per *batch* (table ``batches``),
 its columns as packed arrays. For SQL, :meth:`LineageStore.materialize` unpacks them
@@ -15,14 +24,16 @@ Tables
 ``meta(key TEXT PRIMARY KEY, value TEXT)``
     JSON values: ``schema_version``, ``descriptor_names``, ``strategy``,
     ``membership`` ("archive" or "population"), ``config`` (the run's configuration),
-    ``materialized_batches`` (how many batches ``individuals``/``events`` hold).
+    ``materialized_batches`` (how many batches ``individuals``/``events`` hold), and
+    ``meta_sha256``, the SHA-256 of all the others (:func:`meta_checksum`).
 ``batches``
     ``(batch, evaluation, size, ids, parents, births, fitness, descriptors, status,
-    operators, errors, genomes, entered, left)``: int64/float64 arrays as raw
+    operators, errors, genomes, entered, left, checksum)``: int64/float64 arrays as raw
     little-endian bytes; status as int8 codes of :data:`STATUS_CODES`; operators as
     JSON ``[vocabulary, hex of int64 codes]``; genomes as a JSON list; errors as a
     JSON object {row: text}; ``entered``/``left`` the ids that entered / left the
-    population or archive at that batch.
+    population or archive at that batch; ``checksum`` that of :func:`row_checksum`
+    (NULL in batches written before schema version 2).
 ``individuals`` (materialised)
     ``id``, ``parent_0``, ``parent_1`` (NULL for none), ``operator``, ``birth``,
     ``batch``, ``fitness`` (NULL when failed), ``descriptor_0`` ..., ``status``,
@@ -35,9 +46,11 @@ Tables
 
 from __future__ import annotations
 
+import contextlib
+import hashlib
 import json
 import sqlite3
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -49,7 +62,12 @@ from qdmod.checks import check_int
 from qdmod.errors import QdmodError
 from qdmod.individuals import NO_PARENT, Individuals
 
-SCHEMA_VERSION = 1
+#: 2 added the batch checksums and ``meta_sha256``; version 1 stores are read too.
+SCHEMA_VERSION = 2
+#: The ``meta`` key of the checksum over the other ``meta`` entries.
+META_CHECKSUM = "meta_sha256"
+#: What to do about a damaged store: the end of every such message.
+_ADVICE = "restore it from a copy, or re-run the run"
 #: Event names by membership kind: (entering, leaving).
 EVENTS = {"archive": ("inserted", "replaced"), "population": ("survived", "removed")}
 #: Status names by their int8 code in ``batches.status``.
@@ -66,6 +84,59 @@ class LineageError(QdmodError, RuntimeError):
 
     A :class:`~qdmod.errors.QdmodError` and, as before, a ``RuntimeError``.
     """
+
+
+def row_checksum(previous: str | None, row: Sequence[Any]) -> str:
+    """The checksum of a batch: SHA-256 of its stored row, chained to the batch before it.
+
+    Parameters
+    ----------
+    previous : str or None
+        The checksum of the batch before (None for the first batch, or one stored
+        without a checksum).
+    row : sequence
+        The batch's values as stored, in the order of the ``batches`` columns (without
+        ``checksum``): ints, bytes, str or None.
+
+    Returns
+    -------
+    str
+        64 hex digits.
+    """
+    digest = hashlib.sha256(b"qdmod.lineage.batch\0")
+    digest.update((previous or "").encode() + b"\0")
+    for value in row:
+        if value is None:
+            digest.update(b"N")
+            continue
+        if isinstance(value, bool | int):
+            kind, data = b"I", str(int(value)).encode()
+        elif isinstance(value, float):
+            kind, data = b"F", repr(value).encode()
+        elif isinstance(value, str):
+            kind, data = b"T", value.encode()
+        else:
+            kind, data = b"B", bytes(value)
+        digest.update(kind + len(data).to_bytes(8, "little") + data)
+    return digest.hexdigest()
+
+
+def meta_checksum(entries: dict[str, str]) -> str:
+    """The SHA-256 of the ``meta`` entries (key -> stored text), but ``meta_sha256``."""
+    body = {k: v for k, v in entries.items() if k != META_CHECKSUM}
+    return hashlib.sha256(json.dumps(body, sort_keys=True).encode()).hexdigest()
+
+
+def _one_line(exc: BaseException) -> str:
+    """``exc``'s message on one line."""
+    return " ".join(str(exc).split()) or type(exc).__name__
+
+
+def _names(value: Any) -> list[str]:
+    """The ``descriptor_names`` meta entry, checked: a list of str."""
+    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+        raise ValueError(f"descriptor_names must be a list of str, got {value!r}")
+    return value
 
 
 def _pack(array: np.ndarray, dtype: type) -> bytes:
@@ -139,22 +210,75 @@ class LineageStore:
         exists = self.path.exists() and self.path.stat().st_size > 0
         if readonly and not exists:
             raise LineageError(f"no lineage store at {self.path}")
+        self._checksums = True  # whether ``batches`` has a checksum column
         try:
             self._db = self._connect()
             if exists:
-                names = self._read_meta().get("descriptor_names")
+                meta = self._read_meta()
+                names = meta.get("descriptor_names")
                 if names is None:
                     raise LineageError(f"{self.path} is not a qdmod lineage store")
-                self.descriptor_names = list(json.loads(names))
-                self._membership = json.loads(self._read_meta().get("membership", "null"))
+                self.descriptor_names = _names(json.loads(names))
+                self._membership = json.loads(meta.get("membership", "null"))
+                self._checksums = "checksum" in {
+                    row[1] for row in self._db.execute("PRAGMA table_info(batches)")}
+                if not self._checksums and not readonly:
+                    self._add_checksums()
             else:
                 if descriptor_names is None:
                     raise ValueError("descriptor_names are needed to create a lineage store")
                 self.descriptor_names = list(descriptor_names)
                 self._create()
         except sqlite3.DatabaseError as exc:
-            raise LineageError(f"cannot open lineage store {self.path}: {exc}") from exc
+            self._close_quietly()
+            raise LineageError(f"cannot open lineage store {self.path}: "
+                               f"{_one_line(exc)}") from None
+        except (ValueError, TypeError) as exc:  # a meta entry that is not what it should be
+            self._close_quietly()
+            if descriptor_names is None and not exists:
+                raise
+            raise LineageError(f"{self.path} is not a usable qdmod lineage store: its meta "
+                               f"table is malformed ({_one_line(exc)}); {_ADVICE}") from None
+        except LineageError:
+            self._close_quietly()
+            raise
         self._descriptor_columns = [f"descriptor_{j}" for j in range(len(self.descriptor_names))]
+
+    def _close_quietly(self) -> None:
+        """Closes the connection of a store that failed to open (if it got one)."""
+        db = getattr(self, "_db", None)
+        if db is not None:
+            with contextlib.suppress(sqlite3.Error):
+                db.close()
+        self._closed = True
+
+    def _add_checksums(self) -> None:
+        """Adds the checksum column to a store of schema version 1 opened for writing."""
+        with self._db:
+            self._db.execute("ALTER TABLE batches ADD COLUMN checksum TEXT")
+            self._db.execute("INSERT OR REPLACE INTO meta VALUES ('schema_version', ?)",
+                             (json.dumps(SCHEMA_VERSION),))
+            self._seal_meta()
+        self._checksums = True
+
+    @contextlib.contextmanager
+    def _reading(self) -> Iterator[None]:
+        """Turns SQLite's errors while reading into a LineageError naming the file."""
+        try:
+            yield
+        except sqlite3.DatabaseError as exc:
+            raise LineageError(f"lineage store {self.path} cannot be read: {_one_line(exc)}; "
+                               f"{_ADVICE}") from None
+
+    @contextlib.contextmanager
+    def _writing(self, what: str) -> Iterator[None]:
+        """Turns SQLite's errors while writing into a LineageError naming the file."""
+        try:
+            yield
+        except sqlite3.Error as exc:  # disk full, read-only or vanished file ...
+            raise LineageError(
+                f"could not {what} lineage store {self.path}: {_one_line(exc)} (is the disk "
+                "full or the directory read-only?); it is left as it was") from None
 
     def _connect(self) -> sqlite3.Connection:
         if self._readonly:
@@ -183,7 +307,7 @@ class LineageStore:
                     batch INTEGER PRIMARY KEY, evaluation INTEGER, size INTEGER,
                     ids BLOB, parents BLOB, births BLOB, fitness BLOB, descriptors BLOB,
                     status BLOB, operators TEXT, errors TEXT, genomes TEXT,
-                    entered BLOB, left BLOB);
+                    entered BLOB, left BLOB, checksum TEXT);
                 CREATE TABLE individuals (
                     id INTEGER PRIMARY KEY, parent_0 INTEGER, parent_1 INTEGER,
                     operator TEXT, birth INTEGER, batch INTEGER, fitness REAL{d_cols},
@@ -200,12 +324,26 @@ class LineageStore:
                  ("descriptor_names", json.dumps(self.descriptor_names)),
                  ("materialized_batches", "0")],
             )
+            self._seal_meta()
+
+    def _seal_meta(self) -> None:
+        """Stores the checksum of the ``meta`` table (inside the caller's transaction)."""
+        entries = dict(self._db.execute("SELECT key, value FROM meta").fetchall())
+        self._db.execute("INSERT OR REPLACE INTO meta VALUES (?, ?)",
+                         (META_CHECKSUM, json.dumps(meta_checksum(entries))))
 
     def _read_meta(self) -> dict[str, str]:
         try:
-            return dict(self._conn.execute("SELECT key, value FROM meta").fetchall())
+            entries = dict(self._conn.execute("SELECT key, value FROM meta").fetchall())
         except sqlite3.DatabaseError as exc:
-            raise LineageError(f"{self.path} is not a qdmod lineage store: {exc}") from exc
+            raise LineageError(f"{self.path} is not a readable qdmod lineage store: "
+                               f"{_one_line(exc)}") from None
+        sealed = entries.get(META_CHECKSUM)
+        if sealed is not None and sealed != json.dumps(meta_checksum(entries)):
+            raise LineageError(f"the meta table of lineage store {self.path} does not match "
+                               f"its checksum: the file was changed after the run wrote it; "
+                               f"{_ADVICE}")
+        return {k: v for k, v in entries.items() if k != META_CHECKSUM}
 
     @property
     def meta(self) -> dict[str, Any]:
@@ -215,11 +353,14 @@ class LineageStore:
     def set_meta(self, **values: Any) -> None:
         """Stores JSON-serialisable values in the ``meta`` table."""
         self._check_writable()
-        with self._conn:
+        if META_CHECKSUM in values:
+            raise ValueError(f"{META_CHECKSUM!r} is the store's own meta entry")
+        with self._writing("write to"), self._conn:
             self._db.executemany(
                 "INSERT OR REPLACE INTO meta VALUES (?, ?)",
                 [(k, json.dumps(v, default=str)) for k, v in values.items()],
             )
+            self._seal_meta()
 
     def _check_writable(self) -> None:
         if self._readonly:
@@ -236,7 +377,7 @@ class LineageStore:
         left: np.ndarray,
         membership: str = "archive",
         genomes: Sequence[str] | None = None,
-    ) -> None:
+    ) -> str:
         """Records an evaluated batch and the membership changes it caused, atomically.
 
         Parameters
@@ -252,6 +393,11 @@ class LineageStore:
             Names the events (stored once in ``meta``).
         genomes : sequence of str, optional
             One serialised genome per row; None stores no genomes.
+
+        Returns
+        -------
+        str
+            The batch's checksum (:func:`row_checksum`).
         """
         self._check_writable()
         if membership not in EVENTS:
@@ -283,17 +429,23 @@ class LineageStore:
                 if membership != self._membership:
                     self._db.execute("INSERT OR REPLACE INTO meta VALUES ('membership', ?)",
                                      (json.dumps(membership),))
+                    self._seal_meta()
                     self._membership = membership
+                before = self._db.execute("SELECT checksum FROM batches WHERE batch = ?",
+                                          (int(batch_index) - 1,)).fetchone()
+                checksum = row_checksum(None if before is None else before[0], row)
                 self._db.execute(
-                    f"INSERT INTO batches ({', '.join(_BATCH_COLUMNS)}) "
-                    f"VALUES ({', '.join('?' * len(_BATCH_COLUMNS))})",
-                    row,
+                    f"INSERT INTO batches ({', '.join(_BATCH_COLUMNS)}, checksum) "
+                    f"VALUES ({', '.join('?' * (len(_BATCH_COLUMNS) + 1))})",
+                    (*row, checksum),
                 )
         except sqlite3.Error as exc:  # disk full, read-only or vanished file ...
+            self._membership = None  # re-read: the transaction was rolled back
             raise LineageError(
-                f"could not write batch {batch_index} to lineage store {self.path}: {exc} "
-                "(is the disk full or the directory read-only?); the batches before it "
-                "are intact") from exc
+                f"could not write batch {batch_index} to lineage store {self.path}: "
+                f"{_one_line(exc)} (is the disk full or the directory read-only?); the "
+                "batches before it are intact") from exc
+        return checksum
 
     def materialize(self) -> int:
         """Unpacks every batch not yet unpacked into ``individuals`` and ``events``.
@@ -327,7 +479,7 @@ class LineageStore:
         ]
         names = ["id", "parent_0", "parent_1", "operator", "birth", "batch", "fitness",
                  *self._descriptor_columns, "status", "error", "genome"]
-        with self._conn:
+        with self._writing("materialise"), self._conn:
             self._db.executemany(
                 f"INSERT INTO individuals ({', '.join(names)}) "
                 f"VALUES ({', '.join('?' * len(names))})",
@@ -336,6 +488,7 @@ class LineageStore:
             self._db.executemany("INSERT INTO events VALUES (?, ?, ?, ?)", events)
             self._db.execute("UPDATE meta SET value = ? WHERE key = 'materialized_batches'",
                              (json.dumps(total),))
+            self._seal_meta()
         return len(rows)
 
     def truncate(self, batches: int) -> int:
@@ -346,14 +499,15 @@ class LineageStore:
         """
         batches = check_int("batches", batches, 0)
         self._check_writable()
-        with self._conn:
+        done = int(json.loads(self._read_meta()["materialized_batches"]))
+        with self._writing("drop the batches after the checkpoint from"), self._conn:
             removed = self._db.execute("DELETE FROM batches WHERE batch >= ?",
                                        (int(batches),)).rowcount
             self._db.execute("DELETE FROM individuals WHERE batch >= ?", (int(batches),))
             self._db.execute("DELETE FROM events WHERE batch >= ?", (int(batches),))
-            done = int(json.loads(self._read_meta()["materialized_batches"]))
             self._db.execute("UPDATE meta SET value = ? WHERE key = 'materialized_batches'",
                              (json.dumps(min(done, int(batches))),))
+            self._seal_meta()
         self._cache = None
         return removed
 
@@ -392,49 +546,102 @@ class LineageStore:
     # -- reading -------------------------------------------------------------------
 
     def _batch_count(self) -> int:
-        return int(self._conn.execute("SELECT COUNT(*) FROM batches").fetchone()[0])
+        with self._reading():
+            return int(self._conn.execute("SELECT COUNT(*) FROM batches").fetchone()[0])
+
+    @property
+    def batches(self) -> int:
+        """The number of batches recorded."""
+        return self._batch_count()
+
+    def batch_checksum(self, batch: int) -> str | None:
+        """The stored checksum of batch ``batch`` (None: no such batch, or none stored)."""
+        batch = check_int("batch", batch, 0)
+        if not self._checksums:
+            return None
+        with self._reading():
+            row = self._conn.execute("SELECT checksum FROM batches WHERE batch = ?",
+                                     (batch,)).fetchone()
+        return None if row is None else row[0]
+
+    def _checked_rows(self, first_batch: int = 0,
+                      batches: int | None = None) -> Iterator[tuple[Any, ...]]:
+        """The stored rows of the batches from ``first_batch`` on, each checked.
+
+        Stops before batch ``batches`` if given. A batch whose checksum does not match
+        (or that is missing from the sequence) is a :class:`LineageError` naming the
+        file and the batch; batches stored without a checksum are not checked.
+        """
+        checked = self._checksums
+        previous = self.batch_checksum(first_batch - 1) if first_batch > 0 else None
+        columns = ", ".join((*_BATCH_COLUMNS, "checksum")) if checked else \
+            ", ".join(_BATCH_COLUMNS)
+        expected = first_batch
+        upto = "" if batches is None else f" AND batch < {int(batches)}"
+        with self._reading():
+            cursor = self._conn.execute(
+                f"SELECT {columns} FROM batches WHERE batch >= ?{upto} ORDER BY batch",
+                (first_batch,))
+            for stored in cursor:
+                row, checksum = (stored[:-1], stored[-1]) if checked else (stored, None)
+                if row[0] != expected:
+                    raise LineageError(
+                        f"batch {expected} of lineage store {self.path} is missing (the next "
+                        f"is {row[0]}): the file was changed after the run wrote it; "
+                        f"{_ADVICE}")
+                if checksum is not None and checksum != row_checksum(previous, row):
+                    raise LineageError(
+                        f"batch {expected} of lineage store {self.path} does not match its "
+                        f"checksum: the file was changed after the run wrote it; {_ADVICE}")
+                previous = checksum
+                expected += 1
+                yield row
+
+    def verify(self, batches: int | None = None) -> int:
+        """Checks the checksums of the stored batches (the first ``batches`` if given).
+
+        Parameters
+        ----------
+        batches : int, optional
+            Check batches ``0 .. batches - 1`` only (and that they are all there).
+
+        Returns
+        -------
+        int
+            The number of batches checked.
+
+        Raises
+        ------
+        LineageError
+            Naming the file and the first batch that is missing or does not match its
+            checksum.
+        """
+        if batches is not None:
+            batches = check_int("batches", batches, 0)
+        count = sum(1 for _ in self._checked_rows(0, batches))
+        if batches is not None and count < batches:
+            raise LineageError(f"lineage store {self.path} holds {count} batches, not the "
+                               f"{batches} expected: batches were removed after the run "
+                               f"wrote them; {_ADVICE}")
+        return count
 
     def _columns(self, first_batch: int = 0) -> Columns:
-        """All recorded batches from ``first_batch`` on, unpacked (cached for reads)."""
+        """All recorded batches from ``first_batch`` on, unpacked (cached for reads).
+
+        Every batch is checked against its checksum as it is read (:meth:`verify`).
+        """
         count = self._batch_count()
         if first_batch == 0 and self._cache is not None and self._cache[0] == count:
             return self._cache[1]
         d = len(self.descriptor_names)
         parts: dict[str, list[Any]] = {name: [] for name in Columns.__dataclass_fields__}
-        cursor = self._conn.execute(
-            f"SELECT {', '.join(_BATCH_COLUMNS)} FROM batches WHERE batch >= ? "
-            "ORDER BY batch",
-            (first_batch,),
-        )
-        for (b, evaluation, size, ids, parents, births, fitness, descriptors, status,
-             operators, errors, genomes, entered, left) in cursor:
-            parts["ids"].append(_unpack(ids, np.int64))
-            parts["parents"].append(_unpack(parents, np.int64).reshape(size, 2))
-            parts["births"].append(_unpack(births, np.int64))
-            parts["batches"].append(np.full(size, b, dtype=np.int64))
-            parts["fitness"].append(_unpack(fitness, np.float64))
-            parts["descriptors"].append(_unpack(descriptors, np.float64).reshape(size, d))
-            codes = np.frombuffer(status, dtype=np.int8)
-            parts["status"].append(np.array(STATUS_CODES, dtype=object)[codes])
-            vocabulary, codes = json.loads(operators)
-            parts["operators"].append(
-                np.array(vocabulary, dtype=object)[_unpack(bytes.fromhex(codes), np.int64)]
-            )
-            error_column = np.full(size, None, dtype=object)
-            for row, text in json.loads(errors).items():
-                error_column[int(row)] = text
-            parts["errors"].append(error_column)
-            genome_column = np.full(size, None, dtype=object)
-            if genomes is not None:
-                genome_column[:] = json.loads(genomes)
-            parts["genomes"].append(genome_column)
-            came, went = _unpack(entered, np.int64), _unpack(left, np.int64)
-            parts["event_ids"].append(np.concatenate([came, went]))
-            parts["event_evaluations"].append(np.full(len(came) + len(went), evaluation))
-            parts["event_batches"].append(np.full(len(came) + len(went), b))
-            parts["event_entered"].append(
-                np.concatenate([np.ones(len(came), bool), np.zeros(len(went), bool)])
-            )
+        for row in self._checked_rows(first_batch):
+            try:
+                self._unpack_row(row, d, parts)
+            except (ValueError, TypeError, KeyError, IndexError) as exc:
+                raise LineageError(f"batch {row[0]} of lineage store {self.path} is "
+                                   f"malformed ({type(exc).__name__}: {_one_line(exc)}); "
+                                   f"{_ADVICE}") from None
         empty = {
             "parents": np.empty((0, 2), np.int64), "descriptors": np.empty((0, d)),
             "fitness": np.empty(0), "event_entered": np.empty(0, bool),
@@ -448,6 +655,39 @@ class LineageStore:
         if first_batch == 0:
             self._cache = (count, columns)
         return columns
+
+    @staticmethod
+    def _unpack_row(row: tuple[Any, ...], d: int, parts: dict[str, list[Any]]) -> None:
+        """Appends the columns of one stored batch row to ``parts``."""
+        (b, evaluation, size, ids, parents, births, fitness, descriptors, status,
+         operators, errors, genomes, entered, left) = row
+        parts["ids"].append(_unpack(ids, np.int64))
+        parts["parents"].append(_unpack(parents, np.int64).reshape(size, 2))
+        parts["births"].append(_unpack(births, np.int64))
+        parts["batches"].append(np.full(size, b, dtype=np.int64))
+        parts["fitness"].append(_unpack(fitness, np.float64))
+        parts["descriptors"].append(_unpack(descriptors, np.float64).reshape(size, d))
+        codes = np.frombuffer(status, dtype=np.int8)
+        parts["status"].append(np.array(STATUS_CODES, dtype=object)[codes])
+        vocabulary, codes = json.loads(operators)
+        parts["operators"].append(
+            np.array(vocabulary, dtype=object)[_unpack(bytes.fromhex(codes), np.int64)]
+        )
+        error_column = np.full(size, None, dtype=object)
+        for index, text in json.loads(errors).items():
+            error_column[int(index)] = text
+        parts["errors"].append(error_column)
+        genome_column = np.full(size, None, dtype=object)
+        if genomes is not None:
+            genome_column[:] = json.loads(genomes)
+        parts["genomes"].append(genome_column)
+        came, went = _unpack(entered, np.int64), _unpack(left, np.int64)
+        parts["event_ids"].append(np.concatenate([came, went]))
+        parts["event_evaluations"].append(np.full(len(came) + len(went), evaluation))
+        parts["event_batches"].append(np.full(len(came) + len(went), b))
+        parts["event_entered"].append(
+            np.concatenate([np.ones(len(came), bool), np.zeros(len(went), bool)])
+        )
 
     def _frame(self, rows: np.ndarray | slice, columns: Columns, genomes: bool) -> pd.DataFrame:
         frame: dict[str, Any] = {
@@ -523,7 +763,8 @@ class LineageStore:
     @property
     def evaluations(self) -> int:
         """Evaluations recorded (that of the last batch; 0 when empty)."""
-        value = self._conn.execute("SELECT MAX(evaluation) FROM batches").fetchone()[0]
+        with self._reading():
+            value = self._conn.execute("SELECT MAX(evaluation) FROM batches").fetchone()[0]
         return 0 if value is None else int(value)
 
     def final_population(self, genomes: bool = False) -> pd.DataFrame:
@@ -566,7 +807,8 @@ class LineageStore:
             FROM ancestors a JOIN individuals i ON i.id = a.id
             GROUP BY i.id ORDER BY depth, i.id
         """
-        frame = pd.read_sql_query(sql, self._conn, params=(int(id_),))
+        with self._reading():
+            frame = pd.read_sql_query(sql, self._conn, params=(int(id_),))
         frame = frame.rename(columns=dict(zip(self._descriptor_columns, self.descriptor_names,
                                               strict=True)))
         for column in ("parent_0", "parent_1"):
@@ -575,7 +817,8 @@ class LineageStore:
 
     def __len__(self) -> int:
         """The number of individuals recorded, over all batches."""
-        value = self._conn.execute("SELECT SUM(size) FROM batches").fetchone()[0]
+        with self._reading():
+            value = self._conn.execute("SELECT SUM(size) FROM batches").fetchone()[0]
         return 0 if value is None else int(value)
 
     def __repr__(self) -> str:
