@@ -13,13 +13,23 @@ import numpy as np
 import pandas as pd
 
 from qdmod.callbacks import Callback, ProgressBar
-from qdmod.checkpoint import CHECKPOINT_NAME, PICKLED_VERSIONS, read_checkpoint, write_checkpoint
+from qdmod.checkpoint import (
+    CHECKPOINT_NAME,
+    LEGACY_NAME,
+    PICKLED_VERSIONS,
+    PREVIOUS_NAME,
+    CheckpointError,
+    read_checkpoint,
+    write_checkpoint,
+)
 from qdmod.checkpointer import Checkpointer
 from qdmod.checks import is_integer
 from qdmod.evaluation.evaluator import Evaluator
 from qdmod.evaluation.validate import validate_evaluations
 from qdmod.individuals import OK, Individuals
 from qdmod.lineage import LineageRecorder, LineageStore
+from qdmod.lineage.recorder import LINEAGE_NAME
+from qdmod.manifest import save_files, verify
 from qdmod.metrics import METRIC_COLUMNS, archive_metrics
 from qdmod.optimizer_arguments import (
     check_arguments,
@@ -29,7 +39,8 @@ from qdmod.optimizer_arguments import (
     check_run_dir,
     check_workers,
 )
-from qdmod.result import Result, copy_archive
+from qdmod.result import CONFIG_NAME, Result, copy_archive, write_config
+from qdmod.run_files import RunFolderError, read_json
 from qdmod.run_lock import RunLock
 from qdmod.run_state import RunState
 from qdmod.strategies.base import Strategy
@@ -143,6 +154,29 @@ class Optimizer:
         checkpoint_every: int | None = None,
         initial_genomes: Sequence[Any] | np.ndarray | None = None,
     ) -> None:
+        self._setup(strategy, task, seed=seed, workers=workers, executor=executor,
+                    strategy_params=strategy_params, callbacks=callbacks, run_dir=run_dir,
+                    lineage=lineage, lineage_genomes=lineage_genomes,
+                    checkpoint_every=checkpoint_every, initial_genomes=initial_genomes)
+
+    def _setup(
+        self,
+        strategy: str | Strategy,
+        task: Task | None,
+        *,
+        seed: int | None,
+        workers: int,
+        executor: Executor | Any | None,
+        strategy_params: dict[str, Any] | None,
+        callbacks: Iterable[Callback],
+        run_dir: str | Path | None,
+        lineage: bool | str | Path,
+        lineage_genomes: bool | None,
+        checkpoint_every: int | None,
+        initial_genomes: Sequence[Any] | np.ndarray | None,
+        run_lock: RunLock | None = None,
+    ) -> None:
+        """What ``__init__`` does; ``run_lock``: the run folder's lock, already held."""
         # Every argument is checked before anything is built (a process pool, a
         # temporary lineage directory), so a bad one leaves nothing behind.
         check_arguments(task, seed, workers, strategy_params, run_dir, lineage,
@@ -171,7 +205,8 @@ class Optimizer:
         self._strategy_seed: np.random.SeedSequence | None = seed_sequence.spawn(1)[0]
         made.setup(task, _fresh_copy(self._strategy_seed))
         # The folder's lock before anything can write into it; argument checks first.
-        self._run_lock = None if self.run_dir is None else RunLock.acquire(self.run_dir)
+        self._run_lock = run_lock if run_lock is not None or self.run_dir is None \
+            else RunLock.acquire(self.run_dir)
         try:
             self._evaluator = Evaluator(task, workers=workers, executor=executor)
         except BaseException:
@@ -273,7 +308,14 @@ class Optimizer:
 
     @property
     def config(self) -> dict[str, Any]:
-        """The run's configuration, JSON-serialisable."""
+        """The run's configuration, JSON-serialisable.
+
+        Besides the strategy, task, seed and evaluation backend it holds what a run
+        stopped before its first checkpoint needs to start again in place
+        (:meth:`resume`): ``budget``, ``checkpoint_every`` and ``lineage`` (None when
+        off, else its ``path``, relative to ``run_dir`` when inside it or None for the
+        default, and ``genomes``).
+        """
         return {
             "strategy": self.strategy.name,
             "strategy_params": self.strategy.params(),
@@ -283,8 +325,29 @@ class Optimizer:
             "initial_genomes": self.initial_genomes,
             "workers": self._evaluator.workers,
             "backend": self._evaluator.backend,
+            "budget": self.budget,
+            "checkpoint_every": self.checkpoint_every,
+            "lineage": self._lineage_config(),
             "versions": package_versions(),
         }
+
+    def _lineage_config(self) -> dict[str, Any] | None:
+        """The ``lineage`` entry of :attr:`config`."""
+        recorder = self.lineage
+        if recorder is None:
+            return None
+        path = None
+        if recorder.path is not None and not recorder.temporary:
+            path = str(recorder.path)
+            if self.run_dir is not None:
+                try:
+                    path = recorder.path.resolve().relative_to(
+                        self.run_dir.resolve()).as_posix()
+                except ValueError:
+                    pass
+        if path == LINEAGE_NAME and self.run_dir is not None:
+            path = None
+        return {"path": path, "genomes": recorder.genomes}
 
     # -- ask, tell, run ------------------------------------------------------------
 
@@ -387,6 +450,8 @@ class Optimizer:
         try:
             for callback in callbacks:
                 callback.on_start(self)
+            if self.run_dir is not None and self.evaluations == 0 and self._pending is None:
+                self._write_config()
             while self.evaluations < evaluations:
                 self.step()
             result = self.result()
@@ -395,6 +460,17 @@ class Optimizer:
         finally:
             self.callbacks = saved
         return result
+
+    def _write_config(self) -> None:
+        """Writes ``run_dir/config.json`` (and the manifest) as the run starts.
+
+        A run killed before its first checkpoint can then start again in place
+        (:meth:`resume`).
+        """
+        assert self.run_dir is not None
+        config = {**self.config, "evaluations": self.evaluations}
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        save_files(self.run_dir, {CONFIG_NAME: lambda path: write_config(path, config)})
 
     def _fit_initial_population(self, budget: int) -> None:
         """Makes the initial population fit a first budget smaller than it.
@@ -464,6 +540,17 @@ class Optimizer:
         The resumed Optimizer holds the folder's lock (``run_dir/run.lock``) until
         :meth:`close`, as a new one does.
 
+        The lineage store must hold the batches the checkpoint counts, intact: a store
+        that was deleted, replaced or changed is an error naming it (and the batch),
+        not a run that silently goes on with part of its lineage. ``config.json`` is
+        checked against the folder's manifest (:mod:`qdmod.manifest`).
+
+        A run stopped before its first checkpoint (``run_dir`` holds its
+        ``config.json``, and maybe part of its lineage, but no checkpoint) starts again
+        from the beginning, as its ``config.json`` describes it, with a warning saying so;
+        the partial lineage store is replaced. It then ends as the uninterrupted run
+        would have.
+
         Raises
         ------
         qdmod.run_lock.RunLockedError
@@ -472,9 +559,16 @@ class Optimizer:
         qdmod.checkpoint.UntrustedCheckpointError
             If the checkpoint holds a pickle and ``trust_checkpoint`` is False.
         qdmod.checkpoint.CheckpointError
-            If there is no checkpoint, or it (and the previous one) is corrupt, not a
-            qdmod checkpoint, or lacks an entry or has one of the wrong type; the
-            message names the file. Nothing in ``run_dir`` is changed then.
+            If there is no checkpoint (nor a ``config.json`` to start again from), or it
+            (and the previous one) is corrupt, not a qdmod checkpoint, or lacks an entry
+            or has one of the wrong type; the message names the file. Nothing in
+            ``run_dir`` is changed then.
+        qdmod.lineage.LineageError
+            If the lineage store does not hold the checkpoint's batches intact, or
+            cannot be opened or written (a full disk); the message names it.
+        qdmod.run_files.RunFolderError
+            If ``config.json`` differs from what the run wrote, or (to start again)
+            cannot be read or does not describe a run; the message names it.
         TypeError, ValueError
             For a ``run_dir``, ``workers`` or ``callbacks`` of the wrong type or value.
         """
@@ -485,9 +579,16 @@ class Optimizer:
             raise ValueError("resume() rebuilds the run's LineageRecorder and Checkpointer "
                              "from its checkpoint: do not pass them as callbacks")
         run_dir = Path(run_dir)
-        # A missing folder is left to read_checkpoint's error ("no checkpoint at ...").
+        if not run_dir.exists():
+            raise CheckpointError(f"no checkpoint at {run_dir}: there is no such run folder")
+        # Not a folder: left to read_checkpoint's error ("no checkpoint at ...").
         run_lock = RunLock.acquire(run_dir, create=False) if run_dir.is_dir() else None
         try:
+            if run_dir.is_dir():
+                verify(run_dir, [CONFIG_NAME])
+            if run_lock is not None and not _has_checkpoint(run_dir) \
+                    and (run_dir / CONFIG_NAME).is_file():
+                return cls._restart(run_dir, run_lock, workers, executor, user_callbacks)
             loaded: list[RunState] = []
             read_checkpoint(run_dir, check=lambda data: loaded.append(
                 _checked_state(data, bool(trust_checkpoint))), trust=bool(trust_checkpoint))
@@ -509,6 +610,44 @@ class Optimizer:
         opt._pending = None
         opt._started = time.perf_counter() - state.elapsed
         opt._evaluator = evaluator
+        return opt
+
+    @classmethod
+    def _restart(cls, run_dir: Path, run_lock: RunLock, workers: int,
+                 executor: Executor | Any | None, callbacks: list[Callback]) -> Optimizer:
+        """The run of ``run_dir/config.json``, from the beginning (see :meth:`resume`).
+
+        ``run_lock`` is the folder's lock, held; the new Optimizer keeps it.
+        """
+        path = run_dir / CONFIG_NAME
+        config = read_json(path)
+        try:
+            settings = _restart_settings(config)
+            from qdmod.tasks.registry import from_config
+
+            task = from_config(settings.pop("task"))
+        except (TypeError, ValueError, KeyError, ImportError) as exc:
+            raise RunFolderError(f"{path} does not describe a run that can start again "
+                                 f"({_reason(exc)}), and {run_dir} has no checkpoint: re-run "
+                                 f"it with 'qdmod run ... --out {run_dir} --overwrite'") from None
+        budget = settings.pop("budget")
+        lineage = settings["lineage"]
+        if isinstance(lineage, str):  # a path of the run's choosing, relative to run_dir
+            settings["lineage"] = lineage = run_dir / lineage
+        partial = run_dir / LINEAGE_NAME if lineage is True else \
+            None if lineage is False else Path(lineage)
+        warnings.warn(f"{run_dir} has no checkpoint (the run stopped before its first one): "
+                      f"starting it again from the beginning, as {path} describes it"
+                      + ("" if partial is None or not partial.exists() else
+                         f"; its partial lineage store {partial} is replaced"),
+                      RuntimeWarning, stacklevel=3)
+        if partial is not None:
+            for name in (partial.name, f"{partial.name}-wal", f"{partial.name}-shm"):
+                partial.with_name(name).unlink(missing_ok=True)
+        opt = cls.__new__(cls)
+        opt._setup(task=task, workers=workers, executor=executor, callbacks=callbacks,
+                   run_dir=run_dir, initial_genomes=None, run_lock=run_lock, **settings)
+        opt.budget = budget
         return opt
 
     # -- results -------------------------------------------------------------------
@@ -576,6 +715,59 @@ class Optimizer:
             f"Optimizer(strategy={self.strategy!r}, task={self.task!r}, seed={self.seed}, "
             f"evaluations={self.evaluations})"
         )
+
+
+def _has_checkpoint(run_dir: Path) -> bool:
+    """Whether ``run_dir`` holds a checkpoint (good or not): the latest, previous or legacy."""
+    return any((run_dir / name).exists() or (run_dir / name).is_symlink()
+               for name in (CHECKPOINT_NAME, PREVIOUS_NAME, LEGACY_NAME,
+                            "checkpoint.previous.pkl"))
+
+
+def _restart_settings(config: dict[str, Any]) -> dict[str, Any]:
+    """The Optimizer arguments that a run's ``config.json`` records (for a restart).
+
+    Raises
+    ------
+    ValueError
+        Naming the first entry that is missing or of the wrong type.
+    """
+    for key in ("strategy", "strategy_params", "task", "seed", "initial_genomes",
+                "checkpoint_every", "lineage"):
+        if key not in config:
+            raise ValueError(f"no {key!r}: written by an older qdmod")
+    strategy, params, task = config["strategy"], config["strategy_params"], config["task"]
+    if not isinstance(strategy, str) or not isinstance(params, dict) \
+            or not isinstance(task, dict):
+        raise ValueError("its 'strategy', 'strategy_params' and 'task' must be a name and "
+                         "two objects")
+    seed = config["seed"]
+    if not is_integer(seed) or seed < 0:
+        raise ValueError(f"its 'seed' must be an int >= 0, got {seed!r}")
+    if config["initial_genomes"] != 0:
+        raise ValueError("the run started from given genomes, which it does not hold")
+    every, budget = config["checkpoint_every"], config.get("budget")
+    if every is not None and (not is_integer(every) or every < 1):
+        raise ValueError(f"its 'checkpoint_every' must be an int >= 1 or null, got {every!r}")
+    if budget is not None and (not is_integer(budget) or budget < 1):
+        raise ValueError(f"its 'budget' must be an int >= 1 or null, got {budget!r}")
+    lineage = config["lineage"]
+    if lineage is None:
+        path, genomes = False, None
+    elif isinstance(lineage, dict) and isinstance(lineage.get("path"), str | None) \
+            and isinstance(lineage.get("genomes"), bool | None):
+        path, genomes = lineage.get("path") or True, lineage.get("genomes")
+    else:
+        raise ValueError(f"its 'lineage' must be null or hold a path and genomes, "
+                         f"got {lineage!r}")
+    return {"strategy": strategy, "strategy_params": params, "task": task, "seed": int(seed),
+            "checkpoint_every": every, "lineage": path, "lineage_genomes": genomes,
+            "budget": budget}
+
+
+def _reason(exc: BaseException) -> str:
+    """``exc``'s message on one line."""
+    return " ".join(str(exc).split()) or type(exc).__name__
 
 
 def _checked_state(state: dict[str, Any], trust: bool) -> RunState:
