@@ -15,6 +15,7 @@ from qdmod.errors import MissingDependencyError, QdmodError
 from qdmod.evaluation.cluster import connect_scheduler
 from qdmod.paper.bench_command import add_bench_command, run_bench
 from qdmod.paper.task_params import paper_task_params
+from qdmod.run_files import RunFolderError
 from qdmod.run_lock import LOCK_NAME, check_unlocked, empty_run_dir
 from qdmod.strategies.registry import available_strategies
 from qdmod.task import Task
@@ -329,7 +330,7 @@ def _resume(args: argparse.Namespace) -> int:
 
 def _replay(args: argparse.Namespace) -> int:
     from qdmod.analysis.runs import load_run
-    from qdmod.robots.encoding import from_json
+    from qdmod.robots.encoding import MorphologyError, from_json
     from qdmod.robots.physics import physics_of_task
     from qdmod.robots.replay import render_frames, save_frames
 
@@ -345,12 +346,7 @@ def _replay(args: argparse.Namespace) -> int:
             raise ValueError(f"{args.source} has no lineage.sqlite to take the genome from")
         ident = args.id
         if ident is None:
-            population = run.population
-            if population is None:
-                raise ValueError(f"{args.source} has no population.csv to take the best "
-                                 "robot from: give --id")
-            # pandas-stubs type idxmax() as Hashable, which .loc does not take
-            ident = int(population.loc[population["fitness"].idxmax(), "id"])  # type: ignore[index, call-overload]
+            ident = _best_id(run.population, args.source / "population.csv")
         try:
             genome_text = run.lineage.individual(ident, genomes=True)["genome"]
         except KeyError:
@@ -361,10 +357,22 @@ def _replay(args: argparse.Namespace) -> int:
         label = f"replay-{ident}"
         default_out = args.source / f"{label}.gif"
         physics = physics_of_task(task_config)
+        where = f"the genome of individual {ident} in {run.lineage.path}"
     else:
-        genome_text = args.source.read_text()
+        if not args.source.exists():
+            raise FileNotFoundError(f"no run folder or morphology file {args.source}")
+        try:
+            genome_text = args.source.read_text()
+        except (OSError, UnicodeDecodeError) as exc:
+            reason = getattr(exc, "strerror", None) or str(exc)
+            raise ValueError(f"{args.source} cannot be read as a morphology JSON file: "
+                             f"{reason}") from None
         default_out = args.source.with_suffix(".gif")
-    morphology = from_json(genome_text)
+        where = str(args.source)
+    try:
+        morphology = from_json(genome_text)
+    except MorphologyError as exc:
+        raise MorphologyError(f"{where}: {exc}") from None
     frames, result = render_frames(
         morphology,
         terrain=args.terrain or task_config.get("terrain", "flat"),
@@ -377,6 +385,33 @@ def _replay(args: argparse.Namespace) -> int:
     print(f"{len(frames)} frames, status {result.status}, fitness {result.fitness:.4g} m "
           f"-> {out}")
     return 0
+
+
+def _best_id(population: Any, path: Path) -> int:
+    """The id of the fittest row of a run's final population (read from ``path``).
+
+    Raises
+    ------
+    ValueError
+        If there is no population, or it has no id and fitness to choose by; the
+        message names ``path``.
+    """
+    if population is None:
+        raise ValueError(f"{path.parent} has no population.csv to take the best robot from: "
+                         "give --id")
+    if "id" not in population or "fitness" not in population:
+        raise RunFolderError(f"{path} lacks the column(s) id and fitness to take the best "
+                             "robot by: give --id")
+    import numpy as np
+    import pandas as pd
+
+    fitness = pd.to_numeric(population["fitness"], errors="coerce").to_numpy(dtype=float,
+                                                                          copy=True)
+    ids = pd.to_numeric(population["id"], errors="coerce").to_numpy(dtype=float)
+    fitness[np.isnan(ids)] = np.nan
+    if np.isnan(fitness).all():
+        raise RunFolderError(f"{path} holds no robot with a fitness: give --id")
+    return int(ids[int(np.nanargmax(fitness))])
 
 
 #: Columns of ``qdmod audit``'s table: (header, row key, format).

@@ -12,12 +12,14 @@ result: ``qdmod resume`` checks ``config.json`` (:meth:`qdmod.Optimizer.resume`)
 (:func:`qdmod.analysis.load_run`). A folder without a manifest (written by qdmod before
 0.2) is read without the check.
 
-What the manifest does not list, and why
+What the manifest does not hash, and why
 ----------------------------------------
 - ``lineage.sqlite`` grows batch by batch while the run goes on, and a resume drops and
   rewrites its batches after the checkpoint. Each batch carries its own checksum instead
   (chained to the one before it, :mod:`qdmod.lineage.store`), which every read of the
-  store checks; resume also checks the store's batches against the checkpoint.
+  store checks; resume also checks the store's batches against the checkpoint. The
+  manifest lists it without a hash (``{"own_checksums": true}``), so that a deleted
+  store is an error, not a run analysed as if it had recorded no lineage.
 - ``run.lock`` is the lock of a live run (:mod:`qdmod.run_lock`).
 - The checkpoints, ``checkpoint.npz`` and ``checkpoint.previous.npz``, verify themselves:
   each holds the SHA-256 of its JSON document and of every array
@@ -58,8 +60,8 @@ from typing import Any
 
 from qdmod.run_files import RunFolderError, read_json, temporary_path, write_failed
 
-__all__ = ["FORMAT", "MANIFEST_NAME", "VERSION", "FileEntry", "Manifest", "file_entry",
-           "read_manifest", "save_files", "verify", "write_manifest"]
+__all__ = ["FORMAT", "MANIFEST_NAME", "OWN_CHECKSUMS", "VERSION", "FileEntry", "Manifest",
+           "file_entry", "read_manifest", "save_files", "verify", "write_manifest"]
 
 #: The manifest's file name inside a run folder.
 MANIFEST_NAME = "manifest.json"
@@ -77,20 +79,34 @@ _ADVICE = "restore it from a copy, or re-run the run"
 class FileEntry:
     """The recorded content of one file: its SHA-256 (hex) and size in bytes.
 
+    Both are None for a file that carries its own checksums (:data:`OWN_CHECKSUMS`):
+    the manifest records only that it exists.
+
     Attributes
     ----------
-    sha256 : str
+    sha256 : str or None
         64 lowercase hex digits.
-    size : int
+    size : int or None
         Bytes.
     """
 
-    sha256: str
-    size: int
+    sha256: str | None
+    size: int | None
+
+    @property
+    def own_checksums(self) -> bool:
+        """Whether this entry records only that the file exists."""
+        return self.sha256 is None
 
     def to_json(self) -> dict[str, Any]:
         """The entry as the manifest stores it: ``{"sha256": ..., "size": ...}``."""
+        if self.own_checksums:
+            return {"own_checksums": True}
         return {"sha256": self.sha256, "size": self.size}
+
+
+#: The entry of a file that checks itself (the lineage store): it must exist, that is all.
+OWN_CHECKSUMS = FileEntry(None, None)
 
 
 @dataclass
@@ -111,10 +127,14 @@ class Manifest:
     pending: dict[str, FileEntry | None] = field(default_factory=dict)
 
     def accepts(self, name: str, entry: FileEntry | None) -> bool:
-        """Whether a file ``name`` with content ``entry`` (None: absent) is what was written."""
-        if name in self.pending and self.pending[name] == entry:
+        """Whether a file ``name`` with content ``entry`` (None: absent) is what was written.
+
+        A file recorded with :data:`OWN_CHECKSUMS` is accepted whatever its content,
+        if it exists.
+        """
+        if name in self.pending and _matches(self.pending[name], entry):
             return True
-        return self.files.get(name) == entry
+        return _matches(self.files.get(name), entry)
 
     def to_json(self) -> dict[str, Any]:
         """The manifest as its JSON document, with the SHA-256 of its own entries."""
@@ -127,6 +147,13 @@ class Manifest:
                                    for name, entry in sorted(self.pending.items())}
         document["sha256"] = _document_digest(document)
         return document
+
+
+def _matches(recorded: FileEntry | None, entry: FileEntry | None) -> bool:
+    """Whether a file in state ``entry`` is in the recorded state (None: absent)."""
+    if recorded is None or entry is None:
+        return recorded is entry
+    return recorded.own_checksums or recorded == entry
 
 
 def _document_digest(document: Mapping[str, Any]) -> str:
@@ -154,6 +181,8 @@ def file_entry(path: str | Path) -> FileEntry:
 
 
 def _entry(value: Any, where: str) -> FileEntry:
+    if value == {"own_checksums": True}:
+        return OWN_CHECKSUMS
     if not isinstance(value, dict) or set(value) != {"sha256", "size"} \
             or not isinstance(value["sha256"], str) or not _HEX.fullmatch(value["sha256"]) \
             or not isinstance(value["size"], int) or isinstance(value["size"], bool) \
@@ -230,10 +259,15 @@ def write_manifest(run_dir: str | Path, manifest: Manifest) -> Path:
     return path
 
 
-def _on_disk(path: Path) -> FileEntry | None:
-    """The content of ``path`` now (None: absent, or not a readable file)."""
+def _on_disk(path: Path, hashed: bool = True) -> FileEntry | None:
+    """The content of ``path`` now (None: absent, or not a readable file).
+
+    With ``hashed`` False, :data:`OWN_CHECKSUMS` for a file that exists.
+    """
     try:
-        return file_entry(path) if path.is_file() else None
+        if not path.is_file():
+            return None
+        return file_entry(path) if hashed else OWN_CHECKSUMS
     except OSError:
         return None
 
@@ -263,7 +297,8 @@ def _alive(pid: int) -> bool:
     return True
 
 
-def save_files(run_dir: str | Path, writers: Mapping[str, Callable[[Path], Any]]) -> None:
+def save_files(run_dir: str | Path, writers: Mapping[str, Callable[[Path], Any]],
+               own_checksums: Iterable[str] = ()) -> None:
     """Writes files into ``run_dir`` and records them in its manifest, crash-safely.
 
     See the module docstring: a crash at any moment leaves every file either as it was
@@ -277,6 +312,9 @@ def save_files(run_dir: str | Path, writers: Mapping[str, Callable[[Path], Any]]
     writers : mapping
         File name (relative to ``run_dir``) -> a function that writes the whole file at
         the path it is given (a temporary path beside the file).
+    own_checksums : iterable of str
+        Files (written now, or already in place) that check their own content: they
+        are listed as :data:`OWN_CHECKSUMS`, not hashed.
 
     Raises
     ------
@@ -295,14 +333,17 @@ def save_files(run_dir: str | Path, writers: Mapping[str, Callable[[Path], Any]]
                 write(temporaries[name])
             except (OSError, sqlite3.Error) as exc:
                 raise write_failed(path, exc) from exc
-        new = {name: file_entry(tmp) for name, tmp in temporaries.items()}
+        own = set(own_checksums)
+        new = {name: OWN_CHECKSUMS if name in own else file_entry(tmp)
+               for name, tmp in temporaries.items()}
+        new.update({name: OWN_CHECKSUMS for name in own})
         try:
             old = read_manifest(run_dir)
         except RunFolderError:  # a damaged manifest: what is written now replaces it
             old = None
         before: dict[str, FileEntry | None] = {}
         for name in new:
-            now = _on_disk(run_dir / name)
+            now = _on_disk(run_dir / name, hashed=name not in own)
             trusted = old is None or old.accepts(name, now)
             before[name] = now if trusted else (None if old is None else old.files.get(name))
         files = {**(old.files if old is not None else {}), **new}
@@ -353,14 +394,17 @@ def verify(run_dir: str | Path, names: Iterable[str]) -> bool:
     where = run_dir / MANIFEST_NAME
     for name in names:
         path = run_dir / name
+        exists = path.exists() or path.is_symlink()
+        recorded = manifest.files.get(name)
+        if exists and recorded is not None and recorded.own_checksums:
+            continue  # it checks itself; the manifest says only that it is there
         try:
-            now = file_entry(path) if path.exists() or path.is_symlink() else None
+            now = file_entry(path) if exists else None
         except OSError as exc:
             raise RunFolderError(f"{path} cannot be read: "
                                  f"{exc.strerror or type(exc).__name__}") from None
         if manifest.accepts(name, now):
             continue
-        recorded = manifest.files.get(name)
         if now is None:
             raise RunFolderError(f"{path} is missing, but {where} lists it: it was deleted "
                                  f"or moved after the run wrote it; {_ADVICE}")

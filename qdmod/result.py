@@ -17,10 +17,12 @@ from ribs.archives import GridArchive
 from qdmod.lineage.store import LineageStore
 from qdmod.manifest import save_files
 from qdmod.representation import Representation
-from qdmod.run_files import write_atomically
 
 #: File name of a run's configuration inside its run directory.
 CONFIG_NAME = "config.json"
+#: File name of a run's lineage store inside its run directory (as ``LINEAGE_NAME`` of
+#: :mod:`qdmod.lineage.recorder`).
+LINEAGE_FILE = "lineage.sqlite"
 
 
 @dataclass
@@ -62,9 +64,10 @@ class Result:
         (line ``i``: the representation's text form); ``population.csv`` leaves the
         genome out.
         The lineage store is copied to ``lineage.sqlite`` unless it is already there.
-        ``manifest.json`` records the SHA-256 and size of every file written (but the
-        lineage store, which checksums its own batches; see :mod:`qdmod.manifest`), so
-        ``qdmod analyse``, ``replay`` and ``resume`` notice a file changed afterwards.
+        ``manifest.json`` records the SHA-256 and size of every file written (and that
+        the lineage store is there, which checksums its own batches; see
+        :mod:`qdmod.manifest`), so ``qdmod analyse``, ``replay`` and ``resume`` notice a
+        file changed afterwards.
 
         Each file is written to a temporary file beside it and renamed over it, so a
         full disk or a read-only directory leaves every file either as it was or
@@ -72,11 +75,11 @@ class Result:
         """
         out = Path(directory)
         out.mkdir(parents=True, exist_ok=True)
-        if self.lineage is not None:
-            target = out / "lineage.sqlite"
-            if not target.exists() or not target.samefile(self.lineage.path):
-                write_atomically(target, self.lineage.copy_to)
         writers: dict[str, Callable[[Path], Any]] = {}
+        if self.lineage is not None:
+            target = out / LINEAGE_FILE
+            if not target.exists() or not target.samefile(self.lineage.path):
+                writers[LINEAGE_FILE] = self.lineage.copy_to
         archive = self.archive.data(return_type="pandas")
         writers["archive.csv"] = lambda p: archive.to_csv(p, index=False)
         writers["metrics.csv"] = lambda p: self.metrics.to_csv(p, index=False)
@@ -97,7 +100,7 @@ class Result:
                 writers["population_genomes.jsonl"] = \
                     lambda p: p.write_text("\n".join(lines) + "\n")
         writers[CONFIG_NAME] = functools.partial(write_config, config=self.config)
-        save_files(out, writers)
+        save_files(out, writers, own_checksums=[LINEAGE_FILE] if self.lineage else [])
         return out
 
 

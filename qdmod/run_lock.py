@@ -268,10 +268,16 @@ class RunLock:
                     continue
                 _take_over(run_dir, path, _parse_holder(_read_fd(fd)))
                 record = json.dumps(_holder_record()) + "\n"
-                os.ftruncate(fd, 0)
-                os.lseek(fd, 0, os.SEEK_SET)
-                os.write(fd, record.encode())
-                os.fsync(fd)
+                try:
+                    os.ftruncate(fd, 0)
+                    os.lseek(fd, 0, os.SEEK_SET)
+                    data = record.encode()
+                    while data:  # a write cut short by a full disk fails on the next one
+                        data = data[os.write(fd, data):]
+                    os.fsync(fd)
+                except OSError as exc:  # a full disk
+                    raise OSError(exc.errno, f"cannot write the lock file {path}: "
+                                             f"{exc.strerror}") from None
             except BaseException:
                 os.close(fd)
                 raise

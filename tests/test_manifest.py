@@ -50,14 +50,28 @@ def test_a_saved_run_lists_every_file_it_wrote_but_lineage_lock_and_checkpoints(
         finished: Path) -> None:
     document = json.loads((finished / MANIFEST_NAME).read_text())
     assert document["format"] == "qdmod.manifest" and "pending" not in document
-    assert sorted(document["files"]) == SAVED
-    for name, entry in document["files"].items():
+    files = document["files"]
+    assert files.pop("lineage.sqlite") == {"own_checksums": True}  # it is there, that is all
+    assert sorted(files) == SAVED
+    for name, entry in files.items():
         assert entry == {"sha256": sha256(finished / name),
                          "size": (finished / name).stat().st_size}, name
     on_disk = {p.name for p in finished.iterdir()}
     assert on_disk - set(SAVED) == {MANIFEST_NAME, "lineage.sqlite", "checkpoint.npz",
                                     "checkpoint.previous.npz"}
-    assert verify(finished, [*SAVED, "population_genomes.jsonl"]) is True
+    assert verify(finished, [*SAVED, "lineage.sqlite", "population_genomes.jsonl"]) is True
+
+
+def test_a_deleted_lineage_store_is_an_error_a_changed_one_is_left_to_its_checksums(
+        finished: Path, tmp_path: Path) -> None:
+    copy = shutil.copytree(finished, tmp_path / "copy")
+    with open(copy / "lineage.sqlite", "ab") as f:
+        f.write(b"\0" * 10)  # not hashed: the store checks its batches itself
+    assert verify(copy, ["lineage.sqlite"])
+    (copy / "lineage.sqlite").unlink()
+    with pytest.raises(RunFolderError, match=r"lineage\.sqlite is missing, but "
+                                             r".*manifest\.json lists it"):
+        load_run(copy)
 
 
 def flip_middle(path: Path) -> None:

@@ -141,11 +141,17 @@ class _Report:
         self.files: list[Path] = []
 
     def figure(self, name: str, caption: str, make: Callable[[], Figure]) -> None:
-        """Draws and saves one figure; a failure becomes a note instead."""
+        """Draws and saves one figure; a failure becomes a note instead.
+
+        Without formats the figure is still made (so what it cannot show is still a
+        note) but neither saved nor shown in the report.
+        """
         try:
             fig = make()
         except (KeyError, ValueError) as exc:
             self.notes.append(f"Figure `{name}` skipped: {_reason(exc)}")
+            return
+        if not self.formats:
             return
         self.files += figures.save_figure(fig, self.out, name, self.formats)
         image = f"{name}.png" if "png" in self.formats else f"{name}.{self.formats[0]}"
@@ -323,7 +329,7 @@ def analyse(
         Overrides the descriptor space rebuilt from the runs' task configs (needed for
         tasks not registered with :func:`qdmod.tasks.register_task`).
     formats : sequence of str
-        Figure file formats.
+        Figure file formats; empty: no figures, the report's tables and notes only.
 
     Returns
     -------
@@ -409,6 +415,9 @@ def add_analyse_command(subparsers: Any) -> argparse.ArgumentParser:
                         metavar="K1,K2,...",
                         help="evaluation counts of the stepping-stone metrics "
                              "(default: ten evenly spaced)")
+    parser.add_argument("--no-figures", action="store_true",
+                        help="write report.md and ancestry.csv only, without drawing the "
+                             "figures (which takes most of the time)")
     return parser
 
 
@@ -418,7 +427,8 @@ def run_analyse(args: argparse.Namespace) -> int:
     Load errors raise ``FileNotFoundError`` / ``ValueError`` for the caller's error
     handling. Returns the exit status (0).
     """
-    path = analyse(args.run_dirs, args.out, evaluations=args.evaluations)
+    formats = () if getattr(args, "no_figures", False) else ("png", "pdf")
+    path = analyse(args.run_dirs, args.out, evaluations=args.evaluations, formats=formats)
     print(f"report: {path}")
     return 0
 

@@ -102,8 +102,9 @@ class Run:
 
 
 #: The files of a run directory that :func:`load_run` reads and checks against the
-#: manifest (the lineage store checks its own batches).
-RUN_FILES = ("config.json", "metrics.csv", "archive.csv", "population.csv")
+#: manifest (for the lineage store, that it is there: it checks its own batches).
+RUN_FILES = ("config.json", "metrics.csv", "archive.csv", "population.csv",
+             "lineage.sqlite")
 
 #: The columns of ``metrics.csv`` that the analysis reads.
 METRICS_READ = ("evaluations", "best_fitness", "coverage", "qd_score")

@@ -231,8 +231,10 @@ class LineageStore:
                 self._create()
         except sqlite3.DatabaseError as exc:
             self._close_quietly()
+            hint = " (is the disk full or the directory read-only?)" \
+                if isinstance(exc, sqlite3.OperationalError) else ""
             raise LineageError(f"cannot open lineage store {self.path}: "
-                               f"{_one_line(exc)}") from None
+                               f"{_one_line(exc)}{hint}") from None
         except (ValueError, TypeError) as exc:  # a meta entry that is not what it should be
             self._close_quietly()
             if descriptor_names is None and not exists:

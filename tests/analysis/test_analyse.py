@@ -317,6 +317,7 @@ def test_runs_of_an_unregistered_task_need_a_space_or_a_factory(run_dirs, tmp_pa
     config = json.loads((copy / "config.json").read_text())
     config["task"] = {"name": "maze", "dof": 4}
     (copy / "config.json").write_text(json.dumps(config))
+    (copy / "manifest.json").unlink()  # edited by hand: read without the manifest's check
     run = load_run(copy)
     with pytest.raises(KeyError, match="register_task"):
         descriptor_space(run)

@@ -66,6 +66,7 @@ def test_audit_of_a_qdmod_0_1_run_uses_the_physics_it_ran_under(tmp_path: Path) 
     del config["task"]["physics"]                 # what qdmod 0.1 wrote: only the step
     config["task"]["timestep"] = 1 / 240
     (run / "config.json").write_text(json.dumps(config))
+    (run / "manifest.json").unlink()              # nor a manifest
     seen = []
     table = audit_run(run, top=2, on_robot=seen.append)
     assert len(seen) == 2 and list(table["id"]) == [row["id"] for row in seen]
