@@ -195,7 +195,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--rerun-connect", default=None, metavar="URL",
                      help="stream the run to a running Rerun viewer, e.g. "
                           "rerun+http://127.0.0.1:9876/proxy")
-    resume = commands.add_parser("resume", help="continue a run from its checkpoint")
+    resume = commands.add_parser(
+        "resume", help="continue a run from its checkpoint (a run stopped before its "
+                       "first checkpoint starts again from its config.json)")
     resume.add_argument("run_dir", type=_path, help="the run's --out directory")
     resume.add_argument("--evaluations", type=_positive_int, default=None,
                         help="new total budget (default: the run's own)")

@@ -3,16 +3,16 @@
 A run folder is shared, copied and edited by hand; whatever is wrong with one of its
 files, reading it is either right or a :class:`RunFolderError` naming the file, never a
 bare ``json`` or pandas traceback (``Expecting value: line 1 column 1 (char 0)``,
-``KeyError: 'best_fitness'``). Writing one (:func:`write_atomically`) leaves it either as
-it was or complete, and a failure is an ``OSError`` naming it.
+``KeyError: 'best_fitness'``). Writing one (:func:`qdmod.manifest.save_files`) leaves it
+either as it was or complete, and a failure is an ``OSError`` naming it
+(:func:`write_failed`).
 """
 
 from __future__ import annotations
 
 import json
 import os
-import sqlite3
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -76,7 +76,7 @@ def read_csv(path: Path, required: Sequence[str] = ()) -> pd.DataFrame:
 
 
 def temporary_path(path: Path) -> Path:
-    """Where :func:`write_atomically` writes ``path`` before renaming it.
+    """Where a file ``path`` of a run folder is written before it is renamed into place.
 
     A hidden file beside it that names this process: ``.NAME.PID.tmp``.
     """
@@ -91,31 +91,6 @@ def write_failed(path: Path, exc: BaseException) -> OSError:
     errno = getattr(exc, "errno", None)
     reason = getattr(exc, "strerror", None) or str(exc)
     return OSError(errno, f"could not write {path}: {reason}; it is left as it was")
-
-
-def write_atomically(path: Path, write: Callable[[Path], Any]) -> None:
-    """Runs ``write(temporary path)``, then renames the file over ``path``.
-
-    Parameters
-    ----------
-    path : Path
-        The file to (re)write.
-    write : callable
-        Writes the whole file at the path it is given (:func:`temporary_path`).
-
-    Raises
-    ------
-    OSError
-        On failure (disk full, read-only directory): the temporary file is removed,
-        ``path`` is left as it was, and the message names ``path``.
-    """
-    tmp = temporary_path(path)
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    except (OSError, sqlite3.Error) as exc:
-        tmp.unlink(missing_ok=True)
-        raise write_failed(path, exc) from exc
 
 
 def _reason(exc: BaseException) -> str:

@@ -21,6 +21,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+import qdmod
 from qdmod.cli import main
 from qdmod.lineage import LineageStore
 from qdmod.manifest import MANIFEST_NAME
@@ -140,3 +141,44 @@ def test_a_config_that_cannot_start_the_run_again_is_an_error_naming_it(
                         f"has no checkpoint: re-run it with 'qdmod run ... --out {copy} "
                         "--overwrite'\n"), err
     assert (copy / "lineage.sqlite").stat().st_size > 0  # the partial lineage is kept
+
+
+class Stop(Exception):
+    """Raised by :class:`StopAfter` to stop a run as a crash would."""
+
+
+class StopAfter(qdmod.Callback):
+    """Stops the run after batch ``batch``."""
+
+    def __init__(self, batch: int) -> None:
+        self.batch = batch
+
+    def on_batch(self, optimizer, batch, metrics) -> None:
+        if metrics["batch"] == self.batch:
+            raise Stop
+
+
+@pytest.mark.parametrize("strategy", ["map-elites", "nsga2", "ga"])
+def test_every_strategy_restarts_from_its_config_to_the_uninterrupted_run(
+        strategy: str, tmp_path: Path) -> None:
+    """The strategy's parameters go through config.json (JSON: tuples become lists)."""
+    task = qdmod.tasks.Arm(dof=4)
+    params = {"init_size": 20, "batch_size": 20}
+    whole = qdmod.Optimizer(strategy, task, seed=9, run_dir=tmp_path / "whole",
+                            strategy_params=params).run(200)
+    run_dir = tmp_path / "stopped"
+    with qdmod.Optimizer(strategy, task, seed=9, run_dir=run_dir, strategy_params=params,
+                         callbacks=[StopAfter(3)]) as opt, pytest.raises(Stop):
+        opt.run(200)
+    with pytest.warns(RuntimeWarning, match="has no checkpoint"), \
+            qdmod.Optimizer.resume(run_dir) as again:
+        assert again.budget == 200 and again.evaluations == 0
+        result = again.run(again.budget)
+    pd.testing.assert_frame_equal(result.metrics.drop(columns="elapsed_s"),
+                                  whole.metrics.drop(columns="elapsed_s"))
+    pd.testing.assert_frame_equal(result.lineage.individuals(), whole.lineage.individuals())
+    archive = [r.archive.data(return_type="pandas").sort_values("index").reset_index(drop=True)
+               for r in (result, whole)]
+    pd.testing.assert_frame_equal(*archive)
+    assert {k: v for k, v in result.config.items() if k != "workers"} == \
+        {k: v for k, v in whole.config.items() if k != "workers"}
