@@ -620,6 +620,12 @@ class Optimizer:
         ``run_lock`` is the folder's lock, held; the new Optimizer keeps it.
         """
         path = run_dir / CONFIG_NAME
+
+        def cannot(exc: BaseException) -> RunFolderError:
+            return RunFolderError(f"{path} does not describe a run that can start again "
+                                  f"({_reason(exc)}), and {run_dir} has no checkpoint: re-run "
+                                  f"it with 'qdmod run ... --out {run_dir} --overwrite'")
+
         config = read_json(path)
         try:
             settings = _restart_settings(config)
@@ -627,27 +633,32 @@ class Optimizer:
 
             task = from_config(settings.pop("task"))
         except (TypeError, ValueError, KeyError, ImportError) as exc:
-            raise RunFolderError(f"{path} does not describe a run that can start again "
-                                 f"({_reason(exc)}), and {run_dir} has no checkpoint: re-run "
-                                 f"it with 'qdmod run ... --out {run_dir} --overwrite'") from None
+            raise cannot(exc) from None
         budget = settings.pop("budget")
         lineage = settings["lineage"]
         if isinstance(lineage, str):  # a path of the run's choosing, relative to run_dir
             settings["lineage"] = lineage = run_dir / lineage
         partial = run_dir / LINEAGE_NAME if lineage is True else \
             None if lineage is False else Path(lineage)
-        warnings.warn(f"{run_dir} has no checkpoint (the run stopped before its first one): "
-                      f"starting it again from the beginning, as {path} describes it"
-                      + ("" if partial is None or not partial.exists() else
-                         f"; its partial lineage store {partial} is replaced"),
-                      RuntimeWarning, stacklevel=3)
-        if partial is not None:
-            for name in (partial.name, f"{partial.name}-wal", f"{partial.name}-shm"):
-                partial.with_name(name).unlink(missing_ok=True)
         opt = cls.__new__(cls)
-        opt._setup(task=task, workers=workers, executor=executor, callbacks=callbacks,
-                   run_dir=run_dir, initial_genomes=None, run_lock=run_lock, **settings)
+        try:
+            opt._setup(task=task, workers=workers, executor=executor, callbacks=callbacks,
+                       run_dir=run_dir, initial_genomes=None, run_lock=run_lock, **settings)
+        except (TypeError, ValueError, KeyError) as exc:  # its strategy or parameters
+            raise cannot(exc) from None
         opt.budget = budget
+        try:
+            warnings.warn(f"{run_dir} has no checkpoint (the run stopped before its first "
+                          f"one): starting it again from the beginning, as {path} describes it"
+                          + ("" if partial is None or not partial.exists() else
+                             f"; its partial lineage store {partial} is replaced"),
+                          RuntimeWarning, stacklevel=3)
+            if partial is not None:  # only now: a run that cannot start again keeps it
+                for name in (partial.name, f"{partial.name}-wal", f"{partial.name}-shm"):
+                    partial.with_name(name).unlink(missing_ok=True)
+        except BaseException:
+            opt.close()
+            raise
         return opt
 
     # -- results -------------------------------------------------------------------

@@ -182,3 +182,20 @@ def test_every_strategy_restarts_from_its_config_to_the_uninterrupted_run(
     pd.testing.assert_frame_equal(*archive)
     assert {k: v for k, v in result.config.items() if k != "workers"} == \
         {k: v for k, v in whole.config.items() if k != "workers"}
+
+
+@pytest.mark.filterwarnings("ignore:.*taking over the stale lock")
+def test_a_config_whose_strategy_cannot_be_made_is_an_error_naming_it(killed: Path,
+                                                                      tmp_path: Path) -> None:
+    from qdmod.run_lock import check_unlocked
+
+    copy = shutil.copytree(killed, tmp_path / "copy")
+    (copy / MANIFEST_NAME).unlink()  # edited by hand
+    config = json.loads((copy / "config.json").read_text())
+    config["strategy_params"]["elitism"] = -1
+    (copy / "config.json").write_text(json.dumps(config))
+    with pytest.raises(qdmod.RunFolderError, match=r"config\.json does not describe a run "
+                                                   r"that can start again \(.*elitism"):
+        qdmod.Optimizer.resume(copy)
+    assert (copy / "lineage.sqlite").stat().st_size > 0  # the partial lineage is kept
+    check_unlocked(copy)  # and the folder is free again
