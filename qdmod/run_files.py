@@ -1,14 +1,17 @@
-"""Reading a run folder's files, with errors that name the file and what is wrong.
+"""Reading and writing a run folder's files, with errors that name the file.
 
 A run folder is shared, copied and edited by hand; whatever is wrong with one of its
 files, reading it is either right or a :class:`RunFolderError` naming the file, never a
 bare ``json`` or pandas traceback (``Expecting value: line 1 column 1 (char 0)``,
-``KeyError: 'best_fitness'``).
+``KeyError: 'best_fitness'``). Writing one (:func:`qdmod.manifest.save_files`) leaves it
+either as it was or complete, and a failure is an ``OSError`` naming it
+(:func:`write_failed`).
 """
 
 from __future__ import annotations
 
 import json
+import os
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -70,6 +73,24 @@ def read_csv(path: Path, required: Sequence[str] = ()) -> pd.DataFrame:
     if missing:
         raise RunFolderError(f"{path} lacks the column(s) {', '.join(missing)}")
     return frame
+
+
+def temporary_path(path: Path) -> Path:
+    """Where a file ``path`` of a run folder is written before it is renamed into place.
+
+    A hidden file beside it that names this process: ``.NAME.PID.tmp``.
+    """
+    return path.with_name(f".{path.name}.{os.getpid()}.tmp")
+
+
+def write_failed(path: Path, exc: BaseException) -> OSError:
+    """The ``OSError`` for a write of ``path`` that failed with ``exc`` (its errno kept).
+
+    Its message names ``path`` and says the file is left as it was.
+    """
+    errno = getattr(exc, "errno", None)
+    reason = getattr(exc, "strerror", None) or str(exc)
+    return OSError(errno, f"could not write {path}: {reason}; it is left as it was")
 
 
 def _reason(exc: BaseException) -> str:
