@@ -15,9 +15,7 @@ import pandas as pd
 from qdmod.callbacks import Callback, ProgressBar
 from qdmod.checkpoint import (
     CHECKPOINT_NAME,
-    LEGACY_NAME,
     PICKLED_VERSIONS,
-    PREVIOUS_NAME,
     CheckpointError,
     read_checkpoint,
     write_checkpoint,
@@ -42,6 +40,7 @@ from qdmod.optimizer_arguments import (
 from qdmod.result import CONFIG_NAME, Result, copy_archive, write_config
 from qdmod.run_files import RunFolderError, read_json
 from qdmod.run_lock import RunLock
+from qdmod.run_restart import has_checkpoint, one_line, restart_settings
 from qdmod.run_state import RunState, checkpoint_problem
 from qdmod.strategies.base import Strategy
 from qdmod.strategies.registry import make_strategy
@@ -590,7 +589,7 @@ class Optimizer:
         try:
             if run_dir.is_dir():
                 verify(run_dir, [CONFIG_NAME])
-            if run_lock is not None and not _has_checkpoint(run_dir) \
+            if run_lock is not None and not has_checkpoint(run_dir) \
                     and (run_dir / CONFIG_NAME).is_file():
                 return cls._restart(run_dir, run_lock, workers, executor, user_callbacks)
             loaded: list[RunState] = []
@@ -627,12 +626,12 @@ class Optimizer:
 
         def cannot(exc: BaseException) -> RunFolderError:
             return RunFolderError(f"{path} does not describe a run that can start again "
-                                  f"({_reason(exc)}), and {run_dir} has no checkpoint: re-run "
+                                  f"({one_line(exc)}), and {run_dir} has no checkpoint: re-run "
                                   f"it with 'qdmod run ... --out {run_dir} --overwrite'")
 
         config = read_json(path)
         try:
-            settings = _restart_settings(config)
+            settings = restart_settings(config)
             from qdmod.tasks.registry import from_config
 
             task = from_config(settings.pop("task"))
@@ -730,59 +729,6 @@ class Optimizer:
             f"Optimizer(strategy={self.strategy!r}, task={self.task!r}, seed={self.seed}, "
             f"evaluations={self.evaluations})"
         )
-
-
-def _has_checkpoint(run_dir: Path) -> bool:
-    """Whether ``run_dir`` holds a checkpoint (good or not): the latest, previous or legacy."""
-    return any((run_dir / name).exists() or (run_dir / name).is_symlink()
-               for name in (CHECKPOINT_NAME, PREVIOUS_NAME, LEGACY_NAME,
-                            "checkpoint.previous.pkl"))
-
-
-def _restart_settings(config: dict[str, Any]) -> dict[str, Any]:
-    """The Optimizer arguments that a run's ``config.json`` records (for a restart).
-
-    Raises
-    ------
-    ValueError
-        Naming the first entry that is missing or of the wrong type.
-    """
-    for key in ("strategy", "strategy_params", "task", "seed", "initial_genomes",
-                "checkpoint_every", "lineage"):
-        if key not in config:
-            raise ValueError(f"no {key!r}: written by an older qdmod")
-    strategy, params, task = config["strategy"], config["strategy_params"], config["task"]
-    if not isinstance(strategy, str) or not isinstance(params, dict) \
-            or not isinstance(task, dict):
-        raise ValueError("its 'strategy', 'strategy_params' and 'task' must be a name and "
-                         "two objects")
-    seed = config["seed"]
-    if not is_integer(seed) or seed < 0:
-        raise ValueError(f"its 'seed' must be an int >= 0, got {seed!r}")
-    if config["initial_genomes"] != 0:
-        raise ValueError("the run started from given genomes, which it does not hold")
-    every, budget = config["checkpoint_every"], config.get("budget")
-    if every is not None and (not is_integer(every) or every < 1):
-        raise ValueError(f"its 'checkpoint_every' must be an int >= 1 or null, got {every!r}")
-    if budget is not None and (not is_integer(budget) or budget < 1):
-        raise ValueError(f"its 'budget' must be an int >= 1 or null, got {budget!r}")
-    lineage = config["lineage"]
-    if lineage is None:
-        path, genomes = False, None
-    elif isinstance(lineage, dict) and isinstance(lineage.get("path"), str | None) \
-            and isinstance(lineage.get("genomes"), bool | None):
-        path, genomes = lineage.get("path") or True, lineage.get("genomes")
-    else:
-        raise ValueError(f"its 'lineage' must be null or hold a path and genomes, "
-                         f"got {lineage!r}")
-    return {"strategy": strategy, "strategy_params": params, "task": task, "seed": int(seed),
-            "checkpoint_every": every, "lineage": path, "lineage_genomes": genomes,
-            "budget": budget}
-
-
-def _reason(exc: BaseException) -> str:
-    """``exc``'s message on one line."""
-    return " ".join(str(exc).split()) or type(exc).__name__
 
 
 def _checked_state(state: dict[str, Any], trust: bool) -> RunState:
