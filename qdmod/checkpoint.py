@@ -273,9 +273,13 @@ def _read(path: Path, check: Callable[[dict[str, Any]], None] | None = None,
     if not path.exists():
         raise CheckpointError(f"no checkpoint at {path}")
     state = _load_pickle(path, trust) if _is_pickle(path) else _load_data(path)
-    if not isinstance(state, dict) or state.get("format") != FORMAT:
+    # compared only as plain values: a crafted entry may be an array, whose == is one
+    if not isinstance(state, dict) or not isinstance(state.get("format"), str) \
+            or state["format"] != FORMAT:
         raise CheckpointError(f"{path} is not a qdmod checkpoint")
-    if state.get("version") not in READABLE_VERSIONS:
+    version = state.get("version")
+    if not isinstance(version, int) or isinstance(version, bool) \
+            or version not in READABLE_VERSIONS:
         raise CheckpointError(f"checkpoint {path} has version {shown(state.get('version'))}, "
                               f"this qdmod reads versions "
                               f"{', '.join(map(str, READABLE_VERSIONS))}")

@@ -37,7 +37,7 @@ from qdmod.optimizer_arguments import (
     check_run_dir,
     check_workers,
 )
-from qdmod.result import CONFIG_NAME, Result, copy_archive, write_config
+from qdmod.result import CONFIG_NAME, METRICS_NAME, Result, copy_archive, write_config
 from qdmod.run_files import RunFolderError, read_json
 from qdmod.run_lock import RunLock
 from qdmod.run_restart import has_checkpoint, one_line, restart_settings
@@ -591,6 +591,11 @@ class Optimizer:
                 verify(run_dir, [CONFIG_NAME])
             if run_lock is not None and not has_checkpoint(run_dir) \
                     and (run_dir / CONFIG_NAME).is_file():
+                if (run_dir / METRICS_NAME).exists():  # finished, not stopped early
+                    raise CheckpointError(
+                        f"no checkpoint at {run_dir / CHECKPOINT_NAME}: the run in {run_dir} "
+                        "finished without checkpoints (no checkpoint_every), so there is "
+                        "nothing to continue from; run it again with the larger budget")
                 return cls._restart(run_dir, run_lock, workers, executor, user_callbacks)
             loaded: list[RunState] = []
             read_checkpoint(run_dir, check=lambda data: loaded.append(

@@ -20,6 +20,8 @@ from qdmod.representation import Representation
 
 #: File name of a run's configuration inside its run directory.
 CONFIG_NAME = "config.json"
+#: The metrics table of a saved result (written when a run ends, not as it starts).
+METRICS_NAME = "metrics.csv"
 #: File name of a run's lineage store inside its run directory (as ``LINEAGE_NAME`` of
 #: :mod:`qdmod.lineage.recorder`).
 LINEAGE_FILE = "lineage.sqlite"
@@ -90,7 +92,7 @@ class Result:
             archive["solution"] = [self.representation.serialize(g).replace("\n", " ")
                                    for g in archive["solution"]]
         writers["archive.csv"] = lambda p: archive.to_csv(p, index=False)
-        writers["metrics.csv"] = lambda p: self.metrics.to_csv(p, index=False)
+        writers[METRICS_NAME] = lambda p: self.metrics.to_csv(p, index=False)
         population = self.population.drop(columns=["genome"], errors="ignore")
         writers["population.csv"] = lambda p: population.to_csv(p, index=False)
         if "genome" in self.population and len(self.population):
