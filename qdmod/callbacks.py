@@ -49,21 +49,25 @@ class ProgressBar(Callback):
             dynamic_ncols=True,
             **self.tqdm_kwargs,
         )
+        if optimizer.evaluations == 0:  # a first batch of robots can take a minute
+            self._bar.set_postfix_str("evaluating the first batch", refresh=True)
 
     def on_batch(self, optimizer: Optimizer, batch: Individuals, metrics: dict[str, Any]) -> None:
-        """Advances the bar by the batch and shows best fitness and coverage.
+        """Advances the bar by the batch and shows its best fitness and coverage.
 
-        A last batch past the budget raises the total instead of overflowing it.
+        The figures are those of the batch just told (set before the bar redraws, so
+        they are never a batch late). A last batch past the budget raises the total
+        instead of overflowing it.
         """
         if self._bar is not None:
             if self._bar.total is not None and self._bar.n + len(batch) > self._bar.total:
                 self._bar.total = self._bar.n + len(batch)
-            self._bar.update(len(batch))
             self._bar.set_postfix(
                 best=f"{metrics['best_fitness']:.4g}",
                 coverage=f"{metrics['coverage']:.3f}",
                 refresh=False,
             )
+            self._bar.update(len(batch))
 
     def on_end(self, optimizer: Optimizer, result: Result) -> None:
         """Closes the bar."""

@@ -17,6 +17,7 @@ from qdmod.paper.bench_command import add_bench_command, run_bench
 from qdmod.paper.task_params import paper_task_params
 from qdmod.run_files import RunFolderError
 from qdmod.run_lock import LOCK_NAME, check_unlocked, empty_run_dir
+from qdmod.run_summary import finish_lines, interrupted_line
 from qdmod.strategies.registry import available_strategies
 from qdmod.task import Task
 from qdmod.tasks import available_tasks, task_spec
@@ -306,12 +307,7 @@ def _optimise(args: argparse.Namespace, task: Task, logger: RerunLogger | None,
             if logger is not None:
                 logger.close()
         out = result.save(args.out)
-    last = result.metrics.iloc[-1]
-    print(
-        f"{result.config['strategy']} on {args.task}: {int(last.evaluations)} evaluations, "
-        f"best fitness {last.best_fitness:.4g}, coverage {last.coverage:.4f}, "
-        f"QD-score {last.qd_score:.6g} -> {out}"
-    )
+    print("\n".join(finish_lines(result, task, out, "ran")))
     return 0
 
 
@@ -326,12 +322,11 @@ def _resume(args: argparse.Namespace) -> int:
                                  "records no budget")
             result = opt.run(budget, progress=not args.no_progress)
             out = result.save(args.run_dir)
+            task = opt.task
     finally:
         if client is not None:
             client.close()
-    last = result.metrics.iloc[-1]
-    print(f"{result.config['strategy']} resumed: {int(last.evaluations)} evaluations, "
-          f"best fitness {last.best_fitness:.4g}, coverage {last.coverage:.4f} -> {out}")
+    print("\n".join(finish_lines(result, task, out, "resumed")))
     return 0
 
 
@@ -530,7 +525,10 @@ def _command(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         print(f"qdmod: error: {_one_line(str(exc))}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("qdmod: interrupted", file=sys.stderr)
+        folder = getattr(args, "out", None) if args.command == "run" else \
+            getattr(args, "run_dir", None) if args.command == "resume" else None
+        print("qdmod: interrupted" if folder is None else interrupted_line(folder),
+              file=sys.stderr)
         return 130
     parser.error(f"unknown command {args.command!r}")
     return 2

@@ -61,9 +61,10 @@ class Result:
     def save(self, directory: str | Path) -> Path:
         """Writes ``archive.csv``, ``population.csv``, ``metrics.csv`` and ``config.json``.
 
-        ``archive.csv`` holds an object genome (a robot morphology) as its
-        representation's text form (the morphology JSON), real-vector genomes as columns
-        ``solution_0``, ...
+        ``archive.csv`` and ``population.csv`` are sorted best first (by objective and
+        fitness; failed rows last). ``archive.csv`` holds an object genome (a robot
+        morphology) as its representation's text form (the morphology JSON), real-vector
+        genomes as columns ``solution_0``, ...
 
         Real-vector genomes are also written as ``population_genomes.npy`` (row ``i`` is
         the genome of population row ``i``), other genomes as ``population_genomes.jsonl``
@@ -86,17 +87,18 @@ class Result:
             target = out / LINEAGE_FILE
             if not target.exists() or not target.samefile(self.lineage.path):
                 writers[LINEAGE_FILE] = self.lineage.copy_to
-        archive = self.archive.data(return_type="pandas")
+        archive = _by_fitness(self.archive.data(return_type="pandas"), "objective")
         if "solution" in archive.columns and self.representation is not None:
             # object genomes (robot morphologies) as their JSON, not their Python repr
             archive["solution"] = [self.representation.serialize(g).replace("\n", " ")
                                    for g in archive["solution"]]
         writers["archive.csv"] = lambda p: archive.to_csv(p, index=False)
         writers[METRICS_NAME] = lambda p: self.metrics.to_csv(p, index=False)
-        population = self.population.drop(columns=["genome"], errors="ignore")
+        ordered = _by_fitness(self.population, "fitness")  # genomes row for row with it
+        population = ordered.drop(columns=["genome"], errors="ignore")
         writers["population.csv"] = lambda p: population.to_csv(p, index=False)
-        if "genome" in self.population and len(self.population):
-            genomes = self.population["genome"].to_list()
+        if "genome" in ordered and len(ordered):
+            genomes = ordered["genome"].to_list()
             if isinstance(genomes[0], np.ndarray) and genomes[0].dtype != object:
                 stacked = np.stack(genomes)
 
@@ -112,6 +114,14 @@ class Result:
         writers[CONFIG_NAME] = functools.partial(write_config, config=self.config)
         save_files(out, writers, own_checksums=[LINEAGE_FILE] if self.lineage else [])
         return out
+
+
+def _by_fitness(frame: pd.DataFrame, column: str) -> pd.DataFrame:
+    """``frame`` best first by ``column`` (ties and NaN in their order, NaN last)."""
+    if column not in frame or not len(frame):
+        return frame
+    return frame.sort_values(column, ascending=False, kind="stable",
+                             na_position="last").reset_index(drop=True)
 
 
 def write_config(path: Path, config: dict[str, Any]) -> None:

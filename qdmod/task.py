@@ -62,6 +62,10 @@ class Task(ABC):
 
     #: Short name used in configurations and on the command line.
     name: str = "task"
+    #: The unit of the fitness ("m"), shown by ``qdmod run``; empty when it has none.
+    fitness_unit: ClassVar[str] = ""
+    #: What the fitness measures ("distance walked"), shown by ``qdmod run``.
+    fitness_description: ClassVar[str] = ""
     #: Opt-in for a task that is not registered under its name (so its :meth:`config`
     #: cannot rebuild it): its runs' checkpoints then hold it as a pickle, and loading
     #: one needs ``trust_checkpoint=True``. Off by default; registered tasks are stored as

@@ -73,6 +73,8 @@ class Locomotion(Task):
     """
 
     name = "locomotion"
+    fitness_unit = "m"
+    fitness_description = "distance walked"
     representation: MorphologyRepresentation
 
     def __init__(

@@ -131,6 +131,8 @@ class SurrogateLocomotion(Locomotion):
     """
 
     name = "surrogate-locomotion"
+    fitness_unit = ""
+    fitness_description = "the surrogate formula, not a distance"
 
     def simulate(self, genome: Morphology, record_every: int | None = None
                  ) -> SimulationResult:
