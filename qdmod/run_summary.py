@@ -2,7 +2,8 @@
 
 Three lines: what was run and how it did (with the fitness unit, the best individual's
 id, fitness and descriptors), where its files are, and the commands that look at it
-next (``qdmod replay``, ``qdmod view``, ``qdmod analyse``). And, when a run is
+next (``qdmod replay`` and ``qdmod audit`` for robot runs, ``qdmod view``,
+``qdmod analyse``). And, when a run is
 interrupted, the command that continues it.
 """
 
@@ -84,6 +85,8 @@ def finish_lines(result: Result, task: Task, out: str | Path, verb: str = "ran")
     nexts = []
     if best is not None and task.name in REPLAYABLE_TASKS and result.lineage is not None:
         nexts.append(f"qdmod replay {folder} --id {int(best['id'])}")
+        # whether the best robots' fitnesses are physics or simulator artefacts
+        nexts.append(f"qdmod audit {folder} --top 10")
     if any(out.glob("*.rrd")):
         nexts.append(f"qdmod view {folder}")
     nexts.append(f"qdmod analyse {folder} --out {shlex.quote(str(out / 'analysis'))}")

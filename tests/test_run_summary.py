@@ -71,7 +71,8 @@ def test_a_robot_run_names_its_unit_and_how_to_replay_its_best(tmp_path) -> None
     best = result.population.loc[result.population["fitness"].idxmax()]
     assert f"best fitness {best.fitness:.4g} m (distance walked), individual {int(best.id)} " \
         f"(rect_modules {best.rect_modules:.4g}, servo_modules {best.servo_modules:.4g})" in head
-    assert nexts.startswith(f"next: qdmod replay {tmp_path} --id {int(best.id)}   ")
+    assert nexts.startswith(f"next: qdmod replay {tmp_path} --id {int(best.id)}   "
+                            f"qdmod audit {tmp_path} --top 10   ")
 
 
 def test_the_progress_bar_shows_the_batch_just_told(tmp_path) -> None:
