@@ -581,7 +581,7 @@ def _decodes_to(payload: bytes, state: dict[str, Any]) -> bool:
 def _fits(key: str, value: Any) -> bool:
     """Whether ``value`` has the right type for checkpoint entry ``key`` (then resume
     legitimately succeeds)."""
-    if isinstance(value, bool):
+    if isinstance(value, bool | np.ndarray | tuple):  # never an entry's type
         return False
     if key in ("seed", "next_id", "evaluations", "batches", "initial_genomes"):
         return isinstance(value, int) and value >= 0
