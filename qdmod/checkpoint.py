@@ -48,6 +48,8 @@ CHECKPOINT_NAME = "checkpoint.npz"
 PREVIOUS_NAME = "checkpoint.previous.npz"
 #: File name of the pickled checkpoints of qdmod before 0.2 (versions 1 and 2).
 LEGACY_NAME = "checkpoint.pkl"
+#: The previous checkpoint beside :data:`LEGACY_NAME`.
+LEGACY_PREVIOUS_NAME = "checkpoint.previous.pkl"
 FORMAT = "qdmod.checkpoint"
 #: The version written: 3 is data only (JSON and arrays); 2 and 1 were pickles of a
 #: :class:`~qdmod.run_state.RunState` and of the layout before it.
@@ -86,7 +88,7 @@ def _previous(path: Path) -> Path:
     if path.name == CHECKPOINT_NAME:
         return path.with_name(PREVIOUS_NAME)
     if path.name == LEGACY_NAME:
-        return path.with_name("checkpoint.previous.pkl")
+        return path.with_name(LEGACY_PREVIOUS_NAME)
     return path.with_name(path.stem + ".previous" + path.suffix)
 
 

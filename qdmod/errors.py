@@ -51,6 +51,11 @@ __all__ = ["CheckpointError", "ClusterLostError", "LineageError", "MissingDepend
            "UntrustedCheckpointError", "UntrustedStateError"]
 
 
+def one_line(exc: BaseException) -> str:
+    """``exc``'s message on one line (its type's name if it has none), for error messages."""
+    return " ".join(str(exc).split()) or type(exc).__name__
+
+
 class QdmodError(Exception):
     """The base of every error qdmod defines.
 

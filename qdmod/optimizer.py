@@ -22,6 +22,7 @@ from qdmod.checkpoint import (
 )
 from qdmod.checkpointer import Checkpointer
 from qdmod.checks import is_integer
+from qdmod.errors import one_line
 from qdmod.evaluation.evaluator import Evaluator
 from qdmod.evaluation.validate import validate_evaluations
 from qdmod.individuals import OK, Individuals
@@ -40,7 +41,7 @@ from qdmod.optimizer_arguments import (
 from qdmod.result import CONFIG_NAME, METRICS_NAME, Result, copy_archive, write_config
 from qdmod.run_files import RunFolderError, read_json
 from qdmod.run_lock import RunLock
-from qdmod.run_restart import has_checkpoint, one_line, restart_settings
+from qdmod.run_restart import has_checkpoint, restart_settings
 from qdmod.run_state import RunState, checkpoint_problem
 from qdmod.strategies.base import Strategy
 from qdmod.strategies.registry import make_strategy

@@ -18,7 +18,7 @@ from typing import Any
 
 import pandas as pd
 
-from qdmod.errors import QdmodError
+from qdmod.errors import QdmodError, one_line
 
 
 class RunFolderError(QdmodError, ValueError):
@@ -40,7 +40,7 @@ def read_json(path: Path) -> dict[str, Any]:
     try:
         text = path.read_text()
     except (OSError, UnicodeDecodeError) as exc:
-        raise RunFolderError(f"{path} cannot be read: {_reason(exc)}") from None
+        raise RunFolderError(f"{path} cannot be read: {one_line(exc)}") from None
     try:
         value = json.loads(text)
     except json.JSONDecodeError as exc:
@@ -68,7 +68,7 @@ def read_csv(path: Path, required: Sequence[str] = ()) -> pd.DataFrame:
     except pd.errors.EmptyDataError:
         raise RunFolderError(f"{path} is empty") from None
     except (OSError, UnicodeDecodeError, pd.errors.ParserError, ValueError) as exc:
-        raise RunFolderError(f"{path} is not a readable CSV table: {_reason(exc)}") from None
+        raise RunFolderError(f"{path} is not a readable CSV table: {one_line(exc)}") from None
     missing = [column for column in required if column not in frame.columns]
     if missing:
         raise RunFolderError(f"{path} lacks the column(s) {', '.join(missing)}")
@@ -91,8 +91,3 @@ def write_failed(path: Path, exc: BaseException) -> OSError:
     errno = getattr(exc, "errno", None)
     reason = getattr(exc, "strerror", None) or str(exc)
     return OSError(errno, f"could not write {path}: {reason}; it is left as it was")
-
-
-def _reason(exc: BaseException) -> str:
-    """``exc``'s message on one line."""
-    return " ".join(str(exc).split()) or type(exc).__name__

@@ -10,17 +10,16 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from qdmod.checkpoint import CHECKPOINT_NAME, LEGACY_NAME, PREVIOUS_NAME
+from qdmod.checkpoint import CHECKPOINT_NAME, LEGACY_NAME, LEGACY_PREVIOUS_NAME, PREVIOUS_NAME
 from qdmod.checks import is_integer
 
-__all__ = ["has_checkpoint", "one_line", "restart_settings"]
+__all__ = ["has_checkpoint", "restart_settings"]
 
 
 def has_checkpoint(run_dir: Path) -> bool:
     """Whether ``run_dir`` holds a checkpoint (good or not): the latest, previous or legacy."""
     return any((run_dir / name).exists() or (run_dir / name).is_symlink()
-               for name in (CHECKPOINT_NAME, PREVIOUS_NAME, LEGACY_NAME,
-                            "checkpoint.previous.pkl"))
+               for name in (CHECKPOINT_NAME, PREVIOUS_NAME, LEGACY_NAME, LEGACY_PREVIOUS_NAME))
 
 
 def restart_settings(config: dict[str, Any]) -> dict[str, Any]:
@@ -62,8 +61,3 @@ def restart_settings(config: dict[str, Any]) -> dict[str, Any]:
     return {"strategy": strategy, "strategy_params": params, "task": task, "seed": int(seed),
             "checkpoint_every": every, "lineage": path, "lineage_genomes": genomes,
             "budget": budget}
-
-
-def one_line(exc: BaseException) -> str:
-    """``exc``'s message on one line."""
-    return " ".join(str(exc).split()) or type(exc).__name__

@@ -226,16 +226,9 @@ def checkpoint_problem(strategy: Strategy, task: Task) -> str | None:
     implements ``state_dict``) or opts in to ``pickled_state``. The Optimizer asks before
     a run with checkpoints starts, so the problem shows before any evaluation.
     """
-    from qdmod.strategies.registry import strategy_class
-    from qdmod.tasks.registry import task_spec
-
     cls = type(strategy)
     if not cls.pickled_state:
-        try:
-            registered = strategy_class(strategy.name) is cls
-        except (TypeError, ValueError, KeyError):
-            registered = False
-        if not registered:
+        if not _is_registered_strategy(strategy):
             return (f"the strategy {cls.__name__} is not registered under its name "
                     f"{strategy.name!r}, so a checkpoint cannot rebuild it: register it "
                     "(qdmod.strategies.register_strategy) or set pickled_state = True on "
@@ -244,18 +237,35 @@ def checkpoint_problem(strategy: Strategy, task: Task) -> str | None:
             return (f"the strategy {cls.__name__} implements no state_dict(), so a "
                     "checkpoint cannot store it as data: implement state_dict() and "
                     "load_state_dict(), or set pickled_state = True on its class")
-    if not getattr(type(task), "pickled_state", False):
-        name = task.config().get("name")
-        try:
-            factory = task_spec(name).load() if isinstance(name, str) else None
-        except (TypeError, ValueError, ImportError):
-            factory = None
-        if factory is None or (isinstance(factory, type) and type(task) is not factory):
-            return (f"the task {type(task).__name__} is not registered under its name "
-                    f"{name!r}, so a checkpoint cannot rebuild it from its config: "
-                    "register it (qdmod.tasks.register_task) or set pickled_state = True "
-                    "on its class")
+    config = task.config()
+    if not type(task).pickled_state and not _is_registered_task(task, config):
+        return (f"the task {type(task).__name__} is not registered under its name "
+                f"{config.get('name')!r}, so a checkpoint cannot rebuild it from its config: "
+                "register it (qdmod.tasks.register_task) or set pickled_state = True on its "
+                "class")
     return None
+
+
+def _is_registered_strategy(strategy: Strategy) -> bool:
+    """Whether ``strategy``'s name makes its own class (so its state can rebuild it)."""
+    from qdmod.strategies.registry import strategy_class
+
+    try:
+        return strategy_class(strategy.name) is type(strategy)
+    except (TypeError, ValueError, KeyError):
+        return False
+
+
+def _is_registered_task(task: Task, config: dict[str, Any]) -> bool:
+    """Whether ``task``'s ``config`` (its name) makes a task of its own class again."""
+    from qdmod.tasks.registry import task_spec
+
+    name = config.get("name")
+    try:
+        factory = task_spec(name).load() if isinstance(name, str) else None
+    except (TypeError, ValueError, ImportError):
+        return False
+    return factory is not None and (not isinstance(factory, type) or type(task) is factory)
 
 
 def _pickled(obj: Any, what: str) -> dict[str, Any]:
@@ -282,14 +292,8 @@ def _unpickled(data: dict[str, Any], kind: str, trust: bool) -> Any:
 
 def _task_data(task: Task) -> dict[str, Any]:
     """The task as its config, if its name makes the same class again; else a pickle."""
-    from qdmod.tasks.registry import task_spec
-
     config = task.config()
-    try:
-        factory = task_spec(config["name"]).load()
-    except (TypeError, ValueError, KeyError, ImportError):
-        factory = None
-    if factory is not None and (not isinstance(factory, type) or type(task) is factory):
+    if _is_registered_task(task, config):
         return {"config": config}
     return _pickled(task, f"the task {type(task).__name__} is not registered under its name "
                           f"{config.get('name')!r}, so a checkpoint cannot rebuild it from "
@@ -312,12 +316,7 @@ def _task_from_data(data: Any, trust: bool) -> Task:
 
 def _strategy_data(strategy: Strategy) -> dict[str, Any]:
     """The strategy as its registered name, parameters and state; else a pickle."""
-    from qdmod.strategies.registry import strategy_class
-
-    try:
-        registered = strategy_class(strategy.name) is type(strategy)
-    except (TypeError, ValueError, KeyError):
-        registered = False
+    registered = _is_registered_strategy(strategy)
     if registered:
         try:
             state = strategy.state_dict()

@@ -59,7 +59,7 @@ import numpy as np
 import pandas as pd
 
 from qdmod.checks import check_int
-from qdmod.errors import QdmodError
+from qdmod.errors import QdmodError, one_line
 from qdmod.individuals import NO_PARENT, Individuals
 
 #: 2 added the batch checksums and ``meta_sha256``; version 1 stores are read too.
@@ -126,10 +126,6 @@ def meta_checksum(entries: dict[str, str]) -> str:
     body = {k: v for k, v in entries.items() if k != META_CHECKSUM}
     return hashlib.sha256(json.dumps(body, sort_keys=True).encode()).hexdigest()
 
-
-def _one_line(exc: BaseException) -> str:
-    """``exc``'s message on one line."""
-    return " ".join(str(exc).split()) or type(exc).__name__
 
 
 def _names(value: Any) -> list[str]:
@@ -234,13 +230,13 @@ class LineageStore:
             hint = " (is the disk full or the directory read-only?)" \
                 if isinstance(exc, sqlite3.OperationalError) else ""
             raise LineageError(f"cannot open lineage store {self.path}: "
-                               f"{_one_line(exc)}{hint}") from None
+                               f"{one_line(exc)}{hint}") from None
         except (ValueError, TypeError) as exc:  # a meta entry that is not what it should be
             self._close_quietly()
             if descriptor_names is None and not exists:
                 raise
             raise LineageError(f"{self.path} is not a usable qdmod lineage store: its meta "
-                               f"table is malformed ({_one_line(exc)}); {_ADVICE}") from None
+                               f"table is malformed ({one_line(exc)}); {_ADVICE}") from None
         except LineageError:
             self._close_quietly()
             raise
@@ -269,7 +265,7 @@ class LineageStore:
         try:
             yield
         except sqlite3.DatabaseError as exc:
-            raise LineageError(f"lineage store {self.path} cannot be read: {_one_line(exc)}; "
+            raise LineageError(f"lineage store {self.path} cannot be read: {one_line(exc)}; "
                                f"{_ADVICE}") from None
 
     @contextlib.contextmanager
@@ -279,7 +275,7 @@ class LineageStore:
             yield
         except sqlite3.Error as exc:  # disk full, read-only or vanished file ...
             raise LineageError(
-                f"could not {what} lineage store {self.path}: {_one_line(exc)} (is the disk "
+                f"could not {what} lineage store {self.path}: {one_line(exc)} (is the disk "
                 "full or the directory read-only?); it is left as it was") from None
 
     def _connect(self) -> sqlite3.Connection:
@@ -339,7 +335,7 @@ class LineageStore:
             entries = dict(self._conn.execute("SELECT key, value FROM meta").fetchall())
         except sqlite3.DatabaseError as exc:
             raise LineageError(f"{self.path} is not a readable qdmod lineage store: "
-                               f"{_one_line(exc)}") from None
+                               f"{one_line(exc)}") from None
         sealed = entries.get(META_CHECKSUM)
         if sealed is not None and sealed != json.dumps(meta_checksum(entries)):
             raise LineageError(f"the meta table of lineage store {self.path} does not match "
@@ -445,7 +441,7 @@ class LineageStore:
             self._membership = None  # re-read: the transaction was rolled back
             raise LineageError(
                 f"could not write batch {batch_index} to lineage store {self.path}: "
-                f"{_one_line(exc)} (is the disk full or the directory read-only?); the "
+                f"{one_line(exc)} (is the disk full or the directory read-only?); the "
                 "batches before it are intact") from exc
         return checksum
 
@@ -642,7 +638,7 @@ class LineageStore:
                 self._unpack_row(row, d, parts)
             except (ValueError, TypeError, KeyError, IndexError) as exc:
                 raise LineageError(f"batch {row[0]} of lineage store {self.path} is "
-                                   f"malformed ({type(exc).__name__}: {_one_line(exc)}); "
+                                   f"malformed ({type(exc).__name__}: {one_line(exc)}); "
                                    f"{_ADVICE}") from None
         empty = {
             "parents": np.empty((0, 2), np.int64), "descriptors": np.empty((0, d)),

@@ -342,9 +342,7 @@ class GA(PopulationStrategy):
         RuntimeError
             Before :meth:`setup`, or with a batch asked but not told.
         """
-        self._require_setup()
-        if self._pending is not None:
-            raise RuntimeError("the GA's state is taken between batches, not with one asked")
+        self._require_between_batches()
         assert self._rng is not None and self._random is not None  # made by setup()
         return {**self._population_state(), "rng": generator_state(self._rng),
                 "random": self._random.getstate()}

@@ -707,11 +707,7 @@ class NSGA2(PopulationStrategy):
         RuntimeError
             Before :meth:`setup`, or with a batch asked but not told.
         """
-        self._require_setup()
-        if self._pending is not None:
-            raise RuntimeError(
-                "the NSGA-II state is taken between batches, not with one asked"
-            )
+        self._require_between_batches()
         representation = self._variation.representation
         seeds = self._algorithm.initialization.sampling.seeds
         return {

@@ -90,6 +90,17 @@ class PopulationStrategy(Strategy):
                 self._projection = project_population(self._population, space, representation)
         return self._projection
 
+    def _require_between_batches(self) -> Task:
+        """The bound task; ``RuntimeError`` before :meth:`setup` or with a batch asked.
+
+        A state (:meth:`state_dict`) is taken between two batches only.
+        """
+        task = self._require_setup()
+        if getattr(self, "_pending", None) is not None:
+            raise RuntimeError(f"the {self.name} state is taken between batches, not with one "
+                               "asked")
+        return task
+
     def _population_state(self) -> dict[str, Any]:
         """The population and any seeded genomes, as data (part of :meth:`state_dict`)."""
         task = self._require_setup()

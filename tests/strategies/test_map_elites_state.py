@@ -154,13 +154,19 @@ def test_selection_by_curiosity_and_uniform_both_restore(tmp_path: Path) -> None
         assert_same_strategy(task, original, copy)
 
 
-def test_the_state_is_a_snapshot() -> None:
-    task = sphere()
+def two_batches_in(task: Task) -> tuple[MapElites, Driver]:
+    """MAP-Elites set up with seed 3 on ``task`` after two batches, and its driver."""
     original = MapElites(**PARAMS)
     original.setup(task, np.random.SeedSequence(3))
     driver = Driver(original, task)
     driver.step()
     driver.step()
+    return original, driver
+
+
+def test_the_state_is_a_snapshot() -> None:
+    task = sphere()
+    original, driver = two_batches_in(task)
     state = original.state_dict()
     copy = restored(task, state)
     saved = (state["emitter"]["curiosity"].copy(), state["archive"]["fields"]["objective"].copy())
@@ -232,11 +238,7 @@ def replaced(state: dict[str, Any], value: Any, *path: str) -> dict[str, Any]:
 ])
 def test_a_malformed_state_is_a_state_error_naming_the_entry(change: Any, named: str) -> None:
     task = sphere()
-    original = MapElites(**PARAMS)
-    original.setup(task, np.random.SeedSequence(3))
-    driver = Driver(original, task)
-    driver.step()
-    driver.step()
+    original, _ = two_batches_in(task)
     fresh = MapElites(**PARAMS)
     fresh.setup(task, np.random.SeedSequence(3))
     with pytest.raises(StateError, match=named):
