@@ -117,6 +117,13 @@ def _ancestry(s: Sizes) -> list[Measurement]:
         s["evaluations"], s["dof"], s["resolution"], s["seed"], s["repeats"], s["strategy"]))
 
 
+def _store(s: Sizes) -> list[Measurement]:
+    from benchmarks.lineage_scale import lineage_scale_figures, lineage_scale_measurements
+
+    return lineage_scale_measurements(lineage_scale_figures(
+        s["individuals"], s["cells"], s["seed"]))
+
+
 #: The parts, in the order they run.
 PARTS: dict[str, Part] = {part.name: part for part in (
     Part("robot", "robot evaluation cost per robot size and terrain", _robot,
@@ -146,6 +153,10 @@ PARTS: dict[str, Part] = {part.name: part for part in (
          {"evaluations": 100_000, "dof": 8, "resolution": 50, "seed": 1, "repeats": 3,
           "strategy": "map-elites"},
          {"evaluations": 20_000, "repeats": 1}),
+    Part("store", "the lineage store at the paper's scale: a synthetic store of robot "
+         "individuals, its size, writing cost and queries", _store,
+         {"individuals": 1_000_000, "cells": 1000, "seed": 1},
+         {"individuals": 20_000, "cells": 200}),
 )}
 
 def parse_parts(text: str) -> list[str]:

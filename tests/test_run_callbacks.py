@@ -37,7 +37,7 @@ class Order(qdmod.Callback):
 
     def on_batch(self, optimizer, batch, metrics) -> None:
         checkpoint = read_checkpoint(optimizer.run_dir)
-        self.seen.append((optimizer.batches, optimizer.lineage_store._batch_count(),
+        self.seen.append((optimizer.batches, optimizer.lineage_store.batches,
                           checkpoint["batches"]))
 
 

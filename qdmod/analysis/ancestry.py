@@ -57,23 +57,40 @@ class Genealogy:
 
     def __init__(self, individuals: pd.DataFrame, space: DescriptorSpace) -> None:
         frame = individuals.sort_values("id")
+        self._set(frame["id"].to_numpy(np.int64),
+                  np.stack([frame["parent_0"].to_numpy(np.int64),
+                            frame["parent_1"].to_numpy(np.int64)], axis=1),
+                  frame["fitness"].to_numpy(np.float64),
+                  frame[list(space.names)].to_numpy(np.float64), space)
+
+    def _set(self, ids: np.ndarray, parent_ids: np.ndarray, fitness: np.ndarray,
+             descriptors: np.ndarray, space: DescriptorSpace) -> None:
+        """Fills the arrays from columns sorted by id."""
         self.space = space
-        self.ids = frame["id"].to_numpy(np.int64)
-        self._row = {int(i): r for r, i in enumerate(self.ids)}
-        self.parents = np.stack(
-            [self._rows(frame["parent_0"].to_numpy(np.int64)),
-             self._rows(frame["parent_1"].to_numpy(np.int64))], axis=1
-        )
-        self.fitness = frame["fitness"].to_numpy(np.float64)
-        self.cells = cell_index(frame[list(space.names)].to_numpy(np.float64), space)
+        self.ids = ids
+        self._row = {int(i): r for r, i in enumerate(self.ids.tolist())}
+        self.parents = np.stack([self._rows(parent_ids[:, 0]), self._rows(parent_ids[:, 1])],
+                                axis=1)
+        self.fitness = fitness
+        self.cells = cell_index(descriptors, space)
         flat = (np.ones(space.cells, dtype=bool) if space.reachable is None
                 else np.asarray(space.reachable, dtype=bool).ravel())
+        self._reachable_cells = flat
         self.reachable = np.where(self.cells >= 0, flat[np.maximum(self.cells, 0)], False)
 
     @classmethod
     def from_store(cls, store: LineageStore, space: DescriptorSpace) -> Genealogy:
-        """Loads every individual of ``store``."""
-        return cls(store.individuals(), space)
+        """Loads every individual of ``store`` (its batches checked as they are read).
+
+        From the store's arrays (:meth:`LineageStore.columns`), without a DataFrame.
+        """
+        columns = store.columns()
+        names = list(store.descriptor_names)
+        wanted = [names.index(name) for name in space.names]
+        genealogy = cls.__new__(cls)
+        genealogy._set(columns.ids, columns.parents, columns.fitness,
+                       columns.descriptors[:, wanted], space)
+        return genealogy
 
     def _rows(self, ids: np.ndarray) -> np.ndarray:
         """Row of each id; -1 for no parent or an unrecorded one."""
@@ -99,8 +116,61 @@ class Genealogy:
         Entry ``(i, r)`` is 1 when row ``r`` is an ancestor of member ``i`` (itself
         excluded).
 
-        All members are walked back together, one generation per sparse product, so
-        the cost grows with the total size of the ancestries, not with Python loops.
+        First the union of the members' ancestries is found, one generation of all
+        members at a time. Then, since a parent is always recorded before its child
+        (a smaller id, so an earlier row), one pass over that union from the newest
+        individual back gives each ancestor the set of members it is an ancestor of,
+        as a bit set: the set of a child, and the child itself if it is a member,
+        passes to its parents. The cost grows with the size of the union and the
+        number of (member, ancestor) pairs, not with the depth of the ancestries.
+        """
+        n = len(self.ids)
+        start = np.array([self._row[int(i)] for i in member_ids], dtype=np.int64)
+        if np.any(self.parents >= np.arange(n)[:, None]):  # not recorded parent-first
+            return self._ancestor_matrix_by_generations(start)
+        reached = np.zeros(n, dtype=bool)
+        reached[start] = True
+        frontier = np.unique(start)
+        while len(frontier):
+            parents = self.parents[frontier].ravel()
+            parents = np.unique(parents[parents >= 0])
+            frontier = parents[~reached[parents]]
+            reached[frontier] = True
+        nodes = np.flatnonzero(reached)  # parents before children
+        position = np.full(n, -1, dtype=np.int64)
+        position[nodes] = np.arange(len(nodes))
+        own = [0] * len(nodes)  # bit i: member i is this node
+        for bit, row in enumerate(start.tolist()):
+            own[position[row]] |= 1 << bit
+        parent_positions = np.where(self.parents[nodes] >= 0,
+                                    position[np.maximum(self.parents[nodes], 0)], -1).tolist()
+        below = [0] * len(nodes)  # bit i: this node is an ancestor of member i
+        for k in range(len(nodes) - 1, -1, -1):
+            passed = below[k] | own[k]
+            if passed:
+                first, second = parent_positions[k]
+                if first >= 0:
+                    below[first] |= passed
+                if second >= 0 and second != first:
+                    below[second] |= passed
+        members, columns = [], []
+        width = (len(start) + 7) // 8
+        for chunk in range(0, len(nodes), 8192):
+            sets = below[chunk:chunk + 8192]
+            packed = np.frombuffer(b"".join(b.to_bytes(width, "little") for b in sets),
+                                   dtype=np.uint8).reshape(len(sets), width)
+            node, member = np.nonzero(np.unpackbits(packed, axis=1, bitorder="little"))
+            members.append(member)
+            columns.append(nodes[chunk + node])
+        member = np.concatenate(members) if members else np.empty(0, np.int64)
+        column = np.concatenate(columns) if columns else np.empty(0, np.int64)
+        return sparse.csr_matrix((np.ones(len(member), dtype=np.int8), (member, column)),
+                                 shape=(len(start), n))
+
+    def _ancestor_matrix_by_generations(self, start: np.ndarray) -> sparse.csr_matrix:
+        """:meth:`ancestor_matrix` by sparse products, one generation per product.
+
+        For a genealogy whose rows are not parent-first (hand-built ones).
         """
         n = len(self.ids)
         child, slot = np.nonzero(self.parents >= 0)
@@ -108,7 +178,6 @@ class Genealogy:
             (np.ones(len(child), dtype=np.int8), (child, self.parents[child, slot])),
             shape=(n, n),
         )
-        start = [self._row[int(i)] for i in member_ids]
         frontier = sparse.csr_matrix(
             (np.ones(len(start), dtype=np.int8), (np.arange(len(start)), start)),
             shape=(len(start), n),
@@ -131,22 +200,18 @@ class Genealogy:
         counts = np.bincount(member, minlength=len(member_ids))
         cells, fitness = self.cells[row], self.fitness[row]
         keep = (cells >= 0) & np.isfinite(fitness)
-        best = (
-            pd.DataFrame({"member": member[keep], "cell": cells[keep], "fitness": fitness[keep],
-                          "reachable": self.reachable[row][keep]})
-            .groupby(["member", "cell"]).agg(fitness=("fitness", "max"),
-                                            reachable=("reachable", "first"))
-        )
-        projected = best["fitness"].groupby(level="member")
-        everyone = range(len(member_ids))
-        n_cells = projected.size().reindex(everyone, fill_value=0).to_numpy()
-        n_reachable = (best["reachable"].groupby(level="member").sum()
-                       .reindex(everyone, fill_value=0).to_numpy())
-        qd = (
-            projected.apply(lambda best: (best - self.space.qd_offset).sum())
-            .reindex(range(len(member_ids)), fill_value=0.0)
-            .to_numpy(np.float64)
-        )
+        # Each member's ancestor repertoire: the best fitness per (member, cell).
+        key = member[keep].astype(np.int64) * self.space.cells + cells[keep]
+        order = np.argsort(key, kind="stable")
+        key, fitness = key[order], fitness[keep][order]
+        starts = np.flatnonzero(np.r_[True, key[1:] != key[:-1]]) if len(key) else key
+        best = np.maximum.reduceat(fitness, starts) if len(key) else fitness
+        owner, cell = np.divmod(key[starts], self.space.cells)
+        everyone = len(member_ids)
+        n_cells = np.bincount(owner, minlength=everyone)
+        n_reachable = np.bincount(owner, weights=self._reachable_cells[cell],
+                                  minlength=everyone).astype(np.int64)
+        qd = np.bincount(owner, weights=best - self.space.qd_offset, minlength=everyone)
         return pd.DataFrame({
             "id": member_ids,
             "num_ancestors": counts,

@@ -65,6 +65,10 @@ class LineageRecorder(Callback):
         of batch checksums), by which resume knows the store is the one this state
         describes.
         """
+        if self.store is not None:  # every batch told so far is in the file
+            self.store.flush()
+            batches = self.store.batches
+            self._checksum = self.store.batch_checksum(batches - 1) if batches else None
         path = self.path
         if path is not None and run_dir is not None:
             try:
@@ -114,9 +118,11 @@ class LineageRecorder(Callback):
                     f"{batches} batches in it: it was deleted or replaced after the run wrote "
                     "it; restore it from a copy, or re-run the run")
             return recorder
+        # Checked read-only first: a store that is refused is left as it was, byte for byte.
+        with LineageStore(recorder.path, readonly=True) as probe:
+            recorder._check_store(probe, batches, state.get("checksum"))
         store = LineageStore(recorder.path)
         try:
-            recorder._check_store(store, batches, state.get("checksum"))
             store.truncate(batches)
         except BaseException:
             store.close()
@@ -140,8 +146,7 @@ class LineageRecorder(Callback):
                 f"{batches}: it was deleted, replaced or truncated after the run wrote it; "
                 "restore it from a copy, or re-run the run")
         store.verify(batches)
-        if checksum is not None and batches and store.batch_checksum(batches - 1) not in (
-                checksum, None):
+        if checksum is not None and batches and not store.knows_checksum(batches - 1, checksum):
             raise LineageError(
                 f"lineage store {store.path} is not the one the checkpoint was written with "
                 f"(its batch {batches - 1} differs): it was replaced after the run wrote it; "
@@ -222,7 +227,7 @@ class LineageRecorder(Callback):
         if self.genomes:
             serialise = optimizer.task.representation.serialize
             genomes = [serialise(g) for g in batch.genomes]
-        self._checksum = self.store.write_batch(
+        self.store.write_batch(
             batch,
             batch_index=int(metrics["batch"]),
             evaluation=int(metrics["evaluations"]),
@@ -237,12 +242,25 @@ class LineageRecorder(Callback):
         """Whether the store is in a temporary directory (removed by :meth:`close`)."""
         return self._temporary is not None
 
-    def close(self) -> None:
-        """Closes the store; removes it if it was in a temporary directory."""
+    def flush(self) -> None:
+        """Waits until every batch told so far is written to the store."""
         if self.store is not None:
-            self.store.close()
-        if self._temporary is not None:
-            shutil.rmtree(self._temporary, ignore_errors=True)
+            self.store.flush()
+
+    def close(self) -> None:
+        """Writes the queued batches and closes the store; removes a temporary one.
+
+        Raises
+        ------
+        qdmod.lineage.LineageError
+            If a queued batch could not be written (the store is closed all the same).
+        """
+        try:
+            if self.store is not None:
+                self.store.close()
+        finally:
+            if self._temporary is not None:
+                shutil.rmtree(self._temporary, ignore_errors=True)
 
 
 def _refuse_existing(path: Path) -> None:

@@ -1,47 +1,32 @@
 """The lineage store: every individual of a run and its membership events, in SQLite.
 
-One file per run, in WAL mode, one transaction per batch: a run killed at any moment
-leaves a store that opens and holds every batch committed before the kill.
+One file per run (the tables: :mod:`qdmod.lineage.schema`): a row per individual and
+per membership event, written batch by batch, so that any SQL client can query a
+finished or a running run (``sqlite3 lineage.sqlite 'select count(*) from
+individuals'``). Genomes are stored zlib-compressed (:mod:`qdmod.lineage.genomes`).
 
-Every batch is stored with a checksum: the SHA-256 of its row as stored, chained to the
-checksum of the batch before it (:func:`row_checksum`), so a changed, removed or
-reordered batch breaks the chain from there on. Every read of the batches checks them,
-:meth:`LineageStore.verify` checks them all, and :meth:`qdmod.Optimizer.resume` checks the
-batches up to its checkpoint against the checksum the checkpoint recorded, so a store
-replaced by another run's is noticed too. The ``meta`` table is sealed the same way
-(``meta_sha256``). A store written before checksums (schema version 1) is read without
-the check; writing to it adds the column, and the batches written from then on have one.
+Writing. Each batch is one transaction, run on a thread of the store's own
+(:class:`~qdmod.lineage.writer.BackgroundWriter`) beside the optimiser; :meth:`flush`
+waits for it, and every read flushes first. A run killed at any moment leaves a store
+that opens and holds every batch committed before the kill. While a store is open for
+writing it is in WAL mode; :meth:`close` turns it back to a plain rollback-journal file,
+so that a reader of a finished run (opened with ``readonly=True``, or any SQLite client)
+leaves no ``-wal`` or ``-shm`` file behind.
 
-Writing a row per individual costs SQLite a few microseconds each, more than a cheap
-task's whole evaluation, so the run writes one row per *batch* (table ``batches``),
-its columns as packed arrays. For SQL, :meth:`LineageStore.materialize` unpacks them
-into one row per individual (``individuals``) and per membership event (``events``);
-queries that need SQL (:meth:`LineageStore.ancestry`) materialise on demand, and
-everything else reads the packed batches directly.
+Integrity. Every batch is stored with a checksum: the SHA-256 of its rows as stored,
+chained to the checksum of the batch before it
+(:meth:`~qdmod.lineage.batch_rows.BatchRows.checksum`), so a changed, removed or
+reordered row breaks the chain from its batch on. Reads of whole tables
+(:meth:`columns`, :meth:`individuals`, :meth:`events`) check every batch as they read
+it, :meth:`individual` checks the batch of the individual, :meth:`verify` checks all of
+them with their genomes, and :meth:`qdmod.Optimizer.resume` checks the batches up to its
+checkpoint against the checksum the checkpoint recorded. :meth:`ancestry` and
+:meth:`population_at` are SQL queries over the rows and check nothing. The ``meta``
+table is sealed the same way (``meta_sha256``).
 
-Tables
-------
-``meta(key TEXT PRIMARY KEY, value TEXT)``
-    JSON values: ``schema_version``, ``descriptor_names``, ``strategy``,
-    ``membership`` ("archive" or "population"), ``config`` (the run's configuration),
-    ``materialized_batches`` (how many batches ``individuals``/``events`` hold), and
-    ``meta_sha256``, the SHA-256 of all the others (:func:`meta_checksum`).
-``batches``
-    ``(batch, evaluation, size, ids, parents, births, fitness, descriptors, status,
-    operators, errors, genomes, entered, left, checksum)``: int64/float64 arrays as raw
-    little-endian bytes; status as int8 codes of :data:`STATUS_CODES`; operators as
-    JSON ``[vocabulary, hex of int64 codes]``; genomes as a JSON list; errors as a
-    JSON object {row: text}; ``entered``/``left`` the ids that entered / left the
-    population or archive at that batch; ``checksum`` that of :func:`row_checksum`
-    (NULL in batches written before schema version 2).
-``individuals`` (materialised)
-    ``id``, ``parent_0``, ``parent_1`` (NULL for none), ``operator``, ``birth``,
-    ``batch``, ``fitness`` (NULL when failed), ``descriptor_0`` ..., ``status``,
-    ``error``, ``genome`` (NULL when genomes are not stored).
-``events`` (materialised)
-    ``(evaluation, batch, id, event)``: "inserted" into / "replaced" in an archive,
-    "survived" into / "removed" from a population, once ``evaluation`` evaluations
-    were done.
+Older stores. A store of schema 1 or 2 (a row per batch, its columns packed) is
+migrated when opened: in place when opened for writing, in memory when read-only
+(:mod:`qdmod.lineage.legacy`).
 """
 
 from __future__ import annotations
@@ -50,7 +35,10 @@ import contextlib
 import hashlib
 import json
 import sqlite3
-from collections.abc import Iterator, Sequence
+import threading
+import weakref
+from collections import deque
+from collections.abc import Generator, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -61,22 +49,24 @@ import pandas as pd
 from qdmod.checks import check_int
 from qdmod.errors import QdmodError, one_line
 from qdmod.individuals import NO_PARENT, Individuals
+from qdmod.lineage.batch_rows import BatchRows
+from qdmod.lineage.genomes import genome_text
+from qdmod.lineage.legacy import _LegacyBatchError, migrate
+from qdmod.lineage.schema import (
+    EVENTS,
+    SCHEMA_VERSION,
+    create_meta,
+    create_tables,
+    descriptor_columns,
+)
+from qdmod.lineage.writer import BackgroundWriter
 
-#: 2 added the batch checksums and ``meta_sha256``; version 1 stores are read too.
-SCHEMA_VERSION = 2
 #: The ``meta`` key of the checksum over the other ``meta`` entries.
 META_CHECKSUM = "meta_sha256"
 #: What to do about a damaged store: the end of every such message.
 _ADVICE = "restore it from a copy, or re-run the run"
-#: Event names by membership kind: (entering, leaving).
-EVENTS = {"archive": ("inserted", "replaced"), "population": ("survived", "removed")}
-#: Status names by their int8 code in ``batches.status``.
-STATUS_CODES = ("ok", "failed", "unstable")
-_STATUS_INDEX = {name: code for code, name in enumerate(STATUS_CODES)}
-
-_BATCH_COLUMNS = ("batch", "evaluation", "size", "ids", "parents", "births", "fitness",
-                  "descriptors", "status", "operators", "errors", "genomes", "entered",
-                  "left")
+#: Rows read from SQLite at a time by the whole-table reads (bounds their memory).
+_CHUNK = 50_000
 
 
 class LineageError(QdmodError, RuntimeError):
@@ -86,46 +76,10 @@ class LineageError(QdmodError, RuntimeError):
     """
 
 
-def row_checksum(previous: str | None, row: Sequence[Any]) -> str:
-    """The checksum of a batch: SHA-256 of its stored row, chained to the batch before it.
-
-    Parameters
-    ----------
-    previous : str or None
-        The checksum of the batch before (None for the first batch, or one stored
-        without a checksum).
-    row : sequence
-        The batch's values as stored, in the order of the ``batches`` columns (without
-        ``checksum``): ints, bytes, str or None.
-
-    Returns
-    -------
-    str
-        64 hex digits.
-    """
-    digest = hashlib.sha256(b"qdmod.lineage.batch\0")
-    digest.update((previous or "").encode() + b"\0")
-    for value in row:
-        if value is None:
-            digest.update(b"N")
-            continue
-        if isinstance(value, bool | int):
-            kind, data = b"I", str(int(value)).encode()
-        elif isinstance(value, float):
-            kind, data = b"F", repr(value).encode()
-        elif isinstance(value, str):
-            kind, data = b"T", value.encode()
-        else:
-            kind, data = b"B", bytes(value)
-        digest.update(kind + len(data).to_bytes(8, "little") + data)
-    return digest.hexdigest()
-
-
 def meta_checksum(entries: dict[str, str]) -> str:
     """The SHA-256 of the ``meta`` entries (key -> stored text), but ``meta_sha256``."""
     body = {k: v for k, v in entries.items() if k != META_CHECKSUM}
     return hashlib.sha256(json.dumps(body, sort_keys=True).encode()).hexdigest()
-
 
 
 def _names(value: Any) -> list[str]:
@@ -135,17 +89,11 @@ def _names(value: Any) -> list[str]:
     return value
 
 
-def _pack(array: np.ndarray, dtype: type) -> bytes:
-    return np.ascontiguousarray(array, dtype=np.dtype(dtype).newbyteorder("<")).tobytes()
-
-
-def _unpack(blob: bytes, dtype: type) -> np.ndarray:
-    return np.frombuffer(blob, dtype=np.dtype(dtype).newbyteorder("<")).astype(dtype)
-
-
 @dataclass(frozen=True)
 class Columns:
     """Every recorded individual and event, as arrays (row ``i`` of each is one individual).
+
+    Individuals are in id order, events in the order they happened.
 
     Attributes
     ----------
@@ -156,7 +104,8 @@ class Columns:
     descriptors : numpy.ndarray
         ``(n, d)`` float64.
     status, operators, errors, genomes : numpy.ndarray
-        ``(n,)`` object.
+        ``(n,)`` object; ``genomes`` holds the genomes' texts when they were read
+        (``columns(genomes=True)``), else None.
     event_ids, event_evaluations, event_batches : numpy.ndarray
         int64, one entry per membership event.
     event_entered : numpy.ndarray
@@ -179,6 +128,14 @@ class Columns:
     event_entered: np.ndarray
 
 
+class _Damaged(Exception):
+    """A batch whose rows are not the rows it was written with (internal)."""
+
+    def __init__(self, batch: int, problem: str) -> None:
+        super().__init__(problem)
+        self.batch, self.problem = batch, problem
+
+
 class LineageStore:
     """An SQLite lineage file, for writing during a run and for queries afterwards.
 
@@ -189,7 +146,7 @@ class LineageStore:
     descriptor_names : sequence of str, optional
         Required when creating a new store.
     readonly : bool
-        Open an existing store for queries only (no materialisation either).
+        Open an existing store for queries only.
     """
 
     def __init__(
@@ -201,30 +158,25 @@ class LineageStore:
         self.path = Path(path)
         self._readonly = readonly
         self._closed = False
-        self._cache: tuple[int, Columns] | None = None
+        self._cache: tuple[tuple[Any, ...], Columns] | None = None
         self._membership: str | None = None
+        self._writer: BackgroundWriter | None = None
+        self._lock = threading.RLock()
         exists = self.path.exists() and self.path.stat().st_size > 0
         if readonly and not exists:
             raise LineageError(f"no lineage store at {self.path}")
-        self._checksums = True  # whether ``batches`` has a checksum column
         try:
-            self._db = self._connect()
             if exists:
-                meta = self._read_meta()
-                names = meta.get("descriptor_names")
-                if names is None:
-                    raise LineageError(f"{self.path} is not a qdmod lineage store")
-                self.descriptor_names = _names(json.loads(names))
-                self._membership = json.loads(meta.get("membership", "null"))
-                self._checksums = "checksum" in {
-                    row[1] for row in self._db.execute("PRAGMA table_info(batches)")}
-                if not self._checksums and not readonly:
-                    self._add_checksums()
+                self._db = self._open_existing()
             else:
                 if descriptor_names is None:
                     raise ValueError("descriptor_names are needed to create a lineage store")
                 self.descriptor_names = list(descriptor_names)
-                self._create()
+                self._db = self._connect()
+                with self._transaction():
+                    create_meta(self._db, self.descriptor_names)
+                    create_tables(self._db, len(self.descriptor_names))
+                    self._seal_meta()
         except sqlite3.DatabaseError as exc:
             self._close_quietly()
             hint = " (is the disk full or the directory read-only?)" \
@@ -240,7 +192,58 @@ class LineageStore:
         except LineageError:
             self._close_quietly()
             raise
-        self._descriptor_columns = [f"descriptor_{j}" for j in range(len(self.descriptor_names))]
+        self._descriptor_columns = descriptor_columns(len(self.descriptor_names))
+
+    # -- connections -------------------------------------------------------------------
+
+    def _connect(self) -> sqlite3.Connection:
+        """A connection in autocommit mode (transactions are explicit)."""
+        if self._readonly:
+            # A WAL-mode file that no one has open (no -wal file: a closed store of an
+            # older qdmod, or one a reader holds open while it closed) is opened as
+            # immutable, since a plain read-only connection would create -wal and -shm.
+            idle_wal = _wal_mode(self.path) and not Path(f"{self.path}-wal").exists()
+            uri = f"{self.path.resolve().as_uri()}?mode=ro{'&immutable=1' if idle_wal else ''}"
+            return sqlite3.connect(uri, uri=True, isolation_level=None,
+                                   check_same_thread=False)
+        db = sqlite3.connect(self.path, isolation_level=None, check_same_thread=False)
+        db.execute("PRAGMA journal_mode=WAL")
+        db.execute("PRAGMA synchronous=NORMAL")
+        return db
+
+    def _open_existing(self) -> sqlite3.Connection:
+        """Connects to the existing file, reads its meta and migrates an old schema."""
+        db = self._db = self._connect()
+        meta = self._read_meta()
+        names = meta.get("descriptor_names")
+        if names is None:
+            raise LineageError(f"{self.path} is not a qdmod lineage store")
+        self.descriptor_names = _names(json.loads(names))
+        self._membership = json.loads(meta.get("membership", "null"))
+        version = json.loads(meta.get("schema_version", "1"))
+        if not isinstance(version, int) or version > SCHEMA_VERSION:
+            raise LineageError(f"{self.path} has lineage schema version {version!r}; this "
+                               f"qdmod reads versions up to {SCHEMA_VERSION}: upgrade qdmod")
+        if version < SCHEMA_VERSION:
+            if self._readonly:  # read a migrated copy, leave the file as it is
+                memory = sqlite3.connect(":memory:", isolation_level=None,
+                                         check_same_thread=False)
+                db.backup(memory)
+                db.close()
+                db = self._db = memory
+            self._migrate()
+        return db
+
+    def _migrate(self) -> None:
+        """Rewrites a store of schema 1 or 2 as schema 3 (in the current connection)."""
+        try:
+            migrate(self._db, self.descriptor_names, self._membership or "archive")
+        except _LegacyBatchError as exc:
+            raise LineageError(f"batch {exc.batch} of lineage store {self.path} {exc.problem}"
+                               f": the file was changed after the run wrote it; "
+                               f"{_ADVICE}") from None
+        self._seal_meta()
+        self._db.execute("COMMIT")
 
     def _close_quietly(self) -> None:
         """Closes the connection of a store that failed to open (if it got one)."""
@@ -250,20 +253,34 @@ class LineageStore:
                 db.close()
         self._closed = True
 
-    def _add_checksums(self) -> None:
-        """Adds the checksum column to a store of schema version 1 opened for writing."""
-        with self._db:
-            self._db.execute("ALTER TABLE batches ADD COLUMN checksum TEXT")
-            self._db.execute("INSERT OR REPLACE INTO meta VALUES ('schema_version', ?)",
-                             (json.dumps(SCHEMA_VERSION),))
-            self._seal_meta()
-        self._checksums = True
+    @property
+    def _conn(self) -> sqlite3.Connection:
+        if self._closed:  # queries after close() reopen the file
+            self._closed = False
+            self._db = self._open_existing()
+        return self._db
 
     @contextlib.contextmanager
-    def _reading(self) -> Iterator[None]:
-        """Turns SQLite's errors while reading into a LineageError naming the file."""
+    def _transaction(self) -> Iterator[sqlite3.Connection]:
+        """One transaction on the store's connection: committed, or rolled back."""
+        with self._lock:
+            db = self._conn
+            db.execute("BEGIN IMMEDIATE")
+            try:
+                yield db
+            except BaseException:
+                with contextlib.suppress(sqlite3.Error):
+                    db.execute("ROLLBACK")
+                raise
+            db.execute("COMMIT")
+
+    @contextlib.contextmanager
+    def _reading(self) -> Iterator[sqlite3.Connection]:
+        """The connection, once every queued batch is written; SQLite's errors named."""
+        self.flush()
         try:
-            yield
+            with self._lock:
+                yield self._conn
         except sqlite3.DatabaseError as exc:
             raise LineageError(f"lineage store {self.path} cannot be read: {one_line(exc)}; "
                                f"{_ADVICE}") from None
@@ -278,51 +295,7 @@ class LineageStore:
                 f"could not {what} lineage store {self.path}: {one_line(exc)} (is the disk "
                 "full or the directory read-only?); it is left as it was") from None
 
-    def _connect(self) -> sqlite3.Connection:
-        if self._readonly:
-            return sqlite3.connect(f"file:{self.path.resolve()}?mode=ro", uri=True)
-        db = sqlite3.connect(self.path)
-        db.execute("PRAGMA journal_mode=WAL")
-        db.execute("PRAGMA synchronous=NORMAL")
-        return db
-
-    @property
-    def _conn(self) -> sqlite3.Connection:
-        if self._closed:  # queries after close() reopen the file
-            self._closed = False
-            self._db = self._connect()
-        return self._db
-
-    # -- schema --------------------------------------------------------------------
-
-    def _create(self) -> None:
-        d_cols = "".join(f", descriptor_{j} REAL" for j in range(len(self.descriptor_names)))
-        with self._db:
-            self._db.executescript(
-                f"""
-                CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT);
-                CREATE TABLE batches (
-                    batch INTEGER PRIMARY KEY, evaluation INTEGER, size INTEGER,
-                    ids BLOB, parents BLOB, births BLOB, fitness BLOB, descriptors BLOB,
-                    status BLOB, operators TEXT, errors TEXT, genomes TEXT,
-                    entered BLOB, left BLOB, checksum TEXT);
-                CREATE TABLE individuals (
-                    id INTEGER PRIMARY KEY, parent_0 INTEGER, parent_1 INTEGER,
-                    operator TEXT, birth INTEGER, batch INTEGER, fitness REAL{d_cols},
-                    status TEXT, error TEXT, genome TEXT);
-                CREATE TABLE events (
-                    evaluation INTEGER, batch INTEGER, id INTEGER, event TEXT);
-                CREATE INDEX individuals_by_parent_0 ON individuals (parent_0);
-                CREATE INDEX events_by_id ON events (id);
-                """
-            )
-            self._db.executemany(
-                "INSERT INTO meta VALUES (?, ?)",
-                [("schema_version", json.dumps(SCHEMA_VERSION)),
-                 ("descriptor_names", json.dumps(self.descriptor_names)),
-                 ("materialized_batches", "0")],
-            )
-            self._seal_meta()
+    # -- meta ----------------------------------------------------------------------------
 
     def _seal_meta(self) -> None:
         """Stores the checksum of the ``meta`` table (inside the caller's transaction)."""
@@ -332,7 +305,7 @@ class LineageStore:
 
     def _read_meta(self) -> dict[str, str]:
         try:
-            entries = dict(self._conn.execute("SELECT key, value FROM meta").fetchall())
+            entries = dict(self._db.execute("SELECT key, value FROM meta").fetchall())
         except sqlite3.DatabaseError as exc:
             raise LineageError(f"{self.path} is not a readable qdmod lineage store: "
                                f"{one_line(exc)}") from None
@@ -346,25 +319,26 @@ class LineageStore:
     @property
     def meta(self) -> dict[str, Any]:
         """The ``meta`` table, JSON values decoded."""
-        return {key: json.loads(value) for key, value in self._read_meta().items()}
+        with self._reading():
+            entries = self._read_meta()
+        return {key: json.loads(value) for key, value in entries.items()}
 
     def set_meta(self, **values: Any) -> None:
         """Stores JSON-serialisable values in the ``meta`` table."""
         self._check_writable()
         if META_CHECKSUM in values:
             raise ValueError(f"{META_CHECKSUM!r} is the store's own meta entry")
-        with self._writing("write to"), self._conn:
-            self._db.executemany(
-                "INSERT OR REPLACE INTO meta VALUES (?, ?)",
-                [(k, json.dumps(v, default=str)) for k, v in values.items()],
-            )
+        self.flush()
+        with self._writing("write to"), self._transaction() as db:
+            db.executemany("INSERT OR REPLACE INTO meta VALUES (?, ?)",
+                           [(k, json.dumps(v, default=str)) for k, v in values.items()])
             self._seal_meta()
 
     def _check_writable(self) -> None:
         if self._readonly:
             raise LineageError(f"lineage store {self.path} is not open for writing")
 
-    # -- writing -------------------------------------------------------------------
+    # -- writing -------------------------------------------------------------------------
 
     def write_batch(
         self,
@@ -375,8 +349,12 @@ class LineageStore:
         left: np.ndarray,
         membership: str = "archive",
         genomes: Sequence[str] | None = None,
-    ) -> str:
-        """Records an evaluated batch and the membership changes it caused, atomically.
+    ) -> None:
+        """Queues an evaluated batch and the membership changes it caused for writing.
+
+        The batch is written on the store's writer thread, in one transaction; every
+        read, :meth:`flush` and :meth:`close` wait for it. The arrays are copied, so the
+        caller may reuse them.
 
         Parameters
         ----------
@@ -392,146 +370,134 @@ class LineageStore:
         genomes : sequence of str, optional
             One serialised genome per row; None stores no genomes.
 
-        Returns
-        -------
-        str
-            The batch's checksum (:func:`row_checksum`).
+        Raises
+        ------
+        LineageError
+            If an earlier batch could not be written (a full disk): nothing is written
+            after it.
         """
         self._check_writable()
         if membership not in EVENTS:
             raise ValueError(f"membership must be one of {sorted(EVENTS)}, got {membership!r}")
-        # an evaluated batch has every column
-        assert batch.ids is not None and batch.births is not None
-        assert batch.fitness is not None and batch.descriptors is not None
-        assert batch.status is not None and batch.errors is not None
-        errors = {
-            str(i): str(batch.errors[i])
-            for i in np.flatnonzero(batch.status != "ok").tolist()
-            if batch.errors[i] is not None
-        }
-        codes, vocabulary = pd.factorize(batch.operators)
-        status = np.zeros(len(batch), dtype=np.int8)
-        for name, code in _STATUS_INDEX.items():
-            status[batch.status == name] = code
-        row = (
-            int(batch_index), int(evaluation), len(batch),
-            _pack(batch.ids, np.int64), _pack(batch.parents, np.int64),
-            _pack(batch.births, np.int64), _pack(batch.fitness, np.float64),
-            _pack(batch.descriptors, np.float64), status.tobytes(),
-            json.dumps([list(vocabulary), _pack(codes, np.int64).hex()]), json.dumps(errors),
-            None if genomes is None else json.dumps(list(genomes)),
-            _pack(entered, np.int64), _pack(left, np.int64),
+        copied = Individuals(
+            genomes=np.zeros((len(batch), 0)), parents=np.array(batch.parents),
+            operators=np.array(batch.operators, dtype=object), ids=np.array(batch.ids),
+            births=np.array(batch.births), fitness=np.array(batch.fitness),
+            descriptors=np.array(batch.descriptors), status=np.array(batch.status),
+            errors=np.array(batch.errors, dtype=object),
         )
+        texts = None if genomes is None else list(genomes)
+        entered, left = np.array(entered, dtype=np.int64), np.array(left, dtype=np.int64)
+        self._cache = None
+        if self._writer is None:
+            self._writer = BackgroundWriter(f"qdmod lineage writer {self.path.name}")
+            # A store never closed still writes its queued batches when it is
+            # collected or the interpreter exits, and stops its thread.
+            weakref.finalize(self, self._writer.stop)
+
+        def job() -> None:
+            rows = BatchRows.from_batch(copied, batch_index, evaluation, entered, left, texts)
+            self._insert(rows, membership)
+
+        self._writer.submit(job)
+
+    def _insert(self, rows: BatchRows, membership: str) -> None:
+        """Writes one batch's rows, events and checksum in one transaction."""
         try:
-            with self._conn:
+            with self._transaction() as db:
                 if membership != self._membership:
-                    self._db.execute("INSERT OR REPLACE INTO meta VALUES ('membership', ?)",
-                                     (json.dumps(membership),))
+                    db.execute("INSERT OR REPLACE INTO meta VALUES ('membership', ?)",
+                               (json.dumps(membership),))
                     self._seal_meta()
                     self._membership = membership
-                before = self._db.execute("SELECT checksum FROM batches WHERE batch = ?",
-                                          (int(batch_index) - 1,)).fetchone()
-                checksum = row_checksum(None if before is None else before[0], row)
-                self._db.execute(
-                    f"INSERT INTO batches ({', '.join(_BATCH_COLUMNS)}, checksum) "
-                    f"VALUES ({', '.join('?' * (len(_BATCH_COLUMNS) + 1))})",
-                    (*row, checksum),
-                )
+                before = db.execute("SELECT checksum FROM batches WHERE batch = ?",
+                                    (rows.batch - 1,)).fetchone()
+                genomes_sha256 = rows.genomes_sha256()
+                checksum = rows.checksum(None if before is None else before[0], genomes_sha256)
+                rows.insert(db)
+                db.executemany("INSERT INTO genomes VALUES (?, ?)", rows.genome_rows())
+                events = rows.insert_events(db, membership)
+                db.execute("INSERT INTO batches (batch, evaluation, size, events, first_id, "
+                           "last_id, genomes_sha256, checksum) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+                           (rows.batch, rows.evaluation, len(rows), events,
+                            int(rows.ids[0]) if len(rows) else None,
+                            int(rows.ids[-1]) if len(rows) else None, genomes_sha256,
+                            checksum))
         except sqlite3.Error as exc:  # disk full, read-only or vanished file ...
             self._membership = None  # re-read: the transaction was rolled back
             raise LineageError(
-                f"could not write batch {batch_index} to lineage store {self.path}: "
+                f"could not write batch {rows.batch} to lineage store {self.path}: "
                 f"{one_line(exc)} (is the disk full or the directory read-only?); the "
-                "batches before it are intact") from exc
-        return checksum
+                "batches before it are intact") from None
 
-    def materialize(self) -> int:
-        """Unpacks every batch not yet unpacked into ``individuals`` and ``events``.
+    def flush(self) -> None:
+        """Waits until every queued batch is written.
 
-        Idempotent and incremental (a resumed run's new batches are added); one
-        transaction. Returns the number of individuals added.
+        Raises
+        ------
+        LineageError
+            If a batch could not be written (a full disk); the batches before it are
+            in the file.
         """
-        self._check_writable()
-        done = int(json.loads(self._read_meta()["materialized_batches"]))
-        total = self._batch_count()
-        if done >= total:
-            return 0
-        columns = self._columns(first_batch=done)
-        enter, leave = EVENTS[self.meta.get("membership", "archive")]
-        rows = [
-            (i, None if p0 == NO_PARENT else p0, None if p1 == NO_PARENT else p1, op, b, bt,
-             None if f != f else f, *(None if v != v else v for v in d), s, e, g)
-            for i, (p0, p1), op, b, bt, f, d, s, e, g in zip(
-                columns.ids.tolist(), columns.parents.tolist(), columns.operators.tolist(),
-                columns.births.tolist(), columns.batches.tolist(), columns.fitness.tolist(),
-                columns.descriptors.tolist(), columns.status.tolist(),
-                columns.errors.tolist(), columns.genomes.tolist(), strict=True,
-            )
-        ]
-        events = [
-            (ev, bt, i, enter if entered else leave)
-            for ev, bt, i, entered in zip(
-                columns.event_evaluations.tolist(), columns.event_batches.tolist(),
-                columns.event_ids.tolist(), columns.event_entered.tolist(), strict=True,
-            )
-        ]
-        names = ["id", "parent_0", "parent_1", "operator", "birth", "batch", "fitness",
-                 *self._descriptor_columns, "status", "error", "genome"]
-        with self._writing("materialise"), self._conn:
-            self._db.executemany(
-                f"INSERT INTO individuals ({', '.join(names)}) "
-                f"VALUES ({', '.join('?' * len(names))})",
-                rows,
-            )
-            self._db.executemany("INSERT INTO events VALUES (?, ?, ?, ?)", events)
-            self._db.execute("UPDATE meta SET value = ? WHERE key = 'materialized_batches'",
-                             (json.dumps(total),))
-            self._seal_meta()
-        return len(rows)
+        if self._writer is not None:
+            self._writer.flush()
 
     def truncate(self, batches: int) -> int:
         """Forgets every batch from index ``batches`` on (a resumed run rewrites them).
 
-        Returns the number of batches removed. Materialised rows of those batches are
-        removed too, in the same transaction.
+        Returns the number of batches removed, with their individuals and events, in
+        one transaction.
         """
         batches = check_int("batches", batches, 0)
         self._check_writable()
-        done = int(json.loads(self._read_meta()["materialized_batches"]))
-        with self._writing("drop the batches after the checkpoint from"), self._conn:
-            removed = self._db.execute("DELETE FROM batches WHERE batch >= ?",
-                                       (int(batches),)).rowcount
-            self._db.execute("DELETE FROM individuals WHERE batch >= ?", (int(batches),))
-            self._db.execute("DELETE FROM events WHERE batch >= ?", (int(batches),))
-            self._db.execute("UPDATE meta SET value = ? WHERE key = 'materialized_batches'",
-                             (json.dumps(min(done, int(batches))),))
-            self._seal_meta()
+        self.flush()
+        with self._writing("drop the batches after the checkpoint from"), \
+                self._transaction() as db:
+            removed = db.execute("DELETE FROM batches WHERE batch >= ?", (batches,)).rowcount
+            db.execute("DELETE FROM genomes WHERE id IN (SELECT id FROM individuals WHERE "
+                       "batch >= ?)", (batches,))
+            db.execute("DELETE FROM individuals WHERE batch >= ?", (batches,))
+            db.execute("DELETE FROM events WHERE batch >= ?", (batches,))
         self._cache = None
-        return removed
+        return int(removed)
 
     def copy_to(self, path: str | Path) -> None:
         """A consistent copy of the store at ``path`` (SQLite's online backup).
 
-        Works on an open or a closed store: it reads the file through a new connection.
+        The copy is a plain rollback-journal file, as a closed store is.
         """
-        source = sqlite3.connect(self.path)
-        target = sqlite3.connect(Path(path))
-        try:
-            with target:
-                source.backup(target)
-        finally:
-            target.close()
-            source.close()
+        with self._reading() as db:
+            target = sqlite3.connect(Path(path))
+            try:
+                db.backup(target)
+                target.execute("PRAGMA journal_mode=DELETE")
+            finally:
+                target.close()
 
     def close(self) -> None:
-        """Closes the connection (checkpointing the WAL into the main file).
+        """Writes the queued batches and closes the file (a plain file again, no WAL).
 
         Queries (and writes, for a store opened writable) still work afterwards: they
         reopen the file.
+
+        Raises
+        ------
+        LineageError
+            If a queued batch could not be written; the file is closed all the same.
         """
-        if not self._closed:
-            self._db.close()
-        self._closed = True
+        if self._closed:
+            return
+        try:
+            if self._writer is not None:
+                self._writer.close()
+        finally:
+            self._writer = None
+            if not self._readonly:
+                with contextlib.suppress(sqlite3.Error):  # a reader has it open: stays WAL
+                    self._db.execute("PRAGMA journal_mode=DELETE")
+            with contextlib.suppress(sqlite3.Error):
+                self._db.close()
+            self._closed = True
 
     def __enter__(self) -> LineageStore:
         """The store, closed on leaving a ``with`` block."""
@@ -541,62 +507,108 @@ class LineageStore:
         """Closes the store (:meth:`close`) on leaving a ``with`` block."""
         self.close()
 
-    # -- reading -------------------------------------------------------------------
-
-    def _batch_count(self) -> int:
-        with self._reading():
-            return int(self._conn.execute("SELECT COUNT(*) FROM batches").fetchone()[0])
+    # -- reading: batches and checksums ---------------------------------------------------
 
     @property
     def batches(self) -> int:
         """The number of batches recorded."""
-        return self._batch_count()
+        with self._reading() as db:
+            return int(db.execute("SELECT COUNT(*) FROM batches").fetchone()[0])
 
     def batch_checksum(self, batch: int) -> str | None:
-        """The stored checksum of batch ``batch`` (None: no such batch, or none stored)."""
+        """The stored checksum of batch ``batch`` (None: no such batch)."""
         batch = check_int("batch", batch, 0)
-        if not self._checksums:
-            return None
-        with self._reading():
-            row = self._conn.execute("SELECT checksum FROM batches WHERE batch = ?",
-                                     (batch,)).fetchone()
+        with self._reading() as db:
+            row = db.execute("SELECT checksum FROM batches WHERE batch = ?",
+                             (batch,)).fetchone()
         return None if row is None else row[0]
 
-    def _checked_rows(self, first_batch: int = 0,
-                      batches: int | None = None) -> Iterator[tuple[Any, ...]]:
-        """The stored rows of the batches from ``first_batch`` on, each checked.
+    def knows_checksum(self, batch: int, checksum: str) -> bool:
+        """Whether ``checksum`` is batch ``batch``'s, now or before the store was migrated.
 
-        Stops before batch ``batches`` if given. A batch whose checksum does not match
-        (or that is missing from the sequence) is a :class:`LineageError` naming the
-        file and the batch; batches stored without a checksum are not checked.
+        A checkpoint written before its store was migrated from schema 2 recorded the
+        old checksum, which the migration keeps in ``batches.legacy_checksum``.
         """
-        checked = self._checksums
-        previous = self.batch_checksum(first_batch - 1) if first_batch > 0 else None
-        columns = ", ".join((*_BATCH_COLUMNS, "checksum")) if checked else \
-            ", ".join(_BATCH_COLUMNS)
-        expected = first_batch
-        upto = "" if batches is None else f" AND batch < {int(batches)}"
-        with self._reading():
-            cursor = self._conn.execute(
-                f"SELECT {columns} FROM batches WHERE batch >= ?{upto} ORDER BY batch",
-                (first_batch,))
-            for stored in cursor:
-                row, checksum = (stored[:-1], stored[-1]) if checked else (stored, None)
-                if row[0] != expected:
-                    raise LineageError(
-                        f"batch {expected} of lineage store {self.path} is missing (the next "
-                        f"is {row[0]}): the file was changed after the run wrote it; "
-                        f"{_ADVICE}")
-                if checksum is not None and checksum != row_checksum(previous, row):
-                    raise LineageError(
-                        f"batch {expected} of lineage store {self.path} does not match its "
-                        f"checksum: the file was changed after the run wrote it; {_ADVICE}")
+        batch = check_int("batch", batch, 0)
+        with self._reading() as db:
+            row = db.execute("SELECT checksum, legacy_checksum FROM batches WHERE batch = ?",
+                             (batch,)).fetchone()
+        return row is not None and checksum in row
+
+    def _checked(self, genomes: bool = False, batches: int | None = None,
+                 first: int = 0) -> Generator[BatchRows, None, None]:
+        """The stored batches from ``first`` (before ``batches`` if given), each checked.
+
+        Raises
+        ------
+        LineageError
+            Naming the file and the first batch that is missing, or whose rows do not
+            match its checksum.
+        """
+        try:
+            yield from self._batches(genomes, batches, first)
+        except _Damaged as damage:
+            raise LineageError(f"batch {damage.batch} of lineage store {self.path} "
+                               f"{damage.problem}: the file was changed after the run wrote "
+                               f"it; {_ADVICE}") from None
+        except (ValueError, TypeError) as exc:
+            raise LineageError(f"lineage store {self.path} holds a malformed row "
+                               f"({one_line(exc)}); {_ADVICE}") from None
+
+    def _batches(self, genomes: bool, upto: int | None, first: int) -> Iterator[BatchRows]:
+        """:meth:`_checked`'s reading; raises :class:`_Damaged`."""
+        d = len(self.descriptor_names)
+        columns = ("i.id, IFNULL(i.parent_0, -1), IFNULL(i.parent_1, -1), i.birth, i.batch, "
+                   "i.fitness, " + "".join(f"i.{c}, " for c in self._descriptor_columns)
+                   + "i.status, i.operator, i.error" + (", g.genome" if genomes else ""))
+        join = " LEFT JOIN genomes g ON g.id = i.id" if genomes else ""
+        limit = "" if upto is None else f" AND batch < {int(upto)}"
+        with self._reading() as db:
+            start_id = db.execute("SELECT MIN(first_id) FROM batches WHERE batch >= ?",
+                                  (first,)).fetchone()[0]
+            previous = None
+            if first > 0:
+                row = db.execute("SELECT checksum FROM batches WHERE batch = ?",
+                                 (first - 1,)).fetchone()
+                previous = None if row is None else row[0]
+            people = db.execute(f"SELECT {columns} FROM individuals i{join} WHERE i.id >= ? "
+                                f"ORDER BY i.id", (start_id if start_id is not None else 0,))
+            events = db.cursor().execute(
+                "SELECT id, event FROM events WHERE batch >= ? ORDER BY rowid", (first,))
+            heads = db.cursor().execute(
+                "SELECT batch, evaluation, size, events, genomes_sha256, checksum FROM "
+                f"batches WHERE batch >= ?{limit} ORDER BY batch", (first,))
+            membership = self._membership or "archive"
+            enter = EVENTS[membership][0]
+            expected = first
+            vocabulary: dict[Any, Any] = {}
+            for b, evaluation, size, n_events, genomes_sha256, checksum in heads:
+                if b != expected:
+                    raise _Damaged(expected, f"is missing (the next is {b})")
+                rows = people.fetchmany(size) if size else []
+                changes = events.fetchmany(n_events) if n_events else []
+                batch = _batch_rows(b, evaluation, rows, changes, d, enter, genomes,
+                                    vocabulary)
+                if len(batch) != size or len(changes) != n_events \
+                        or (len(batch) and (batch_column(rows) != b)):
+                    raise _Damaged(b, "does not match its checksum")
+                if genomes:
+                    read = batch.genomes_sha256()
+                    if read != genomes_sha256:
+                        raise _Damaged(b, "does not match its checksum (its genomes)")
+                if batch.checksum(previous, genomes_sha256) != checksum:
+                    raise _Damaged(b, "does not match its checksum")
                 previous = checksum
                 expected += 1
-                yield row
+                yield batch
+            if upto is None and (people.fetchone() is not None
+                                 or events.fetchone() is not None):
+                raise _Damaged(expected, "is missing (rows of it are stored)")
 
     def verify(self, batches: int | None = None) -> int:
         """Checks the checksums of the stored batches (the first ``batches`` if given).
+
+        Reads every row, genomes included.
 
         Parameters
         ----------
@@ -616,76 +628,54 @@ class LineageStore:
         """
         if batches is not None:
             batches = check_int("batches", batches, 0)
-        count = sum(1 for _ in self._checked_rows(0, batches))
+        count = sum(1 for _ in self._checked(genomes=True, batches=batches))
         if batches is not None and count < batches:
             raise LineageError(f"lineage store {self.path} holds {count} batches, not the "
                                f"{batches} expected: batches were removed after the run "
                                f"wrote them; {_ADVICE}")
         return count
 
-    def _columns(self, first_batch: int = 0) -> Columns:
-        """All recorded batches from ``first_batch`` on, unpacked (cached for reads).
+    # -- reading: tables ------------------------------------------------------------------
 
-        Every batch is checked against its checksum as it is read (:meth:`verify`).
+    def columns(self, genomes: bool = False) -> Columns:
+        """Every recorded individual and event as arrays, each batch checked.
+
+        The fast path for analysis; cached until the next write. ``genomes=True`` also
+        reads (and checks) the genomes' texts.
         """
-        count = self._batch_count()
-        if first_batch == 0 and self._cache is not None and self._cache[0] == count:
+        with self._reading() as db:
+            key = (db.execute("SELECT COUNT(*), (SELECT checksum FROM batches ORDER BY batch "
+                              "DESC LIMIT 1) FROM batches").fetchone(), genomes)
+        if self._cache is not None and self._cache[0] == key:
             return self._cache[1]
+        parts: dict[str, list[np.ndarray]] = {name: [] for name in Columns.__dataclass_fields__}
+        for batch in self._checked(genomes=genomes):
+            n = len(batch)
+            for name in ("ids", "parents", "births", "fitness", "descriptors", "status",
+                         "operators", "errors"):
+                parts[name].append(getattr(batch, name))
+            parts["batches"].append(np.full(n, batch.batch, dtype=np.int64))
+            texts = np.full(n, None, dtype=object)
+            if batch.genomes is not None:
+                texts[:] = [genome_text(blob) for blob in batch.genomes]
+            parts["genomes"].append(texts)
+            came = len(batch.entered)
+            parts["event_ids"].append(np.concatenate([batch.entered, batch.left]))
+            parts["event_evaluations"].append(
+                np.full(came + len(batch.left), batch.evaluation, dtype=np.int64))
+            parts["event_batches"].append(
+                np.full(came + len(batch.left), batch.batch, dtype=np.int64))
+            parts["event_entered"].append(np.arange(came + len(batch.left)) < came)
         d = len(self.descriptor_names)
-        parts: dict[str, list[Any]] = {name: [] for name in Columns.__dataclass_fields__}
-        for row in self._checked_rows(first_batch):
-            try:
-                self._unpack_row(row, d, parts)
-            except (ValueError, TypeError, KeyError, IndexError) as exc:
-                raise LineageError(f"batch {row[0]} of lineage store {self.path} is "
-                                   f"malformed ({type(exc).__name__}: {one_line(exc)}); "
-                                   f"{_ADVICE}") from None
-        empty = {
-            "parents": np.empty((0, 2), np.int64), "descriptors": np.empty((0, d)),
-            "fitness": np.empty(0), "event_entered": np.empty(0, bool),
-            "status": np.empty(0, object), "operators": np.empty(0, object),
-            "errors": np.empty(0, object), "genomes": np.empty(0, object),
-        }
+        empty = {"parents": np.empty((0, 2), np.int64), "descriptors": np.empty((0, d)),
+                 "fitness": np.empty(0), "event_entered": np.empty(0, bool),
+                 "status": np.empty(0, object), "operators": np.empty(0, object),
+                 "errors": np.empty(0, object), "genomes": np.empty(0, object)}
         columns = Columns(**{
             name: np.concatenate(values) if values else empty.get(name, np.empty(0, np.int64))
-            for name, values in parts.items()
-        })
-        if first_batch == 0:
-            self._cache = (count, columns)
+            for name, values in parts.items()})
+        self._cache = (key, columns)
         return columns
-
-    @staticmethod
-    def _unpack_row(row: tuple[Any, ...], d: int, parts: dict[str, list[Any]]) -> None:
-        """Appends the columns of one stored batch row to ``parts``."""
-        (b, evaluation, size, ids, parents, births, fitness, descriptors, status,
-         operators, errors, genomes, entered, left) = row
-        parts["ids"].append(_unpack(ids, np.int64))
-        parts["parents"].append(_unpack(parents, np.int64).reshape(size, 2))
-        parts["births"].append(_unpack(births, np.int64))
-        parts["batches"].append(np.full(size, b, dtype=np.int64))
-        parts["fitness"].append(_unpack(fitness, np.float64))
-        parts["descriptors"].append(_unpack(descriptors, np.float64).reshape(size, d))
-        codes = np.frombuffer(status, dtype=np.int8)
-        parts["status"].append(np.array(STATUS_CODES, dtype=object)[codes])
-        vocabulary, codes = json.loads(operators)
-        parts["operators"].append(
-            np.array(vocabulary, dtype=object)[_unpack(bytes.fromhex(codes), np.int64)]
-        )
-        error_column = np.full(size, None, dtype=object)
-        for index, text in json.loads(errors).items():
-            error_column[int(index)] = text
-        parts["errors"].append(error_column)
-        genome_column = np.full(size, None, dtype=object)
-        if genomes is not None:
-            genome_column[:] = json.loads(genomes)
-        parts["genomes"].append(genome_column)
-        came, went = _unpack(entered, np.int64), _unpack(left, np.int64)
-        parts["event_ids"].append(np.concatenate([came, went]))
-        parts["event_evaluations"].append(np.full(len(came) + len(went), evaluation))
-        parts["event_batches"].append(np.full(len(came) + len(went), b))
-        parts["event_entered"].append(
-            np.concatenate([np.ones(len(came), bool), np.zeros(len(went), bool)])
-        )
 
     def _frame(self, rows: np.ndarray | slice, columns: Columns, genomes: bool) -> pd.DataFrame:
         frame: dict[str, Any] = {
@@ -705,32 +695,58 @@ class LineageStore:
             frame["genome"] = columns.genomes[rows]
         return pd.DataFrame(frame)
 
-    def columns(self) -> Columns:
-        """Every recorded individual and event as arrays (the fast path for analysis)."""
-        return self._columns()
-
     def individuals(self, genomes: bool = False) -> pd.DataFrame:
         """Every recorded individual, by id: one row each, parents -1 where none."""
-        columns = self._columns()
-        order = np.argsort(columns.ids, kind="stable")
-        return self._frame(order, columns, genomes)
+        return self._frame(slice(None), self.columns(genomes=genomes), genomes)
 
     def individual(self, id_: int, genomes: bool = True) -> pd.Series:
-        """One individual's row; ``KeyError`` if it was never recorded.
+        """One individual's row, its batch checked; ``KeyError`` if it was never recorded.
 
         ``TypeError`` if ``id_`` is not an integer.
         """
         id_ = check_int("id_", id_)
-        columns = self._columns()
-        rows = np.flatnonzero(columns.ids == id_)
-        if not len(rows):
+        with self._reading() as db:
+            found = db.execute("SELECT batch FROM individuals WHERE id = ?", (id_,)).fetchone()
+            if found is None:  # in no batch, or its row (or the table's index) was damaged
+                found = db.execute("SELECT batch FROM batches WHERE first_id <= ? AND "
+                                   "last_id >= ?", (id_, id_)).fetchone()
+                if found is None:
+                    raise KeyError(f"individual {id_} is not in {self.path}")
+        batch = int(found[0]) if isinstance(found[0], int) else -1
+        reading = self._checked(genomes=genomes, first=max(batch, 0))
+        try:
+            found_batches = [next(reading)] if batch >= 0 else []
+        except StopIteration:
+            found_batches = []
+        finally:
+            reading.close()
+        if not found_batches or found_batches[0].batch != batch:
+            raise LineageError(f"individual {id_} of lineage store {self.path} belongs to no "
+                               f"recorded batch: the file was changed after the run wrote "
+                               f"it; {_ADVICE}")
+        checked = found_batches[0]
+        rows = np.flatnonzero(checked.ids == id_)
+        if not len(rows):  # its batch is intact, and does not hold it
             raise KeyError(f"individual {id_} is not in {self.path}")
-        return self._frame(rows, columns, genomes).iloc[0]
+        row = int(rows[0])
+        series: dict[str, Any] = {
+            "id": id_, "parent_0": int(checked.parents[row, 0]),
+            "parent_1": int(checked.parents[row, 1]), "operator": checked.operators[row],
+            "birth": int(checked.births[row]), "batch": batch,
+            "fitness": float(checked.fitness[row]),
+            **{name: float(checked.descriptors[row, j])
+               for j, name in enumerate(self.descriptor_names)},
+            "status": checked.status[row], "error": checked.errors[row],
+        }
+        if genomes:
+            series["genome"] = (None if checked.genomes is None
+                                else genome_text(checked.genomes[row]))
+        return pd.Series(series, name=0)
 
     def events(self) -> pd.DataFrame:
         """Every membership event, batch by batch (entering before leaving)."""
-        columns = self._columns()
-        enter, leave = EVENTS[self.meta.get("membership", "archive")]
+        columns = self.columns()
+        enter, leave = EVENTS[self._membership or "archive"]
         return pd.DataFrame({
             "evaluation": columns.event_evaluations,
             "batch": columns.event_batches,
@@ -738,31 +754,66 @@ class LineageStore:
             "event": np.where(columns.event_entered, enter, leave),
         })
 
+    def _select(self, sql: str, params: Sequence[Any], genomes: bool,
+                extra: Sequence[str] = ()) -> pd.DataFrame:
+        """The individuals a query selects, as :meth:`individuals` gives them.
+
+        ``sql`` is a query whose ``{columns}`` placeholder becomes the individuals'
+        columns of the table aliased ``i`` (and the genome), followed by the ``extra``
+        ones, and whose ``{genomes}`` placeholder (after the ``FROM`` clause that
+        joins ``i``) becomes the join of the genomes, when they are asked for.
+        """
+        names = ["id", "parent_0", "parent_1", "operator", "birth", "batch", "fitness",
+                 *self._descriptor_columns, "status", "error", *(["genome"] if genomes else [])]
+        selected = ", ".join(f"{'g' if c == 'genome' else 'i'}.{c}" for c in names)
+        join = "LEFT JOIN genomes g ON g.id = i.id" if genomes else ""
+        with self._reading() as db:
+            rows = db.execute(sql.format(columns=selected, genomes=join),
+                              tuple(params)).fetchall()
+        width = len(names) + len(extra)
+        values = list(zip(*rows, strict=True)) if rows else [()] * width
+        frame: dict[str, Any] = {}
+        for name, column in zip([*names, *extra], values, strict=True):
+            if name in ("parent_0", "parent_1"):
+                frame[name] = np.array([NO_PARENT if v is None else v for v in column],
+                                       dtype=np.int64)
+            elif name in ("id", "birth", "batch", *extra):
+                frame[name] = np.array(column, dtype=np.int64)
+            elif name == "fitness" or name in self._descriptor_columns:
+                frame[name] = np.array(column, dtype=np.float64)
+            elif name == "genome":
+                frame[name] = np.array([genome_text(v) for v in column], dtype=object)
+            else:
+                frame[name] = np.array(column, dtype=object)
+        out = pd.DataFrame(frame)
+        return out.rename(columns=dict(zip(self._descriptor_columns, self.descriptor_names,
+                                           strict=True)))
+
     def population_at(self, evaluation: int, genomes: bool = False) -> pd.DataFrame:
         """The population (or archive) once ``evaluation`` evaluations were done.
 
-        Members that entered at or before ``evaluation`` and had not left by then, by
-        id, with the column ``entered`` (evaluation count when the member entered).
+        Members whose last event up to ``evaluation`` is an entering one, by id, with
+        the column ``entered`` (evaluation count when the member entered). One SQL
+        query: the last event of each id up to ``evaluation`` (events are stored in
+        the order they happened), then the members' rows by primary key.
         """
         evaluation = check_int("evaluation", evaluation)
-        columns = self._columns()
-        upto = columns.event_evaluations <= evaluation
-        ids = columns.event_ids[upto]
-        came = columns.event_entered[upto]
-        entered_at = dict(zip(ids[came].tolist(), columns.event_evaluations[upto][came].tolist(),
-                              strict=True))
-        members = np.setdiff1d(ids[came], ids[~came])
-        rows = np.flatnonzero(np.isin(columns.ids, members))
-        rows = rows[np.argsort(columns.ids[rows], kind="stable")]
-        frame = self._frame(rows, columns, genomes)
-        frame["entered"] = [entered_at[i] for i in frame["id"].tolist()]
-        return frame
+        enter = EVENTS[self._membership or "archive"][0]
+        sql = """
+            SELECT {columns}, e.evaluation
+            FROM events e JOIN individuals i ON i.id = e.id {genomes}
+            WHERE e.rowid IN (SELECT MAX(rowid) FROM events WHERE evaluation <= ?
+                              GROUP BY id)
+              AND e.event = ?
+            ORDER BY i.id
+        """
+        return self._select(sql, (evaluation, enter), genomes, extra=["entered"])
 
     @property
     def evaluations(self) -> int:
         """Evaluations recorded (that of the last batch; 0 when empty)."""
-        with self._reading():
-            value = self._conn.execute("SELECT MAX(evaluation) FROM batches").fetchone()[0]
+        with self._reading() as db:
+            value = db.execute("SELECT MAX(evaluation) FROM batches").fetchone()[0]
         return 0 if value is None else int(value)
 
     def final_population(self, genomes: bool = False) -> pd.DataFrame:
@@ -772,53 +823,102 @@ class LineageStore:
     def ancestry(self, id_: int, genomes: bool = False) -> pd.DataFrame:
         """The individual and all its ancestors (through both parents), with their depth.
 
-        A recursive SQL query on the materialised ``individuals`` table (materialised
-        first if needed; a read-only store must have been materialised). ``depth`` is
-        the number of generations back along the shortest path (0 for the individual
-        itself). Shared ancestors appear once. Parents are -1 where there is none.
+        A recursive SQL query over the ``individuals`` table's primary key: each
+        ancestor's row is looked up once, from its child. ``depth`` is the number of generations back along
+        the shortest path (0 for the individual itself). Shared ancestors appear once.
+        Parents are -1 where there is none. Ordered by depth, then id.
         """
         id_ = check_int("id_", id_)
-        self.individual(id_, genomes=False)  # KeyError if unknown
-        if not self._readonly:
-            self.materialize()
-        elif int(json.loads(self._read_meta()["materialized_batches"])) < self._batch_count():
-            raise LineageError(
-                f"{self.path} is open read-only and not materialised; open it writable"
+        sql = """
+            WITH RECURSIVE ancestors AS (
+                SELECT * FROM individuals WHERE id = ?
+                UNION SELECT p.* FROM ancestors a JOIN individuals p ON p.id = a.parent_0
+                UNION SELECT p.* FROM ancestors a JOIN individuals p ON p.id = a.parent_1
             )
-        columns = ", ".join(
-            ["i.id", "i.parent_0", "i.parent_1", "i.operator", "i.birth", "i.batch",
-             "i.fitness", *(f"i.{c}" for c in self._descriptor_columns), "i.status",
-             "i.error", *(["i.genome"] if genomes else [])]
-        )
-        sql = f"""
-            WITH RECURSIVE ancestors(id, depth) AS (
-                SELECT ?, 0
-                UNION
-                SELECT p.parent, a.depth + 1
-                FROM ancestors a
-                JOIN (SELECT id, parent_0 AS parent FROM individuals WHERE parent_0 IS NOT NULL
-                      UNION ALL
-                      SELECT id, parent_1 FROM individuals WHERE parent_1 IS NOT NULL) p
-                  ON p.id = a.id
-            )
-            SELECT {columns}, MIN(a.depth) AS depth
-            FROM ancestors a JOIN individuals i ON i.id = a.id
-            GROUP BY i.id ORDER BY depth, i.id
+            SELECT {columns} FROM ancestors i {genomes}
         """
-        with self._reading():
-            frame = pd.read_sql_query(sql, self._conn, params=(int(id_),))
-        frame = frame.rename(columns=dict(zip(self._descriptor_columns, self.descriptor_names,
-                                              strict=True)))
-        for column in ("parent_0", "parent_1"):
-            frame[column] = frame[column].fillna(NO_PARENT).astype(np.int64)
-        return frame
+        frame = self._select(sql, (id_,), genomes)
+        if not (frame["id"] == id_).any():
+            raise KeyError(f"individual {id_} is not in {self.path}")
+        depth = _depths(id_, frame["id"].to_numpy(), frame["parent_0"].to_numpy(),
+                        frame["parent_1"].to_numpy())
+        frame["depth"] = depth
+        return frame.sort_values(["depth", "id"], kind="stable").reset_index(drop=True)
 
     def __len__(self) -> int:
         """The number of individuals recorded, over all batches."""
-        with self._reading():
-            value = self._conn.execute("SELECT SUM(size) FROM batches").fetchone()[0]
+        with self._reading() as db:
+            value = db.execute("SELECT SUM(size) FROM batches").fetchone()[0]
         return 0 if value is None else int(value)
 
     def __repr__(self) -> str:
         """The store as ``LineageStore('path')``."""
         return f"LineageStore({str(self.path)!r})"
+
+
+def _wal_mode(path: Path) -> bool:
+    """Whether the SQLite file's header says WAL mode (its read and write versions 2)."""
+    try:
+        with path.open("rb") as file:
+            header = file.read(20)
+    except OSError:
+        return False
+    return len(header) == 20 and header[18] == 2 and header[19] == 2
+
+
+def batch_column(rows: list[tuple[Any, ...]]) -> int:
+    """The batch of rows read by :meth:`LineageStore._batches` (-1 if they differ)."""
+    values = {row[4] for row in rows}
+    return values.pop() if len(values) == 1 else -1
+
+
+def _interned(values: Sequence[Any], vocabulary: dict[Any, Any]) -> np.ndarray:
+    """``values`` as an object array sharing one object per distinct value.
+
+    SQLite gives a new ``str`` for every row; a million rows of "mutation" would be a
+    million strings.
+    """
+    return np.array([vocabulary.setdefault(v, v) for v in values], dtype=object)
+
+
+def _batch_rows(b: int, evaluation: int, rows: list[tuple[Any, ...]],
+                changes: list[tuple[Any, ...]], d: int, enter: str,
+                genomes: bool, vocabulary: dict[Any, Any]) -> BatchRows:
+    """One batch's rows as read back (see :meth:`LineageStore._batches` for the columns).
+
+    ``vocabulary`` interns the text columns across batches (:func:`_interned`).
+    """
+    n = len(rows)
+    values = list(zip(*rows, strict=True)) if n else [()] * (9 + d + int(genomes))
+    ids = np.array(values[0], dtype=np.int64)
+    parents = np.array([values[1], values[2]], dtype=np.int64).T.reshape(n, 2)
+    descriptors = np.array(values[6:6 + d], dtype=np.float64).T.reshape(n, d)
+    event_ids = np.array([c[0] for c in changes], dtype=np.int64)
+    came = np.array([c[1] == enter for c in changes], dtype=bool)
+    return BatchRows(
+        batch=b, evaluation=int(evaluation), ids=ids, parents=parents,
+        births=np.array(values[3], dtype=np.int64),
+        fitness=np.array(values[5], dtype=np.float64), descriptors=descriptors,
+        status=_interned(values[6 + d], vocabulary),
+        operators=_interned(values[7 + d], vocabulary),
+        errors=_interned(values[8 + d], vocabulary),
+        genomes=list(values[9 + d]) if genomes and any(v is not None for v in values[9 + d])
+        else None,
+        entered=np.sort(event_ids[came]), left=np.sort(event_ids[~came]),
+    )
+
+
+def _depths(root: int, ids: np.ndarray, parent_0: np.ndarray,
+            parent_1: np.ndarray) -> np.ndarray:
+    """Generations from ``root`` to each of ``ids`` along the shortest path (BFS)."""
+    parents = {int(i): (int(a), int(b)) for i, a, b in zip(ids, parent_0, parent_1,
+                                                            strict=True)}
+    depth = {root: 0}
+    frontier = deque([root])
+    while frontier:
+        child = frontier.popleft()
+        for parent in parents.get(child, ()):
+            if parent != NO_PARENT and parent not in depth and parent in parents:
+                depth[parent] = depth[child] + 1
+                frontier.append(parent)
+    return np.array([depth.get(int(i), -1) for i in ids], dtype=np.int64)

@@ -1,11 +1,11 @@
 """Lineage batch checksums, and resume checking the store against its checkpoint.
 
-Every batch row carries a SHA-256 chained to the batch before it; every read checks it,
-so a changed, removed or reordered batch is a LineageError naming the file and the
-batch. Resume checks the store's batches against the checkpoint: a deleted, emptied,
-older or foreign store, or a changed batch up to the checkpoint, is an error naming the
-file (and leaves it as it was); batches after the checkpoint (a crash) are dropped and
-redone as before. Stores written before checksums stay readable and resumable.
+Every batch's rows carry a SHA-256 chained to the batch before it; reads check it, so a
+changed, removed or reordered row is a LineageError naming the file and the batch.
+Resume checks the store's batches against the checkpoint: a deleted, emptied, older or
+foreign store, or a changed batch up to the checkpoint, is an error naming the file
+(and leaves it as it was); batches after the checkpoint (a crash) are dropped and redone
+as before. Stores of older schemas are tested in test_lineage_migration.py.
 """
 
 from __future__ import annotations
@@ -14,18 +14,17 @@ import shutil
 import sqlite3
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 
 import qdmod
 from qdmod.cli import main
 from qdmod.lineage import LineageError, LineageStore
-from qdmod.lineage.store import META_CHECKSUM, row_checksum
+from qdmod.lineage.batch_rows import BatchRows
 
 PARAMS = {"init_size": 20, "batch_size": 20}
 TOTAL = 200  # ten batches
-COLUMNS = ("batch, evaluation, size, ids, parents, births, fitness, descriptors, status, "
-           "operators, errors, genomes, entered, left")
 
 
 def task() -> qdmod.Task:
@@ -76,48 +75,83 @@ def assert_same(a: qdmod.Result, b: qdmod.Result) -> None:
     pd.testing.assert_frame_equal(a.lineage.events(), b.lineage.events())
 
 
+def rows_of(db: sqlite3.Connection, batch: int, evaluation: int) -> BatchRows:
+    """Batch ``batch`` rebuilt from the file with plain SQL (Arm: two descriptors)."""
+    people = db.execute(
+        "SELECT id, parent_0, parent_1, birth, fitness, descriptor_0, descriptor_1, status, "
+        "operator, error FROM individuals WHERE batch = ? ORDER BY id", (batch,)).fetchall()
+    events = db.execute("SELECT id, event FROM events WHERE batch = ?", (batch,)).fetchall()
+    column = list(zip(*people, strict=True))
+    return BatchRows(
+        batch=batch, evaluation=evaluation, ids=np.array(column[0]),
+        parents=np.array([[-1 if p is None else p for p in column[i]] for i in (1, 2)]).T,
+        births=np.array(column[3]), fitness=np.array(column[4], dtype=float),
+        descriptors=np.array(column[5:7], dtype=float).T,
+        status=np.array(column[7], dtype=object), operators=np.array(column[8], dtype=object),
+        errors=np.array(column[9], dtype=object), genomes=None,
+        entered=np.sort([i for i, e in events if e == "survived"]).astype(np.int64),
+        left=np.sort([i for i, e in events if e == "removed"]).astype(np.int64))
+
+
 def test_every_batch_carries_a_checksum_chained_to_the_one_before(stopped: Path) -> None:
     path = stopped / "lineage.sqlite"
     store = LineageStore(path, readonly=True)
     assert store.verify() == store.batches == 5
-    assert store.meta["schema_version"] == 2
+    assert store.meta["schema_version"] == 3
     db = sqlite3.connect(path)
-    rows = db.execute(f"SELECT {COLUMNS}, checksum FROM batches ORDER BY batch").fetchall()
-    db.close()
+    heads = db.execute("SELECT batch, evaluation, checksum FROM batches ORDER BY batch")
     previous = None
-    for row in rows:
-        assert row[-1] == row_checksum(previous, row[:-1]) == store.batch_checksum(row[0])
-        previous = row[-1]
+    for batch, evaluation, checksum in heads.fetchall():
+        rebuilt = rows_of(db, batch, evaluation).checksum(previous, None)
+        assert checksum == rebuilt == store.batch_checksum(batch)
+        previous = checksum
+    db.close()
     store.close()
 
 
-def flip_a_fitness_byte(path: Path) -> None:
+def first_id(path: Path, batch: int) -> int:
     db = sqlite3.connect(path)
-    (blob,) = db.execute("SELECT fitness FROM batches WHERE batch = 3").fetchone()
-    changed = bytearray(blob)
-    changed[5] ^= 0x10
+    (value,) = db.execute("SELECT first_id FROM batches WHERE batch = ?", (batch,)).fetchone()
+    db.close()
+    return int(value)
+
+
+def nudge_a_fitness(path: Path) -> None:
+    """Batch 3's first fitness, changed in its last bit."""
+    ident = first_id(path, 3)
+    db = sqlite3.connect(path)
+    (fitness,) = db.execute("SELECT fitness FROM individuals WHERE id = ?", (ident,)).fetchone()
     with db:
-        db.execute("UPDATE batches SET fitness = ? WHERE batch = 3", (bytes(changed),))
+        db.execute("UPDATE individuals SET fitness = ? WHERE id = ?",
+                   (float(np.nextafter(fitness, np.inf)), ident))
     db.close()
 
 
-@pytest.mark.parametrize("change, message", [
-    (flip_a_fitness_byte, "batch 3 of lineage store .* does not match its checksum"),
-    (lambda p: sql(p, "UPDATE batches SET evaluation = 61 WHERE batch = 3"),
+@pytest.mark.parametrize("change, changed, message", [
+    (nudge_a_fitness, 3, "batch 3 of lineage store .* does not match its checksum"),
+    (lambda p: sql(p, "UPDATE individuals SET operator = 'x' WHERE batch = 3"), 3,
      "batch 3 .* does not match its checksum"),
-    (lambda p: sql(p, "UPDATE batches SET checksum = ? WHERE batch = 3", "0" * 64),
+    (lambda p: sql(p, "UPDATE events SET event = 'removed' WHERE batch = 3"), 3,
      "batch 3 .* does not match its checksum"),
-    (lambda p: sql(p, "DELETE FROM batches WHERE batch = 3"),
+    (lambda p: sql(p, "DELETE FROM events WHERE rowid = (SELECT MAX(rowid) FROM events "
+                      "WHERE batch = 3)"), 3, "batch 3 .* does not match its checksum"),
+    (lambda p: sql(p, "UPDATE batches SET evaluation = 61 WHERE batch = 3"), 3,
+     "batch 3 .* does not match its checksum"),
+    (lambda p: sql(p, "UPDATE batches SET checksum = ? WHERE batch = 3", "0" * 64), 3,
+     "batch 3 .* does not match its checksum"),
+    (lambda p: sql(p, "DELETE FROM batches WHERE batch = 3"), 3,
      r"batch 3 of lineage store .* is missing \(the next is 4\)"),
-    (lambda p: sql(p, "UPDATE batches SET batch = 9 WHERE batch = 1"),
+    (lambda p: sql(p, "UPDATE batches SET batch = 9 WHERE batch = 1"), 1,
      r"batch 1 of lineage store .* is missing"),
 ])
 def test_a_changed_batch_is_an_error_naming_the_file_and_the_batch(stopped, tmp_path, change,
-                                                                   message) -> None:
+                                                                   changed, message) -> None:
     path = copy_of(stopped, tmp_path / "copy") / "lineage.sqlite"
+    ident = first_id(path, changed)
     change(path)
     store = LineageStore(path, readonly=True)
-    for read in (store.verify, store.individuals, store.events, lambda: store.individual(0)):
+    for read in (store.verify, store.individuals, store.events,
+                 lambda: store.individual(ident)):
         with pytest.raises(LineageError, match=message + r".*restore it from a copy, or "
                                                           r"re-run the run"):
             read()
@@ -131,37 +165,10 @@ def test_a_changed_meta_entry_is_an_error_naming_the_file(stopped, tmp_path) -> 
         LineageStore(path, readonly=True)
 
 
-def to_schema_1(path: Path) -> None:
-    """The store as qdmod 0.1 wrote it: no checksum column, no meta checksum."""
-    db = sqlite3.connect(path)
-    with db:
-        db.execute("ALTER TABLE batches DROP COLUMN checksum")
-        db.execute("DELETE FROM meta WHERE key = ?", (META_CHECKSUM,))
-        db.execute("UPDATE meta SET value = '1' WHERE key = 'schema_version'")
-    db.close()
-
-
-def test_a_store_written_before_checksums_is_read_and_resumed(stopped, whole,
-                                                              tmp_path) -> None:
-    run_dir = copy_of(stopped, tmp_path / "copy")
-    to_schema_1(run_dir / "lineage.sqlite")
-    old = LineageStore(run_dir / "lineage.sqlite", readonly=True)
-    assert old.batches == 5 and old.batch_checksum(0) is None
-    assert len(old.individuals()) == 100
-    old.close()
-    with qdmod.Optimizer.resume(run_dir) as opt:
-        resumed = opt.run(TOTAL)
-        assert_same(resumed, whole)
-    store = LineageStore(run_dir / "lineage.sqlite", readonly=True)
-    assert store.meta["schema_version"] == 2
-    assert [store.batch_checksum(b) is None for b in range(10)] == [True] * 4 + [False] * 6
-    assert store.verify() == 10
-
-
 def test_batches_after_the_checkpoint_are_dropped_and_redone(stopped, whole,
                                                              tmp_path) -> None:
     run_dir = copy_of(stopped, tmp_path / "copy")
-    flip_a_fitness_byte(run_dir / "lineage.sqlite")  # batch 3: before the checkpoint
+    nudge_a_fitness(run_dir / "lineage.sqlite")  # batch 3: before the checkpoint
     sql(run_dir / "lineage.sqlite", "UPDATE batches SET evaluation = 0 WHERE batch = 4")
     with pytest.raises(LineageError, match="batch 3 of lineage store"):
         qdmod.Optimizer.resume(run_dir)
