@@ -4,8 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from benchmarks.lineage_scale import (lineage_scale_figures, lineage_scale_measurements,
-                                      write_store)
+from benchmarks.lineage_scale import lineage_scale_figures, lineage_scale_measurements, write_store
 from qdmod.lineage import LineageStore
 
 
