@@ -824,9 +824,10 @@ class LineageStore:
         """The individual and all its ancestors (through both parents), with their depth.
 
         A recursive SQL query over the ``individuals`` table's primary key: each
-        ancestor's row is looked up once, from its child. ``depth`` is the number of generations back along
-        the shortest path (0 for the individual itself). Shared ancestors appear once.
-        Parents are -1 where there is none. Ordered by depth, then id.
+        ancestor's row is looked up once, from its child. ``depth`` is the number of
+        generations back along the shortest path (0 for the individual itself). Shared
+        ancestors appear once. Parents are -1 where there is none. Ordered by depth,
+        then id.
         """
         id_ = check_int("id_", id_)
         sql = """
