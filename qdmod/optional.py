@@ -17,18 +17,27 @@ Every place in qdmod that imports one of them does it through :func:`require` or
 ``ImportError`` and a :class:`~qdmod.errors.QdmodError`) naming the extra to install::
 
     the modular-robot benchmark needs pybullet: pip install 'qdmod[robots]'
+
+Importing pybullet through them also drops the ``pybullet build time: ...`` line that
+pybullet's C module prints (on standard error) when it loads (:data:`BANNERS`); anything
+else printed meanwhile is passed on.
 """
 
 from __future__ import annotations
 
+import ctypes
 import importlib
+import os
+import sys
+import tempfile
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 from types import ModuleType
+from typing import IO
 
 from qdmod.errors import MissingDependencyError
 
-__all__ = ["EXTRAS", "MissingDependencyError", "missing_dependency", "optional_import",
+__all__ = ["BANNERS", "EXTRAS", "MissingDependencyError", "missing_dependency", "optional_import",
            "require"]
 
 #: qdmod's extras, each with the distributions it installs (as pip names them).
@@ -43,6 +52,60 @@ EXTRAS["all"] = tuple(package for packages in EXTRAS.values() for package in pac
 #: The distribution that provides each optional top-level module, where the names differ.
 _DISTRIBUTIONS = {"rerun": "rerun-sdk", "dask": "dask[distributed]",
                   "distributed": "dask[distributed]", "PIL": "pillow"}
+
+
+#: The line that an optional module prints (on standard output or error) as it is first
+#: imported, by its top-level name: :func:`optional_import` drops it (only it).
+BANNERS: dict[str, bytes] = {"pybullet": b"pybullet build time: "}
+
+
+def _flush_c_streams() -> None:
+    """Flushes C's ``stdout`` and ``stderr`` buffers (where a C module's output waits)."""
+    try:
+        ctypes.CDLL(None).fflush(None)
+    except (OSError, AttributeError, TypeError):  # no C library to ask (not POSIX)
+        pass
+
+
+def _flush_python_streams() -> None:
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError, AttributeError):  # closed, or None
+            pass
+
+
+@contextmanager
+def _without_banner(banner: bytes) -> Iterator[None]:
+    """Standard output and error (file descriptors 1 and 2) minus the ``banner`` lines.
+
+    The block writes into a temporary file in place of each descriptor; at its end each
+    file's lines, but those starting with ``banner``, go to the real descriptor.
+    """
+    _flush_python_streams()
+    _flush_c_streams()
+    saved: list[tuple[int, int, IO[bytes]]] = []
+    try:
+        for fd in (1, 2):
+            try:
+                real = os.dup(fd)
+            except OSError:  # the descriptor is closed: nothing to filter
+                continue
+            caught = tempfile.TemporaryFile()
+            os.dup2(caught.fileno(), fd)
+            saved.append((fd, real, caught))
+        yield
+    finally:
+        _flush_python_streams()
+        _flush_c_streams()
+        for fd, real, written in saved:
+            os.dup2(real, fd)
+            os.close(real)
+            written.seek(0)
+            kept = b"".join(line for line in written if not line.startswith(banner))
+            written.close()
+            if kept:
+                os.write(fd, kept)
 
 
 def _distribution(module: str) -> str:
@@ -97,6 +160,8 @@ def optional_import(module: str, *, extra: str, purpose: str) -> Iterator[None]:
     """A block of imports of the optional package ``module``.
 
     An ``ImportError`` inside becomes a :class:`MissingDependencyError` naming the extra.
+    While a module of :data:`BANNERS` is not imported yet, the block's standard output
+    and error lose that module's banner line (and only it).
 
     For ``from package import name`` at the top of a module::
 
@@ -118,8 +183,12 @@ def optional_import(module: str, *, extra: str, purpose: str) -> Iterator[None]:
         If an import in the block fails; the original error is its ``__cause__``.
     """
     _check(module, extra, purpose)
+    top = module.partition(".")[0]
+    quiet = _without_banner(BANNERS[top]) if top in BANNERS and top not in sys.modules \
+        else nullcontext()
     try:
-        yield
+        with quiet:
+            yield
     except MissingDependencyError:
         raise
     except ImportError as exc:
