@@ -180,7 +180,7 @@ class Optimizer:
         # Every argument is checked before anything is built (a process pool, a
         # temporary lineage directory), so a bad one leaves nothing behind.
         check_arguments(task, seed, workers, strategy_params, run_dir, lineage,
-                        lineage_genomes, checkpoint_every)
+                        lineage_genomes, checkpoint_every, executor)
         assert isinstance(task, Task)
         callbacks = self._own_callbacks(check_callbacks(callbacks), run_dir, lineage,
                                         lineage_genomes, checkpoint_every)
@@ -577,7 +577,7 @@ class Optimizer:
             For a ``run_dir``, ``workers`` or ``callbacks`` of the wrong type or value.
         """
         check_run_dir(run_dir)
-        check_workers(workers)
+        check_workers(workers, executor)
         user_callbacks = check_callbacks(callbacks)
         if any(isinstance(c, LineageRecorder | Checkpointer) for c in user_callbacks):
             raise ValueError("resume() rebuilds the run's LineageRecorder and Checkpointer "

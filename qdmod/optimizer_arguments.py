@@ -10,6 +10,7 @@ import numpy as np
 
 from qdmod.callbacks import Callback
 from qdmod.checks import check_int
+from qdmod.cores import warn_if_more_workers_than_cores
 from qdmod.individuals import object_array
 from qdmod.task import Task
 
@@ -70,17 +71,19 @@ def check_arguments(
     lineage: Any,
     lineage_genomes: Any,
     checkpoint_every: Any,
+    executor: Any = None,
 ) -> None:
     """Raises the ``TypeError`` or ``ValueError`` naming the first bad Optimizer argument.
 
     The arguments are those of :class:`~qdmod.Optimizer`; callbacks and initial genomes
-    are checked apart.
+    are checked apart. More local ``workers`` than usable cores is a warning
+    (:func:`check_workers`).
     """
     if not isinstance(task, Task):
         raise TypeError(f"task must be a qdmod.Task, got {task!r}")
     if seed is not None:
         check_int("seed", seed, 0)
-    check_workers(workers)
+    check_workers(workers, executor)
     if strategy_params is not None and not (
             isinstance(strategy_params, dict)
             and all(isinstance(k, str) for k in strategy_params)):
@@ -97,13 +100,18 @@ def check_arguments(
             raise ValueError("checkpoint_every needs a run_dir to write checkpoints to")
 
 
-def check_workers(workers: Any) -> None:
-    """Raises unless ``workers`` is a positive integer.
+def check_workers(workers: Any, executor: Any = None) -> None:
+    """Raises unless ``workers`` is a positive integer; warns if it exceeds the cores.
 
     ``TypeError`` unless it is an integer (not a bool), ``ValueError`` unless it is
-    positive.
+    positive. Without an ``executor`` (local worker processes), more workers than the
+    process's usable cores is a ``UserWarning``
+    (:func:`qdmod.cores.warn_if_more_workers_than_cores`); with one, ``workers`` is only
+    a hint of how many chunks a batch is cut into, and is not compared with the cores.
     """
     check_int("workers", workers, 1)
+    if executor is None:
+        warn_if_more_workers_than_cores(workers)
 
 
 def check_run_dir(run_dir: Any, optional: bool = False) -> None:
