@@ -577,7 +577,7 @@ class Optimizer:
             For a ``run_dir``, ``workers`` or ``callbacks`` of the wrong type or value.
         """
         check_run_dir(run_dir)
-        check_workers(workers, executor)
+        check_workers(workers, executor, warn=False)  # warns once the run is read
         user_callbacks = check_callbacks(callbacks)
         if any(isinstance(c, LineageRecorder | Checkpointer) for c in user_callbacks):
             raise ValueError("resume() rebuilds the run's LineageRecorder and Checkpointer "
@@ -604,6 +604,7 @@ class Optimizer:
             state = loaded[-1]
             own = [RESUMABLE_CALLBACKS[key].from_state(value, state.batches, run_dir)
                    for key, value in state.callbacks.items()]
+            check_workers(workers, executor)
             evaluator = Evaluator(state.task, workers=workers, executor=executor)
         except BaseException:
             if run_lock is not None:

@@ -100,17 +100,18 @@ def check_arguments(
             raise ValueError("checkpoint_every needs a run_dir to write checkpoints to")
 
 
-def check_workers(workers: Any, executor: Any = None) -> None:
+def check_workers(workers: Any, executor: Any = None, warn: bool = True) -> None:
     """Raises unless ``workers`` is a positive integer; warns if it exceeds the cores.
 
     ``TypeError`` unless it is an integer (not a bool), ``ValueError`` unless it is
-    positive. Without an ``executor`` (local worker processes), more workers than the
-    process's usable cores is a ``UserWarning``
-    (:func:`qdmod.cores.warn_if_more_workers_than_cores`); with one, ``workers`` is only
-    a hint of how many chunks a batch is cut into, and is not compared with the cores.
+    positive. Without an ``executor`` (local worker processes) and with ``warn``, more
+    workers than the process's usable cores is a ``UserWarning``
+    (:func:`qdmod.cores.warn_if_more_workers_than_cores`); with an executor, ``workers``
+    is only a hint of how many chunks a batch is cut into, and is not compared with the
+    cores.
     """
     check_int("workers", workers, 1)
-    if executor is None:
+    if warn and executor is None:
         warn_if_more_workers_than_cores(workers)
 
 
