@@ -90,6 +90,17 @@ def _out_dir(text: str) -> Path:
     return path
 
 
+def _address(text: str) -> str:
+    """An argparse type: an IP address to listen on (``127.0.0.1``, ``0.0.0.0``, ``::``)."""
+    import ipaddress
+
+    try:
+        return str(ipaddress.ip_address(text.strip()))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an IP address such as 127.0.0.1 or "
+                                         f"0.0.0.0, got {text!r}") from None
+
+
 def _strategy_name(text: str) -> str:
     known = available_strategies()
     names = set(known) | {alias for aliases in known.values() for alias in aliases}
@@ -196,6 +207,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--rerun-connect", default=None, metavar="URL",
                      help="stream the run to a running Rerun viewer, e.g. "
                           "rerun+http://127.0.0.1:9876/proxy")
+    run.add_argument("--rerun-bind", type=_address, default="127.0.0.1", metavar="ADDRESS",
+                     help="address the viewer of --rerun listens on (default 127.0.0.1: "
+                          "this machine only; 0.0.0.0: every interface)")
     resume = commands.add_parser(
         "resume", help="continue a run from its checkpoint (a run stopped before its "
                        "first checkpoint starts again from its config.json)")
@@ -244,6 +258,10 @@ def build_parser() -> argparse.ArgumentParser:
                       help="a run directory (its recording.rrd) or an .rrd file")
     view.add_argument("--web", action="store_true",
                       help="serve the web viewer instead of opening the native one")
+    view.add_argument("--bind", type=_address, default="127.0.0.1", metavar="ADDRESS",
+                      help="address the viewer listens on (default 127.0.0.1: this "
+                           "machine only; 0.0.0.0: every interface, to view from another "
+                           "machine)")
     return parser
 
 
@@ -251,10 +269,15 @@ def _rerun_logger(args: argparse.Namespace) -> RerunLogger | None:
     """The RerunLogger that the --rerun flags ask for, or None."""
     if not (args.rerun or args.rerun_save or args.rerun_connect):
         return None
-    from qdmod.viewer import RECORDING_NAME, RerunLogger
+    from qdmod.viewer import RECORDING_NAME, NoDisplayError, RerunLogger, display_problem
 
+    if args.rerun and (problem := display_problem()) is not None:
+        raise NoDisplayError(f"--rerun needs a display for the native Rerun viewer: "
+                             f"{problem}; give --rerun-save {args.out / RECORDING_NAME} "
+                             f"instead and open it with 'qdmod view {args.out} --web'")
     return RerunLogger(spawn=args.rerun, connect=args.rerun_connect,
-                       save=args.rerun_save or args.out / RECORDING_NAME)
+                       save=args.rerun_save or args.out / RECORDING_NAME,
+                       bind=args.rerun_bind)
 
 
 def _holds_files(directory: Path) -> bool:
@@ -520,7 +543,7 @@ def _command(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         if args.command == "view":
             from qdmod.viewer import open_viewer
 
-            return open_viewer(args.run_dir, web=args.web)
+            return open_viewer(args.run_dir, web=args.web, bind=args.bind)
     except (ValueError, TypeError, OSError, QdmodError) as exc:
         print(f"qdmod: error: {_one_line(str(exc))}", file=sys.stderr)
         return 2

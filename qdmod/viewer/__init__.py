@@ -8,14 +8,26 @@ Rerun viewer and/or saves it as an ``.rrd`` recording; :func:`find_recording` an
 
 from qdmod.viewer.colours import FitnessRange
 from qdmod.viewer.rerun_logger import APPLICATION_ID, SERIES, RerunLogger
-from qdmod.viewer.view import RECORDING_NAME, find_recording, open_viewer
+from qdmod.viewer.view import (
+    DEFAULT_BIND,
+    RECORDING_NAME,
+    NoDisplayError,
+    display_problem,
+    find_recording,
+    open_viewer,
+    spawn_viewer,
+)
 
 __all__ = [
     "APPLICATION_ID",
+    "DEFAULT_BIND",
     "RECORDING_NAME",
     "SERIES",
     "FitnessRange",
+    "NoDisplayError",
     "RerunLogger",
+    "display_problem",
     "find_recording",
     "open_viewer",
+    "spawn_viewer",
 ]

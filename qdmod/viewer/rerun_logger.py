@@ -6,8 +6,6 @@ See :class:`RerunLogger` for what is logged, where, and how its cost is kept dow
 from __future__ import annotations
 
 import json
-import shutil
-import sys
 import time
 import uuid
 import warnings
@@ -34,6 +32,7 @@ from qdmod.viewer.heatmap import (
     fitness_grid,
     heatmap_image,
 )
+from qdmod.viewer.view import DEFAULT_BIND, spawn_viewer
 
 if TYPE_CHECKING:
     from qdmod.optimizer import Optimizer
@@ -56,15 +55,6 @@ def _genome_view(task: Task, **options: Any) -> GenomeView | None:
     """The task's drawing hook (:meth:`qdmod.Task.genome_view`), None if it has none."""
     hook = getattr(task, "genome_view", None)
     return None if hook is None else hook(**options)
-
-
-def _rerun_executable() -> str | None:
-    """The ``rerun`` CLI: on PATH, else beside this Python (an unactivated venv)."""
-    found = shutil.which("rerun")
-    if found:
-        return None  # rerun's own lookup finds it
-    beside = Path(sys.executable).with_name("rerun")
-    return str(beside) if beside.exists() else None
 
 
 def _finalise(recording: rr.RecordingStream) -> None:
@@ -170,6 +160,9 @@ class RerunLogger(Callback):
         task's :meth:`~qdmod.Task.genome_view`; the robot task's terrain).
     port : int
         Port of a spawned viewer.
+    bind : str
+        Address a spawned viewer listens on: 127.0.0.1 (this machine only) by default,
+        ``"0.0.0.0"`` for every interface.
     blueprint : bool
         Send the default layout (:func:`qdmod.viewer.blueprint.default_blueprint`).
     """
@@ -189,6 +182,7 @@ class RerunLogger(Callback):
         replay_fps: float = 30.0,
         terrain_view: float = 2.5,
         port: int = DEFAULT_PORT,
+        bind: str = DEFAULT_BIND,
         blueprint: bool = True,
     ) -> None:
         if budget is not None and not 0 < budget <= 1:
@@ -207,6 +201,9 @@ class RerunLogger(Callback):
         self.replay_fps = float(replay_fps)
         self.terrain_view = float(terrain_view)
         self.port = check_int("port", port, 1, 65535)
+        if not (isinstance(bind, str) and bind.strip()):
+            raise TypeError(f"bind must be an address (a non-empty str), got {bind!r}")
+        self.bind = bind
         self.blueprint = bool(blueprint)
         self._given = recording
         self._spent = 0.0
@@ -266,9 +263,7 @@ class RerunLogger(Callback):
             rec.set_log_time_enabled(False)
             sinks: list[Any] = []
             if self.spawn:
-                rr.spawn(port=self.port, connect=False, executable_path=_rerun_executable(),
-                         recording=rec)
-                sinks.append(rr.GrpcSink(f"rerun+http://127.0.0.1:{self.port}/proxy"))
+                sinks.append(rr.GrpcSink(spawn_viewer(self.port, self.bind)))
             if self.connect is not None:
                 sinks.append(rr.GrpcSink(self.connect))
             if self.save is not None:
