@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import sqlite3
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -32,25 +31,8 @@ def canonical_floats(values: np.ndarray) -> np.ndarray:
     return np.where(np.isnan(values), np.nan, values) + 0.0
 
 
-def _sql_floats(values: np.ndarray) -> list[float | None]:
-    """A float column as SQL values: NaN as None (SQLite stores NULL for it anyway)."""
-    listed = values.tolist()
-    if np.isnan(values).any():
-        return [None if v != v else v for v in listed]
-    return listed
-
-
-def _sql_parents(values: np.ndarray) -> list[int | None]:
-    """A parent column as SQL values: no parent as None."""
-    listed = values.tolist()
-    if (values == NO_PARENT).any():
-        return [None if v == NO_PARENT else v for v in listed]
-    return listed
-
-
-def _text_column_bytes(values: np.ndarray) -> bytes:
-    """A text column (str or None per row) as unambiguous bytes for the checksum."""
-    distinct = set(values.tolist())
+def _text_column_bytes(values: np.ndarray, distinct: set[Any]) -> bytes:
+    """A text column (str or None per row; ``distinct`` its values) as checksum bytes."""
     if len(distinct) == 1:  # the common case: one operator, status, error for the batch
         return json.dumps([len(values), next(iter(distinct))]).encode()
     return json.dumps(values.tolist()).encode()
@@ -164,6 +146,13 @@ class BatchRows:
             left=np.sort(np.asarray(left, dtype=np.int64)),
         )
 
+    def _distinct(self, texts: np.ndarray) -> set[Any]:
+        """The distinct values of one of the text columns (computed once per column)."""
+        cache = self.__dict__.setdefault("_distinct_values", {})
+        if id(texts) not in cache:
+            cache[id(texts)] = set(texts.tolist())
+        return cache[id(texts)]
+
     def __len__(self) -> int:
         """The number of individuals in the batch."""
         return len(self.ids)
@@ -201,79 +190,92 @@ class BatchRows:
         for floats in (self.fitness, self.descriptors):
             digest.update(np.ascontiguousarray(floats, dtype=_FLOAT).tobytes())
         for texts in (self.status, self.operators, self.errors):
-            digest.update(_text_column_bytes(texts))
+            digest.update(_text_column_bytes(texts, self._distinct(texts)))
         digest.update((genomes_sha256 or "").encode())
         return digest.hexdigest()
 
-    def insert(self, db: sqlite3.Connection | sqlite3.Cursor) -> None:
-        """Inserts the ``individuals`` rows (inside the caller's transaction).
+    def plan(self, previous: str | None, membership: str) -> tuple[str, dict[str, Any]]:
+        """The batch ready for SQL (:mod:`qdmod.lineage._write_batches`), and its checksum.
+
+        Parameters
+        ----------
+        previous : str or None
+            The checksum of the batch before (None for the first batch).
+        membership : {"archive", "population"}
+            Names the events.
+
+        Returns
+        -------
+        checksum : str
+        plan : dict
+            ``inserts``: ``(statement, columns, count)`` for the individuals, genomes
+            and events, each column ``(kind, values)`` (see
+            :func:`~qdmod.lineage._write_batches.sql_values`); ``batch_sql`` and
+            ``batch_row``: the ``batches`` row; ``batch``: the batch's index.
 
         An integer or text column with one value for the whole batch (its batch, and
-        often its operator, birth, status, error and second parent) is written as a
-        literal of the statement, so only the columns that vary are bound row by row:
-        binding is the part of an insertion that holds the GIL. Floats are always
-        bound, so that SQLite stores them bit for bit.
+        often its operator, birth, status, error and second parent) is a literal of the
+        statement, so only the columns that vary are bound row by row: binding is the
+        part of an insertion that holds the GIL. Floats are always bound, so that
+        SQLite stores them bit for bit. Only ids are bound for the events.
         """
-        if not len(self.ids):
-            return
-        names, values, bound = [], [], []
-        for name, column, constant in self._columns():
-            names.append(name)
-            if constant is _VARIES:
-                values.append("?")
-                bound.append(column())
-            else:
-                values.append(_sql_literal(constant))
-        statement = (f"INSERT INTO individuals ({', '.join(names)}) "
-                     f"VALUES ({', '.join(values)})")
-        db.executemany(statement, zip(*bound, strict=True))
+        genomes_sha256 = self.genomes_sha256()
+        checksum = self.checksum(previous, genomes_sha256)
+        n = len(self.ids)
+        inserts: list[tuple[str, list[tuple[str, Any]], int]] = []
+        if n:
+            names, values, bound = [], [], []
+            for name, kind, column, constant in self._columns():
+                names.append(name)
+                if constant is _VARIES:
+                    values.append("?")
+                    bound.append((kind, column))
+                else:
+                    values.append(_sql_literal(constant))
+            inserts.append((f"INSERT INTO individuals ({', '.join(names)}) "
+                            f"VALUES ({', '.join(values)})", bound, n))
+        if self.genomes is not None:
+            kept = [i for i, g in enumerate(self.genomes) if g is not None]
+            inserts.append(("INSERT INTO genomes VALUES (?, ?)",
+                            [("int", self.ids[kept]), ("list", [self.genomes[i] for i in kept])],
+                            len(kept)))
+        for event, ids in zip(EVENTS[membership], (self.entered, self.left), strict=True):
+            if len(ids):
+                inserts.append((f"INSERT INTO events VALUES ({int(self.evaluation)}, "
+                                f"{int(self.batch)}, ?, {_sql_literal(event)})",
+                                [("int", ids)], len(ids)))
+        events = len(self.entered) + len(self.left)
+        row = (self.batch, self.evaluation, n, events, int(self.ids[0]) if n else None,
+               int(self.ids[-1]) if n else None, genomes_sha256, checksum)
+        return checksum, {
+            "batch": self.batch, "inserts": inserts, "batch_row": row,
+            "batch_sql": "INSERT INTO batches (batch, evaluation, size, events, first_id, "
+                         "last_id, genomes_sha256, checksum) VALUES (?, ?, ?, ?, ?, ?, ?, ?)"}
 
-    def _columns(self) -> list[tuple[str, Any, Any]]:
-        """``(name, values, constant)`` per ``individuals`` column, in table order.
+    def _columns(self) -> list[tuple[str, str, Any, Any]]:
+        """``(name, kind, values, constant)`` per ``individuals`` column, in table order.
 
-        ``values()`` gives the column as SQL values; ``constant`` is its one value when
-        it is an integer or text column with a single value, else ``_VARIES``.
+        ``constant`` is the column's one value when it is an integer or text column
+        with a single value, else ``_VARIES``.
         """
-        def ints(array: np.ndarray, parents: bool = False) -> tuple[Any, Any]:
+        def ints(array: np.ndarray, kind: str = "int") -> tuple[str, Any, Any]:
             single = len(array) and bool(np.all(array == array[0]))
             constant = _VARIES if not single else (
-                None if parents and array[0] == NO_PARENT else int(array[0]))
-            return ((lambda: _sql_parents(array)) if parents else array.tolist), constant
+                None if kind == "parent" and array[0] == NO_PARENT else int(array[0]))
+            return kind, np.ascontiguousarray(array), constant
 
-        def texts(array: np.ndarray) -> tuple[Any, Any]:
-            listed = array.tolist()
-            distinct = set(listed)
+        def texts(array: np.ndarray) -> tuple[str, Any, Any]:
+            distinct = self._distinct(array)
             constant = next(iter(distinct)) if len(distinct) == 1 else _VARIES
-            return (lambda: listed), constant
+            return "list", array.tolist() if constant is _VARIES else None, constant
 
-        def floats(array: np.ndarray) -> tuple[Any, Any]:
-            return (lambda: _sql_floats(array)), _VARIES
+        def floats(array: np.ndarray) -> tuple[str, Any, Any]:
+            return "float", np.ascontiguousarray(array), _VARIES
 
-        columns = [("id", *ints(self.ids)), ("parent_0", *ints(self.parents[:, 0], True)),
-                   ("parent_1", *ints(self.parents[:, 1], True)),
+        columns = [("id", *ints(self.ids)), ("parent_0", *ints(self.parents[:, 0], "parent")),
+                   ("parent_1", *ints(self.parents[:, 1], "parent")),
                    ("operator", *texts(self.operators)), ("birth", *ints(self.births)),
-                   ("batch", lambda: [self.batch] * len(self.ids), self.batch),
-                   ("fitness", *floats(self.fitness))]
+                   ("batch", "int", None, self.batch), ("fitness", *floats(self.fitness))]
         columns += [(f"descriptor_{j}", *floats(column))
                     for j, column in enumerate(self.descriptors.T)]
         return [*columns, ("status", *texts(self.status)), ("error", *texts(self.errors))]
-
-    def genome_rows(self) -> list[tuple[int, bytes]]:
-        """The ``genomes`` rows: (id, compressed genome) of each stored genome."""
-        if self.genomes is None:
-            return []
-        return [(i, g) for i, g in zip(self.ids.tolist(), self.genomes, strict=True)
-                if g is not None]
-
-    def insert_events(self, db: sqlite3.Connection | sqlite3.Cursor, membership: str) -> int:
-        """Inserts the ``events`` rows; returns how many.
-
-        Entering events before leaving ones, each in id order. Only the ids are bound;
-        the evaluation, batch and event are literals of the statement.
-        """
-        for event, ids in zip(EVENTS[membership], (self.entered, self.left), strict=True):
-            if len(ids):
-                db.executemany(f"INSERT INTO events VALUES ({int(self.evaluation)}, "
-                               f"{int(self.batch)}, ?, {_sql_literal(event)})",
-                               [(i,) for i in ids.tolist()])
-        return len(self.entered) + len(self.left)

@@ -24,6 +24,7 @@ import numpy as np
 
 from qdmod.errors import one_line
 from qdmod.individuals import Individuals
+from qdmod.lineage._write_batches import apply_plan
 from qdmod.lineage.batch_rows import BatchRows
 from qdmod.lineage.schema import (
     EVENTS,
@@ -155,16 +156,10 @@ def migrate(db: sqlite3.Connection, descriptor_names: list[str], membership: str
         previous = None
         moved = 0
         for rows, legacy in legacy_batches(db, d, table="legacy_batches"):
-            genomes_sha256 = rows.genomes_sha256()
-            checksum = rows.checksum(previous, genomes_sha256)
-            rows.insert(writer)
-            writer.executemany("INSERT INTO genomes VALUES (?, ?)", rows.genome_rows())
-            events = rows.insert_events(writer, membership)
-            writer.execute("INSERT INTO batches VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                           (rows.batch, rows.evaluation, len(rows), events,
-                            int(rows.ids[0]) if len(rows) else None,
-                            int(rows.ids[-1]) if len(rows) else None, genomes_sha256,
-                            checksum, legacy))
+            checksum, plan = rows.plan(previous, membership)
+            plan["batch_sql"] = "INSERT INTO batches VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)"
+            plan["batch_row"] = (*plan["batch_row"], legacy)  # the checksum it had
+            apply_plan(writer, plan)
             previous = checksum
             moved += 1
         db.execute("DROP TABLE legacy_batches")

@@ -49,6 +49,7 @@ import pandas as pd
 from qdmod.checks import check_int
 from qdmod.errors import QdmodError, one_line
 from qdmod.individuals import NO_PARENT, Individuals
+from qdmod.lineage._write_batches import ADVICE, write_plan
 from qdmod.lineage.batch_rows import BatchRows
 from qdmod.lineage.genomes import genome_text
 from qdmod.lineage.legacy import _LegacyBatchError, migrate
@@ -60,13 +61,14 @@ from qdmod.lineage.schema import (
     descriptor_columns,
 )
 from qdmod.lineage.writer import BackgroundWriter
+from qdmod.lineage.writer_process import ProcessWriter, WriterProcessError
 
 #: The ``meta`` key of the checksum over the other ``meta`` entries.
 META_CHECKSUM = "meta_sha256"
 #: What to do about a damaged store: the end of every such message.
 _ADVICE = "restore it from a copy, or re-run the run"
-#: Rows read from SQLite at a time by the whole-table reads (bounds their memory).
-_CHUNK = 50_000
+#: Batches an "auto" store writes on its thread before it starts the writer process.
+PROCESS_AFTER = 20
 
 
 class LineageError(QdmodError, RuntimeError):
@@ -147,6 +149,11 @@ class LineageStore:
         Required when creating a new store.
     readonly : bool
         Open an existing store for queries only.
+    writer : {"auto", "thread", "process"}
+        Where batches are written: on a thread of the store's own, in a child process
+        (:mod:`qdmod.lineage.writer_process`, POSIX; elsewhere the thread), or
+        "auto": the thread for the first :data:`PROCESS_AFTER` batches, then the
+        process (a short run does not pay for starting it).
     """
 
     def __init__(
@@ -154,13 +161,19 @@ class LineageStore:
         path: str | Path,
         descriptor_names: Sequence[str] | None = None,
         readonly: bool = False,
+        writer: str = "auto",
     ) -> None:
+        if writer not in ("auto", "thread", "process"):
+            raise ValueError(f"writer must be 'auto', 'thread' or 'process', got {writer!r}")
         self.path = Path(path)
         self._readonly = readonly
         self._closed = False
         self._cache: tuple[tuple[Any, ...], Columns] | None = None
         self._membership: str | None = None
-        self._writer: BackgroundWriter | None = None
+        self._writer_kind = writer
+        self._writer: BackgroundWriter | ProcessWriter | None = None
+        self._submitted = 0  # batches given to the current writer
+        self._head: tuple[int, str] | None = None  # (batch, checksum) of the last written
         self._lock = threading.RLock()
         exists = self.path.exists() and self.path.stat().st_size > 0
         if readonly and not exists:
@@ -353,8 +366,8 @@ class LineageStore:
         """Queues an evaluated batch and the membership changes it caused for writing.
 
         The batch is written on the store's writer thread, in one transaction; every
-        read, :meth:`flush` and :meth:`close` wait for it. The arrays are copied, so the
-        caller may reuse them.
+        read, :meth:`flush` and :meth:`close` wait for it. The arrays are copied (and
+        the genomes compressed) here, so the caller may reuse them.
 
         Parameters
         ----------
@@ -379,56 +392,69 @@ class LineageStore:
         self._check_writable()
         if membership not in EVENTS:
             raise ValueError(f"membership must be one of {sorted(EVENTS)}, got {membership!r}")
-        copied = Individuals(
-            genomes=np.zeros((len(batch), 0)), parents=np.array(batch.parents),
-            operators=np.array(batch.operators, dtype=object), ids=np.array(batch.ids),
-            births=np.array(batch.births), fitness=np.array(batch.fitness),
-            descriptors=np.array(batch.descriptors), status=np.array(batch.status),
-            errors=np.array(batch.errors, dtype=object),
-        )
-        texts = None if genomes is None else list(genomes)
-        entered, left = np.array(entered, dtype=np.int64), np.array(left, dtype=np.int64)
+        rows = BatchRows.from_batch(batch, batch_index, evaluation, entered, left,
+                                    None if genomes is None else list(genomes))  # copies
         self._cache = None
+        if membership != self._membership:  # once a run: sealed into meta before its rows
+            self.set_meta(membership=membership)
+            self._membership = membership
+        writer = self._current_writer()
+        if isinstance(writer, ProcessWriter):
+            self._submit_to_process(writer, rows, membership)
+            return
+
+        def job() -> None:
+            checksum, plan = rows.plan(self._previous_checksum(rows.batch), membership)
+            try:
+                with self._lock:
+                    write_plan(self._conn, plan)
+            except sqlite3.Error as exc:  # disk full, read-only or vanished file ...
+                raise LineageError(f"could not write batch {rows.batch} to lineage store "
+                                   f"{self.path}: {one_line(exc)} {ADVICE}") from None
+            self._head = (rows.batch, checksum)
+
+        writer.submit(job)
+        self._submitted += 1
+
+    def _current_writer(self) -> BackgroundWriter | ProcessWriter:
+        """The writer for the next batch: started, or switched from thread to process."""
+        wants_process = self._writer_kind == "process" or (
+            self._writer_kind == "auto" and self._submitted >= PROCESS_AFTER)
+        if wants_process and not isinstance(self._writer, ProcessWriter) \
+                and ProcessWriter.available():
+            if self._writer is not None:  # the thread's batches first, then the process
+                self._writer.close()
+            self._writer = ProcessWriter(self.path)
+            self._submitted = 0
+            weakref.finalize(self, self._writer.stop)
         if self._writer is None:
             self._writer = BackgroundWriter(f"qdmod lineage writer {self.path.name}")
             # A store never closed still writes its queued batches when it is
-            # collected or the interpreter exits, and stops its thread.
+            # collected or the interpreter exits, and stops its thread (or process).
             weakref.finalize(self, self._writer.stop)
+        return self._writer
 
-        def job() -> None:
-            rows = BatchRows.from_batch(copied, batch_index, evaluation, entered, left, texts)
-            self._insert(rows, membership)
-
-        self._writer.submit(job)
-
-    def _insert(self, rows: BatchRows, membership: str) -> None:
-        """Writes one batch's rows, events and checksum in one transaction."""
+    def _submit_to_process(self, writer: ProcessWriter, rows: BatchRows,
+                           membership: str) -> None:
+        """Plans the batch here (the chain of checksums is this process's) and sends it."""
+        checksum, plan = rows.plan(self._previous_checksum(rows.batch), membership)
         try:
-            with self._transaction() as db:
-                if membership != self._membership:
-                    db.execute("INSERT OR REPLACE INTO meta VALUES ('membership', ?)",
-                               (json.dumps(membership),))
-                    self._seal_meta()
-                    self._membership = membership
-                before = db.execute("SELECT checksum FROM batches WHERE batch = ?",
-                                    (rows.batch - 1,)).fetchone()
-                genomes_sha256 = rows.genomes_sha256()
-                checksum = rows.checksum(None if before is None else before[0], genomes_sha256)
-                rows.insert(db)
-                db.executemany("INSERT INTO genomes VALUES (?, ?)", rows.genome_rows())
-                events = rows.insert_events(db, membership)
-                db.execute("INSERT INTO batches (batch, evaluation, size, events, first_id, "
-                           "last_id, genomes_sha256, checksum) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
-                           (rows.batch, rows.evaluation, len(rows), events,
-                            int(rows.ids[0]) if len(rows) else None,
-                            int(rows.ids[-1]) if len(rows) else None, genomes_sha256,
-                            checksum))
-        except sqlite3.Error as exc:  # disk full, read-only or vanished file ...
-            self._membership = None  # re-read: the transaction was rolled back
-            raise LineageError(
-                f"could not write batch {rows.batch} to lineage store {self.path}: "
-                f"{one_line(exc)} (is the disk full or the directory read-only?); the "
-                "batches before it are intact") from None
+            writer.submit(plan)
+        except WriterProcessError as exc:
+            raise LineageError(str(exc)) from None
+        self._head = (rows.batch, checksum)
+        self._submitted += 1
+
+    def _previous_checksum(self, batch: int) -> str | None:
+        """The checksum of batch ``batch - 1`` (None for the first batch)."""
+        if batch == 0:
+            return None
+        if self._head is not None and self._head[0] == batch - 1:
+            return self._head[1]
+        with self._lock:
+            row = self._conn.execute("SELECT checksum FROM batches WHERE batch = ?",
+                                     (batch - 1,)).fetchone()
+        return None if row is None else str(row[0])
 
     def flush(self) -> None:
         """Waits until every queued batch is written.
@@ -440,7 +466,10 @@ class LineageStore:
             in the file.
         """
         if self._writer is not None:
-            self._writer.flush()
+            try:
+                self._writer.flush()
+            except WriterProcessError as exc:
+                raise LineageError(str(exc)) from None
 
     def truncate(self, batches: int) -> int:
         """Forgets every batch from index ``batches`` on (a resumed run rewrites them).
@@ -459,6 +488,7 @@ class LineageStore:
             db.execute("DELETE FROM individuals WHERE batch >= ?", (batches,))
             db.execute("DELETE FROM events WHERE batch >= ?", (batches,))
         self._cache = None
+        self._head = None
         return int(removed)
 
     def copy_to(self, path: str | Path) -> None:
@@ -490,6 +520,8 @@ class LineageStore:
         try:
             if self._writer is not None:
                 self._writer.close()
+        except WriterProcessError as exc:
+            raise LineageError(str(exc)) from None
         finally:
             self._writer = None
             if not self._readonly:
