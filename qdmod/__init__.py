@@ -29,6 +29,10 @@ def __getattr__(name: str) -> object:
         from qdmod.viewer import RerunLogger
 
         return RerunLogger
+    if name == "NoDisplayError":  # the viewer's, imported with it
+        from qdmod.viewer.view import NoDisplayError
+
+        return NoDisplayError
     raise AttributeError(f"module 'qdmod' has no attribute {name!r}")
 
 
@@ -45,6 +49,7 @@ __all__ = [
     "LineageRecorder",
     "MissingDependencyError",
     "MorphologyError",
+    "NoDisplayError",
     "ObjectRepresentation",
     "Optimizer",
     "ProgressBar",

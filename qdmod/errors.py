@@ -23,7 +23,9 @@ error qdmod itself reports about its inputs, files and installation:
 - :class:`MissingDependencyError`, also an ``ImportError``: an optional dependency that
   is not installed (:mod:`qdmod.optional`);
 - :class:`ClusterLostError`, also a ``RuntimeError``: the Dask scheduler (or the
-  connection to it) was lost during a run, which then stops instead of waiting forever.
+  connection to it) was lost during a run, which then stops instead of waiting forever;
+- :class:`qdmod.viewer.view.NoDisplayError`, also a ``RuntimeError``: the native Rerun
+  viewer asked for where there is no display (``qdmod view --web`` needs none).
 
 The errors live beside the code that raises them; this module re-exports them (importing
 them only when asked for, so ``import qdmod.errors`` stays cheap), and ``qdmod`` exports
@@ -45,10 +47,11 @@ if TYPE_CHECKING:  # imported on first use at run time (see __getattr__)
     from qdmod.run_files import RunFolderError
     from qdmod.run_lock import RunLockedError
     from qdmod.safe_state import StateError, UntrustedStateError
+    from qdmod.viewer.view import NoDisplayError
 
 __all__ = ["CheckpointError", "ClusterLostError", "LineageError", "MissingDependencyError",
-           "MorphologyError", "QdmodError", "RunFolderError", "RunLockedError", "StateError",
-           "UntrustedCheckpointError", "UntrustedStateError"]
+           "MorphologyError", "NoDisplayError", "QdmodError", "RunFolderError",
+           "RunLockedError", "StateError", "UntrustedCheckpointError", "UntrustedStateError"]
 
 
 def one_line(exc: BaseException) -> str:
@@ -121,6 +124,7 @@ _ELSEWHERE = {
     "CheckpointError": "qdmod.checkpoint",
     "LineageError": "qdmod.lineage.store",
     "MorphologyError": "qdmod.robots.encoding",
+    "NoDisplayError": "qdmod.viewer.view",
     "RunFolderError": "qdmod.run_files",
     "RunLockedError": "qdmod.run_lock",
     "StateError": "qdmod.safe_state",

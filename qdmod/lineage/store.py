@@ -61,7 +61,7 @@ from qdmod.lineage.schema import (
     descriptor_columns,
 )
 from qdmod.lineage.writer import BackgroundWriter
-from qdmod.lineage.writer_process import ProcessWriter, WriterProcessError
+from qdmod.lineage.writer_process import ProcessWriter, _WriterProcessError
 
 #: The ``meta`` key of the checksum over the other ``meta`` entries.
 META_CHECKSUM = "meta_sha256"
@@ -440,7 +440,7 @@ class LineageStore:
         checksum, plan = rows.plan(self._previous_checksum(rows.batch), membership)
         try:
             writer.submit(plan)
-        except WriterProcessError as exc:
+        except _WriterProcessError as exc:
             raise LineageError(str(exc)) from None
         self._head = (rows.batch, checksum)
         self._submitted += 1
@@ -468,7 +468,7 @@ class LineageStore:
         if self._writer is not None:
             try:
                 self._writer.flush()
-            except WriterProcessError as exc:
+            except _WriterProcessError as exc:
                 raise LineageError(str(exc)) from None
 
     def truncate(self, batches: int) -> int:
@@ -520,7 +520,7 @@ class LineageStore:
         try:
             if self._writer is not None:
                 self._writer.close()
-        except WriterProcessError as exc:
+        except _WriterProcessError as exc:
             raise LineageError(str(exc)) from None
         finally:
             self._writer = None

@@ -45,7 +45,7 @@ def _widen(stream: Any) -> None:
         fcntl.fcntl(stream.fileno(), set_size, PIPE_BYTES)
 
 
-class WriterProcessError(RuntimeError):
+class _WriterProcessError(RuntimeError):
     """The writer process failed: a batch could not be written, or the process died.
 
     The store turns it into a :class:`~qdmod.lineage.LineageError`.
@@ -162,4 +162,4 @@ class ProcessWriter:
     def _raise_failure(self) -> None:
         if self._error is not None:
             self._reported = True
-            raise WriterProcessError(self._error)
+            raise _WriterProcessError(self._error)
