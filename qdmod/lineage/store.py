@@ -37,9 +37,7 @@ import json
 import sqlite3
 import threading
 import weakref
-from collections import deque
 from collections.abc import Generator, Iterator, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -60,6 +58,7 @@ from qdmod.lineage.schema import (
     create_tables,
     descriptor_columns,
 )
+from qdmod.lineage.stored_rows import Columns, batch_column, batch_rows, depths, wal_mode
 from qdmod.lineage.writer import BackgroundWriter
 from qdmod.lineage.writer_process import ProcessWriter, _WriterProcessError
 
@@ -89,45 +88,6 @@ def _names(value: Any) -> list[str]:
     if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
         raise ValueError(f"descriptor_names must be a list of str, got {value!r}")
     return value
-
-
-@dataclass(frozen=True)
-class Columns:
-    """Every recorded individual and event, as arrays (row ``i`` of each is one individual).
-
-    Individuals are in id order, events in the order they happened.
-
-    Attributes
-    ----------
-    ids, parents, births, batches : numpy.ndarray
-        ``(n,)``, ``(n, 2)``, ``(n,)``, ``(n,)`` int64.
-    fitness : numpy.ndarray
-        ``(n,)`` float64, NaN where the evaluation failed.
-    descriptors : numpy.ndarray
-        ``(n, d)`` float64.
-    status, operators, errors, genomes : numpy.ndarray
-        ``(n,)`` object; ``genomes`` holds the genomes' texts when they were read
-        (``columns(genomes=True)``), else None.
-    event_ids, event_evaluations, event_batches : numpy.ndarray
-        int64, one entry per membership event.
-    event_entered : numpy.ndarray
-        bool, True for an entering event, False for a leaving one.
-    """
-
-    ids: np.ndarray
-    parents: np.ndarray
-    births: np.ndarray
-    batches: np.ndarray
-    fitness: np.ndarray
-    descriptors: np.ndarray
-    status: np.ndarray
-    operators: np.ndarray
-    errors: np.ndarray
-    genomes: np.ndarray
-    event_ids: np.ndarray
-    event_evaluations: np.ndarray
-    event_batches: np.ndarray
-    event_entered: np.ndarray
 
 
 class _Damaged(Exception):
@@ -215,7 +175,7 @@ class LineageStore:
             # A WAL-mode file that no one has open (no -wal file: a closed store of an
             # older qdmod, or one a reader holds open while it closed) is opened as
             # immutable, since a plain read-only connection would create -wal and -shm.
-            idle_wal = _wal_mode(self.path) and not Path(f"{self.path}-wal").exists()
+            idle_wal = wal_mode(self.path) and not Path(f"{self.path}-wal").exists()
             uri = f"{self.path.resolve().as_uri()}?mode=ro{'&immutable=1' if idle_wal else ''}"
             return sqlite3.connect(uri, uri=True, isolation_level=None,
                                    check_same_thread=False)
@@ -619,7 +579,7 @@ class LineageStore:
                     raise _Damaged(expected, f"is missing (the next is {b})")
                 rows = people.fetchmany(size) if size else []
                 changes = events.fetchmany(n_events) if n_events else []
-                batch = _batch_rows(b, evaluation, rows, changes, d, enter, genomes,
+                batch = batch_rows(b, evaluation, rows, changes, d, enter, genomes,
                                     vocabulary)
                 if len(batch) != size or len(changes) != n_events \
                         or (len(batch) and (batch_column(rows) != b)):
@@ -873,7 +833,7 @@ class LineageStore:
         frame = self._select(sql, (id_,), genomes)
         if not (frame["id"] == id_).any():
             raise KeyError(f"individual {id_} is not in {self.path}")
-        depth = _depths(id_, frame["id"].to_numpy(), frame["parent_0"].to_numpy(),
+        depth = depths(id_, frame["id"].to_numpy(), frame["parent_0"].to_numpy(),
                         frame["parent_1"].to_numpy())
         frame["depth"] = depth
         return frame.sort_values(["depth", "id"], kind="stable").reset_index(drop=True)
@@ -887,71 +847,3 @@ class LineageStore:
     def __repr__(self) -> str:
         """The store as ``LineageStore('path')``."""
         return f"LineageStore({str(self.path)!r})"
-
-
-def _wal_mode(path: Path) -> bool:
-    """Whether the SQLite file's header says WAL mode (its read and write versions 2)."""
-    try:
-        with path.open("rb") as file:
-            header = file.read(20)
-    except OSError:
-        return False
-    return len(header) == 20 and header[18] == 2 and header[19] == 2
-
-
-def batch_column(rows: list[tuple[Any, ...]]) -> int:
-    """The batch of rows read by :meth:`LineageStore._batches` (-1 if they differ)."""
-    values = {row[4] for row in rows}
-    return values.pop() if len(values) == 1 else -1
-
-
-def _interned(values: Sequence[Any], vocabulary: dict[Any, Any]) -> np.ndarray:
-    """``values`` as an object array sharing one object per distinct value.
-
-    SQLite gives a new ``str`` for every row; a million rows of "mutation" would be a
-    million strings.
-    """
-    return np.array([vocabulary.setdefault(v, v) for v in values], dtype=object)
-
-
-def _batch_rows(b: int, evaluation: int, rows: list[tuple[Any, ...]],
-                changes: list[tuple[Any, ...]], d: int, enter: str,
-                genomes: bool, vocabulary: dict[Any, Any]) -> BatchRows:
-    """One batch's rows as read back (see :meth:`LineageStore._batches` for the columns).
-
-    ``vocabulary`` interns the text columns across batches (:func:`_interned`).
-    """
-    n = len(rows)
-    values = list(zip(*rows, strict=True)) if n else [()] * (9 + d + int(genomes))
-    ids = np.array(values[0], dtype=np.int64)
-    parents = np.array([values[1], values[2]], dtype=np.int64).T.reshape(n, 2)
-    descriptors = np.array(values[6:6 + d], dtype=np.float64).T.reshape(n, d)
-    event_ids = np.array([c[0] for c in changes], dtype=np.int64)
-    came = np.array([c[1] == enter for c in changes], dtype=bool)
-    return BatchRows(
-        batch=b, evaluation=int(evaluation), ids=ids, parents=parents,
-        births=np.array(values[3], dtype=np.int64),
-        fitness=np.array(values[5], dtype=np.float64), descriptors=descriptors,
-        status=_interned(values[6 + d], vocabulary),
-        operators=_interned(values[7 + d], vocabulary),
-        errors=_interned(values[8 + d], vocabulary),
-        genomes=list(values[9 + d]) if genomes and any(v is not None for v in values[9 + d])
-        else None,
-        entered=np.sort(event_ids[came]), left=np.sort(event_ids[~came]),
-    )
-
-
-def _depths(root: int, ids: np.ndarray, parent_0: np.ndarray,
-            parent_1: np.ndarray) -> np.ndarray:
-    """Generations from ``root`` to each of ``ids`` along the shortest path (BFS)."""
-    parents = {int(i): (int(a), int(b)) for i, a, b in zip(ids, parent_0, parent_1,
-                                                            strict=True)}
-    depth = {root: 0}
-    frontier = deque([root])
-    while frontier:
-        child = frontier.popleft()
-        for parent in parents.get(child, ()):
-            if parent != NO_PARENT and parent not in depth and parent in parents:
-                depth[parent] = depth[child] + 1
-                frontier.append(parent)
-    return np.array([depth.get(int(i), -1) for i in ids], dtype=np.int64)
