@@ -11,6 +11,7 @@ vectors, ``(n,)`` with ``dtype=object`` for any other genome type (trees, dicts 
 from __future__ import annotations
 
 from dataclasses import dataclass, fields, replace
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -43,6 +44,28 @@ def object_array(items: list[Any] | tuple[Any, ...]) -> np.ndarray:
     out = np.empty(len(items), dtype=object)
     for i, item in enumerate(items):
         out[i] = item
+    return out
+
+
+def filled(n: int, value: Any) -> np.ndarray:
+    """A 1-D object array of ``n`` times ``value``.
+
+    What ``np.full(n, value, dtype=object)`` makes, about six times faster (``np.full``
+    fills object arrays element by element through a slow path).
+
+    Parameters
+    ----------
+    n : int
+    value : object
+        E.g. :data:`OK` or an operator's name.
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape ``(n,)``, ``dtype=object``.
+    """
+    out = np.empty(n, dtype=object)
+    out.fill(value)
     return out
 
 
@@ -121,7 +144,7 @@ class Individuals:
             if parent_ids.ndim == 1:
                 parent_ids = np.stack([parent_ids, np.full(n, NO_PARENT)], axis=1)
         if isinstance(operators, str):
-            ops = np.full(n, operators, dtype=object)
+            ops = filled(n, operators)
         else:
             ops = np.asarray(operators, dtype=object)
         return cls(genomes=genomes, parents=parent_ids, operators=ops)
@@ -135,12 +158,18 @@ class Individuals:
         """Whether fitness, descriptors and status are filled in."""
         return self.status is not None
 
-    @property
+    @cached_property
     def ok(self) -> np.ndarray:
-        """``(n,)`` bool mask of individuals whose evaluation succeeded."""
+        """``(n,)`` bool mask of individuals whose evaluation succeeded (read-only).
+
+        Computed once per batch (comparing an object array of statuses is not free,
+        and the Optimizer, the strategy and callbacks all ask for it).
+        """
         if self.status is None:
             raise ValueError("this batch has not been evaluated yet")
-        return self.status == OK
+        mask = np.asarray(self.status == OK, dtype=bool)
+        mask.flags.writeable = False
+        return mask
 
     def with_(self, **columns: Any) -> Individuals:
         """Returns a copy with some columns replaced (the batch itself is immutable)."""

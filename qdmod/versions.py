@@ -6,6 +6,7 @@ They are recorded in ``config.json``'s ``versions``.
 from __future__ import annotations
 
 from collections.abc import Iterable
+from functools import lru_cache
 from importlib.metadata import PackageNotFoundError, version
 
 __all__ = ["RECORDED_PACKAGES", "package_versions"]
@@ -44,6 +45,16 @@ def package_versions(packages: Iterable[str] = RECORDED_PACKAGES) -> dict[str, s
     for name in names:
         if not (isinstance(name, str) and name):
             raise TypeError(f"packages must hold distribution names, got {name!r}")
+    return dict(_installed_versions(tuple(names)))
+
+
+@lru_cache(maxsize=16)
+def _installed_versions(names: tuple[str, ...]) -> tuple[tuple[str, str], ...]:
+    """:func:`package_versions`, looked up once per process.
+
+    Reading a package's metadata takes a millisecond, and a run asks at its start and
+    its end.
+    """
     out: dict[str, str] = {}
     for name in names:
         if name == "qdmod":
@@ -55,4 +66,4 @@ def package_versions(packages: Iterable[str] = RECORDED_PACKAGES) -> dict[str, s
             out[name] = version(name)
         except PackageNotFoundError:
             continue
-    return out
+    return tuple(out.items())

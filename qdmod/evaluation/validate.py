@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from qdmod.individuals import FAILED, OK
+from qdmod.individuals import FAILED, OK, filled
 from qdmod.task import Evaluations
 
 STATUSES = frozenset({OK, FAILED, "unstable"})
@@ -38,17 +38,20 @@ def validate_evaluations(result: Evaluations, n: int, descriptor_dim: int) -> Ev
             f"expected ({n}, {descriptor_dim})"
         )
     if result.status is None:
-        status = np.full(n, OK, dtype=object)
+        status = filled(n, OK)
     else:
         status = np.asarray(result.status, dtype=object).copy()
         unknown = set(status) - STATUSES
         if unknown:
             raise ValueError(f"task returned unknown statuses {sorted(unknown)}")
     errors = (
-        np.full(n, None, dtype=object)
+        np.empty(n, dtype=object)  # all None
         if result.errors is None
         else np.asarray(result.errors, dtype=object).copy()
     )
+    finite = np.isfinite(fitness).all() and np.isfinite(descriptors).all()
+    if finite and result.status is None:  # the usual case: every row ok, nothing to mark
+        return Evaluations(fitness, descriptors, status, errors)
     bad_fitness = ~np.isfinite(fitness)
     bad_descriptors = ~np.isfinite(descriptors).all(axis=1)
     for i in np.flatnonzero((bad_fitness | bad_descriptors) & (status == OK)):

@@ -9,7 +9,7 @@ from numpy.typing import ArrayLike
 from ribs.archives import GridArchive
 from ribs.emitters import EmitterBase
 
-from qdmod.individuals import NO_PARENT, Individuals
+from qdmod.individuals import NO_PARENT, Individuals, filled
 from qdmod.representation import Representation
 from qdmod.safe_state import (
     StateError,
@@ -253,7 +253,7 @@ class CuriosityEmitter(EmitterBase):
             self._pending = _Draw(none, none.copy())
             seeds, self._initial_genomes = self._initial_genomes, None
             genomes = initial_genomes(seeds, self.representation, n, self._rng)
-            return genomes, np.full(n, "init", dtype=object)
+            return genomes, filled(n, "init")
         self._initialised = True
         n = self.batch_size
         ids = self.stores_ids
@@ -264,7 +264,7 @@ class CuriosityEmitter(EmitterBase):
         parent_cells[:, 0] = first["index"]
         if ids:
             parents[:, 0] = first["id"]
-        operators = np.full(n, "mutation", dtype=object)
+        operators = filled(n, "mutation")
         crossed = np.flatnonzero(self._rng.random(n) < self.p_crossover)
         if len(crossed):
             second = self._select(len(crossed))
@@ -359,21 +359,60 @@ class CuriosityEmitter(EmitterBase):
         """
         if self._pending is None:
             raise RuntimeError("tell() called without a pending ask()")
-        draw = self._pending
         status = np.asarray(add_info["status"])
-        if len(status) != len(draw.cells):
-            raise ValueError(f"told {len(status)} children, asked {len(draw.cells)}")
+        if len(status) != len(self._pending.cells):
+            raise ValueError(f"told {len(status)} children, asked {len(self._pending.cells)}")
         if self.stores_ids and "id" not in fields:
             raise ValueError("the archive stores ids: tell() needs the batch's 'id' field")
-        self._pending = None
         added = np.flatnonzero(status > 0)
         cells = np.full(len(status), NO_PARENT, dtype=np.int64)
         if len(added):
             cells[added] = self.archive.index_of(np.asarray(measures)[added])
         if self.stores_ids:
-            inserted, alive = self._outcome_by_id(draw, added, cells, np.asarray(fields["id"]))
+            outcome = self._outcome_by_id(self._pending, added, cells, np.asarray(fields["id"]))
         else:
-            inserted, alive = self._outcome_by_cell(draw, added, cells, objective)
+            outcome = self._outcome_by_cell(self._pending, added, cells, objective)
+        self._credit(*outcome, cells)
+
+    def tell_inserted(self, inserted: np.ndarray, cells: np.ndarray,
+                      elite: np.ndarray) -> None:
+        """:meth:`tell` for a caller that knows the outcome already (archives with ids).
+
+        What :class:`~qdmod.strategies.MapElites` calls: it reads from the archive which
+        children became elites while adding the batch, so nothing is computed twice.
+
+        Parameters
+        ----------
+        inserted : numpy.ndarray
+            ``(n,)`` bool, which children of the last :meth:`ask` are elites now.
+        cells : numpy.ndarray
+            ``(n,)`` int64 archive index of each inserted child's cell (any value
+            elsewhere).
+        elite : numpy.ndarray
+            ``(cells,)`` int64 id of every cell's elite after the add
+            (:meth:`elite_ids`).
+
+        Raises
+        ------
+        RuntimeError
+            If no batch is pending (tell without ask).
+        ValueError
+            If the rows do not match the last batch.
+        """
+        if self._pending is None:
+            raise RuntimeError("tell() called without a pending ask()")
+        draw = self._pending
+        if len(inserted) != len(draw.cells):
+            raise ValueError(f"told {len(inserted)} children, asked {len(draw.cells)}")
+        has = draw.cells != NO_PARENT
+        alive = has & (elite[np.where(has, draw.cells, 0)] == draw.ids)
+        self._credit(np.asarray(inserted, dtype=bool), alive, cells)
+
+    def _credit(self, inserted: np.ndarray, alive: np.ndarray, cells: np.ndarray) -> None:
+        """Credits the pending batch's parents: inserted children, surviving parents."""
+        assert self._pending is not None
+        draw = self._pending
+        self._pending = None
         self.last_inserted = inserted
         # New elites start with no curiosity.
         self.curiosity[cells[inserted]] = 0.0
@@ -385,14 +424,25 @@ class CuriosityEmitter(EmitterBase):
             rows = alive[:, slot]
             np.add.at(self.curiosity, draw.cells[rows, slot], credit[rows])
 
+    def elite_ids(self) -> np.ndarray:
+        """The id of every cell's elite, from the archive.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``(cells,)`` int64, :data:`~qdmod.individuals.NO_PARENT` for an empty cell.
+        """
+        # pyribs types the tuple as tuple[np.ndarray], one array whatever the fields
+        index, ids = self.archive.data(["index", "id"], return_type="tuple")  # type: ignore[misc]
+        elite = np.full(self.archive.cells, NO_PARENT, dtype=np.int64)
+        elite[index] = ids
+        return elite
+
     def _outcome_by_id(
         self, draw: _Draw, added: np.ndarray, cells: np.ndarray, ids: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
         """Inserted children and surviving parents, read from the archive's ids."""
-        # pyribs types the tuple as tuple[np.ndarray], one array whatever the fields
-        index, elite_ids = self.archive.data(["index", "id"], return_type="tuple")  # type: ignore[misc]
-        elite = np.full(self.archive.cells, NO_PARENT, dtype=np.int64)
-        elite[index] = elite_ids
+        elite = self.elite_ids()
         inserted = np.zeros(len(cells), dtype=bool)
         inserted[added] = elite[cells[added]] == ids[added]
         has = draw.cells != NO_PARENT

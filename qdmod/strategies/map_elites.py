@@ -124,37 +124,39 @@ class MapElites(Strategy):
     def tell(self, batch: Individuals) -> None:
         """Adds the successful rows to the archive and credits the parents' curiosity.
 
-        The emitter is told the whole batch through pyribs' ``tell`` (failed rows with
-        add status 0), with qdmod's fields, so it reads each child's outcome from the
-        archive by id.
+        The emitter is told which children are elites now and in which cells, as read
+        from the archive by id (:meth:`CuriosityEmitter.tell_inserted
+        <qdmod.strategies.curiosity_emitter.CuriosityEmitter.tell_inserted>`: what its
+        pyribs ``tell`` finds out, without computing it again).
         """
         ok = batch.ok
         # a told batch is evaluated and has ids (the Optimizer fills them in)
         assert batch.fitness is not None and batch.descriptors is not None
         assert batch.ids is not None
-        n = len(batch)
-        status = np.zeros(n, dtype=np.int32)
-        value = np.full(n, np.nan)
-        previous = np.full(n, NO_PARENT, dtype=np.int64)
+        # Which children became elites, and whom they replaced, is read from the
+        # archive's ids before and after the add: only ids and cells, never whole elites
+        # (retrieving those would copy the batch's worth of genomes for nothing).
+        before = self._emitter.elite_ids()
         if ok.any():
             good = batch if ok.all() else batch.take(ok)
             assert good.fitness is not None and good.descriptors is not None
-            occupied, before = self._archive.retrieve(good.descriptors)
-            previous[ok] = np.where(occupied, before["id"], NO_PARENT)
-            add_info = self._archive.add(
+            self._archive.add(
                 good.genomes, good.fitness, good.descriptors, **archive_fields(good)
             )
-            status[ok], value[ok] = add_info["status"], add_info["value"]
-        self._emitter.tell(
-            batch.genomes,
-            batch.fitness,
-            batch.descriptors,
-            {"status": status, "value": value},
-            **archive_fields(batch),
-        )
-        inserted = self._emitter.last_inserted
-        left = previous[inserted]
-        self._entered, self._left = batch.ids[inserted], left[left != NO_PARENT]
+        after = self._emitter.elite_ids()
+        # Only this batch's children can have become elites: a changed cell holds one.
+        changed = np.flatnonzero(after != before)
+        rows = _rows_of(batch.ids, after[changed])
+        order = np.argsort(rows, kind="stable")  # batch order
+        rows, changed = rows[order], changed[order]
+        n = len(batch)
+        inserted = np.zeros(n, dtype=bool)
+        inserted[rows] = True
+        cells = np.full(n, NO_PARENT, dtype=np.int64)
+        cells[rows] = changed
+        self._emitter.tell_inserted(inserted, cells, after)
+        left = before[changed]
+        self._entered, self._left = batch.ids[rows], left[left != NO_PARENT]
 
     def state_dict(self) -> dict[str, Any]:
         """The archive, the emitter and the last membership changes, as data.
@@ -264,3 +266,11 @@ class MapElites(Strategy):
     def population_extras(self) -> dict[str, np.ndarray]:
         """Each elite's curiosity score."""
         return {"curiosity": self._emitter.curiosity[self._archive.data("index")]}
+
+
+def _rows_of(ids: np.ndarray, wanted: np.ndarray) -> np.ndarray:
+    """The row of each of ``wanted`` in ``ids`` (unique ids; every wanted one is there)."""
+    if len(wanted) == 0:
+        return np.empty(0, dtype=np.intp)
+    sorter = np.argsort(ids, kind="stable")
+    return sorter[np.searchsorted(ids, wanted, sorter=sorter)]

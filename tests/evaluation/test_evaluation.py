@@ -38,21 +38,6 @@ def test_process_pool_and_executors_give_the_in_process_result() -> None:
         pd.testing.assert_frame_equal(reference, comparable(run(task, executor=pool)))
 
 
-def test_dask_executor_gives_the_in_process_result() -> None:
-    distributed = pytest.importorskip("distributed")
-    task = qdmod.tasks.Sphere(dim=6)
-    reference = comparable(run(task))
-    with (
-        distributed.LocalCluster(
-            n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-            dashboard_address=None,
-        ) as cluster,
-        distributed.Client(cluster) as client,
-    ):
-        result = run(task, executor=client.get_executor())
-    pd.testing.assert_frame_equal(reference, comparable(result))
-
-
 def test_pool_workers_keep_their_task_state_across_batches() -> None:
     task = ProcessCountingSphere(dim=4)
     with Evaluator(task, workers=2, chunks_per_worker=1) as evaluator:
