@@ -13,13 +13,17 @@ Usage::
     python -m benchmarks.parallel [--robots 64] [--sim-seconds 20] [--repeats 3]
 
 The speed-up is the median over repeats of the ratio measured within one repeat.
-Target: at least 1.8x the in-process rate with 2 workers. ``qdmod bench perf --only
-parallel`` measures the same in the suite's table.
+Targets: at least 1.9x the in-process rate with 2 local processes, 1.8x with 2 Dask
+workers; Dask's per-task overhead below 1 % of a robot chunk (the evaluation time of
+the genomes of one chunk as the Dask evaluator cuts the batch). The load average is
+printed with every figure. ``qdmod bench perf --only parallel`` measures the same in
+the suite's table.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import time
 from concurrent.futures import ProcessPoolExecutor
 from contextlib import ExitStack
@@ -30,12 +34,14 @@ import numpy as np
 import pandas as pd
 
 import qdmod
-from benchmarks.measurement import Measurement, at_least
+from benchmarks.measurement import Measurement, at_least, at_most
 from qdmod.evaluation import Evaluator
 from qdmod.individuals import object_array
 
-#: Target: at least this speed-up over in-process with 2 workers.
-SPEEDUP_TARGET = 1.8
+#: Targets: at least this speed-up over in-process with 2 workers, per backend kind.
+SPEEDUP_TARGETS = {"2 local processes": 1.9, "Dask, 2 workers": 1.8}
+#: Target: Dask's per-task overhead at most this percentage of a robot chunk.
+OVERHEAD_TARGET = 1.0
 #: Worker count of each backend (for the parallel efficiency = speed-up / workers).
 WORKERS = {"in-process": 1, "1 local process": 1, "2 local processes": 2,
            "Dask, 2 workers": 2}
@@ -56,12 +62,26 @@ class ParallelRuns:
         Robots per batch.
     sim_seconds : float
         Measured duration of each evaluation (s), after a 2 s warm-up.
+    chunk_seconds : list of float
+        Per repeat: the in-process seconds of one Dask chunk's genomes (seconds per
+        robot in-process times robots per chunk of the Dask evaluator).
     """
 
     rates: pd.DataFrame
     dask_task_ms: list[float]
     robots: int
     sim_seconds: float
+    chunk_seconds: list[float]
+
+
+def load_average() -> float:
+    """The machine's 1-minute load average (NaN where the OS does not tell it).
+
+    Returns
+    -------
+    float
+    """
+    return os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
 
 
 def rate(evaluator: Evaluator, genomes: np.ndarray) -> tuple[float, np.ndarray]:
@@ -135,6 +155,7 @@ def parallel_runs(robots: int = 64, sim_seconds: float = 20.0, repeats: int = 3,
 
     extra = {} if chunks_per_worker is None else {"chunks_per_worker": chunks_per_worker}
     rows = []
+    chunk_seconds: list[float] = []
     with ExitStack() as stack:
         one = stack.enter_context(ProcessPoolExecutor(1, mp_context=get_context("spawn")))
         cluster = stack.enter_context(LocalCluster(
@@ -151,17 +172,21 @@ def parallel_runs(robots: int = 64, sim_seconds: float = 20.0, repeats: int = 3,
             evaluator.evaluate(warmup)
         for r in range(repeats):
             genomes = draw(robots)
-            reference = serial = None
-            for name, evaluator in backends.items():
-                value, fitness = rate(evaluator, genomes)
-                if reference is None:
-                    reference, serial = fitness, value
+            # Alternate the order, so that no backend always runs first (or last).
+            order = list(backends) if r % 2 == 0 else list(backends)[::-1]
+            measured = {name: (*rate(backends[name], genomes), load_average())
+                        for name in order}
+            serial, reference, _ = measured["in-process"]
+            for name in backends:
+                value, fitness, load = measured[name]
                 assert np.array_equal(fitness, reference, equal_nan=True), name
                 rows.append({"backend": name, "workers": WORKERS[name], "repeat": r,
-                             "evals_per_s": value, "speedup": value / serial})
+                             "evals_per_s": value, "speedup": value / serial, "load": load})
+            dask = backends["Dask, 2 workers"]
+            chunk_seconds.append(len(genomes) / max(dask.last_chunks, 1) / serial)
         overhead = [dask_task_overhead(client) for _ in range(3)]
     task.close()
-    return ParallelRuns(pd.DataFrame(rows), overhead, robots, sim_seconds)
+    return ParallelRuns(pd.DataFrame(rows), overhead, robots, sim_seconds, chunk_seconds)
 
 
 def parallel_summary(runs: ParallelRuns) -> pd.DataFrame:
@@ -198,26 +223,38 @@ def parallel_measurements(runs: ParallelRuns) -> list[Measurement]:
     list of Measurement
         Evaluations per second of every backend; speed-up over in-process of the
         others and parallel efficiency (speed-up / workers) of those with several
-        workers, judged for 2 workers; Dask's per-task overhead.
+        workers, judged for 2 workers (:data:`SPEEDUP_TARGETS`); Dask's per-task
+        overhead, in ms and as a percentage of a robot chunk; the load average.
     """
     summary = parallel_summary(runs)
     repeats = runs.rates["repeat"].nunique()
     conditions = (f"{runs.robots} random robots of {runs.sim_seconds:g}+2 s, "
                   f"median of {repeats}")
+    ratios = f"{conditions} ratios within a repeat, interleaved"
     out = [Measurement("parallel", f"evaluations/s, {name}: {conditions}", row.evals_per_s,
                        "evals/s") for name, row in summary.iterrows()]
     for name, row in summary.iloc[1:].iterrows():
-        two = row.workers == 2
-        out.append(Measurement("parallel", f"speed-up over in-process, {name}: {conditions}",
-                               row.speedup, "x", at_least(SPEEDUP_TARGET) if two else None))
+        target = SPEEDUP_TARGETS.get(str(name))
+        out.append(Measurement("parallel", f"speed-up over in-process, {name}: {ratios}",
+                               row.speedup, "x", None if target is None else at_least(target)))
         if row.workers > 1:
             out.append(Measurement(
-                "parallel", f"parallel efficiency (speed-up / workers), {name}: {conditions}",
-                100 * row.efficiency, "%", at_least(100 * SPEEDUP_TARGET / 2) if two else None))
+                "parallel", f"parallel efficiency (speed-up / workers), {name}: {ratios}",
+                100 * row.efficiency, "%",
+                None if target is None else at_least(100 * target / row.workers)))
+    task_ms = float(np.median(runs.dask_task_ms))
+    chunk_s = float(np.median(runs.chunk_seconds))
     out.append(Measurement(
         "parallel", f"Dask per-task overhead: 200 no-op tasks, 2 workers, median of "
-                    f"{len(runs.dask_task_ms)}", float(np.median(runs.dask_task_ms)), "ms"))
+                    f"{len(runs.dask_task_ms)}", task_ms, "ms"))
+    out.append(Measurement(
+        "parallel", f"Dask per-task overhead / a robot chunk ({chunk_s:.2f} s of "
+                    f"evaluation): {conditions}", 100 * task_ms / 1e3 / chunk_s, "%",
+        at_most(OVERHEAD_TARGET)))
+    out.append(Measurement("parallel", f"load average (1 min), highest during the runs: "
+                                       f"{conditions}", float(runs.rates["load"].max()), ""))
     return out
+
 
 def main() -> None:
     """Prints evaluations/s per backend, speed-ups and Dask's per-task overhead."""
@@ -228,15 +265,23 @@ def main() -> None:
     parser.add_argument("--chunks-per-worker", type=int, default=None,
                         help="override the Evaluator's default")
     args = parser.parse_args()
+    print(f"load average at the start: {load_average():.2f}")
     runs = parallel_runs(args.robots, args.sim_seconds, args.repeats, args.chunks_per_worker)
     print(f"{args.robots} random robots x {args.repeats} repeats, "
-          f"{args.sim_seconds} s + 2 s each")
-    print(f"{'backend':20} {'evals/s':>8} {'speed-up':>9} {'range':>13}")
+          f"{args.sim_seconds} s + 2 s each (backends interleaved)")
+    print(f"{'backend':20} {'evals/s':>8} {'speed-up':>9} {'range':>13} {'target':>7}")
     for name, row in parallel_summary(runs).iterrows():
+        target = SPEEDUP_TARGETS.get(str(name))
         print(f"{name:20} {row.evals_per_s:8.2f} {row.speedup:8.2f}x "
-              f"{row.speedup_min:6.2f}-{row.speedup_max:.2f}x")
-    print(f"Dask per-task overhead (no-op tasks): {np.median(runs.dask_task_ms):.2f} ms; "
-          f"target speed-up >= {SPEEDUP_TARGET:g}x at 2 workers")
+              f"{row.speedup_min:6.2f}-{row.speedup_max:.2f}x "
+              f"{'' if target is None else f'>= {target:g}x':>7}")
+    task_ms = float(np.median(runs.dask_task_ms))
+    chunk_s = float(np.median(runs.chunk_seconds))
+    print(f"Dask per-task overhead (no-op tasks): {task_ms:.2f} ms = "
+          f"{100 * task_ms / 1e3 / chunk_s:.2f}% of a robot chunk of {chunk_s:.2f} s "
+          f"(target <= {OVERHEAD_TARGET:g}%)")
+    print(f"load average during the runs: {runs.rates['load'].min():.2f}-"
+          f"{runs.rates['load'].max():.2f}")
 
 
 if __name__ == "__main__":

@@ -10,7 +10,13 @@ Backends:
 
 Each batch is cut into many small chunks (``chunks_per_worker`` per worker), so that
 workers pull work as they free up: robot evaluations vary about tenfold in cost, and a
-few large fixed chunks leave one worker idle at the end of every batch.
+few large fixed chunks leave one worker idle at the end of every batch. Chunks are never
+cut so small that the backend's per-task cost weighs: each carries at least
+:data:`MIN_CHUNK_SECONDS` of evaluation, as measured in the workers on the previous
+batch (cheap tasks are cut into fewer, larger chunks; robot batches are not affected).
+
+On Dask chunks are submitted as impure tasks, so the client does not hash every
+chunk's genomes and task to name it.
 
 Batches are order-preserving: row ``i`` of the result belongs to genome ``i``.
 
@@ -70,6 +76,9 @@ CLUSTER_TIMEOUT_ENV = "QDMOD_CLUSTER_TIMEOUT"
 #: Seconds of each wait for results, between two checks of the cluster (and chances
 #: for Ctrl-C).
 _WAIT_SLICE = 0.25
+#: Seconds of evaluation each chunk carries at least (when the batch has enough): a
+#: Dask task costs a few milliseconds, so this keeps it below 1 % of a chunk.
+MIN_CHUNK_SECONDS = 0.5
 #: Linux's ``PR_SET_PDEATHSIG`` (``<sys/prctl.h>``).
 _PR_SET_PDEATHSIG = 1
 #: Seconds between two checks of a pool worker's watchdog that the main process lives.
@@ -165,6 +174,43 @@ def evaluate_chunk(token: str, task: Task, genomes: np.ndarray) -> Evaluations:
     return evaluate_safely(cached, genomes)
 
 
+def timed_chunk(token: str, task: Task, genomes: np.ndarray) -> tuple[Evaluations, float]:
+    """:func:`evaluate_chunk`, and the seconds it took in the worker."""
+    start = time.perf_counter()
+    out = evaluate_chunk(token, task, genomes)
+    return out, time.perf_counter() - start
+
+
+def chunk_count(n: int, workers: int, chunks_per_worker: int,
+                seconds_per_genome: float | None) -> int:
+    """How many chunks a batch of ``n`` genomes is cut into.
+
+    ``workers * chunks_per_worker``, but no more than makes chunks of at least
+    :data:`MIN_CHUNK_SECONDS` of evaluation at ``seconds_per_genome`` (as measured on the
+    previous batch), and no fewer than one per worker; at most one per genome.
+
+    Parameters
+    ----------
+    n : int
+        Genomes in the batch.
+    workers : int
+        Workers of the backend.
+    chunks_per_worker : int
+        Chunks per worker wanted, for load balancing.
+    seconds_per_genome : float or None
+        Measured evaluation seconds per genome in a worker; None: not measured yet.
+
+    Returns
+    -------
+    int
+        Between 1 and ``max(n, 1)``.
+    """
+    count = workers * chunks_per_worker
+    if seconds_per_genome is not None:
+        count = min(count, max(workers, int(n * seconds_per_genome / MIN_CHUNK_SECONDS)))
+    return max(1, min(n, count))
+
+
 def _concat(parts: list[Evaluations]) -> Evaluations:
     return Evaluations(
         fitness=np.concatenate([p.fitness for p in parts]),
@@ -226,6 +272,10 @@ class Evaluator:
         self.task = task
         self._token = uuid.uuid4().hex
         self._owned: Executor | None = None
+        #: Evaluation seconds per genome in the workers, measured on the last batch.
+        self._seconds_per_genome: float | None = None
+        #: Chunks the last batch was cut into (0 before the first, or in-process).
+        self.last_chunks = 0
         if executor is not None and not isinstance(executor, Executor):
             if not callable(getattr(executor, "get_executor", None)):
                 raise TypeError(
@@ -248,20 +298,27 @@ class Evaluator:
         """Evaluates a batch, in order; failed genomes come back as failed rows."""
         if self._executor is None:
             return evaluate_safely(self.task, genomes)
-        n_chunks = max(1, min(len(genomes), self._worker_count() * self.chunks_per_worker))
+        n_chunks = chunk_count(len(genomes), self._worker_count(), self.chunks_per_worker,
+                               self._seconds_per_genome)
         bounds = np.linspace(0, len(genomes), n_chunks + 1).astype(int)
         chunks = [(a, b) for a, b in itertools.pairwise(bounds) if b > a]
+        self.last_chunks = len(chunks)
         futures = [self._submit(genomes[a:b]) for a, b in chunks]
         self._wait(futures)
         parts = []
+        seconds, timed = 0.0, 0
         for (a, b), future in zip(chunks, futures, strict=True):
             try:
-                parts.append(future.result())
+                part, took = future.result()
+                seconds, timed = seconds + took, timed + b - a
+                parts.append(part)
             except Exception:
                 self._check_cluster(wait=True)  # a lost cluster is no genome's fault
                 # Not a genome's error (evaluate_safely records those): the worker died
                 # or the backend failed. Find the genomes responsible one at a time.
                 parts.append(self._isolate(genomes[a:b]))
+        if timed:
+            self._seconds_per_genome = seconds / timed
         return _concat(parts)
 
     def _worker_count(self) -> int:
@@ -332,13 +389,19 @@ class Evaluator:
             self._check_cluster()
 
     def _submit(self, genomes: np.ndarray) -> Future:
+        """Submits one chunk; its future gives ``(Evaluations, seconds)``."""
         assert self._executor is not None
         self._check_cluster(wait=True)
+        client = self._dask_client()
+        if client is not None:
+            # Impure: every chunk is new work, and the client need not hash its genomes.
+            executor: Any = self._executor  # dask's ClientExecutor passes pure= on
+            return executor.submit(timed_chunk, self._token, self.task, genomes, pure=False)
         try:
-            return self._executor.submit(evaluate_chunk, self._token, self.task, genomes)
+            return self._executor.submit(timed_chunk, self._token, self.task, genomes)
         except BrokenExecutor:
             self._restart_pool()
-            return self._executor.submit(evaluate_chunk, self._token, self.task, genomes)
+            return self._executor.submit(timed_chunk, self._token, self.task, genomes)
 
     def _restart_pool(self) -> None:
         """Replaces a process pool broken by a dying worker (user executors are kept)."""
@@ -355,7 +418,7 @@ class Evaluator:
             future = self._submit(genomes[i : i + 1])
             self._wait([future])
             try:
-                parts.append(future.result())
+                parts.append(future.result()[0])
             except Exception as exc:
                 self._check_cluster(wait=True)
                 if isinstance(exc, BrokenExecutor):
