@@ -48,8 +48,9 @@ BATCH = 540
 RATIO_TARGET = 1.1
 #: Target: qdmod's time with lineage (the default) at most this many times the raw loop's.
 LINEAGE_RATIO_TARGET = 1.25
-#: Target: lineage recording at most this fraction on top of qdmod's time (its own share).
-LINEAGE_TARGET = 0.30
+#: Target: lineage recording at most this fraction on top of qdmod's time (its own share,
+#: issue 16).
+LINEAGE_TARGET = 0.15
 #: Target: qdmod's QD-score and coverage within this relative tolerance of pyribs'.
 SCORE_TOLERANCE = 0.01
 #: The three loops of :func:`sphere_overhead_runs`.
