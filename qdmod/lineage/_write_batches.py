@@ -21,6 +21,8 @@ one failed: then no later batch is written); ``("close",)``.
 
 from __future__ import annotations
 
+import hashlib
+import json
 import os
 import pickle
 import signal
@@ -31,6 +33,8 @@ from typing import Any
 
 import numpy as np
 
+_INT = np.dtype("<i8")
+_FLOAT = np.dtype("<f8")
 #: The end of the message of a batch that could not be written.
 ADVICE = "(is the disk full or the directory read-only?); the batches before it are intact"
 
@@ -51,8 +55,52 @@ def sql_values(kind: str, values: Any) -> list[Any]:
     return listed
 
 
-def apply_plan(db: sqlite3.Connection | sqlite3.Cursor, plan: dict[str, Any]) -> None:
-    """Executes one planned batch's statements (inside the caller's transaction)."""
+def text_column_bytes(values: list[Any], distinct: set[Any]) -> bytes:
+    """A text column (str or None per row; ``distinct`` its values) as checksum bytes."""
+    if len(distinct) == 1:  # the common case: one operator, status, error for the batch
+        return json.dumps([len(values), next(iter(distinct))]).encode()
+    return json.dumps(values).encode()
+
+
+def batch_checksum(previous: str | None, of: dict[str, Any]) -> str:
+    """A batch's checksum: SHA-256 of its rows, chained to the batch before.
+
+    ``of`` holds the batch as :class:`qdmod.lineage.batch_rows.BatchRows` normalises
+    it: ``batch``, ``evaluation``, the int64 arrays ``ids``, ``parents`` (n, 2),
+    ``births``, ``entered``, ``left``, the float64 arrays ``fitness`` and
+    ``descriptors`` (n, d), the text columns ``status``, ``operators`` and ``errors``
+    as lists (with ``distinct``: the set of each one's values, by name), and
+    ``genomes_sha256``.
+    """
+    descriptors = of["descriptors"]
+    n, d = descriptors.shape
+    digest = hashlib.sha256(b"qdmod.lineage.batch.3\0")
+    digest.update((previous or "").encode() + b"\0")
+    digest.update(np.array([of["batch"], of["evaluation"], n, d, len(of["entered"]),
+                            len(of["left"])], dtype=_INT).tobytes())
+    for name in ("ids", "parents", "births", "entered", "left"):
+        digest.update(np.ascontiguousarray(of[name], dtype=_INT).tobytes())
+    for name in ("fitness", "descriptors"):
+        digest.update(np.ascontiguousarray(of[name], dtype=_FLOAT).tobytes())
+    for name in ("status", "operators", "errors"):
+        digest.update(text_column_bytes(of[name], of["distinct"][name]))
+    digest.update((of["genomes_sha256"] or "").encode())
+    return digest.hexdigest()
+
+
+def apply_plan(db: sqlite3.Connection | sqlite3.Cursor, plan: dict[str, Any]) -> str:
+    """Executes one planned batch's statements (inside the caller's transaction).
+
+    Returns the batch's checksum: the plan's, or, for a plan with ``checksum_of``, the
+    one computed here from the checksum of the batch before as the store holds it.
+    """
+    row = plan["batch_row"]
+    if "checksum_of" in plan:
+        of = plan["checksum_of"]
+        before = db.execute("SELECT checksum FROM batches WHERE batch = ?",
+                            (of["batch"] - 1,)).fetchone() if of["batch"] else None
+        checksum = batch_checksum(None if before is None else before[0], of)
+        row = (*row[:-1], checksum)
     for statement, columns, count in plan["inserts"]:
         if columns:
             rows: Any = zip(*(sql_values(kind, values) for kind, values in columns),
@@ -60,14 +108,18 @@ def apply_plan(db: sqlite3.Connection | sqlite3.Cursor, plan: dict[str, Any]) ->
         else:
             rows = repeat((), count)
         db.executemany(statement, rows)
-    db.execute(plan["batch_sql"], plan["batch_row"])
+    db.execute(plan["batch_sql"], row)
+    return str(row[-1])
 
 
-def write_plan(db: sqlite3.Connection, plan: dict[str, Any]) -> None:
-    """Writes one planned batch in one transaction (rolled back if anything fails)."""
+def write_plan(db: sqlite3.Connection, plan: dict[str, Any]) -> str:
+    """Writes one planned batch in one transaction (rolled back if anything fails).
+
+    Returns its checksum (:func:`apply_plan`).
+    """
     db.execute("BEGIN IMMEDIATE")
     try:
-        apply_plan(db, plan)
+        checksum = apply_plan(db, plan)
     except BaseException:
         try:
             db.execute("ROLLBACK")
@@ -75,6 +127,7 @@ def write_plan(db: sqlite3.Connection, plan: dict[str, Any]) -> None:
             pass
         raise
     db.execute("COMMIT")
+    return checksum
 
 
 def connect(path: str) -> sqlite3.Connection:

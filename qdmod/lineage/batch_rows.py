@@ -10,7 +10,6 @@ is 0.0, no parent is NULL (read back as -1), entered and left ids sorted.
 from __future__ import annotations
 
 import hashlib
-import json
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -18,24 +17,15 @@ from typing import Any
 import numpy as np
 
 from qdmod.individuals import NO_PARENT, Individuals
+from qdmod.lineage._write_batches import batch_checksum
 from qdmod.lineage.genomes import compress_genome
 from qdmod.lineage.schema import EVENTS, STATUS_CODES
-
-_INT = np.dtype("<i8")
-_FLOAT = np.dtype("<f8")
 
 
 def canonical_floats(values: np.ndarray) -> np.ndarray:
     """``values`` as float64 the way SQLite gives them back: one NaN, no -0.0."""
     values = np.asarray(values, dtype=np.float64)
     return np.where(np.isnan(values), np.nan, values) + 0.0
-
-
-def _text_column_bytes(values: np.ndarray, distinct: set[Any]) -> bytes:
-    """A text column (str or None per row; ``distinct`` its values) as checksum bytes."""
-    if len(distinct) == 1:  # the common case: one operator, status, error for the batch
-        return json.dumps([len(values), next(iter(distinct))]).encode()
-    return json.dumps(values.tolist()).encode()
 
 
 #: The ``constant`` of a column whose values differ (see ``BatchRows._columns``).
@@ -180,21 +170,21 @@ class BatchRows:
             :meth:`genomes_sha256` of the genomes, given so that the rows can be
             checked without reading the genomes (which the store keeps next to it).
         """
-        n, d = self.descriptors.shape if len(self.ids) else (0, self.descriptors.shape[-1])
-        digest = hashlib.sha256(b"qdmod.lineage.batch.3\0")
-        digest.update((previous or "").encode() + b"\0")
-        digest.update(np.array([self.batch, self.evaluation, n, d, len(self.entered),
-                                len(self.left)], dtype=_INT).tobytes())
-        for ints in (self.ids, self.parents, self.births, self.entered, self.left):
-            digest.update(np.ascontiguousarray(ints, dtype=_INT).tobytes())
-        for floats in (self.fitness, self.descriptors):
-            digest.update(np.ascontiguousarray(floats, dtype=_FLOAT).tobytes())
-        for texts in (self.status, self.operators, self.errors):
-            digest.update(_text_column_bytes(texts, self._distinct(texts)))
-        digest.update((genomes_sha256 or "").encode())
-        return digest.hexdigest()
+        return batch_checksum(previous, self._checksum_of(genomes_sha256))
 
-    def plan(self, previous: str | None, membership: str) -> tuple[str, dict[str, Any]]:
+    def _checksum_of(self, genomes_sha256: str | None) -> dict[str, Any]:
+        """What :func:`~qdmod.lineage._write_batches.batch_checksum` reads of the batch."""
+        texts = {"status": self.status, "operators": self.operators, "errors": self.errors}
+        return {"batch": self.batch, "evaluation": self.evaluation, "ids": self.ids,
+                "parents": self.parents, "births": self.births, "entered": self.entered,
+                "left": self.left, "fitness": self.fitness,
+                "descriptors": self.descriptors.reshape(len(self.ids), -1),
+                **{name: column.tolist() for name, column in texts.items()},
+                "distinct": {name: self._distinct(column) for name, column in texts.items()},
+                "genomes_sha256": genomes_sha256}
+
+    def plan(self, previous: str | None, membership: str,
+             checksum_here: bool = True) -> tuple[str | None, dict[str, Any]]:
         """The batch ready for SQL (:mod:`qdmod.lineage._write_batches`), and its checksum.
 
         Parameters
@@ -203,10 +193,16 @@ class BatchRows:
             The checksum of the batch before (None for the first batch).
         membership : {"archive", "population"}
             Names the events.
+        checksum_here : bool
+            Compute the checksum now; False leaves it to the writer
+            (:func:`~qdmod.lineage._write_batches.apply_plan`, from the batch before as
+            the store holds it), which then gets ``checksum_of``, and ``previous`` is
+            not used.
 
         Returns
         -------
-        checksum : str
+        checksum : str or None
+            None when it is left to the writer.
         plan : dict
             ``inserts``: ``(statement, columns, count)`` for the individuals, genomes
             and events, each column ``(kind, values)`` (see
@@ -220,7 +216,7 @@ class BatchRows:
         SQLite stores them bit for bit. Only ids are bound for the events.
         """
         genomes_sha256 = self.genomes_sha256()
-        checksum = self.checksum(previous, genomes_sha256)
+        checksum = self.checksum(previous, genomes_sha256) if checksum_here else None
         n = len(self.ids)
         inserts: list[tuple[str, list[tuple[str, Any]], int]] = []
         if n:
@@ -247,10 +243,13 @@ class BatchRows:
         events = len(self.entered) + len(self.left)
         row = (self.batch, self.evaluation, n, events, int(self.ids[0]) if n else None,
                int(self.ids[-1]) if n else None, genomes_sha256, checksum)
-        return checksum, {
+        plan: dict[str, Any] = {
             "batch": self.batch, "inserts": inserts, "batch_row": row,
             "batch_sql": "INSERT INTO batches (batch, evaluation, size, events, first_id, "
                          "last_id, genomes_sha256, checksum) VALUES (?, ?, ?, ?, ?, ?, ?, ?)"}
+        if not checksum_here:
+            plan["checksum_of"] = self._checksum_of(genomes_sha256)
+        return checksum, plan
 
     def _columns(self) -> list[tuple[str, str, Any, Any]]:
         """``(name, kind, values, constant)`` per ``individuals`` column, in table order.

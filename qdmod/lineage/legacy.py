@@ -157,6 +157,7 @@ def migrate(db: sqlite3.Connection, descriptor_names: list[str], membership: str
         moved = 0
         for rows, legacy in legacy_batches(db, d, table="legacy_batches"):
             checksum, plan = rows.plan(previous, membership)
+            assert checksum is not None
             plan["batch_sql"] = "INSERT INTO batches VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)"
             plan["batch_row"] = (*plan["batch_row"], legacy)  # the checksum it had
             apply_plan(writer, plan)

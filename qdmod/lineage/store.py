@@ -365,6 +365,7 @@ class LineageStore:
 
         def job() -> None:
             checksum, plan = rows.plan(self._previous_checksum(rows.batch), membership)
+            assert checksum is not None
             try:
                 with self._lock:
                     write_plan(self._conn, plan)
@@ -396,13 +397,13 @@ class LineageStore:
 
     def _submit_to_process(self, writer: ProcessWriter, rows: BatchRows,
                            membership: str) -> None:
-        """Plans the batch here (the chain of checksums is this process's) and sends it."""
-        checksum, plan = rows.plan(self._previous_checksum(rows.batch), membership)
+        """Plans the batch here and sends it; the process computes its checksum."""
+        _, plan = rows.plan(None, membership, checksum_here=False)
         try:
             writer.submit(plan)
         except _WriterProcessError as exc:
             raise LineageError(str(exc)) from None
-        self._head = (rows.batch, checksum)
+        self._head = None  # the chain's head is the process's now
         self._submitted += 1
 
     def _previous_checksum(self, batch: int) -> str | None:
