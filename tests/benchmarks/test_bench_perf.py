@@ -47,7 +47,7 @@ def test_cheap_subset_has_the_expected_rows(cheap_run) -> None:
                                    "within_target"]
     assert list(table["part"].unique()) == ["robot", "sphere", "ancestry"]  # suite order
     counts = table["part"].value_counts()
-    assert counts["robot"] == 4 and counts["sphere"] == 7 and counts["ancestry"] == 8
+    assert counts["robot"] == 4 and counts["sphere"] == 9 and counts["ancestry"] == 8
     robot = table.loc[table["part"] == "robot", "measurement"]
     assert robot.str.contains(r"2 modules, 1 servo \(realised\), flat \(1 robot, 0.5\+2 s").all()
     assert {m.split(":")[0] for m in robot} == {
@@ -56,6 +56,7 @@ def test_cheap_subset_has_the_expected_rows(cheap_run) -> None:
     sphere = table.loc[table["part"] == "sphere", "measurement"]
     assert sphere.str.contains("100-D sphere, 3 iterations x 540").all()
     assert sphere.str.startswith("time qdmod / raw pyribs").any()
+    assert sphere.str.startswith("time qdmod with lineage / raw pyribs").any()
     ancestry = table.loc[table["part"] == "ancestry", "measurement"]
     assert ancestry.str.contains("2000 recorded individuals").iloc[3:].all()
 
