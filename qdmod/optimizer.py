@@ -689,8 +689,11 @@ class Optimizer:
         """The run so far: archive, metrics, population and configuration.
 
         The result holds a copy of the strategy's archive, so it does not change when
-        the run goes on.
+        the run goes on, and its lineage store holds every batch so far (the batches
+        still queued for writing are written first).
         """
+        if self.lineage is not None:
+            self.lineage.flush()
         config = self.config
         config["evaluations"] = self.evaluations
         return Result(

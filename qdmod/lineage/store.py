@@ -66,6 +66,8 @@ from qdmod.lineage.writer_process import ProcessWriter, _WriterProcessError
 META_CHECKSUM = "meta_sha256"
 #: What to do about a damaged store: the end of every such message.
 _ADVICE = "restore it from a copy, or re-run the run"
+#: The ids SQLite can hold (its INTEGER is int64).
+_INT64_MIN, _INT64_MAX = -(2**63), 2**63 - 1
 #: Batches an "auto" store writes on its thread before it starts the writer process.
 PROCESS_AFTER = 20
 
@@ -698,6 +700,8 @@ class LineageStore:
         ``TypeError`` if ``id_`` is not an integer.
         """
         id_ = check_int("id_", id_)
+        if not _INT64_MIN <= id_ <= _INT64_MAX:  # no id is; SQLite could not even look
+            raise KeyError(f"individual {id_} is not in {self.path}")
         with self._reading() as db:
             found = db.execute("SELECT batch FROM individuals WHERE id = ?", (id_,)).fetchone()
             if found is None:  # in no batch, or its row (or the table's index) was damaged
@@ -823,6 +827,8 @@ class LineageStore:
         then id.
         """
         id_ = check_int("id_", id_)
+        if not _INT64_MIN <= id_ <= _INT64_MAX:
+            raise KeyError(f"individual {id_} is not in {self.path}")
         sql = """
             WITH RECURSIVE ancestors AS (
                 SELECT * FROM individuals WHERE id = ?

@@ -122,11 +122,13 @@ def test_population_strategies_build_one_projection_per_tell(strategy, monkeypat
 #: Digests of seeded runs (see :func:`run_digests`) as qdmod made them before the
 #: pyribs seam (issue 14: CuriosityEmitter.tell, ids read from the archive, the cached
 #: projection, copied result archives), which changed no run. A change that is meant to
-#: change runs updates them, and says so in the changelog.
+#: change runs updates them, and says so in the changelog. The MAP-Elites events digest
+#: changed with the lineage store's schema 3, which stores a batch's events in id order
+#: (they were in the order the archive reported them); the events are the same.
 RECORDED_DIGESTS = {
     "map-elites": {"archive": "47db4d8d9f3357ce", "metrics": "f859f74e63f8343e",
                    "population": "1e210dc8cfd22705", "genomes": "befc288c9c3894c9",
-                   "individuals": "12e61030166131f1", "events": "eade86eab0469fb3"},
+                   "individuals": "12e61030166131f1", "events": "ac6a6c79232876b4"},
     "nsga2": {"archive": "551206ef690be893", "metrics": "72f22ad9218d35ba",
               "population": "cfca548edea79641", "genomes": "c10ba4a7e032fd64",
               "individuals": "e11a111f5826a306", "events": "67316d3c685fcafc"},
