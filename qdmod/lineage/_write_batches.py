@@ -55,10 +55,15 @@ def sql_values(kind: str, values: Any) -> list[Any]:
     return listed
 
 
-def text_column_bytes(values: list[Any], distinct: set[Any]) -> bytes:
-    """A text column (str or None per row; ``distinct`` its values) as checksum bytes."""
+def text_column_bytes(rows: int, values: list[Any] | None, distinct: set[Any]) -> bytes:
+    """A text column of ``rows`` rows (str or None each) as checksum bytes.
+
+    ``distinct`` is the set of its values, and ``values`` the column itself (None when
+    it has one value: then the bytes are that value and the count).
+    """
     if len(distinct) == 1:  # the common case: one operator, status, error for the batch
-        return json.dumps([len(values), next(iter(distinct))]).encode()
+        return json.dumps([rows, next(iter(distinct))]).encode()
+    assert values is not None
     return json.dumps(values).encode()
 
 
@@ -69,8 +74,8 @@ def batch_checksum(previous: str | None, of: dict[str, Any]) -> str:
     it: ``batch``, ``evaluation``, the int64 arrays ``ids``, ``parents`` (n, 2),
     ``births``, ``entered``, ``left``, the float64 arrays ``fitness`` and
     ``descriptors`` (n, d), the text columns ``status``, ``operators`` and ``errors``
-    as lists (with ``distinct``: the set of each one's values, by name), and
-    ``genomes_sha256``.
+    as lists (None for one with a single value; ``distinct``: the set of each one's
+    values, by name), and ``genomes_sha256``.
     """
     descriptors = of["descriptors"]
     n, d = descriptors.shape
@@ -83,7 +88,7 @@ def batch_checksum(previous: str | None, of: dict[str, Any]) -> str:
     for name in ("fitness", "descriptors"):
         digest.update(np.ascontiguousarray(of[name], dtype=_FLOAT).tobytes())
     for name in ("status", "operators", "errors"):
-        digest.update(text_column_bytes(of[name], of["distinct"][name]))
+        digest.update(text_column_bytes(n, of[name], of["distinct"][name]))
     digest.update((of["genomes_sha256"] or "").encode())
     return digest.hexdigest()
 

@@ -179,7 +179,8 @@ class BatchRows:
                 "parents": self.parents, "births": self.births, "entered": self.entered,
                 "left": self.left, "fitness": self.fitness,
                 "descriptors": self.descriptors.reshape(len(self.ids), -1),
-                **{name: column.tolist() for name, column in texts.items()},
+                **{name: column.tolist() if len(self._distinct(column)) > 1 else None
+                   for name, column in texts.items()},
                 "distinct": {name: self._distinct(column) for name, column in texts.items()},
                 "genomes_sha256": genomes_sha256}
 

@@ -19,6 +19,7 @@ import os
 import pickle
 import subprocess
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +32,10 @@ except ImportError:  # not POSIX: the store keeps its thread
 CHILD = Path(__file__).with_name("_write_batches.py")
 
 
+#: Batches are held back and sent together up to this many bytes ...
+HOLD_BYTES = 256 * 1024
+#: ... while they come faster than one per this many seconds.
+HOLD_SECONDS = 0.05
 #: Bytes the pipe to the child holds (Linux; 1 MiB is the default most a user may set):
 #: about 30 sphere batches, so the optimiser does not wait on a child that lags a little.
 PIPE_BYTES = 1 << 20
@@ -65,6 +70,9 @@ class ProcessWriter:
         self.path = path
         self._error: str | None = None
         self._reported = False
+        self._held: list[bytes] = []  # pickled batches not sent yet
+        self._held_bytes = 0
+        self._last_submit = -float("inf")
         self._process: subprocess.Popen[bytes] | None = subprocess.Popen(
             [sys.executable, str(CHILD), str(path)], stdin=subprocess.PIPE,
             stdout=subprocess.PIPE, start_new_session=True,
@@ -77,9 +85,26 @@ class ProcessWriter:
         return os.name == "posix"
 
     def submit(self, plan: dict[str, Any]) -> None:
-        """Sends one planned batch; raises if an earlier one failed."""
+        """Sends one planned batch; raises if an earlier one failed.
+
+        Batches that come faster than one per :data:`HOLD_SECONDS` are sent
+        :data:`HOLD_BYTES` at a time (one write, one wake-up of the child, for several
+        sphere batches); a slower run's batch is sent at once, so the store lags a
+        cheap run by a few batches at most and a robot run by none.
+        """
         self._raise_failure()
-        self._send(("batch", plan))
+        now = time.monotonic()
+        self._held.append(pickle.dumps(("batch", plan), protocol=pickle.HIGHEST_PROTOCOL))
+        self._held_bytes += len(self._held[-1])
+        if self._held_bytes >= HOLD_BYTES or now - self._last_submit > HOLD_SECONDS:
+            self._send_held()
+        self._last_submit = now
+
+    def _send_held(self) -> None:
+        """Writes the held batches to the child in one write."""
+        if self._held:
+            data, self._held, self._held_bytes = b"".join(self._held), [], 0
+            self._write(data)
 
     def flush(self) -> None:
         """Waits until every sent batch is written; raises if one failed."""
@@ -119,9 +144,15 @@ class ProcessWriter:
         return self._error is not None
 
     def _send(self, message: tuple[Any, ...]) -> None:
+        """Sends the held batches and then ``message``."""
+        self._send_held()
+        if self._process is not None:
+            self._write(pickle.dumps(message, protocol=pickle.HIGHEST_PROTOCOL))
+
+    def _write(self, data: bytes) -> None:
         assert self._process is not None and self._process.stdin is not None
         try:
-            self._process.stdin.write(pickle.dumps(message, protocol=pickle.HIGHEST_PROTOCOL))
+            self._process.stdin.write(data)
             self._process.stdin.flush()
         except (BrokenPipeError, OSError):
             self._died()
