@@ -36,6 +36,7 @@ import hashlib
 import json
 import sqlite3
 import threading
+import warnings
 import weakref
 from collections.abc import Generator, Iterator, Sequence
 from pathlib import Path
@@ -385,11 +386,19 @@ class LineageStore:
             self._writer_kind == "auto" and self._submitted >= PROCESS_AFTER)
         if wants_process and not isinstance(self._writer, ProcessWriter) \
                 and ProcessWriter.available():
-            if self._writer is not None:  # the thread's batches first, then the process
-                self._writer.close()
-            self._writer = ProcessWriter(self.path)
-            self._submitted = 0
-            weakref.finalize(self, self._writer.stop)
+            try:
+                process = ProcessWriter(self.path)
+            except OSError as exc:  # no interpreter to start, no processes left ...
+                warnings.warn(f"the lineage writer process of {self.path} could not start "
+                              f"({one_line(exc)}); its batches are written on a thread",
+                              RuntimeWarning, stacklevel=3)
+                self._writer_kind = "thread"
+            else:
+                if self._writer is not None:  # the thread's batches first, then the process
+                    self._writer.close()
+                self._writer = process
+                self._submitted = 0
+                weakref.finalize(self, process.stop)
         if self._writer is None:
             self._writer = BackgroundWriter(f"qdmod lineage writer {self.path.name}")
             # A store never closed still writes its queued batches when it is

@@ -87,7 +87,7 @@ def test_auto_starts_the_process_after_its_first_batches_and_ends_it_on_close(
 
 def test_a_writer_process_that_dies_is_an_error_naming_the_store(tmp_path: Path) -> None:
     store = write(tmp_path / "killed.sqlite", "process", batches=3)
-    (child,) = writer_children()
+    (child,) = [c for c in writer_children() if str(tmp_path) in " ".join(c.cmdline())]
     child.send_signal(signal.SIGKILL)
     deadline = time.monotonic() + 30  # dead, not reaped: the store reads its exit code
     while child.status() != psutil.STATUS_ZOMBIE and time.monotonic() < deadline:
@@ -140,3 +140,15 @@ def test_a_full_disk_in_the_writer_process_is_the_same_error_as_on_the_thread(
     for kind in ("thread", "process"):
         with LineageStore(tmp_path / f"{kind}.sqlite", readonly=True) as store:
             assert store.verify() >= 2
+
+
+def test_a_writer_process_that_cannot_start_leaves_the_batches_to_the_thread(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    before = writer_children()
+    monkeypatch.setattr(sys, "executable", str(tmp_path / "no-such-python"))
+    with pytest.warns(RuntimeWarning, match=r"lineage writer process of .*nostart\.sqlite "
+                                            r"could not start .*written on a thread"):
+        store = write(tmp_path / "nostart.sqlite", "auto", batches=PROCESS_AFTER + 5)
+    assert writer_children() == before
+    assert store.verify() == PROCESS_AFTER + 5
+    store.close()
