@@ -256,12 +256,21 @@ def test_spawn_viewer_without_a_display_is_one_clear_error(monkeypatch) -> None:
         spawn_viewer(free_port())
 
 
-def test_spawn_viewer_says_when_the_viewer_exits_before_listening(monkeypatch) -> None:
-    """A DISPLAY without an X server: the real viewer starts and exits (winit fails)."""
+def test_spawn_viewer_says_when_the_viewer_exits_before_listening(monkeypatch,
+                                                                   tmp_path) -> None:
+    """A viewer that exits at once (here a ``rerun`` on PATH that fails with status 3).
+
+    The real viewer, given a DISPLAY without an X server, listens on its port before its
+    window fails, so whether it exits "before listening" is a race; this one always does.
+    """
     from qdmod.viewer import spawn_viewer
 
+    failing = tmp_path / "rerun"
+    failing.write_text("#!/bin/sh\nexit 3\n")
+    failing.chmod(0o755)
+    monkeypatch.setenv("PATH", f"{tmp_path}{os.pathsep}{os.environ['PATH']}")
     monkeypatch.setenv("DISPLAY", ":97")
     port = free_port()
-    with pytest.raises(RuntimeError, match=rf"exited with status \d+ before listening on "
+    with pytest.raises(RuntimeError, match=rf"exited with status 3 before listening on "
                                            rf"127.0.0.1:{port}"):
         spawn_viewer(port, timeout=60)
