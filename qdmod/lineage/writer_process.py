@@ -158,7 +158,8 @@ class ProcessWriter:
             self._died()
 
     def _receive(self) -> None:
-        assert self._process is not None and self._process.stdout is not None
+        if self._process is None or self._process.stdout is None:  # died while sending
+            return
         try:
             reply = pickle.load(self._process.stdout)
         except (EOFError, pickle.UnpicklingError, OSError):

@@ -152,3 +152,22 @@ def test_a_writer_process_that_cannot_start_leaves_the_batches_to_the_thread(
     assert writer_children() == before
     assert store.verify() == PROCESS_AFTER + 5
     store.close()
+
+
+def test_a_writer_process_that_dies_with_batches_held_is_an_error_at_flush(
+        tmp_path: Path) -> None:
+    store = LineageStore(tmp_path / "held.sqlite", ["a", "b"], writer="process")
+    for b in range(3):  # quickly: held back, not sent yet
+        rows = batch(b)
+        store.write_batch(rows, b, (b + 1) * 30, entered=rows.ids[:1],
+                          left=np.array([], dtype=int))
+    (child,) = [c for c in writer_children() if str(tmp_path) in " ".join(c.cmdline())]
+    child.send_signal(signal.SIGKILL)
+    deadline = time.monotonic() + 30
+    while child.status() != psutil.STATUS_ZOMBIE and time.monotonic() < deadline:
+        time.sleep(0.01)
+    with pytest.raises(LineageError, match=r"writer process of .*held\.sqlite ended"):
+        store.flush()
+    store.close()
+    with LineageStore(tmp_path / "held.sqlite", readonly=True) as again:
+        assert again.verify() == again.batches < 3  # whole batches only, none checked bad
