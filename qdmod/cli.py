@@ -17,7 +17,7 @@ from qdmod.paper.bench_command import add_bench_command, run_bench
 from qdmod.paper.task_params import paper_task_params
 from qdmod.run_files import RunFolderError
 from qdmod.run_lock import LOCK_NAME, check_unlocked, empty_run_dir
-from qdmod.run_summary import finish_lines, interrupted_line
+from qdmod.run_summary import finish_lines, ignore_foreign_teardown, interrupted_line
 from qdmod.strategies.registry import available_strategies
 from qdmod.task import Task
 from qdmod.tasks import available_tasks, task_spec
@@ -552,6 +552,7 @@ def _command(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
             getattr(args, "run_dir", None) if args.command == "resume" else None
         print("qdmod: interrupted" if folder is None else interrupted_line(folder),
               file=sys.stderr)
+        sys.unraisablehook = ignore_foreign_teardown
         return 130
     parser.error(f"unknown command {args.command!r}")
     return 2

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import shlex
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -19,7 +20,7 @@ import pandas as pd
 from qdmod.result import Result
 from qdmod.task import Task
 
-__all__ = ["best_row", "finish_lines", "interrupted_line"]
+__all__ = ["best_row", "finish_lines", "ignore_foreign_teardown", "interrupted_line"]
 
 #: The tasks whose individuals ``qdmod replay`` renders.
 REPLAYABLE_TASKS = ("locomotion",)
@@ -99,3 +100,18 @@ def interrupted_line(out: str | Path) -> str:
     folder = shlex.quote(str(out))
     return (f"qdmod: interrupted; continue the run with 'qdmod resume {folder}' (from its "
             "last checkpoint, or from the start if it had none)")
+
+
+def ignore_foreign_teardown(unraisable: Any) -> None:
+    """``sys.unraisablehook`` after Ctrl-C: drops other libraries' errors in ``__del__``.
+
+    An interrupt can land while a library builds an object (llvmlite, under numba, while
+    pyribs compiles); the half-built object then fails in its ``__del__`` as the
+    interpreter exits, and its "Exception ignored" traceback would be the last thing the
+    user reads instead of how to resume. An unraisable error of qdmod's own is still
+    shown (:func:`sys.__unraisablehook__`).
+    """
+    source = unraisable.object
+    module = getattr(source, "__module__", None) or type(source).__module__ or ""
+    if module.split(".")[0] == "qdmod":
+        sys.__unraisablehook__(unraisable)

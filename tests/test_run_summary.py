@@ -107,3 +107,24 @@ def test_ctrl_c_says_how_to_resume(tmp_path) -> None:
     _, err = run.communicate(timeout=120)
     assert run.returncode == 130, err
     assert f"continue the run with 'qdmod resume {out}'" in err.strip().splitlines()[-1]
+
+
+def test_after_ctrl_c_only_qdmods_own_teardown_errors_are_shown() -> None:
+    """Objects whose ``__del__`` fails: another library's error is dropped, qdmod's shown."""
+    script = "\n".join([
+        "import sys",
+        "from qdmod.run_summary import ignore_foreign_teardown",
+        "def foreign_del(self): raise AttributeError('OutputString has no attribute _ptr')",
+        "foreign_del.__module__ = 'llvmlite.binding.common'",
+        "def own_del(self): raise AttributeError('Store has no attribute _db')",
+        "own_del.__module__ = 'qdmod.lineage.store'",
+        "sys.unraisablehook = ignore_foreign_teardown",
+        "a, b = type('OutputString', (), {'__del__': foreign_del})(), "
+        "type('Store', (), {'__del__': own_del})()",
+        "del a, b",
+    ])
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          timeout=60)
+    assert done.returncode == 0, done.stderr
+    assert "OutputString has no attribute" not in done.stderr, done.stderr
+    assert "Store has no attribute _db" in done.stderr, done.stderr
