@@ -96,16 +96,15 @@ def batch_checksum(previous: str | None, of: dict[str, Any]) -> str:
 def apply_plan(db: sqlite3.Connection | sqlite3.Cursor, plan: dict[str, Any]) -> str:
     """Executes one planned batch's statements (inside the caller's transaction).
 
-    Returns the batch's checksum: the plan's, or, for a plan with ``checksum_of``, the
-    one computed here from the checksum of the batch before as the store holds it.
+    Returns the batch's checksum, computed here from the plan's ``checksum_of`` and the
+    checksum of the batch before as the store holds it (the last value of the
+    ``batches`` row).
     """
-    row = plan["batch_row"]
-    if "checksum_of" in plan:
-        of = plan["checksum_of"]
-        before = db.execute("SELECT checksum FROM batches WHERE batch = ?",
-                            (of["batch"] - 1,)).fetchone() if of["batch"] else None
-        checksum = batch_checksum(None if before is None else before[0], of)
-        row = (*row[:-1], checksum)
+    of = plan["checksum_of"]
+    before = db.execute("SELECT checksum FROM batches WHERE batch = ?",
+                        (of["batch"] - 1,)).fetchone() if of["batch"] else None
+    checksum = batch_checksum(None if before is None else before[0], of)
+    row = (*plan["batch_row"][:-1], checksum)
     for statement, columns, count in plan["inserts"]:
         if columns:
             rows: Any = zip(*(sql_values(kind, values) for kind, values in columns),
@@ -133,6 +132,12 @@ def write_plan(db: sqlite3.Connection, plan: dict[str, Any]) -> str:
         raise
     db.execute("COMMIT")
     return checksum
+
+
+def failure(batch: int, path: object, exc: sqlite3.Error) -> str:
+    """The message of a batch that could not be written (on the thread or in the child)."""
+    text = " ".join(str(exc).split()) or type(exc).__name__
+    return f"could not write batch {batch} to lineage store {path}: {text} {ADVICE}"
 
 
 def connect(path: str) -> sqlite3.Connection:
@@ -171,9 +176,7 @@ def main(path: str) -> None:
                 try:
                     write_plan(db, plan)
                 except sqlite3.Error as exc:
-                    text = " ".join(str(exc).split())
-                    error = (f"could not write batch {plan['batch']} to lineage store {path}: "
-                             f"{text} {ADVICE}")
+                    error = failure(plan["batch"], path, exc)
             elif kind == "flush":
                 _reply(("ok",) if error is None else ("error", error))
             elif kind == "close":

@@ -184,31 +184,23 @@ class BatchRows:
                 "distinct": {name: self._distinct(column) for name, column in texts.items()},
                 "genomes_sha256": genomes_sha256}
 
-    def plan(self, previous: str | None, membership: str,
-             checksum_here: bool = True) -> tuple[str | None, dict[str, Any]]:
-        """The batch ready for SQL (:mod:`qdmod.lineage._write_batches`), and its checksum.
+    def plan(self, membership: str) -> dict[str, Any]:
+        """The batch ready for SQL (:mod:`qdmod.lineage._write_batches`).
 
         Parameters
         ----------
-        previous : str or None
-            The checksum of the batch before (None for the first batch).
         membership : {"archive", "population"}
             Names the events.
-        checksum_here : bool
-            Compute the checksum now; False leaves it to the writer
-            (:func:`~qdmod.lineage._write_batches.apply_plan`, from the batch before as
-            the store holds it), which then gets ``checksum_of``, and ``previous`` is
-            not used.
 
         Returns
         -------
-        checksum : str or None
-            None when it is left to the writer.
-        plan : dict
+        dict
             ``inserts``: ``(statement, columns, count)`` for the individuals, genomes
             and events, each column ``(kind, values)`` (see
             :func:`~qdmod.lineage._write_batches.sql_values`); ``batch_sql`` and
-            ``batch_row``: the ``batches`` row; ``batch``: the batch's index.
+            ``batch_row``: the ``batches`` row, its checksum (last) left to the writer;
+            ``checksum_of``: what the writer computes it from, with the checksum of the
+            batch before as the store holds it; ``batch``: the batch's index.
 
         An integer or text column with one value for the whole batch (its batch, and
         often its operator, birth, status, error and second parent) is a literal of the
@@ -217,7 +209,6 @@ class BatchRows:
         SQLite stores them bit for bit. Only ids are bound for the events.
         """
         genomes_sha256 = self.genomes_sha256()
-        checksum = self.checksum(previous, genomes_sha256) if checksum_here else None
         n = len(self.ids)
         inserts: list[tuple[str, list[tuple[str, Any]], int]] = []
         if n:
@@ -243,14 +234,12 @@ class BatchRows:
                                 [("int", ids)], len(ids)))
         events = len(self.entered) + len(self.left)
         row = (self.batch, self.evaluation, n, events, int(self.ids[0]) if n else None,
-               int(self.ids[-1]) if n else None, genomes_sha256, checksum)
-        plan: dict[str, Any] = {
+               int(self.ids[-1]) if n else None, genomes_sha256, None)
+        return {
             "batch": self.batch, "inserts": inserts, "batch_row": row,
             "batch_sql": "INSERT INTO batches (batch, evaluation, size, events, first_id, "
-                         "last_id, genomes_sha256, checksum) VALUES (?, ?, ?, ?, ?, ?, ?, ?)"}
-        if not checksum_here:
-            plan["checksum_of"] = self._checksum_of(genomes_sha256)
-        return checksum, plan
+                         "last_id, genomes_sha256, checksum) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+            "checksum_of": self._checksum_of(genomes_sha256)}
 
     def _columns(self) -> list[tuple[str, str, Any, Any]]:
         """``(name, kind, values, constant)`` per ``individuals`` column, in table order.

@@ -153,15 +153,15 @@ def migrate(db: sqlite3.Connection, descriptor_names: list[str], membership: str
             db.execute(f"DROP TABLE IF EXISTS {table}")  # the old materialised copies
         create_tables(db, d)
         writer = db.cursor()
-        previous = None
         moved = 0
         for rows, legacy in legacy_batches(db, d, table="legacy_batches"):
-            checksum, plan = rows.plan(previous, membership)
-            assert checksum is not None
-            plan["batch_sql"] = "INSERT INTO batches VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)"
-            plan["batch_row"] = (*plan["batch_row"], legacy)  # the checksum it had
+            plan = rows.plan(membership)
+            plan["batch_sql"] = ("INSERT INTO batches (batch, evaluation, size, events, "
+                                 "first_id, last_id, genomes_sha256, legacy_checksum, "
+                                 "checksum) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)")
+            row = plan["batch_row"]  # the checksum it had beside the new one (still last)
+            plan["batch_row"] = (*row[:-1], legacy, row[-1])
             apply_plan(writer, plan)
-            previous = checksum
             moved += 1
         db.execute("DROP TABLE legacy_batches")
         db.execute("DELETE FROM meta WHERE key = 'materialized_batches'")

@@ -48,7 +48,7 @@ import pandas as pd
 from qdmod.checks import check_int
 from qdmod.errors import QdmodError, one_line
 from qdmod.individuals import NO_PARENT, Individuals
-from qdmod.lineage._write_batches import ADVICE, write_plan
+from qdmod.lineage._write_batches import failure, write_plan
 from qdmod.lineage.batch_rows import BatchRows
 from qdmod.lineage.genomes import genome_text
 from qdmod.lineage.legacy import _LegacyBatchError, migrate
@@ -58,6 +58,7 @@ from qdmod.lineage.schema import (
     create_meta,
     create_tables,
     descriptor_columns,
+    individual_columns,
 )
 from qdmod.lineage.stored_rows import Columns, batch_column, batch_rows, depths, wal_mode
 from qdmod.lineage.writer import BackgroundWriter
@@ -136,7 +137,6 @@ class LineageStore:
         self._writer_kind = writer
         self._writer: BackgroundWriter | ProcessWriter | None = None
         self._submitted = 0  # batches given to the current writer
-        self._head: tuple[int, str] | None = None  # (batch, checksum) of the last written
         self._lock = threading.RLock()
         exists = self.path.exists() and self.path.stat().st_size > 0
         if readonly and not exists:
@@ -367,15 +367,11 @@ class LineageStore:
             return
 
         def job() -> None:
-            checksum, plan = rows.plan(self._previous_checksum(rows.batch), membership)
-            assert checksum is not None
             try:
                 with self._lock:
-                    write_plan(self._conn, plan)
+                    write_plan(self._conn, rows.plan(membership))
             except sqlite3.Error as exc:  # disk full, read-only or vanished file ...
-                raise LineageError(f"could not write batch {rows.batch} to lineage store "
-                                   f"{self.path}: {one_line(exc)} {ADVICE}") from None
-            self._head = (rows.batch, checksum)
+                raise LineageError(failure(rows.batch, self.path, exc)) from None
 
         writer.submit(job)
         self._submitted += 1
@@ -409,24 +405,11 @@ class LineageStore:
     def _submit_to_process(self, writer: ProcessWriter, rows: BatchRows,
                            membership: str) -> None:
         """Plans the batch here and sends it; the process computes its checksum."""
-        _, plan = rows.plan(None, membership, checksum_here=False)
         try:
-            writer.submit(plan)
+            writer.submit(rows.plan(membership))
         except _WriterProcessError as exc:
             raise LineageError(str(exc)) from None
-        self._head = None  # the chain's head is the process's now
         self._submitted += 1
-
-    def _previous_checksum(self, batch: int) -> str | None:
-        """The checksum of batch ``batch - 1`` (None for the first batch)."""
-        if batch == 0:
-            return None
-        if self._head is not None and self._head[0] == batch - 1:
-            return self._head[1]
-        with self._lock:
-            row = self._conn.execute("SELECT checksum FROM batches WHERE batch = ?",
-                                     (batch - 1,)).fetchone()
-        return None if row is None else str(row[0])
 
     def flush(self) -> None:
         """Waits until every queued batch is written.
@@ -460,7 +443,6 @@ class LineageStore:
             db.execute("DELETE FROM individuals WHERE batch >= ?", (batches,))
             db.execute("DELETE FROM events WHERE batch >= ?", (batches,))
         self._cache = None
-        self._head = None
         return int(removed)
 
     def copy_to(self, path: str | Path) -> None:
@@ -769,8 +751,8 @@ class LineageStore:
         ones, and whose ``{genomes}`` placeholder (after the ``FROM`` clause that
         joins ``i``) becomes the join of the genomes, when they are asked for.
         """
-        names = ["id", "parent_0", "parent_1", "operator", "birth", "batch", "fitness",
-                 *self._descriptor_columns, "status", "error", *(["genome"] if genomes else [])]
+        names = [*individual_columns(len(self.descriptor_names)),
+                 *(["genome"] if genomes else [])]
         selected = ", ".join(f"{'g' if c == 'genome' else 'i'}.{c}" for c in names)
         join = "LEFT JOIN genomes g ON g.id = i.id" if genomes else ""
         with self._reading() as db:

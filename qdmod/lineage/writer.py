@@ -77,11 +77,6 @@ class BackgroundWriter:
         if thread is not threading.current_thread():
             thread.join(timeout=60)
 
-    @property
-    def failed(self) -> bool:
-        """Whether a job failed (its error is raised by the next call)."""
-        return self._error is not None
-
     def _raise_failure(self) -> None:
         if self._error is not None:
             self._reported = True

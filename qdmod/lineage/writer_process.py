@@ -138,11 +138,6 @@ class ProcessWriter:
         with contextlib.suppress(Exception):
             self.close()
 
-    @property
-    def failed(self) -> bool:
-        """Whether a batch failed (its error is raised by the next call)."""
-        return self._error is not None
-
     def _send(self, message: tuple[Any, ...]) -> None:
         """Sends the held batches and then ``message``."""
         self._send_held()
