@@ -125,7 +125,10 @@ def _stepped_cost(world: World, morphology, layout, steps: int) -> float:
     """
     import time
 
-    import pybullet as p
+    from qdmod.optional import optional_import
+
+    with optional_import("pybullet", extra="robots", purpose="the modular-robot benchmark"):
+        import pybullet as p
 
     from qdmod.robots.builder import build, forget_filters
     from qdmod.robots.controller import targets as wave_targets

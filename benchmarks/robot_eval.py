@@ -41,13 +41,16 @@ from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
 import pandas as pd
-import pybullet as p
 
 from benchmarks.measurement import Measurement, at_most
 from benchmarks.random_robots import CASES, TARGET_CASE, case_robots
+from qdmod.optional import optional_import
 from qdmod.robots.morphology import Morphology
 from qdmod.robots.physics import DEFAULT_PHYSICS, Physics
 from qdmod.robots.simulation import SimulationResult, World, simulate
+
+with optional_import("pybullet", extra="robots", purpose="the modular-robot benchmark"):
+    import pybullet as p
 
 #: Targets (one core): microseconds per physics step of 10-module / 5-servo robots
 #: per terrain, reset time (ms) and Python overhead (fraction).

@@ -30,12 +30,15 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
-import pybullet as p
 
 from benchmarks.physics_study import candidate
+from qdmod.optional import optional_import
 from qdmod.robots.audit import STILL_SECONDS, STILL_SETTLE_SECONDS, still
 from qdmod.robots.encoding import from_json
 from qdmod.robots.simulation import World, simulate
+
+with optional_import("pybullet", extra="robots", purpose="the modular-robot benchmark"):
+    import pybullet as p
 
 GLIDERS = Path(__file__).resolve().parents[1] / "tests" / "data" / "legacy_elites.json"
 

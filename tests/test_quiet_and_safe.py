@@ -55,6 +55,15 @@ def test_a_robot_run_with_worker_processes_prints_no_pybullet_banner(tmp_path: P
     assert "map-elites ran on locomotion: 4 evaluations" in done.stdout  # the rest is shown
 
 
+@pytest.mark.parametrize("module", ["benchmarks.robot_eval", "benchmarks.solver_options"])
+def test_the_benchmarks_that_import_pybullet_print_no_banner(module: str) -> None:
+    """``qdmod bench perf`` runs them in its own process (their own pybullet imports)."""
+    done = subprocess.run([sys.executable, "-c", f"import {module}"], capture_output=True,
+                          text=True, timeout=120, cwd=ROOT)
+    assert done.returncode == 0, done.stderr
+    assert BANNER not in done.stdout and BANNER not in done.stderr
+
+
 def test_output_inside_the_pybullet_import_block_other_than_the_banner_is_kept() -> None:
     code = textwrap.dedent("""
         import sys
