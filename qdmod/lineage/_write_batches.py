@@ -153,37 +153,68 @@ def _reply(message: tuple[Any, ...]) -> None:
     sys.stdout.buffer.flush()
 
 
+def _die_with_parent() -> None:
+    """Ends the process at once, as if killed with its parent: no close, no checkpoint.
+
+    Closing the connection would fold the WAL into the store and remove ``-wal`` and
+    ``-shm``: the folder of a killed run would go on changing after the kill.
+    """
+    os._exit(0)
+
+
+def _killed_with_parent() -> None:
+    """On Linux, asks the kernel to SIGKILL this process when its parent dies.
+
+    So a killed run's writer stops with it, as a thread would, instead of finishing the
+    batch it was writing after the kill. Elsewhere the checks of the parent suffice.
+    """
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
 def main(path: str) -> None:
-    """The writer process: writes the batches its parent sends until told to close."""
+    """The writer process: writes the batches its parent sends until told to close.
+
+    When its parent is gone (its standard input ends without "close", or it has been
+    handed to another parent) it stops at once, leaving the store as the kill left it
+    but for the batch it was writing.
+    """
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
     parent = os.getppid()
+    _killed_with_parent()
+    if os.getppid() != parent:  # the parent died before the line above took effect
+        _die_with_parent()
     db = connect(path)
     error: str | None = None
     source = sys.stdin.buffer
-    try:
-        while True:
+    while True:
+        try:
+            message = pickle.load(source)
+        except EOFError:  # the parent is gone
+            _die_with_parent()
+        kind = message[0]
+        if kind == "batch":
+            if os.getppid() != parent:  # orphaned: a resumed run may own the store
+                _die_with_parent()
+            if error is not None:
+                continue
+            plan = message[1]
             try:
-                message = pickle.load(source)
-            except EOFError:  # the parent is gone
-                return
-            kind = message[0]
-            if kind == "batch":
-                if error is not None:
-                    continue
-                if os.getppid() != parent:  # orphaned: a resumed run may own the store
-                    return
-                plan = message[1]
-                try:
-                    write_plan(db, plan)
-                except sqlite3.Error as exc:
-                    error = failure(plan["batch"], path, exc)
-            elif kind == "flush":
-                _reply(("ok",) if error is None else ("error", error))
-            elif kind == "close":
-                _reply(("ok",) if error is None else ("error", error))
-                return
-    finally:
-        db.close()
+                write_plan(db, plan)
+            except sqlite3.Error as exc:
+                error = failure(plan["batch"], path, exc)
+        elif kind == "flush":
+            _reply(("ok",) if error is None else ("error", error))
+        elif kind == "close":
+            db.close()
+            _reply(("ok",) if error is None else ("error", error))
+            return
 
 
 if __name__ == "__main__":

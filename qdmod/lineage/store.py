@@ -117,7 +117,10 @@ class LineageStore:
         Where batches are written: on a thread of the store's own, in a child process
         (:mod:`qdmod.lineage.writer_process`, POSIX; elsewhere the thread), or
         "auto": the thread for the first :data:`PROCESS_AFTER` batches, then the
-        process (a short run does not pay for starting it).
+        process (a short run does not pay for starting it). The default is the thread:
+        a killed run's writer process can still finish the batch it was writing after
+        the kill (a test of a copied killed run caught it 2 times in 7), so the process
+        is opt-in until it dies with its parent for certain.
     """
 
     def __init__(
@@ -125,7 +128,7 @@ class LineageStore:
         path: str | Path,
         descriptor_names: Sequence[str] | None = None,
         readonly: bool = False,
-        writer: str = "auto",
+        writer: str = "thread",
     ) -> None:
         if writer not in ("auto", "thread", "process"):
             raise ValueError(f"writer must be 'auto', 'thread' or 'process', got {writer!r}")
