@@ -5,16 +5,19 @@ its statements, the columns they bind (NumPy arrays, converted to SQL values her
 the ``batches`` row with its checksum. :func:`write_plan` writes one in one
 transaction.
 
-Run as a script (``python _write_batches.py STORE``), this file is the lineage writer
-process: it reads pickled messages from its standard input, written by
+Run as a script (``python _write_batches.py STORE PARENT_PID``), this file is the
+lineage writer process: it reads pickled messages from its standard input, written by
 :class:`qdmod.lineage.writer_process.ProcessWriter` in the optimiser's process (its
 parent, which made every byte of them; nothing else is ever unpickled), and writes the
-batches with a connection of its own, so that SQLite's work, and the GIL it needs
-between rows, are on another core. It imports only the standard library and NumPy (not
-qdmod, whose import takes seconds), and it stops, without writing what is left, when
-its parent is gone.
+batches with a connection of its own, so that ordering, normalising and planning a
+batch, SQLite's work and the GIL it needs between rows are all on another core. It
+imports the standard library, NumPy and the few modules of ``qdmod.lineage`` that import
+nothing else (:func:`_batch_rows_module`; qdmod's own import takes seconds), and it
+stops, without writing what is left, when its parent is gone.
 
-Messages: ``("batch", plan)``; ``("flush",)``, answered with ``("ok",)`` or
+Once it has its connection it says ``("ready",)`` on its standard output. Messages:
+``("batch", columns)`` (:func:`qdmod.lineage.batch_rows.batch_columns`);
+``("flush",)``, answered with ``("ok",)`` or
 ``("error", message)`` on its standard output once every batch before it is written (or
 one failed: then no later batch is written); ``("close",)``.
 """
@@ -33,6 +36,8 @@ from typing import Any
 
 import numpy as np
 
+#: A missing parent's id (:data:`qdmod.individuals.NO_PARENT`).
+NO_PARENT = -1
 _INT = np.dtype("<i8")
 _FLOAT = np.dtype("<f8")
 #: The end of the message of a batch that could not be written.
@@ -48,8 +53,8 @@ def sql_values(kind: str, values: Any) -> list[Any]:
     if kind == "list":
         return list(values)
     listed = values.tolist()
-    if kind == "parent" and (values == -1).any():
-        return [None if v == -1 else v for v in listed]
+    if kind == "parent" and (values == NO_PARENT).any():
+        return [None if v == NO_PARENT else v for v in listed]
     if kind == "float" and np.isnan(values).any():
         return [None if v != v else v for v in listed]
     return listed
@@ -178,19 +183,46 @@ def _killed_with_parent() -> None:
         pass
 
 
-def main(path: str) -> None:
+def _batch_rows_module() -> Any:
+    """:mod:`qdmod.lineage.batch_rows`, imported without running ``qdmod/__init__.py``.
+
+    ``qdmod`` and ``qdmod.lineage`` are entered as bare packages over their folders, so
+    that only ``batch_rows`` and what it imports (this file's functions, ``genomes``
+    and ``schema``: the standard library and NumPy) are loaded: about 0.1 s, where
+    ``import qdmod`` takes seconds and pulls in pyribs, pandas and PyBullet.
+    """
+    import types
+
+    here = os.path.dirname(os.path.abspath(__file__))
+    if sys.path and os.path.abspath(sys.path[0]) == here:
+        sys.path.pop(0)  # the script's folder: its modules are imported as qdmod.lineage's
+    for name, folder in (("qdmod", os.path.dirname(here)), ("qdmod.lineage", here)):
+        if name not in sys.modules:
+            package = types.ModuleType(name)
+            package.__path__ = [folder]
+            sys.modules[name] = package
+    from qdmod.lineage import batch_rows
+
+    return batch_rows
+
+
+def main(path: str, parent: int) -> None:
     """The writer process: writes the batches its parent sends until told to close.
 
-    When its parent is gone (its standard input ends without "close", or it has been
-    handed to another parent) it stops at once, leaving the store as the kill left it
-    but for the batch it was writing.
+    ``parent`` is the pid of the process that started it. When that parent is gone
+    (its standard input ends without "close", or the process has been handed to
+    another parent) it stops at once, leaving the store as the kill left it but for the
+    batch it was writing. A parent killed while this process was still starting (the
+    batches it sent are still in the pipe) is caught by the pid: ``os.getppid()`` is
+    then another process's.
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
-    parent = os.getppid()
     _killed_with_parent()
     if os.getppid() != parent:  # the parent died before the line above took effect
         _die_with_parent()
+    write_columns = _batch_rows_module().write_columns
     db = connect(path)
+    _reply(("ready",))
     error: str | None = None
     source = sys.stdin.buffer
     while True:
@@ -204,11 +236,11 @@ def main(path: str) -> None:
                 _die_with_parent()
             if error is not None:
                 continue
-            plan = message[1]
+            columns = message[1]
             try:
-                write_plan(db, plan)
+                write_columns(db, columns)
             except sqlite3.Error as exc:
-                error = failure(plan["batch"], path, exc)
+                error = failure(columns["batch"], path, exc)
         elif kind == "flush":
             _reply(("ok",) if error is None else ("error", error))
         elif kind == "close":
@@ -218,4 +250,4 @@ def main(path: str) -> None:
 
 
 if __name__ == "__main__":
-    main(sys.argv[1])
+    main(sys.argv[1], int(sys.argv[2]))

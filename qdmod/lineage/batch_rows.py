@@ -1,8 +1,11 @@
 """One batch as the lineage store holds it, and its checksum.
 
-The same :class:`BatchRows` is made from an evaluated batch when it is written
-(:meth:`BatchRows.from_batch`) and from the rows read back when it is checked, so a
-batch checks exactly when what was read is what was written. Values are normalised the
+The same :class:`BatchRows` is made from an evaluated batch when it is written and from
+the rows read back when it is checked, so a batch checks exactly when what was read is
+what was written. Writing is split in two: :func:`batch_columns` is the optimiser's
+part (checks and references), :meth:`BatchRows.from_columns` and :meth:`BatchRows.plan`
+the writer's (thread or process; this module imports only the standard library, NumPy
+and other such modules of ``qdmod.lineage``, so that the writer process can import it). Values are normalised the
 way SQLite stores them: rows in id order, a NaN float is NULL (read back as NaN), -0.0
 is 0.0, no parent is NULL (read back as -1), entered and left ids sorted.
 """
@@ -10,22 +13,89 @@ is 0.0, no parent is NULL (read back as -1), entered and left ids sorted.
 from __future__ import annotations
 
 import hashlib
+import sqlite3
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from qdmod.individuals import NO_PARENT, Individuals
-from qdmod.lineage._write_batches import batch_checksum
+from qdmod.lineage._write_batches import NO_PARENT, batch_checksum, write_plan
 from qdmod.lineage.genomes import compress_genome
 from qdmod.lineage.schema import EVENTS, STATUS_CODES
+
+if TYPE_CHECKING:
+    from qdmod.individuals import Individuals
+
+#: The status of an evaluation that succeeded (:data:`qdmod.individuals.OK`).
+_OK = STATUS_CODES[0]
 
 
 def canonical_floats(values: np.ndarray) -> np.ndarray:
     """``values`` as float64 the way SQLite gives them back: one NaN, no -0.0."""
     values = np.asarray(values, dtype=np.float64)
     return np.where(np.isnan(values), np.nan, values) + 0.0
+
+
+def batch_columns(batch: Individuals, batch_index: int, evaluation: int,
+                  entered: np.ndarray, left: np.ndarray, membership: str,
+                  genomes: Sequence[str] | None = None, copy: bool = True) -> dict[str, Any]:
+    """What a writer needs of an evaluated batch: its columns, checked, as they are.
+
+    The optimiser's part of writing a batch, kept to checks and references (a writer
+    process pickles them at once); :meth:`BatchRows.from_columns` does the rest where
+    the batch is written. ``status`` and ``errors`` are None when every evaluation
+    succeeded, the common case (no row then has an error text to store).
+
+    Parameters
+    ----------
+    batch : Individuals
+        An evaluated batch (with ids and births).
+    batch_index, evaluation : int
+        The batch's index and the evaluations done once it was told.
+    entered, left : numpy.ndarray
+        Ids that entered / left the population or archive at this batch.
+    membership : {"archive", "population"}
+        Names the events.
+    genomes : sequence of str, optional
+        One serialised genome per row (compressed by the writer); None stores none.
+    copy : bool
+        Copy the arrays, so that the caller may reuse them before the batch is written.
+
+    Raises
+    ------
+    ValueError
+        If a status is not one of :data:`~qdmod.lineage.schema.STATUS_CODES`, or
+        ``genomes`` is not one text per row.
+    """
+    assert batch.ids is not None and batch.births is not None  # an evaluated batch
+    assert batch.fitness is not None and batch.descriptors is not None
+    assert batch.status is not None and batch.errors is not None
+    succeeded = bool(batch.ok.all())
+    if not succeeded:
+        unknown = set(batch.status.tolist()) - set(STATUS_CODES)
+        if unknown:
+            raise ValueError(f"statuses must be among {list(STATUS_CODES)}, got "
+                             f"{sorted(map(str, unknown))}")
+    if genomes is not None and len(genomes) != len(batch.ids):
+        raise ValueError(f"{len(genomes)} genomes for a batch of {len(batch.ids)}")
+    take = np.array if copy else np.asarray
+    return {"batch": int(batch_index), "evaluation": int(evaluation),
+            "membership": membership, "ids": take(batch.ids), "parents": take(batch.parents),
+            "births": take(batch.births), "fitness": take(batch.fitness),
+            "descriptors": take(batch.descriptors), "operators": take(batch.operators),
+            "status": None if succeeded else take(batch.status),
+            "errors": None if succeeded else take(batch.errors),
+            "entered": take(entered), "left": take(left),
+            "genomes": None if genomes is None else list(genomes)}
+
+
+def write_columns(db: sqlite3.Connection, columns: dict[str, Any]) -> str:
+    """Writes a batch's :func:`batch_columns` in one transaction; returns its checksum.
+
+    What a writer, thread or process, does with each batch.
+    """
+    return write_plan(db, BatchRows.from_columns(columns).plan(columns["membership"]))
 
 
 #: The ``constant`` of a column whose values differ (see ``BatchRows._columns``).
@@ -83,57 +153,59 @@ class BatchRows:
     def from_batch(cls, batch: Individuals, batch_index: int, evaluation: int,
                    entered: np.ndarray, left: np.ndarray,
                    genomes: Sequence[str] | None = None) -> BatchRows:
-        """An evaluated batch as it will be stored (copies; compresses the genomes).
+        """An evaluated batch as it will be stored: :func:`batch_columns`, then
+        :meth:`from_columns`.
 
         Raises
         ------
         ValueError
-            If a status is not one of :data:`~qdmod.lineage.schema.STATUS_CODES`, or
-            ``genomes`` is not one text per row.
+            As :func:`batch_columns`.
         """
-        assert batch.ids is not None and batch.births is not None  # an evaluated batch
-        assert batch.fitness is not None and batch.descriptors is not None
-        assert batch.status is not None and batch.errors is not None
-        ids = np.asarray(batch.ids, dtype=np.int64)
-        order = None if len(ids) < 2 or bool(np.all(ids[1:] > ids[:-1])) \
+        return cls.from_columns(batch_columns(batch, batch_index, evaluation, entered, left,
+                                              "archive", genomes))
+
+    @classmethod
+    def from_columns(cls, columns: dict[str, Any]) -> BatchRows:
+        """A batch's :func:`batch_columns` as stored: ordered by id, normalised, the
+        genomes compressed (the writer's part of the work, on its thread or process)."""
+        ids = np.asarray(columns["ids"], dtype=np.int64)
+        n = len(ids)
+        order = None if n < 2 or bool(np.all(ids[1:] > ids[:-1])) \
             else np.argsort(ids, kind="stable")
 
         def ordered(values: Any, dtype: Any) -> np.ndarray:
             array = np.asarray(values, dtype=dtype)
-            return array.copy() if order is None else array[order]
+            return array if order is None else array[order]
 
-        status = ordered(batch.status, object)
-        unknown = set(status.tolist()) - set(STATUS_CODES)
-        if unknown:
-            raise ValueError(f"statuses must be among {list(STATUS_CODES)}, got "
-                             f"{sorted(map(str, unknown))}")
-        errors = np.full(len(ids), None, dtype=object)
-        failed = np.flatnonzero(status != "ok")
-        if len(failed):
-            raw_errors = ordered(batch.errors, object)
-            for i in failed.tolist():
+        if columns["status"] is None:  # every evaluation succeeded: no error texts
+            status, errors = np.full(n, _OK, dtype=object), np.full(n, None, object)
+        else:
+            status = ordered(columns["status"], object)
+            errors = np.full(n, None, dtype=object)
+            raw_errors = ordered(columns["errors"], object)
+            for i in np.flatnonzero(status != _OK).tolist():
                 if raw_errors[i] is not None:
                     errors[i] = str(raw_errors[i])
-        operators = ordered(batch.operators, object)
+        operators = ordered(columns["operators"], object)
         if not all(type(op) is str for op in set(operators.tolist())):
             operators = np.array([str(op) for op in operators], dtype=object)
+        texts = columns["genomes"]
         stored: list[bytes | None] | None = None
-        if genomes is not None:
-            if len(genomes) != len(ids):
-                raise ValueError(f"{len(genomes)} genomes for a batch of {len(ids)}")
-            rows = range(len(ids)) if order is None else order.tolist()
-            stored = [compress_genome(genomes[i]) for i in rows]
+        if texts is not None:
+            rows = range(n) if order is None else order.tolist()
+            stored = [compress_genome(texts[i]) for i in rows]
         return cls(
-            batch=int(batch_index), evaluation=int(evaluation),
+            batch=int(columns["batch"]), evaluation=int(columns["evaluation"]),
             ids=ordered(ids, np.int64),
-            parents=ordered(np.asarray(batch.parents, dtype=np.int64).reshape(-1, 2), np.int64),
-            births=ordered(batch.births, np.int64),
-            fitness=ordered(canonical_floats(batch.fitness), np.float64),
-            descriptors=ordered(canonical_floats(batch.descriptors).reshape(len(ids), -1),
+            parents=ordered(np.asarray(columns["parents"], dtype=np.int64).reshape(-1, 2),
+                            np.int64),
+            births=ordered(columns["births"], np.int64),
+            fitness=ordered(canonical_floats(columns["fitness"]), np.float64),
+            descriptors=ordered(canonical_floats(columns["descriptors"]).reshape(n, -1),
                                 np.float64),
             status=status, operators=operators, errors=errors, genomes=stored,
-            entered=np.sort(np.asarray(entered, dtype=np.int64)),
-            left=np.sort(np.asarray(left, dtype=np.int64)),
+            entered=np.sort(np.asarray(columns["entered"], dtype=np.int64)),
+            left=np.sort(np.asarray(columns["left"], dtype=np.int64)),
         )
 
     def _distinct(self, texts: np.ndarray) -> set[Any]:

@@ -36,8 +36,10 @@ import hashlib
 import json
 import sqlite3
 import threading
+import time
 import warnings
 import weakref
+from collections import deque
 from collections.abc import Generator, Iterator, Sequence
 from pathlib import Path
 from typing import Any
@@ -48,8 +50,8 @@ import pandas as pd
 from qdmod.checks import check_int
 from qdmod.errors import QdmodError, one_line
 from qdmod.individuals import NO_PARENT, Individuals
-from qdmod.lineage._write_batches import failure, write_plan
-from qdmod.lineage.batch_rows import BatchRows
+from qdmod.lineage._write_batches import failure
+from qdmod.lineage.batch_rows import BatchRows, batch_columns, write_columns
 from qdmod.lineage.genomes import genome_text
 from qdmod.lineage.legacy import _LegacyBatchError, migrate
 from qdmod.lineage.schema import (
@@ -70,8 +72,12 @@ META_CHECKSUM = "meta_sha256"
 _ADVICE = "restore it from a copy, or re-run the run"
 #: The ids SQLite can hold (its INTEGER is int64).
 _INT64_MIN, _INT64_MAX = -(2**63), 2**63 - 1
-#: Batches an "auto" store writes on its thread before it starts the writer process.
-PROCESS_AFTER = 20
+#: An "auto" store starts its writer process once its batches come faster than one per
+#: this many seconds (a cheap task, where writing is a large share of a batch) ...
+FAST_BATCH_SECONDS = 0.05
+#: ... on average over this many batches in a row; it goes on writing on its thread
+#: until the process is ready.
+FAST_BATCHES = 3
 
 
 class LineageError(QdmodError, RuntimeError):
@@ -116,11 +122,11 @@ class LineageStore:
     writer : {"auto", "thread", "process"}
         Where batches are written: on a thread of the store's own, in a child process
         (:mod:`qdmod.lineage.writer_process`, POSIX; elsewhere the thread), or
-        "auto": the thread for the first :data:`PROCESS_AFTER` batches, then the
-        process (a short run does not pay for starting it). The default is the thread:
-        a killed run's writer process can still finish the batch it was writing after
-        the kill (a test of a copied killed run caught it 2 times in 7), so the process
-        is opt-in until it dies with its parent for certain.
+        "auto" (the default): on the thread until batches come faster than one per
+        :data:`FAST_BATCH_SECONDS` over :data:`FAST_BATCHES` batches, then in the
+        process as soon as it has started. A run of a costly task (a robot batch takes
+        seconds) never starts one; on the 100-D sphere the thread would add about 60 %
+        to the run time, the process about 11 % (``benchmarks/sphere_overhead.py``).
     """
 
     def __init__(
@@ -128,7 +134,7 @@ class LineageStore:
         path: str | Path,
         descriptor_names: Sequence[str] | None = None,
         readonly: bool = False,
-        writer: str = "thread",
+        writer: str = "auto",
     ) -> None:
         if writer not in ("auto", "thread", "process"):
             raise ValueError(f"writer must be 'auto', 'thread' or 'process', got {writer!r}")
@@ -139,7 +145,8 @@ class LineageStore:
         self._membership: str | None = None
         self._writer_kind = writer
         self._writer: BackgroundWriter | ProcessWriter | None = None
-        self._submitted = 0  # batches given to the current writer
+        self._starting: ProcessWriter | None = None  # "auto": started, not yet ready
+        self._arrivals: deque[float] = deque(maxlen=FAST_BATCHES + 1)  # "auto": when
         self._lock = threading.RLock()
         exists = self.path.exists() and self.path.stat().st_size > 0
         if readonly and not exists:
@@ -312,6 +319,8 @@ class LineageStore:
             db.executemany("INSERT OR REPLACE INTO meta VALUES (?, ?)",
                            [(k, json.dumps(v, default=str)) for k, v in values.items()])
             self._seal_meta()
+        if "membership" in values:
+            self._membership = values["membership"]
 
     def _check_writable(self) -> None:
         if self._readonly:
@@ -331,9 +340,11 @@ class LineageStore:
     ) -> None:
         """Queues an evaluated batch and the membership changes it caused for writing.
 
-        The batch is written on the store's writer thread, in one transaction; every
-        read, :meth:`flush` and :meth:`close` wait for it. The arrays are copied (and
-        the genomes compressed) here, so the caller may reuse them.
+        The batch is written by the store's writer, its thread or its process, in one
+        transaction; every read, :meth:`flush` and :meth:`close` wait for it. Here the
+        batch is only checked and its arrays copied (or pickled for the process), so the
+        caller may reuse them; the writer orders and normalises the rows, compresses the
+        genomes and computes the checksum.
 
         Parameters
         ----------
@@ -358,46 +369,45 @@ class LineageStore:
         self._check_writable()
         if membership not in EVENTS:
             raise ValueError(f"membership must be one of {sorted(EVENTS)}, got {membership!r}")
-        rows = BatchRows.from_batch(batch, batch_index, evaluation, entered, left,
-                                    None if genomes is None else list(genomes))  # copies
+        columns = batch_columns(batch, batch_index, evaluation, entered, left, membership,
+                                None if genomes is None else list(genomes),
+                                copy=not isinstance(self._writer, ProcessWriter))  # pickles
         self._cache = None
         if membership != self._membership:  # once a run: sealed into meta before its rows
             self.set_meta(membership=membership)
-            self._membership = membership
         writer = self._current_writer()
         if isinstance(writer, ProcessWriter):
-            self._submit_to_process(writer, rows, membership)
+            try:
+                writer.submit(columns)
+            except _WriterProcessError as exc:
+                raise LineageError(str(exc)) from None
             return
 
         def job() -> None:
             try:
                 with self._lock:
-                    write_plan(self._conn, rows.plan(membership))
+                    write_columns(self._conn, columns)
             except sqlite3.Error as exc:  # disk full, read-only or vanished file ...
-                raise LineageError(failure(rows.batch, self.path, exc)) from None
+                raise LineageError(failure(columns["batch"], self.path, exc)) from None
 
         writer.submit(job)
-        self._submitted += 1
 
     def _current_writer(self) -> BackgroundWriter | ProcessWriter:
-        """The writer for the next batch: started, or switched from thread to process."""
-        wants_process = self._writer_kind == "process" or (
-            self._writer_kind == "auto" and self._submitted >= PROCESS_AFTER)
-        if wants_process and not isinstance(self._writer, ProcessWriter) \
-                and ProcessWriter.available():
-            try:
-                process = ProcessWriter(self.path)
-            except OSError as exc:  # no interpreter to start, no processes left ...
-                warnings.warn(f"the lineage writer process of {self.path} could not start "
-                              f"({one_line(exc)}); its batches are written on a thread",
-                              RuntimeWarning, stacklevel=3)
+        """The writer for the next batch: started, or moved from thread to process."""
+        if self._writer_kind == "process" and not isinstance(self._writer, ProcessWriter):
+            self._use(self._start_process())
+        elif self._writer_kind == "auto" and not isinstance(self._writer, ProcessWriter):
+            self._arrivals.append(time.monotonic())
+            if self._starting is None and len(self._arrivals) > FAST_BATCHES and \
+                    self._arrivals[-1] - self._arrivals[0] < FAST_BATCHES * FAST_BATCH_SECONDS:
+                self._starting = self._start_process()
+            ready = None if self._starting is None else self._starting.ready()
+            if ready:
+                self._use(self._starting)
+            elif ready is None and self._starting is not None:  # it ended as it started
+                self._starting = None
                 self._writer_kind = "thread"
-            else:
-                if self._writer is not None:  # the thread's batches first, then the process
-                    self._writer.close()
-                self._writer = process
-                self._submitted = 0
-                weakref.finalize(self, process.stop)
+                self._warn_thread("ended as it started")
         if self._writer is None:
             self._writer = BackgroundWriter(f"qdmod lineage writer {self.path.name}")
             # A store never closed still writes its queued batches when it is
@@ -405,14 +415,31 @@ class LineageStore:
             weakref.finalize(self, self._writer.stop)
         return self._writer
 
-    def _submit_to_process(self, writer: ProcessWriter, rows: BatchRows,
-                           membership: str) -> None:
-        """Plans the batch here and sends it; the process computes its checksum."""
+    def _start_process(self) -> ProcessWriter | None:
+        """A new writer process (None, and the thread from now on, if it cannot start)."""
+        if not ProcessWriter.available():
+            self._writer_kind = "thread"
+            return None
         try:
-            writer.submit(rows.plan(membership))
-        except _WriterProcessError as exc:
-            raise LineageError(str(exc)) from None
-        self._submitted += 1
+            process = ProcessWriter(self.path)
+        except OSError as exc:  # no interpreter to start, no processes left ...
+            self._writer_kind = "thread"
+            self._warn_thread(f"could not start ({one_line(exc)})")
+            return None
+        weakref.finalize(self, process.stop)
+        return process
+
+    def _use(self, process: ProcessWriter | None) -> None:
+        """Makes ``process`` the writer, once the thread has written what it was given."""
+        self._starting = None
+        if process is not None:
+            if self._writer is not None:  # the thread's batches first, then the process
+                self._writer.close()
+            self._writer = process
+
+    def _warn_thread(self, what: str) -> None:
+        warnings.warn(f"the lineage writer process of {self.path} {what}; its batches are "
+                      "written on a thread", RuntimeWarning, stacklevel=4)
 
     def flush(self) -> None:
         """Waits until every queued batch is written.
@@ -475,6 +502,9 @@ class LineageStore:
         if self._closed:
             return
         try:
+            if self._starting is not None:  # was sent nothing: need not finish starting
+                self._starting.abandon()
+                self._starting = None
             if self._writer is not None:
                 self._writer.close()
         except _WriterProcessError as exc:

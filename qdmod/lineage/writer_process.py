@@ -4,8 +4,9 @@ On a task as cheap as the 100-D sphere (a batch of 540 in about 1.5 ms) the rows
 batch cost SQLite about as long as the batch itself, and a thread cannot take that off
 the optimiser: the thread needs the GIL between every two rows. :class:`ProcessWriter`
 starts ``qdmod/lineage/_write_batches.py`` as a child process with a connection of its
-own and sends it each batch as a plan of arrays (a pipe and a pickle the parent made:
-about 50 microseconds a batch).
+own and sends it each batch's columns as they are
+(:func:`~qdmod.lineage.batch_rows.batch_columns`: a pickle the parent made and a pipe,
+about 40 microseconds a sphere batch); the child orders, normalises and plans them.
 
 The child lives in a session of its own (Ctrl-C is the parent's to handle), ends when
 its standard input closes, and writes nothing more once its parent is gone. POSIX only;
@@ -17,6 +18,7 @@ from __future__ import annotations
 import contextlib
 import os
 import pickle
+import select
 import subprocess
 import sys
 import time
@@ -58,7 +60,7 @@ class _WriterProcessError(RuntimeError):
 
 
 class ProcessWriter:
-    """Sends planned batches to a child process that writes them, in order.
+    """Sends batches to a child process that writes them, in order.
 
     Parameters
     ----------
@@ -73,19 +75,39 @@ class ProcessWriter:
         self._held: list[bytes] = []  # pickled batches not sent yet
         self._held_bytes = 0
         self._last_submit = -float("inf")
+        self._ready = False  # the child said it has its connection
         self._process: subprocess.Popen[bytes] | None = subprocess.Popen(
-            [sys.executable, str(CHILD), str(path)], stdin=subprocess.PIPE,
+            [sys.executable, str(CHILD), str(path), str(os.getpid())], stdin=subprocess.PIPE,
             stdout=subprocess.PIPE, start_new_session=True,
             env={**os.environ, "PYTHONDONTWRITEBYTECODE": "1"})
         _widen(self._process.stdin)
+
+    def ready(self) -> bool | None:
+        """Whether the child has started and opened the store, without waiting.
+
+        True once it has; False while it is starting; None if it ended first (it
+        could not start: no batch was sent to it, and :meth:`close` reports nothing).
+        A :meth:`submit` before it is ready is kept in the pipe until it is.
+        """
+        if self._ready or self._process is None or self._process.stdout is None:
+            return self._ready or None
+        if select.select([self._process.stdout], [], [], 0)[0]:
+            try:
+                self._ready = pickle.load(self._process.stdout)[0] == "ready"
+            except (EOFError, pickle.UnpicklingError, OSError):
+                self._died()
+                self._reported = True  # nothing was written: there is nothing to report
+                return None
+        return self._ready
 
     @staticmethod
     def available() -> bool:
         """Whether this platform can run the writer process (POSIX sessions)."""
         return os.name == "posix"
 
-    def submit(self, plan: dict[str, Any]) -> None:
-        """Sends one planned batch; raises if an earlier one failed.
+    def submit(self, columns: dict[str, Any]) -> None:
+        """Sends one batch's :func:`~qdmod.lineage.batch_rows.batch_columns`; raises if
+        an earlier one failed.
 
         Batches that come faster than one per :data:`HOLD_SECONDS` are sent
         :data:`HOLD_BYTES` at a time (one write, one wake-up of the child, for several
@@ -94,7 +116,7 @@ class ProcessWriter:
         """
         self._raise_failure()
         now = time.monotonic()
-        self._held.append(pickle.dumps(("batch", plan), protocol=pickle.HIGHEST_PROTOCOL))
+        self._held.append(pickle.dumps(("batch", columns), protocol=pickle.HIGHEST_PROTOCOL))
         self._held_bytes += len(self._held[-1])
         if self._held_bytes >= HOLD_BYTES or now - self._last_submit > HOLD_SECONDS:
             self._send_held()
@@ -133,6 +155,14 @@ class ProcessWriter:
         if not self._reported:
             self._raise_failure()
 
+    def abandon(self) -> None:
+        """Ends a child that was sent no batch, at once (it may still be starting)."""
+        process, self._process = self._process, None
+        if process is not None:
+            with contextlib.suppress(OSError):
+                process.kill()
+            self._end(process)
+
     def stop(self) -> None:
         """:meth:`close` that raises nothing (a store collected or the interpreter exiting)."""
         with contextlib.suppress(Exception):
@@ -153,10 +183,14 @@ class ProcessWriter:
             self._died()
 
     def _receive(self) -> None:
+        """Reads the child's answer to a flush or close (after its "ready", if unread)."""
         if self._process is None or self._process.stdout is None:  # died while sending
             return
         try:
             reply = pickle.load(self._process.stdout)
+            if reply[0] == "ready":
+                self._ready = True
+                reply = pickle.load(self._process.stdout)
         except (EOFError, pickle.UnpicklingError, OSError):
             self._died()
             return

@@ -21,15 +21,18 @@ import pytest
 
 import qdmod
 from qdmod.lineage import LineageError, LineageStore
-from qdmod.lineage.store import PROCESS_AFTER
+from qdmod.lineage import store as store_module
+from qdmod.lineage.store import FAST_BATCHES
+from qdmod.lineage.writer_process import ProcessWriter
 
 
 def batch(index: int, n: int = 30) -> qdmod.Individuals:
-    """A batch with failures, crossover, NaN and -0.0 descriptors and odd operators."""
+    """A batch with failures (but every third), crossover, NaN and -0.0 descriptors and
+    odd operators."""
     rng = np.random.default_rng(index)
     ids = np.arange(index * n, (index + 1) * n)
     parents = np.where(rng.random((n, 2)) < 0.5, rng.integers(0, max(1, index * n), (n, 2)), -1)
-    status = np.where(rng.random(n) < 0.2, "failed", "ok").astype(object)
+    status = np.where(rng.random(n) < (0.2 if index % 3 else 0), "failed", "ok").astype(object)
     fitness = np.where(status == "ok", rng.normal(size=n), np.nan)
     descriptors = rng.normal(size=(n, 2))
     descriptors[0] = [-0.0, np.nan]
@@ -55,6 +58,12 @@ def test_the_writer_process_stores_what_the_thread_stores(tmp_path: Path) -> Non
     by_process = write(tmp_path / "process.sqlite", "process")
     for store in (by_thread, by_process):
         assert store.verify() == 25
+    rows = by_process.individuals()
+    every_third = rows["batch"] % 3 == 0  # batches where every evaluation succeeded
+    assert (rows.loc[every_third, "status"] == "ok").all()
+    assert rows.loc[every_third, "error"].isna().all()
+    assert (rows.loc[~every_third, "status"] == "failed").any()
+    assert (rows.loc[rows["status"] == "failed", "error"] == "boom").all()
     pd.testing.assert_frame_equal(by_thread.individuals(genomes=True),
                                   by_process.individuals(genomes=True))
     pd.testing.assert_frame_equal(by_thread.events(), by_process.events())
@@ -70,19 +79,54 @@ def writer_children() -> list[psutil.Process]:
         c.cmdline())]
 
 
-def test_auto_starts_the_process_after_its_first_batches_and_ends_it_on_close(
+def test_auto_keeps_slow_batches_on_its_thread(tmp_path: Path,
+                                              monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(store_module, "FAST_BATCH_SECONDS", 0.01)
+    before = writer_children()
+    store = LineageStore(tmp_path / "slow.sqlite", ["a", "b"])  # "auto", the default
+    for b in range(3 * FAST_BATCHES):
+        time.sleep(0.015)
+        rows = batch(b)
+        store.write_batch(rows, b, (b + 1) * 30, entered=rows.ids[:1],
+                          left=np.array([], dtype=int))
+    assert writer_children() == before  # a costly task's run never starts it
+    assert store.verify() == 3 * FAST_BATCHES
+    store.close()
+
+
+def test_auto_moves_fast_batches_to_the_process_once_it_is_ready_and_ends_it_on_close(
         tmp_path: Path) -> None:
     before = writer_children()
-    store = write(tmp_path / "auto.sqlite", "auto", batches=PROCESS_AFTER)
-    assert writer_children() == before  # a short run never starts it
-    write_more = batch(PROCESS_AFTER)
-    store.write_batch(write_more, PROCESS_AFTER, 30 * (PROCESS_AFTER + 1),
-                      entered=write_more.ids[:1], left=np.array([], dtype=int))
+    store = LineageStore(tmp_path / "fast.sqlite", ["a", "b"])
+    on_thread, b = 0, 0
+    deadline = time.monotonic() + 60
+    while not isinstance(store._writer, ProcessWriter) and time.monotonic() < deadline:
+        rows = batch(b)
+        store.write_batch(rows, b, (b + 1) * 30, entered=rows.ids[:1],
+                          left=np.array([], dtype=int))
+        on_thread, b = on_thread + (not isinstance(store._writer, ProcessWriter)), b + 1
     started = [c for c in writer_children() if c not in before]
-    assert len(started) == 1
-    assert store.verify() == PROCESS_AFTER + 1
+    assert len(started) == 1 and isinstance(store._writer, ProcessWriter)
+    assert on_thread > FAST_BATCHES  # the first batches, and those while it started
+    for more in range(b, b + 10):
+        rows = batch(more)
+        store.write_batch(rows, more, (more + 1) * 30, entered=rows.ids[:1],
+                          left=np.array([], dtype=int))
+    assert store.verify() == b + 10  # thread and process batches chain as one
     store.close()
     assert not started[0].is_running() or started[0].status() == psutil.STATUS_ZOMBIE
+
+
+def test_a_starting_process_that_was_sent_nothing_is_ended_on_close(tmp_path: Path) -> None:
+    before = writer_children()
+    store = write(tmp_path / "short.sqlite", "auto", batches=FAST_BATCHES + 1)
+    started = [c for c in writer_children() if c not in before]
+    assert len(started) == 1 and not isinstance(store._writer, ProcessWriter)
+    store.close()  # without waiting for it to start
+    assert not started[0].is_running() or started[0].status() == psutil.STATUS_ZOMBIE
+    with LineageStore(tmp_path / "short.sqlite", readonly=True) as again:
+        assert again.verify() == FAST_BATCHES + 1
+    assert not list(tmp_path.glob("*-wal"))
 
 
 def test_a_writer_process_that_dies_is_an_error_naming_the_store(tmp_path: Path) -> None:
@@ -142,15 +186,23 @@ def test_a_full_disk_in_the_writer_process_is_the_same_error_as_on_the_thread(
             assert store.verify() >= 2
 
 
+@pytest.mark.parametrize("python, says", [("no-such-python", "could not start"),
+                                          ("/bin/false", "ended as it started")])
 def test_a_writer_process_that_cannot_start_leaves_the_batches_to_the_thread(
-        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, python: str, says: str) -> None:
     before = writer_children()
-    monkeypatch.setattr(sys, "executable", str(tmp_path / "no-such-python"))
-    with pytest.warns(RuntimeWarning, match=r"lineage writer process of .*nostart\.sqlite "
-                                            r"could not start .*written on a thread"):
-        store = write(tmp_path / "nostart.sqlite", "auto", batches=PROCESS_AFTER + 5)
+    monkeypatch.setattr(sys, "executable", str(tmp_path / python))
+    with pytest.warns(RuntimeWarning, match=rf"lineage writer process of .*nostart\.sqlite "
+                                            rf"{says}.*written on a thread"):
+        store = write(tmp_path / "nostart.sqlite", "auto", batches=FAST_BATCHES + 5)
+        deadline = time.monotonic() + 30
+        while store._writer_kind == "auto" and time.monotonic() < deadline:
+            b = store.batches
+            rows = batch(b)
+            store.write_batch(rows, b, (b + 1) * 30, entered=rows.ids[:1],
+                              left=np.array([], dtype=int))
     assert writer_children() == before
-    assert store.verify() == PROCESS_AFTER + 5
+    assert store.verify() == store.batches >= FAST_BATCHES + 5
     store.close()
 
 
@@ -171,3 +223,52 @@ def test_a_writer_process_that_dies_with_batches_held_is_an_error_at_flush(
     store.close()
     with LineageStore(tmp_path / "held.sqlite", readonly=True) as again:
         assert again.verify() == again.batches < 3  # whole batches only, none checked bad
+
+
+def test_the_writer_process_imports_neither_qdmod_nor_its_heavy_dependencies() -> None:
+    child = Path(qdmod.lineage.__file__).with_name("_write_batches.py")
+    script = textwrap.dedent(f"""
+        import runpy, sys
+        namespace = runpy.run_path({str(child)!r})  # as the child runs it, but main()
+        batch_rows = namespace["_batch_rows_module"]()
+        print(batch_rows.write_columns.__module__)
+        print(sorted(m for m in ("qdmod.individuals", "qdmod.optimizer", "ribs", "pandas",
+                                 "pybullet") if m in sys.modules))
+    """)
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          timeout=120, cwd="/")
+    assert done.stdout.splitlines() == ["qdmod.lineage.batch_rows", "[]"], done.stderr
+
+
+def test_a_missing_parent_is_the_same_id_for_the_writer_as_for_qdmod() -> None:
+    from qdmod.lineage import _write_batches
+
+    assert _write_batches.NO_PARENT == qdmod.individuals.NO_PARENT
+
+
+def test_a_writer_process_whose_parent_is_killed_while_it_starts_writes_nothing(
+        tmp_path: Path) -> None:
+    path = tmp_path / "orphan.sqlite"
+    script = textwrap.dedent(f"""
+        import os, signal, sys
+        sys.path.insert(0, {str(Path(__file__).parent)!r})
+        import numpy as np
+        from qdmod.lineage import LineageStore
+        from test_lineage_writers import batch
+        store = LineageStore({str(path)!r}, ["a", "b"], writer="process")
+        rows = batch(0)
+        store.write_batch(rows, 0, 30, entered=rows.ids[:1], left=np.array([], dtype=int))
+        print(store._writer.ready(), store._writer._process.pid, flush=True)  # sent, unread
+        os.kill(os.getpid(), signal.SIGKILL)
+    """)
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          timeout=120, cwd=Path(__file__).parents[2])
+    assert done.returncode == -signal.SIGKILL, done.stderr
+    ready, pid = done.stdout.split()
+    assert ready == "False"  # killed before its writer could have read the batch
+    deadline = time.monotonic() + 30
+    while psutil.pid_exists(int(pid)) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not psutil.pid_exists(int(pid))
+    with LineageStore(path, readonly=True) as store:
+        assert store.batches == 0  # the batch left in the pipe was not written after the kill
