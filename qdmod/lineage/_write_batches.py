@@ -60,6 +60,24 @@ def sql_values(kind: str, values: Any) -> list[Any]:
     return listed
 
 
+def unpacked(columns: dict[str, Any]) -> dict[str, Any]:
+    """A batch's columns as arrays again, from what ``writer_process.packed`` sent.
+
+    The numeric arrays are read-only views of the bytes received.
+    """
+    out: dict[str, Any] = {}
+    for name, value in columns.items():
+        if isinstance(value, tuple) and value[0] == "array":
+            _, dtype, shape, data = value
+            value = np.frombuffer(data, dtype=np.dtype(dtype)).reshape(shape)
+        elif isinstance(value, tuple) and value[0] == "filled":
+            _, one, count = value
+            value = np.empty(count, dtype=object)
+            value.fill(one)
+        out[name] = value
+    return out
+
+
 def text_column_bytes(rows: int, values: list[Any] | None, distinct: set[Any]) -> bytes:
     """A text column of ``rows`` rows (str or None each) as checksum bytes.
 
@@ -236,7 +254,7 @@ def main(path: str, parent: int) -> None:
                 _die_with_parent()
             if error is not None:
                 continue
-            columns = message[1]
+            columns = unpacked(message[1])
             try:
                 write_columns(db, columns)
             except sqlite3.Error as exc:

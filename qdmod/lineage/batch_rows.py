@@ -5,9 +5,11 @@ the rows read back when it is checked, so a batch checks exactly when what was r
 what was written. Writing is split in two: :func:`batch_columns` is the optimiser's
 part (checks and references), :meth:`BatchRows.from_columns` and :meth:`BatchRows.plan`
 the writer's (thread or process; this module imports only the standard library, NumPy
-and other such modules of ``qdmod.lineage``, so that the writer process can import it). Values are normalised the
-way SQLite stores them: rows in id order, a NaN float is NULL (read back as NaN), -0.0
-is 0.0, no parent is NULL (read back as -1), entered and left ids sorted.
+and other such modules of ``qdmod.lineage``, so that the writer process can import it).
+
+Values are normalised the way SQLite stores them: rows in id order, a NaN float is NULL
+(read back as NaN), -0.0 is 0.0, no parent is NULL (read back as -1), entered and left
+ids sorted.
 """
 
 from __future__ import annotations
@@ -153,8 +155,7 @@ class BatchRows:
     def from_batch(cls, batch: Individuals, batch_index: int, evaluation: int,
                    entered: np.ndarray, left: np.ndarray,
                    genomes: Sequence[str] | None = None) -> BatchRows:
-        """An evaluated batch as it will be stored: :func:`batch_columns`, then
-        :meth:`from_columns`.
+        """An evaluated batch as it will be stored (:func:`batch_columns`, then this).
 
         Raises
         ------
@@ -166,8 +167,11 @@ class BatchRows:
 
     @classmethod
     def from_columns(cls, columns: dict[str, Any]) -> BatchRows:
-        """A batch's :func:`batch_columns` as stored: ordered by id, normalised, the
-        genomes compressed (the writer's part of the work, on its thread or process)."""
+        """A batch's :func:`batch_columns` as stored: ordered by id, normalised.
+
+        The writer's part of the work, on its thread or process: it also compresses
+        the genomes.
+        """
         ids = np.asarray(columns["ids"], dtype=np.int64)
         n = len(ids)
         order = None if n < 2 or bool(np.all(ids[1:] > ids[:-1])) \

@@ -40,7 +40,7 @@ import time
 import warnings
 import weakref
 from collections import deque
-from collections.abc import Generator, Iterator, Sequence
+from collections.abc import Callable, Generator, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -64,7 +64,7 @@ from qdmod.lineage.schema import (
 )
 from qdmod.lineage.stored_rows import Columns, batch_column, batch_rows, depths, wal_mode
 from qdmod.lineage.writer import BackgroundWriter
-from qdmod.lineage.writer_process import ProcessWriter, _WriterProcessError
+from qdmod.lineage.writer_process import ProcessWriter, _WriterNotStarted, _WriterProcessError
 
 #: The ``meta`` key of the checksum over the other ``meta`` entries.
 META_CHECKSUM = "meta_sha256"
@@ -75,8 +75,8 @@ _INT64_MIN, _INT64_MAX = -(2**63), 2**63 - 1
 #: An "auto" store starts its writer process once its batches come faster than one per
 #: this many seconds (a cheap task, where writing is a large share of a batch) ...
 FAST_BATCH_SECONDS = 0.05
-#: ... on average over this many batches in a row; it goes on writing on its thread
-#: until the process is ready.
+#: ... on average over this many batches in a row (the batches that come while it
+#: starts wait in the optimiser's process).
 FAST_BATCHES = 3
 
 
@@ -124,7 +124,7 @@ class LineageStore:
         (:mod:`qdmod.lineage.writer_process`, POSIX; elsewhere the thread), or
         "auto" (the default): on the thread until batches come faster than one per
         :data:`FAST_BATCH_SECONDS` over :data:`FAST_BATCHES` batches, then in the
-        process as soon as it has started. A run of a costly task (a robot batch takes
+        process. A run of a costly task (a robot batch takes
         seconds) never starts one; on the 100-D sphere the thread would add about 60 %
         to the run time, the process about 11 % (``benchmarks/sphere_overhead.py``).
     """
@@ -145,7 +145,6 @@ class LineageStore:
         self._membership: str | None = None
         self._writer_kind = writer
         self._writer: BackgroundWriter | ProcessWriter | None = None
-        self._starting: ProcessWriter | None = None  # "auto": started, not yet ready
         self._arrivals: deque[float] = deque(maxlen=FAST_BATCHES + 1)  # "auto": when
         self._lock = threading.RLock()
         exists = self.path.exists() and self.path.stat().st_size > 0
@@ -379,10 +378,15 @@ class LineageStore:
         if isinstance(writer, ProcessWriter):
             try:
                 writer.submit(columns)
+            except _WriterNotStarted as exc:
+                self._write_on_thread(writer, exc)
             except _WriterProcessError as exc:
                 raise LineageError(str(exc)) from None
-            return
+        else:
+            writer.submit(self._job(columns))
 
+    def _job(self, columns: dict[str, Any]) -> Callable[[], None]:
+        """The writer thread's job for one batch."""
         def job() -> None:
             try:
                 with self._lock:
@@ -390,7 +394,17 @@ class LineageStore:
             except sqlite3.Error as exc:  # disk full, read-only or vanished file ...
                 raise LineageError(failure(columns["batch"], self.path, exc)) from None
 
-        writer.submit(job)
+        return job
+
+    def _write_on_thread(self, process: ProcessWriter, why: _WriterNotStarted) -> None:
+        """The thread from now on, given the batches ``process`` had not been sent."""
+        self._writer_kind = "thread"
+        self._writer = None
+        self._warn_thread(str(why))
+        thread = self._current_writer()
+        assert isinstance(thread, BackgroundWriter)
+        for columns in process.unsent():
+            thread.submit(self._job(columns))
 
     def _current_writer(self) -> BackgroundWriter | ProcessWriter:
         """The writer for the next batch: started, or moved from thread to process."""
@@ -398,16 +412,9 @@ class LineageStore:
             self._use(self._start_process())
         elif self._writer_kind == "auto" and not isinstance(self._writer, ProcessWriter):
             self._arrivals.append(time.monotonic())
-            if self._starting is None and len(self._arrivals) > FAST_BATCHES and \
+            if len(self._arrivals) > FAST_BATCHES and \
                     self._arrivals[-1] - self._arrivals[0] < FAST_BATCHES * FAST_BATCH_SECONDS:
-                self._starting = self._start_process()
-            ready = None if self._starting is None else self._starting.ready()
-            if ready:
-                self._use(self._starting)
-            elif ready is None and self._starting is not None:  # it ended as it started
-                self._starting = None
-                self._writer_kind = "thread"
-                self._warn_thread("ended as it started")
+                self._use(self._start_process())
         if self._writer is None:
             self._writer = BackgroundWriter(f"qdmod lineage writer {self.path.name}")
             # A store never closed still writes its queued batches when it is
@@ -431,7 +438,6 @@ class LineageStore:
 
     def _use(self, process: ProcessWriter | None) -> None:
         """Makes ``process`` the writer, once the thread has written what it was given."""
-        self._starting = None
         if process is not None:
             if self._writer is not None:  # the thread's batches first, then the process
                 self._writer.close()
@@ -450,9 +456,14 @@ class LineageStore:
             If a batch could not be written (a full disk); the batches before it are
             in the file.
         """
-        if self._writer is not None:
+        writer = self._writer
+        if writer is not None:
             try:
-                self._writer.flush()
+                writer.flush()
+            except _WriterNotStarted as exc:
+                assert isinstance(writer, ProcessWriter)
+                self._write_on_thread(writer, exc)
+                self.flush()
             except _WriterProcessError as exc:
                 raise LineageError(str(exc)) from None
 
@@ -501,12 +512,15 @@ class LineageStore:
         """
         if self._closed:
             return
+        writer = self._writer
         try:
-            if self._starting is not None:  # was sent nothing: need not finish starting
-                self._starting.abandon()
-                self._starting = None
-            if self._writer is not None:
-                self._writer.close()
+            if writer is not None:
+                try:
+                    writer.close()
+                except _WriterNotStarted as exc:
+                    assert isinstance(writer, ProcessWriter)
+                    self._write_on_thread(writer, exc)
+                    self._current_writer().close()
         except _WriterProcessError as exc:
             raise LineageError(str(exc)) from None
         finally:

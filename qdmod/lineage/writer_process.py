@@ -25,6 +25,10 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from qdmod.lineage._write_batches import unpacked
+
 try:
     import fcntl
 except ImportError:  # not POSIX: the store keeps its thread
@@ -52,10 +56,38 @@ def _widen(stream: Any) -> None:
         fcntl.fcntl(stream.fileno(), set_size, PIPE_BYTES)
 
 
+def packed(columns: dict[str, Any]) -> dict[str, Any]:
+    """``columns`` as sent to the child: arrays as bytes, one-valued ones as the value.
+
+    :func:`~qdmod.lineage._write_batches.unpacked` undoes it.
+
+    Pickling an array costs about 2 microseconds whatever its size, a column of 540
+    operator names 9; as bytes and one name, a sphere batch pickles in a fifth of
+    the time.
+    """
+    out: dict[str, Any] = {}
+    for name, value in columns.items():
+        if isinstance(value, np.ndarray):
+            if value.dtype != object:
+                value = ("array", value.dtype.str, value.shape, value.tobytes())
+            elif len(value) and len(distinct := set(value.tolist())) == 1:
+                value = ("filled", next(iter(distinct)), len(value))
+        out[name] = value
+    return out
+
+
 class _WriterProcessError(RuntimeError):
     """The writer process failed: a batch could not be written, or the process died.
 
     The store turns it into a :class:`~qdmod.lineage.LineageError`.
+    """
+
+
+class _WriterNotStarted(_WriterProcessError):
+    """The writer process ended before it was ready; no batch was sent to it.
+
+    Its message says how ("ended as it started (exit code 1)"); the store warns and
+    writes the batches on its thread.
     """
 
 
@@ -82,23 +114,35 @@ class ProcessWriter:
             env={**os.environ, "PYTHONDONTWRITEBYTECODE": "1"})
         _widen(self._process.stdin)
 
-    def ready(self) -> bool | None:
-        """Whether the child has started and opened the store, without waiting.
+    def _started(self, wait: bool) -> bool:
+        """Whether the child has started and opened the store (``wait``: once it has).
 
-        True once it has; False while it is starting; None if it ended first (it
-        could not start: no batch was sent to it, and :meth:`close` reports nothing).
-        A :meth:`submit` before it is ready is kept in the pipe until it is.
+        Raises
+        ------
+        _WriterNotStarted
+            If it ended first: then no batch was sent to it (:meth:`unsent` has them).
         """
-        if self._ready or self._process is None or self._process.stdout is None:
-            return self._ready or None
-        if select.select([self._process.stdout], [], [], 0)[0]:
-            try:
-                self._ready = pickle.load(self._process.stdout)[0] == "ready"
-            except (EOFError, pickle.UnpicklingError, OSError):
-                self._died()
-                self._reported = True  # nothing was written: there is nothing to report
-                return None
-        return self._ready
+        process = self._process
+        if self._ready or process is None or process.stdout is None:
+            return self._ready
+        if not wait and not select.select([process.stdout], [], [], 0)[0]:
+            return False
+        try:
+            said = pickle.load(process.stdout)
+        except (EOFError, pickle.UnpicklingError, OSError):
+            said = None
+        if said != ("ready",):
+            self._process = None
+            self._end(process)
+            self._reported = True  # the store is told here, and writes the batches itself
+            raise _WriterNotStarted(f"ended as it started (exit code {process.returncode})")
+        self._ready = True
+        return True
+
+    def unsent(self) -> list[dict[str, Any]]:
+        """The batches held and not sent yet, taken back (their columns)."""
+        held, self._held, self._held_bytes = self._held, [], 0
+        return [unpacked(pickle.loads(message)[1]) for message in held]  # made here
 
     @staticmethod
     def available() -> bool:
@@ -106,19 +150,28 @@ class ProcessWriter:
         return os.name == "posix"
 
     def submit(self, columns: dict[str, Any]) -> None:
-        """Sends one batch's :func:`~qdmod.lineage.batch_rows.batch_columns`; raises if
-        an earlier one failed.
+        """Sends one batch's columns; raises if an earlier one failed.
 
-        Batches that come faster than one per :data:`HOLD_SECONDS` are sent
-        :data:`HOLD_BYTES` at a time (one write, one wake-up of the child, for several
-        sphere batches); a slower run's batch is sent at once, so the store lags a
-        cheap run by a few batches at most and a robot run by none.
+        ``columns``: :func:`~qdmod.lineage.batch_rows.batch_columns`.
+
+        Batches are held while the child starts (about 0.1 s), and those that come
+        faster than one per :data:`HOLD_SECONDS` are sent :data:`HOLD_BYTES` at a time
+        (one write, one wake-up of the child, for several sphere batches); a slower
+        run's batch is sent at once, so the store lags a cheap run by a few batches at
+        most and a robot run by none.
+
+        Raises
+        ------
+        _WriterNotStarted
+            If the child ended as it started (:meth:`unsent` has the batches).
         """
         self._raise_failure()
         now = time.monotonic()
-        self._held.append(pickle.dumps(("batch", columns), protocol=pickle.HIGHEST_PROTOCOL))
+        self._held.append(pickle.dumps(("batch", packed(columns)),
+                                       protocol=pickle.HIGHEST_PROTOCOL))
         self._held_bytes += len(self._held[-1])
-        if self._held_bytes >= HOLD_BYTES or now - self._last_submit > HOLD_SECONDS:
+        if self._started(wait=False) and (self._held_bytes >= HOLD_BYTES
+                                          or now - self._last_submit > HOLD_SECONDS):
             self._send_held()
         self._last_submit = now
 
@@ -155,21 +208,14 @@ class ProcessWriter:
         if not self._reported:
             self._raise_failure()
 
-    def abandon(self) -> None:
-        """Ends a child that was sent no batch, at once (it may still be starting)."""
-        process, self._process = self._process, None
-        if process is not None:
-            with contextlib.suppress(OSError):
-                process.kill()
-            self._end(process)
-
     def stop(self) -> None:
         """:meth:`close` that raises nothing (a store collected or the interpreter exiting)."""
         with contextlib.suppress(Exception):
             self.close()
 
     def _send(self, message: tuple[Any, ...]) -> None:
-        """Sends the held batches and then ``message``."""
+        """Sends the held batches and then ``message``, once the child has started."""
+        self._started(wait=True)
         self._send_held()
         if self._process is not None:
             self._write(pickle.dumps(message, protocol=pickle.HIGHEST_PROTOCOL))
@@ -183,14 +229,11 @@ class ProcessWriter:
             self._died()
 
     def _receive(self) -> None:
-        """Reads the child's answer to a flush or close (after its "ready", if unread)."""
+        """Reads the child's answer to a flush or close."""
         if self._process is None or self._process.stdout is None:  # died while sending
             return
         try:
             reply = pickle.load(self._process.stdout)
-            if reply[0] == "ready":
-                self._ready = True
-                reply = pickle.load(self._process.stdout)
         except (EOFError, pickle.UnpicklingError, OSError):
             self._died()
             return

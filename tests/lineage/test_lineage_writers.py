@@ -94,38 +94,19 @@ def test_auto_keeps_slow_batches_on_its_thread(tmp_path: Path,
     store.close()
 
 
-def test_auto_moves_fast_batches_to_the_process_once_it_is_ready_and_ends_it_on_close(
-        tmp_path: Path) -> None:
+def test_auto_moves_fast_batches_to_the_process_and_ends_it_on_close(tmp_path: Path) -> None:
     before = writer_children()
     store = LineageStore(tmp_path / "fast.sqlite", ["a", "b"])
-    on_thread, b = 0, 0
-    deadline = time.monotonic() + 60
-    while not isinstance(store._writer, ProcessWriter) and time.monotonic() < deadline:
+    for b in range(FAST_BATCHES + 10):
         rows = batch(b)
         store.write_batch(rows, b, (b + 1) * 30, entered=rows.ids[:1],
                           left=np.array([], dtype=int))
-        on_thread, b = on_thread + (not isinstance(store._writer, ProcessWriter)), b + 1
+        assert isinstance(store._writer, ProcessWriter) == (b >= FAST_BATCHES)
     started = [c for c in writer_children() if c not in before]
-    assert len(started) == 1 and isinstance(store._writer, ProcessWriter)
-    assert on_thread > FAST_BATCHES  # the first batches, and those while it started
-    for more in range(b, b + 10):
-        rows = batch(more)
-        store.write_batch(rows, more, (more + 1) * 30, entered=rows.ids[:1],
-                          left=np.array([], dtype=int))
-    assert store.verify() == b + 10  # thread and process batches chain as one
+    assert len(started) == 1
+    assert store.verify() == FAST_BATCHES + 10  # thread and process batches chain as one
     store.close()
     assert not started[0].is_running() or started[0].status() == psutil.STATUS_ZOMBIE
-
-
-def test_a_starting_process_that_was_sent_nothing_is_ended_on_close(tmp_path: Path) -> None:
-    before = writer_children()
-    store = write(tmp_path / "short.sqlite", "auto", batches=FAST_BATCHES + 1)
-    started = [c for c in writer_children() if c not in before]
-    assert len(started) == 1 and not isinstance(store._writer, ProcessWriter)
-    store.close()  # without waiting for it to start
-    assert not started[0].is_running() or started[0].status() == psutil.STATUS_ZOMBIE
-    with LineageStore(tmp_path / "short.sqlite", readonly=True) as again:
-        assert again.verify() == FAST_BATCHES + 1
     assert not list(tmp_path.glob("*-wal"))
 
 
@@ -195,24 +176,20 @@ def test_a_writer_process_that_cannot_start_leaves_the_batches_to_the_thread(
     with pytest.warns(RuntimeWarning, match=rf"lineage writer process of .*nostart\.sqlite "
                                             rf"{says}.*written on a thread"):
         store = write(tmp_path / "nostart.sqlite", "auto", batches=FAST_BATCHES + 5)
-        deadline = time.monotonic() + 30
-        while store._writer_kind == "auto" and time.monotonic() < deadline:
-            b = store.batches
-            rows = batch(b)
-            store.write_batch(rows, b, (b + 1) * 30, entered=rows.ids[:1],
-                              left=np.array([], dtype=int))
     assert writer_children() == before
-    assert store.verify() == store.batches >= FAST_BATCHES + 5
+    assert store.verify() == FAST_BATCHES + 5  # none lost, those held for it included
     store.close()
 
 
 def test_a_writer_process_that_dies_with_batches_held_is_an_error_at_flush(
         tmp_path: Path) -> None:
     store = LineageStore(tmp_path / "held.sqlite", ["a", "b"], writer="process")
-    for b in range(3):  # quickly: held back, not sent yet
-        rows = batch(b)
+    for b in range(4):  # the first written (once the process has started), then quickly:
+        rows = batch(b)  # held back, not sent yet
         store.write_batch(rows, b, (b + 1) * 30, entered=rows.ids[:1],
                           left=np.array([], dtype=int))
+        if b == 0:
+            store.flush()
     (child,) = [c for c in writer_children() if str(tmp_path) in " ".join(c.cmdline())]
     child.send_signal(signal.SIGKILL)
     deadline = time.monotonic() + 30
@@ -222,7 +199,7 @@ def test_a_writer_process_that_dies_with_batches_held_is_an_error_at_flush(
         store.flush()
     store.close()
     with LineageStore(tmp_path / "held.sqlite", readonly=True) as again:
-        assert again.verify() == again.batches < 3  # whole batches only, none checked bad
+        assert again.verify() == again.batches < 4  # whole batches only, none checked bad
 
 
 def test_the_writer_process_imports_neither_qdmod_nor_its_heavy_dependencies() -> None:
@@ -246,8 +223,9 @@ def test_a_missing_parent_is_the_same_id_for_the_writer_as_for_qdmod() -> None:
     assert _write_batches.NO_PARENT == qdmod.individuals.NO_PARENT
 
 
-def test_a_writer_process_whose_parent_is_killed_while_it_starts_writes_nothing(
-        tmp_path: Path) -> None:
+@pytest.mark.parametrize("batches", [1, 40])  # killed while it starts / while it writes
+def test_a_writer_process_writes_nothing_once_its_parent_is_killed(
+        tmp_path: Path, batches: int) -> None:
     path = tmp_path / "orphan.sqlite"
     script = textwrap.dedent(f"""
         import os, signal, sys
@@ -256,19 +234,27 @@ def test_a_writer_process_whose_parent_is_killed_while_it_starts_writes_nothing(
         from qdmod.lineage import LineageStore
         from test_lineage_writers import batch
         store = LineageStore({str(path)!r}, ["a", "b"], writer="process")
-        rows = batch(0)
-        store.write_batch(rows, 0, 30, entered=rows.ids[:1], left=np.array([], dtype=int))
-        print(store._writer.ready(), store._writer._process.pid, flush=True)  # sent, unread
+        for b in range({batches}):  # slower to write than to make: the pipe fills up
+            rows = batch(b, n=2000)
+            store.write_batch(rows, b, 2000 * (b + 1), entered=rows.ids[:1],
+                              left=np.array([], dtype=int),
+                              genomes=[str(i) * (1 + 400 // len(str(i))) for i in rows.ids])
+            if b == 0 and {batches} > 1:
+                store.flush()  # it has started: the next batches go down the pipe
+        print(store._writer._ready, store._writer._process.pid, flush=True)
         os.kill(os.getpid(), signal.SIGKILL)
     """)
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
                           timeout=120, cwd=Path(__file__).parents[2])
     assert done.returncode == -signal.SIGKILL, done.stderr
     ready, pid = done.stdout.split()
-    assert ready == "False"  # killed before its writer could have read the batch
+    assert ready == str(batches > 1)  # still starting / writing when the parent died
+    as_killed = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
     deadline = time.monotonic() + 30
     while psutil.pid_exists(int(pid)) and time.monotonic() < deadline:
         time.sleep(0.05)
-    assert not psutil.pid_exists(int(pid))
+    assert not psutil.pid_exists(int(pid))  # the writer ended with its parent ...
+    time.sleep(0.2)
+    assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == as_killed  # ... at once
     with LineageStore(path, readonly=True) as store:
-        assert store.batches == 0  # the batch left in the pipe was not written after the kill
+        assert store.verify() == store.batches < batches  # whole batches, and not all
