@@ -68,7 +68,6 @@ class Genealogy:
         """Fills the arrays from columns sorted by id."""
         self.space = space
         self.ids = ids
-        self._row = {int(i): r for r, i in enumerate(self.ids.tolist())}
         self.parents = np.stack([self._rows(parent_ids[:, 0]), self._rows(parent_ids[:, 1])],
                                 axis=1)
         self.fitness = fitness
@@ -94,15 +93,31 @@ class Genealogy:
 
     def _rows(self, ids: np.ndarray) -> np.ndarray:
         """Row of each id; -1 for no parent or an unrecorded one."""
+        if not len(self.ids):
+            return np.full(np.shape(ids), -1, dtype=np.intp)
         pos = np.searchsorted(self.ids, ids)
         pos = np.clip(pos, 0, len(self.ids) - 1)
         found = (ids != NO_PARENT) & (self.ids[pos] == ids)
         return np.where(found, pos, -1)
 
+    def _rows_of_recorded(self, ids: Sequence[int]) -> np.ndarray:
+        """Row of each of ``ids`` (a binary search: no dict of a million ints).
+
+        Raises
+        ------
+        KeyError
+            Naming the first id that is not recorded.
+        """
+        wanted = np.asarray(ids, dtype=np.int64).reshape(-1)
+        rows = self._rows(wanted)
+        if (rows < 0).any():
+            raise KeyError(int(wanted[rows < 0][0]))
+        return rows
+
     def ancestor_rows(self, id_: int) -> np.ndarray:
         """Rows of every ancestor of ``id_`` (itself excluded), each once."""
         seen = np.zeros(len(self.ids), dtype=bool)
-        frontier = np.array([self._row[int(id_)]])
+        frontier = self._rows_of_recorded([id_])
         while len(frontier):
             parents = self.parents[frontier].ravel()
             parents = np.unique(parents[parents >= 0])
@@ -125,7 +140,7 @@ class Genealogy:
         number of (member, ancestor) pairs, not with the depth of the ancestries.
         """
         n = len(self.ids)
-        start = np.array([self._row[int(i)] for i in member_ids], dtype=np.int64)
+        start = self._rows_of_recorded(member_ids).astype(np.int64)
         if np.any(self.parents >= np.arange(n)[:, None]):  # not recorded parent-first
             return self._ancestor_matrix_by_generations(start)
         reached = np.zeros(n, dtype=bool)

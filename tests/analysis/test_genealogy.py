@@ -44,5 +44,15 @@ def test_the_bit_set_pass_equals_the_generation_by_generation_products(
     members += members[:3]  # a member listed twice has the same row twice
     fast = genealogy.ancestor_matrix(members)
     slow = genealogy._ancestor_matrix_by_generations(
-        np.array([genealogy._row[m] for m in members]))
+        genealogy._rows_of_recorded(members))
     assert (fast != slow).nnz == 0 and fast.nnz > 0
+
+
+def test_an_id_that_was_never_recorded_is_a_key_error_naming_it(store: LineageStore) -> None:
+    genealogy = Genealogy.from_store(store, qdmod.tasks.Arm(dof=4).descriptor_space)
+    missing = int(genealogy.ids.max()) + 7
+    with pytest.raises(KeyError, match=str(missing)):
+        genealogy.ancestor_rows(missing)
+    with pytest.raises(KeyError, match=str(missing)):
+        genealogy.metrics([int(genealogy.ids[0]), missing])
+    assert len(genealogy.ancestor_rows(int(genealogy.ids[0]))) == 0  # the first has none
