@@ -15,11 +15,15 @@ imports the standard library, NumPy and the few modules of ``qdmod.lineage`` tha
 nothing else (:func:`_batch_rows_module`; qdmod's own import takes seconds), and it
 stops, without writing what is left, when its parent is gone.
 
-Once it has its connection it says ``("ready",)`` on its standard output. Messages:
-``("batch", columns)`` (:func:`qdmod.lineage.batch_rows.batch_columns`);
-``("flush",)``, answered with ``("ok",)`` or
-``("error", message)`` on its standard output once every batch before it is written (or
-one failed: then no later batch is written); ``("close",)``.
+Once it has its connection it says ``("ready",)`` on its standard output. Messages,
+each pickled and :func:`framed`: ``("batch", columns)``
+(:func:`qdmod.lineage.batch_rows.batch_columns`, as
+:func:`qdmod.lineage.writer_process.packed` sends them); ``("flush",)``, answered with
+``("ok",)`` or ``("error", message)`` on its standard output once every batch before it
+is written (or one failed: then no later batch is written); ``("close",)``. Batches
+that are already waiting when it reads one are written with it in one transaction (up
+to :data:`GROUP_BATCHES`): a cheap run's batches come faster than SQLite commits them
+one by one.
 """
 
 from __future__ import annotations
@@ -28,9 +32,12 @@ import hashlib
 import json
 import os
 import pickle
+import select
 import signal
 import sqlite3
+import struct
 import sys
+import time
 from itertools import repeat
 from typing import Any
 
@@ -139,14 +146,14 @@ def apply_plan(db: sqlite3.Connection | sqlite3.Cursor, plan: dict[str, Any]) ->
     return str(row[-1])
 
 
-def write_plan(db: sqlite3.Connection, plan: dict[str, Any]) -> str:
-    """Writes one planned batch in one transaction (rolled back if anything fails).
+def write_plans(db: sqlite3.Connection, plans: list[dict[str, Any]]) -> list[str]:
+    """Writes planned batches, in order, in one transaction (rolled back if one fails).
 
-    Returns its checksum (:func:`apply_plan`).
+    Returns their checksums (:func:`apply_plan`).
     """
     db.execute("BEGIN IMMEDIATE")
     try:
-        checksum = apply_plan(db, plan)
+        checksums = [apply_plan(db, plan) for plan in plans]
     except BaseException:
         try:
             db.execute("ROLLBACK")
@@ -154,7 +161,12 @@ def write_plan(db: sqlite3.Connection, plan: dict[str, Any]) -> str:
             pass
         raise
     db.execute("COMMIT")
-    return checksum
+    return checksums
+
+
+def write_plan(db: sqlite3.Connection, plan: dict[str, Any]) -> str:
+    """Writes one planned batch in one transaction; returns its checksum."""
+    return write_plans(db, [plan])[0]
 
 
 def failure(batch: int, path: object, exc: sqlite3.Error) -> str:
@@ -169,6 +181,71 @@ def connect(path: str) -> sqlite3.Connection:
     db.execute("PRAGMA journal_mode=WAL")
     db.execute("PRAGMA synchronous=NORMAL")
     return db
+
+
+#: The length of a message, before its bytes on the pipe.
+_LENGTH = struct.Struct("<Q")
+#: Batches waiting in the pipe that the child writes in one transaction, at most.
+GROUP_BATCHES = 64
+#: The child looks for messages this often. It sleeps between looks rather than waiting
+#: on the pipe: woken by every write, it would take the optimiser's core for a moment at
+#: every batch (on the 100-D sphere, lineage added 14 % that way, 9 % this way).
+POLL_SECONDS = 0.005
+
+
+def framed(message: bytes) -> bytes:
+    """``message`` as sent down the pipe: its length first (see :class:`_Messages`)."""
+    return _LENGTH.pack(len(message)) + message
+
+
+class _Messages:
+    """The parent's messages, as they arrive on a file descriptor (:func:`framed`).
+
+    Framed, so that the child can tell without waiting whether another whole message is
+    already there (and write waiting batches in one transaction).
+    """
+
+    def __init__(self, fd: int) -> None:
+        self._fd = fd
+        self._buffer = bytearray()
+        self._start = 0
+        self._back: list[tuple[Any, ...]] = []
+
+    def next(self, wait: bool = True) -> tuple[Any, ...] | None:
+        """The next message; None if ``wait`` is false and none has arrived whole.
+
+        Raises
+        ------
+        EOFError
+            If the parent closed the pipe (or is gone).
+        """
+        if self._back:
+            return self._back.pop()
+        while True:
+            available = len(self._buffer) - self._start
+            if available >= _LENGTH.size:
+                (size,) = _LENGTH.unpack_from(self._buffer, self._start)
+                end = self._start + _LENGTH.size + size
+                if len(self._buffer) >= end:
+                    message = pickle.loads(self._buffer[self._start + _LENGTH.size:end])
+                    self._start = end
+                    if self._start > len(self._buffer) // 2:
+                        del self._buffer[:self._start]
+                        self._start = 0
+                    return message
+            if not select.select([self._fd], [], [], 0)[0]:
+                if not wait:
+                    return None
+                time.sleep(POLL_SECONDS)
+                continue
+            data = os.read(self._fd, 1 << 20)
+            if not data:
+                raise EOFError
+            self._buffer += data
+
+    def put_back(self, message: tuple[Any, ...]) -> None:
+        """Makes ``message`` the next one again."""
+        self._back.append(message)
 
 
 def _reply(message: tuple[Any, ...]) -> None:
@@ -238,33 +315,57 @@ def main(path: str, parent: int) -> None:
     _killed_with_parent()
     if os.getppid() != parent:  # the parent died before the line above took effect
         _die_with_parent()
-    write_columns = _batch_rows_module().write_columns
+    batch_rows = _batch_rows_module()
     db = connect(path)
     _reply(("ready",))
     error: str | None = None
-    source = sys.stdin.buffer
+    messages = _Messages(sys.stdin.fileno())
     while True:
         try:
-            message = pickle.load(source)
+            message = messages.next()
         except EOFError:  # the parent is gone
             _die_with_parent()
+        assert message is not None
         kind = message[0]
         if kind == "batch":
+            group = [message[1]]  # and the batches already waiting behind it
+            while len(group) < GROUP_BATCHES and (waiting := messages.next(wait=False)):
+                if waiting[0] != "batch":
+                    messages.put_back(waiting)
+                    break
+                group.append(waiting[1])
             if os.getppid() != parent:  # orphaned: a resumed run may own the store
                 _die_with_parent()
-            if error is not None:
-                continue
-            columns = unpacked(message[1])
-            try:
-                write_columns(db, columns)
-            except sqlite3.Error as exc:
-                error = failure(columns["batch"], path, exc)
+            if error is None:
+                error = _write_group(db, [unpacked(columns) for columns in group],
+                                     batch_rows, path)
         elif kind == "flush":
             _reply(("ok",) if error is None else ("error", error))
         elif kind == "close":
             db.close()
             _reply(("ok",) if error is None else ("error", error))
             return
+
+
+def _write_group(db: sqlite3.Connection, group: list[dict[str, Any]], batch_rows: Any,
+                 path: str) -> str | None:
+    """Writes batches in one transaction; None, or the message of the one that failed.
+
+    If the transaction fails, the batches are written again one by one, so that every
+    batch before the failing one is kept.
+    """
+    try:
+        write_plans(db, [batch_rows.BatchRows.from_columns(columns).plan(columns["membership"])
+                         for columns in group])
+        return None
+    except sqlite3.Error:
+        pass
+    for columns in group:
+        try:
+            batch_rows.write_columns(db, columns)
+        except sqlite3.Error as exc:
+            return failure(columns["batch"], path, exc)
+    return None
 
 
 if __name__ == "__main__":

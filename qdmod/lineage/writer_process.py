@@ -21,13 +21,12 @@ import pickle
 import select
 import subprocess
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from qdmod.lineage._write_batches import unpacked
+from qdmod.lineage._write_batches import framed, unpacked
 
 try:
     import fcntl
@@ -38,12 +37,9 @@ except ImportError:  # not POSIX: the store keeps its thread
 CHILD = Path(__file__).with_name("_write_batches.py")
 
 
-#: Batches are held back and sent together up to this many bytes ...
-HOLD_BYTES = 256 * 1024
-#: ... while they come faster than one per this many seconds.
-HOLD_SECONDS = 0.05
 #: Bytes the pipe to the child holds (Linux; 1 MiB is the default most a user may set):
-#: about 30 sphere batches, so the optimiser does not wait on a child that lags a little.
+#: about 30 sphere batches, so the optimiser does not wait on a child that lags a little
+#: (or is still starting).
 PIPE_BYTES = 1 << 20
 
 
@@ -104,9 +100,7 @@ class ProcessWriter:
         self.path = path
         self._error: str | None = None
         self._reported = False
-        self._held: list[bytes] = []  # pickled batches not sent yet
-        self._held_bytes = 0
-        self._last_submit = -float("inf")
+        self._unconfirmed: list[bytes] = []  # sent before the child said it was ready
         self._ready = False  # the child said it has its connection
         self._process: subprocess.Popen[bytes] | None = subprocess.Popen(
             [sys.executable, str(CHILD), str(path), str(os.getpid())], stdin=subprocess.PIPE,
@@ -120,7 +114,7 @@ class ProcessWriter:
         Raises
         ------
         _WriterNotStarted
-            If it ended first: then no batch was sent to it (:meth:`unsent` has them).
+            If it ended first: then it wrote no batch (:meth:`unsent` has them).
         """
         process = self._process
         if self._ready or process is None or process.stdout is None:
@@ -137,12 +131,13 @@ class ProcessWriter:
             self._reported = True  # the store is told here, and writes the batches itself
             raise _WriterNotStarted(f"ended as it started (exit code {process.returncode})")
         self._ready = True
+        self._unconfirmed = []
         return True
 
     def unsent(self) -> list[dict[str, Any]]:
-        """The batches held and not sent yet, taken back (their columns)."""
-        held, self._held, self._held_bytes = self._held, [], 0
-        return [unpacked(pickle.loads(message)[1]) for message in held]  # made here
+        """The batches sent to a child that ended as it started, taken back (columns)."""
+        sent, self._unconfirmed = self._unconfirmed, []
+        return [unpacked(pickle.loads(message)[1]) for message in sent]  # made here
 
     @staticmethod
     def available() -> bool:
@@ -154,11 +149,9 @@ class ProcessWriter:
 
         ``columns``: :func:`~qdmod.lineage.batch_rows.batch_columns`.
 
-        Batches are held while the child starts (about 0.1 s), and those that come
-        faster than one per :data:`HOLD_SECONDS` are sent :data:`HOLD_BYTES` at a time
-        (one write, one wake-up of the child, for several sphere batches); a slower
-        run's batch is sent at once, so the store lags a cheap run by a few batches at
-        most and a robot run by none.
+        Each batch goes down the pipe at once, so a running run's store lags it by
+        what the child has not written yet; while the child starts (about 0.06 s) they
+        wait in the pipe, and a copy is kept until it says it is ready.
 
         Raises
         ------
@@ -166,20 +159,11 @@ class ProcessWriter:
             If the child ended as it started (:meth:`unsent` has the batches).
         """
         self._raise_failure()
-        now = time.monotonic()
-        self._held.append(pickle.dumps(("batch", packed(columns)),
-                                       protocol=pickle.HIGHEST_PROTOCOL))
-        self._held_bytes += len(self._held[-1])
-        if self._started(wait=False) and (self._held_bytes >= HOLD_BYTES
-                                          or now - self._last_submit > HOLD_SECONDS):
-            self._send_held()
-        self._last_submit = now
-
-    def _send_held(self) -> None:
-        """Writes the held batches to the child in one write."""
-        if self._held:
-            data, self._held, self._held_bytes = b"".join(self._held), [], 0
-            self._write(data)
+        message = pickle.dumps(("batch", packed(columns)), protocol=pickle.HIGHEST_PROTOCOL)
+        if not self._ready:
+            self._unconfirmed.append(message)
+            self._started(wait=False)  # forgets the copies once it is ready
+        self._write(message)
 
     def flush(self) -> None:
         """Waits until every sent batch is written; raises if one failed."""
@@ -214,23 +198,24 @@ class ProcessWriter:
             self.close()
 
     def _send(self, message: tuple[Any, ...]) -> None:
-        """Sends the held batches and then ``message``, once the child has started."""
-        self._started(wait=True)
-        self._send_held()
-        if self._process is not None:
-            self._write(pickle.dumps(message, protocol=pickle.HIGHEST_PROTOCOL))
+        """Sends ``message`` (after the batches before it)."""
+        self._write(pickle.dumps(message, protocol=pickle.HIGHEST_PROTOCOL))
 
     def _write(self, data: bytes) -> None:
         assert self._process is not None and self._process.stdin is not None
         try:
-            self._process.stdin.write(data)
+            self._process.stdin.write(framed(data))
             self._process.stdin.flush()
         except (BrokenPipeError, OSError):
+            self._started(wait=True)  # raises if it ended before it was ready
             self._died()
 
     def _receive(self) -> None:
-        """Reads the child's answer to a flush or close."""
+        """Reads the child's answer to a flush or close (its "ready" first, if unread)."""
         if self._process is None or self._process.stdout is None:  # died while sending
+            return
+        self._started(wait=True)
+        if self._process is None:
             return
         try:
             reply = pickle.load(self._process.stdout)

@@ -177,29 +177,8 @@ def test_a_writer_process_that_cannot_start_leaves_the_batches_to_the_thread(
                                             rf"{says}.*written on a thread"):
         store = write(tmp_path / "nostart.sqlite", "auto", batches=FAST_BATCHES + 5)
     assert writer_children() == before
-    assert store.verify() == FAST_BATCHES + 5  # none lost, those held for it included
+    assert store.verify() == FAST_BATCHES + 5  # none lost, those sent to it included
     store.close()
-
-
-def test_a_writer_process_that_dies_with_batches_held_is_an_error_at_flush(
-        tmp_path: Path) -> None:
-    store = LineageStore(tmp_path / "held.sqlite", ["a", "b"], writer="process")
-    for b in range(4):  # the first written (once the process has started), then quickly:
-        rows = batch(b)  # held back, not sent yet
-        store.write_batch(rows, b, (b + 1) * 30, entered=rows.ids[:1],
-                          left=np.array([], dtype=int))
-        if b == 0:
-            store.flush()
-    (child,) = [c for c in writer_children() if str(tmp_path) in " ".join(c.cmdline())]
-    child.send_signal(signal.SIGKILL)
-    deadline = time.monotonic() + 30
-    while child.status() != psutil.STATUS_ZOMBIE and time.monotonic() < deadline:
-        time.sleep(0.01)
-    with pytest.raises(LineageError, match=r"writer process of .*held\.sqlite ended"):
-        store.flush()
-    store.close()
-    with LineageStore(tmp_path / "held.sqlite", readonly=True) as again:
-        assert again.verify() == again.batches < 4  # whole batches only, none checked bad
 
 
 def test_the_writer_process_imports_neither_qdmod_nor_its_heavy_dependencies() -> None:
