@@ -75,8 +75,8 @@ _INT64_MIN, _INT64_MAX = -(2**63), 2**63 - 1
 #: An "auto" store starts its writer process once its batches come faster than one per
 #: this many seconds (a cheap task, where writing is a large share of a batch) ...
 FAST_BATCH_SECONDS = 0.05
-#: ... on average over this many batches in a row (the batches that come while it
-#: starts wait in the optimiser's process).
+#: ... on average over this many batches in a row (those that come while it starts wait
+#: in the pipe to it).
 FAST_BATCHES = 3
 
 
@@ -124,9 +124,9 @@ class LineageStore:
         (:mod:`qdmod.lineage.writer_process`, POSIX; elsewhere the thread), or
         "auto" (the default): on the thread until batches come faster than one per
         :data:`FAST_BATCH_SECONDS` over :data:`FAST_BATCHES` batches, then in the
-        process. A run of a costly task (a robot batch takes
-        seconds) never starts one; on the 100-D sphere the thread would add about 60 %
-        to the run time, the process about 11 % (``benchmarks/sphere_overhead.py``).
+        process. A run of a costly task (a robot batch takes seconds) never starts one;
+        on the 100-D sphere the thread adds about 60 % to the run time, the process
+        about 7 % (``benchmarks/results/lineage-scale.md``).
     """
 
     def __init__(
@@ -339,8 +339,9 @@ class LineageStore:
     ) -> None:
         """Queues an evaluated batch and the membership changes it caused for writing.
 
-        The batch is written by the store's writer, its thread or its process, in one
-        transaction; every read, :meth:`flush` and :meth:`close` wait for it. Here the
+        The batch is written whole by the store's writer, its thread or its process (in
+        one transaction, with any batches waiting behind it); every read, :meth:`flush`
+        and :meth:`close` wait for it. Here the
         batch is only checked and its arrays copied (or pickled for the process), so the
         caller may reuse them; the writer orders and normalises the rows, compresses the
         genomes and computes the checksum.

@@ -66,10 +66,18 @@ def packed(columns: dict[str, Any]) -> dict[str, Any]:
         if isinstance(value, np.ndarray):
             if value.dtype != object:
                 value = ("array", value.dtype.str, value.shape, value.tobytes())
-            elif len(value) and len(distinct := set(value.tolist())) == 1:
-                value = ("filled", next(iter(distinct)), len(value))
+            elif len(value) and _one_value(value):
+                value = ("filled", value[0], len(value))
         out[name] = value
     return out
+
+
+def _one_value(values: np.ndarray) -> bool:
+    """Whether an object array holds one value throughout (False for unhashable ones)."""
+    try:
+        return len(set(values.tolist())) == 1
+    except TypeError:
+        return False
 
 
 class _WriterProcessError(RuntimeError):
@@ -80,7 +88,7 @@ class _WriterProcessError(RuntimeError):
 
 
 class _WriterNotStarted(_WriterProcessError):
-    """The writer process ended before it was ready; no batch was sent to it.
+    """The writer process ended before it was ready, so it wrote no batch.
 
     Its message says how ("ended as it started (exit code 1)"); the store warns and
     writes the batches on its thread.

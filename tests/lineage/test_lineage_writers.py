@@ -7,6 +7,7 @@ intact.
 
 from __future__ import annotations
 
+import pickle
 import signal
 import subprocess
 import sys
@@ -237,3 +238,29 @@ def test_a_writer_process_writes_nothing_once_its_parent_is_killed(
     assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == as_killed  # ... at once
     with LineageStore(path, readonly=True) as store:
         assert store.verify() == store.batches < batches  # whole batches, and not all
+
+
+def test_what_the_process_is_sent_is_the_batch_again_once_unpacked() -> None:
+    from qdmod.lineage._write_batches import unpacked
+    from qdmod.lineage.batch_rows import batch_columns
+    from qdmod.lineage.writer_process import packed
+
+    rows = batch(4)  # failures: status and errors are sent; descriptors hold NaN and -0.0
+    odd = rows.with_(operators=np.array([["a"]] * 15 + [["b"]] * 15, dtype=object)[:, 0])
+    for each in (rows, odd):
+        columns = batch_columns(each, 4, 150, rows.ids[:2], rows.ids[:1] - 30, "archive")
+        again = unpacked(pickle.loads(pickle.dumps(packed(columns))))
+        assert again.keys() == columns.keys()
+        for name, value in columns.items():
+            if isinstance(value, np.ndarray):
+                assert value.dtype == again[name].dtype and value.shape == again[name].shape
+                assert np.array_equal(value, again[name], equal_nan=value.dtype != object)
+                if value.dtype.kind == "f":  # -0.0 stays -0.0: the writer normalises it
+                    assert np.array_equal(np.signbit(value), np.signbit(again[name]))
+            else:
+                assert value == again[name]
+    ok = batch(0).with_(operators=np.full(30, "mutation", dtype=object))  # no failures
+    sent = packed(batch_columns(ok, 0, 30, ok.ids[:0], ok.ids[:0], "archive"))
+    assert sent["status"] is None and sent["errors"] is None
+    assert sent["operators"] == ("filled", "mutation", 30)
+    assert unpacked(sent)["operators"].tolist() == ["mutation"] * 30
