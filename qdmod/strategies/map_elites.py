@@ -48,6 +48,8 @@ class MapElites(Strategy):
     #: Ids that entered and left the archive in the last told batch.
     _entered: np.ndarray = np.empty(0, dtype=np.int64)
     _left: np.ndarray = np.empty(0, dtype=np.int64)
+    #: The archive's stats object and every cell's elite id after the last tell.
+    _known_elites: tuple[Any, np.ndarray] | None = None
 
     def __init__(
         self,
@@ -83,6 +85,7 @@ class MapElites(Strategy):
     def setup(self, task: Task, seed: np.random.SeedSequence) -> None:
         """Builds the archive and the emitter for ``task``."""
         self._validate()
+        self._known_elites = None
         archive_seed, emitter_seed = seed.spawn(2)
         rep = task.representation
         self._archive = task.descriptor_space.make_archive(
@@ -136,7 +139,7 @@ class MapElites(Strategy):
         # Which children became elites, and whom they replaced, is read from the
         # archive's ids before and after the add: only ids and cells, never whole elites
         # (retrieving those would copy the batch's worth of genomes for nothing).
-        before = self._emitter.elite_ids()
+        before = self._elite_ids_before()
         if ok.any():
             good = batch if ok.all() else batch.take(ok)
             assert good.fitness is not None and good.descriptors is not None
@@ -144,6 +147,7 @@ class MapElites(Strategy):
                 good.genomes, good.fitness, good.descriptors, **archive_fields(good)
             )
         after = self._emitter.elite_ids()
+        self._known_elites = (self._archive.stats, after)
         # Only this batch's children can have become elites: a changed cell holds one.
         changed = np.flatnonzero(after != before)
         rows = _rows_of(batch.ids, after[changed])
@@ -157,6 +161,18 @@ class MapElites(Strategy):
         self._emitter.tell_inserted(inserted, cells, after)
         left = before[changed]
         self._entered, self._left = batch.ids[rows], left[left != NO_PARENT]
+
+    def _elite_ids_before(self) -> np.ndarray:
+        """Every cell's elite id now: the last tell's, if the archive is as it left it.
+
+        pyribs makes a new ``archive.stats`` whenever the archive changes (an add that
+        inserts, a clear; a restored checkpoint sets its own), so the same object means
+        the same elites, and reading them from the archive again can be skipped.
+        """
+        known = self._known_elites
+        if known is not None and known[0] is self._archive.stats:
+            return known[1]
+        return self._emitter.elite_ids()
 
     def state_dict(self) -> dict[str, Any]:
         """The archive, the emitter and the last membership changes, as data.
@@ -230,6 +246,7 @@ class MapElites(Strategy):
         except StateError as exc:
             raise StateError(f"the map-elites state's 'emitter': {exc}") from None
         self._entered, self._left = changes["entered"], changes["left"]
+        self._known_elites = None
         self._initial_genomes = genomes
 
     @property

@@ -290,3 +290,30 @@ def test_a_resumed_run_matches_an_uninterrupted_one(kind: str, tmp_path: Path) -
             frame["genome"] = [rep.serialize(g) for g in frame["genome"]]
     assert population.equals(expected_population)
     assert len(population) > 5
+
+
+@pytest.mark.parametrize("change", ["clear", "add"])
+def test_elites_changed_between_tells_are_read_from_the_archive_again(change: str) -> None:
+    # tell() reuses the elite ids it read after the last add while the archive is as it
+    # left it; a change made outside it must be seen (pyribs makes new stats for it)
+    opt = qdmod.Optimizer("map-elites", sphere(), seed=3, lineage=False,
+                          strategy_params=PARAMS)
+    for _ in range(3):
+        opt.step()
+    archive = opt.strategy.archive
+    elites = archive.data()
+    if change == "clear":
+        archive.clear()
+    else:  # one elite replaced by a better solution in its cell, with a foreign id
+        archive.add(elites["solution"][:1], elites["objective"][:1] + 1e6,
+                    elites["measures"][:1], id=np.array([10**9]), parents=np.full((1, 2), -1),
+                    birth=np.array([0]), operator=np.array(["outside"], dtype=object))
+    opt.step()
+    entered, left = opt.strategy.membership_changes()
+    ids = archive.data("id")
+    if change == "clear":
+        assert len(left) == 0 and set(entered.tolist()) == set(ids.tolist())
+    else:
+        assert 10**9 not in entered.tolist()  # it entered outside a tell
+        assert set(left.tolist()) <= set(elites["id"].tolist()) | {10**9}
+    assert set(entered.tolist()) <= set(ids.tolist())
