@@ -457,16 +457,25 @@ class LineageStore:
             If a batch could not be written (a full disk); the batches before it are
             in the file.
         """
+        self._finish_writes("flush")
+
+    def _finish_writes(self, how: str) -> None:
+        """The writer's ``flush`` or ``close``, as a LineageError if it fails.
+
+        A writer process that ended as it started hands its batches to the thread,
+        which then does the same.
+        """
         writer = self._writer
-        if writer is not None:
-            try:
-                writer.flush()
-            except _WriterNotStarted as exc:
-                assert isinstance(writer, ProcessWriter)
-                self._write_on_thread(writer, exc)
-                self.flush()
-            except _WriterProcessError as exc:
-                raise LineageError(str(exc)) from None
+        if writer is None:
+            return
+        try:
+            getattr(writer, how)()
+        except _WriterNotStarted as exc:
+            assert isinstance(writer, ProcessWriter)
+            self._write_on_thread(writer, exc)
+            getattr(self._current_writer(), how)()
+        except _WriterProcessError as exc:
+            raise LineageError(str(exc)) from None
 
     def truncate(self, batches: int) -> int:
         """Forgets every batch from index ``batches`` on (a resumed run rewrites them).
@@ -513,17 +522,8 @@ class LineageStore:
         """
         if self._closed:
             return
-        writer = self._writer
         try:
-            if writer is not None:
-                try:
-                    writer.close()
-                except _WriterNotStarted as exc:
-                    assert isinstance(writer, ProcessWriter)
-                    self._write_on_thread(writer, exc)
-                    self._current_writer().close()
-        except _WriterProcessError as exc:
-            raise LineageError(str(exc)) from None
+            self._finish_writes("close")
         finally:
             self._writer = None
             if not self._readonly:
