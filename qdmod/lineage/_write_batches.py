@@ -2,7 +2,7 @@
 
 A *plan* (:meth:`qdmod.lineage.batch_rows.BatchRows.plan`) is a batch ready for SQL:
 its statements, the columns they bind (NumPy arrays, converted to SQL values here) and
-the ``batches`` row with its checksum. :func:`write_plan` writes one in one
+the ``batches`` row with its checksum. :func:`write_plans` writes them in one
 transaction.
 
 Run as a script (``python _write_batches.py STORE PARENT_PID``), this file is the
@@ -18,7 +18,7 @@ stops, without writing what is left, when its parent is gone.
 Once it has its connection it says ``("ready",)`` on its standard output. Messages,
 each pickled and :func:`framed`: ``("batch", columns)``
 (:func:`qdmod.lineage.batch_rows.batch_columns`, as
-:func:`qdmod.lineage.writer_process.packed` sends them); ``("flush",)``, answered with
+:func:`packed` sends them); ``("flush",)``, answered with
 ``("ok",)`` or ``("error", message)`` on its standard output once every batch before it
 is written (or one failed: then no later batch is written); ``("close",)``. Batches
 that are already waiting when it reads one are written with it in one transaction (up
@@ -67,8 +67,36 @@ def sql_values(kind: str, values: Any) -> list[Any]:
     return listed
 
 
+def packed(columns: dict[str, Any]) -> dict[str, Any]:
+    """``columns`` as sent to the child: arrays as bytes, one-valued ones as the value.
+
+    :func:`unpacked` undoes it.
+
+    Pickling an array costs about 2 microseconds whatever its size, a column of 540
+    operator names 9; as bytes and one name, a sphere batch pickles in a fifth of
+    the time.
+    """
+    out: dict[str, Any] = {}
+    for name, value in columns.items():
+        if isinstance(value, np.ndarray):
+            if value.dtype != object:
+                value = ("array", value.dtype.str, value.shape, value.tobytes())
+            elif len(value) and _one_value(value):
+                value = ("filled", value[0], len(value))
+        out[name] = value
+    return out
+
+
+def _one_value(values: np.ndarray) -> bool:
+    """Whether an object array holds one value throughout (False for unhashable ones)."""
+    try:
+        return len(set(values.tolist())) == 1
+    except TypeError:
+        return False
+
+
 def unpacked(columns: dict[str, Any]) -> dict[str, Any]:
-    """A batch's columns as arrays again, from what ``writer_process.packed`` sent.
+    """A batch's columns as arrays again, from what :func:`packed` sent.
 
     The numeric arrays are read-only views of the bytes received.
     """
@@ -162,11 +190,6 @@ def write_plans(db: sqlite3.Connection, plans: list[dict[str, Any]]) -> list[str
         raise
     db.execute("COMMIT")
     return checksums
-
-
-def write_plan(db: sqlite3.Connection, plan: dict[str, Any]) -> str:
-    """Writes one planned batch in one transaction; returns its checksum."""
-    return write_plans(db, [plan])[0]
 
 
 def failure(batch: int, path: object, exc: sqlite3.Error) -> str:
@@ -355,14 +378,13 @@ def _write_group(db: sqlite3.Connection, group: list[dict[str, Any]], batch_rows
     batch before the failing one is kept.
     """
     try:
-        write_plans(db, [batch_rows.BatchRows.from_columns(columns).plan(columns["membership"])
-                         for columns in group])
+        batch_rows.write_columns(db, group)
         return None
     except sqlite3.Error:
         pass
     for columns in group:
         try:
-            batch_rows.write_columns(db, columns)
+            batch_rows.write_columns(db, [columns])
         except sqlite3.Error as exc:
             return failure(columns["batch"], path, exc)
     return None

@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from qdmod.lineage._write_batches import NO_PARENT, batch_checksum, write_plan
+from qdmod.lineage._write_batches import NO_PARENT, batch_checksum, write_plans
 from qdmod.lineage.genomes import compress_genome
 from qdmod.lineage.schema import EVENTS, STATUS_CODES
 
@@ -92,12 +92,14 @@ def batch_columns(batch: Individuals, batch_index: int, evaluation: int,
             "genomes": None if genomes is None else list(genomes)}
 
 
-def write_columns(db: sqlite3.Connection, columns: dict[str, Any]) -> str:
-    """Writes a batch's :func:`batch_columns` in one transaction; returns its checksum.
+def write_columns(db: sqlite3.Connection, batches: list[dict[str, Any]]) -> list[str]:
+    """Writes batches' :func:`batch_columns`, in order, in one transaction.
 
-    What a writer, thread or process, does with each batch.
+    What a writer, thread or process, does with the batches it is given; returns their
+    checksums.
     """
-    return write_plan(db, BatchRows.from_columns(columns).plan(columns["membership"]))
+    return write_plans(db, [BatchRows.from_columns(columns).plan(columns["membership"])
+                            for columns in batches])
 
 
 #: The ``constant`` of a column whose values differ (see ``BatchRows._columns``).

@@ -391,7 +391,7 @@ class LineageStore:
         def job() -> None:
             try:
                 with self._lock:
-                    write_columns(self._conn, columns)
+                    write_columns(self._conn, [columns])
             except sqlite3.Error as exc:  # disk full, read-only or vanished file ...
                 raise LineageError(failure(columns["batch"], self.path, exc)) from None
 

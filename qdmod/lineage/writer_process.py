@@ -24,9 +24,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from qdmod.lineage._write_batches import framed, unpacked
+from qdmod.lineage._write_batches import framed, packed, unpacked
 
 try:
     import fcntl
@@ -50,34 +48,6 @@ def _widen(stream: Any) -> None:
         return
     with contextlib.suppress(OSError):
         fcntl.fcntl(stream.fileno(), set_size, PIPE_BYTES)
-
-
-def packed(columns: dict[str, Any]) -> dict[str, Any]:
-    """``columns`` as sent to the child: arrays as bytes, one-valued ones as the value.
-
-    :func:`~qdmod.lineage._write_batches.unpacked` undoes it.
-
-    Pickling an array costs about 2 microseconds whatever its size, a column of 540
-    operator names 9; as bytes and one name, a sphere batch pickles in a fifth of
-    the time.
-    """
-    out: dict[str, Any] = {}
-    for name, value in columns.items():
-        if isinstance(value, np.ndarray):
-            if value.dtype != object:
-                value = ("array", value.dtype.str, value.shape, value.tobytes())
-            elif len(value) and _one_value(value):
-                value = ("filled", value[0], len(value))
-        out[name] = value
-    return out
-
-
-def _one_value(values: np.ndarray) -> bool:
-    """Whether an object array holds one value throughout (False for unhashable ones)."""
-    try:
-        return len(set(values.tolist())) == 1
-    except TypeError:
-        return False
 
 
 class _WriterProcessError(RuntimeError):
@@ -223,8 +193,6 @@ class ProcessWriter:
         if self._process is None or self._process.stdout is None:  # died while sending
             return
         self._started(wait=True)
-        if self._process is None:
-            return
         try:
             reply = pickle.load(self._process.stdout)
         except (EOFError, pickle.UnpicklingError, OSError):

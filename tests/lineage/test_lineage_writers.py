@@ -241,9 +241,8 @@ def test_a_writer_process_writes_nothing_once_its_parent_is_killed(
 
 
 def test_what_the_process_is_sent_is_the_batch_again_once_unpacked() -> None:
-    from qdmod.lineage._write_batches import unpacked
+    from qdmod.lineage._write_batches import packed, unpacked
     from qdmod.lineage.batch_rows import batch_columns
-    from qdmod.lineage.writer_process import packed
 
     rows = batch(4)  # failures: status and errors are sent; descriptors hold NaN and -0.0
     odd = rows.with_(operators=np.array([["a"]] * 15 + [["b"]] * 15, dtype=object)[:, 0])
