@@ -18,6 +18,7 @@ from qdmod.safe_state import (
     genomes_from_state,
     genomes_state,
 )
+from qdmod.strategies.archive_reads import cell_values, field_at, sample_cells
 from qdmod.strategies.base import initial_genomes
 
 SELECTIONS = ("curiosity", "uniform")
@@ -235,14 +236,18 @@ class CuriosityEmitter(EmitterBase):
         self._initial_genomes = None if genomes is None else genomes.copy()
 
     def _select(self, n: int) -> dict[str, np.ndarray]:
-        """``n`` parents: the archive's fields of each, as ``sample_elites`` returns them."""
+        """``n`` parents: the ``index``, ``solution`` and (if stored) ``id`` of each.
+
+        They are drawn as ``archive.sample_elites`` draws them, but only these fields
+        are gathered (:mod:`~qdmod.strategies.archive_reads`).
+        """
         k = 1 if self.selection == "uniform" else self.tournament_size
-        drawn = self.archive.sample_elites(n * k)
-        if k == 1:
-            return drawn
-        winners = np.argmax(self.curiosity[drawn["index"]].reshape(n, k), axis=1)
-        rows = np.arange(n) * k + winners
-        return {name: values[rows] for name, values in drawn.items()}
+        cells = sample_cells(self.archive, n * k)
+        if k > 1:
+            winners = np.argmax(self.curiosity[cells].reshape(n, k), axis=1)
+            cells = cells[np.arange(n) * k + winners]
+        names = ("solution", "id") if self.stores_ids else ("solution",)
+        return {"index": cells, **{name: field_at(self.archive, name, cells) for name in names}}
 
     def _vary(self) -> tuple[np.ndarray, np.ndarray]:
         """The next batch's genomes and operators; remembers its parents for :meth:`tell`."""
@@ -432,11 +437,7 @@ class CuriosityEmitter(EmitterBase):
         numpy.ndarray
             ``(cells,)`` int64, :data:`~qdmod.individuals.NO_PARENT` for an empty cell.
         """
-        # pyribs types the tuple as tuple[np.ndarray], one array whatever the fields
-        index, ids = self.archive.data(["index", "id"], return_type="tuple")  # type: ignore[misc]
-        elite = np.full(self.archive.cells, NO_PARENT, dtype=np.int64)
-        elite[index] = ids
-        return elite
+        return cell_values(self.archive, "id", NO_PARENT)
 
     def _outcome_by_id(
         self, draw: _Draw, added: np.ndarray, cells: np.ndarray, ids: np.ndarray
