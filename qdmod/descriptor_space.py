@@ -14,12 +14,14 @@ from ribs.typing import FieldDesc
 from qdmod.checks import check_int
 from qdmod.individuals import Individuals
 
-#: Extra per-elite fields every qdmod archive stores beside the solution.
+#: Extra per-elite fields every qdmod archive stores beside the solution. An elite's
+#: operator is not one: it follows from its parents
+#: (:func:`~qdmod.individuals.operators_from_parents`), and an object field would cost
+#: every ``add`` and every draw of parents.
 ARCHIVE_FIELDS: FieldDesc = {
     "id": ((), np.int64),
     "parents": ((2,), np.int64),
     "birth": ((), np.int64),
-    "operator": ((), object),
 }
 
 
@@ -33,7 +35,6 @@ def archive_fields(batch: Individuals) -> dict[str, np.ndarray]:
         "id": batch.ids,
         "parents": batch.parents,
         "birth": batch.births,
-        "operator": batch.operators,
     }
 
 
@@ -124,7 +125,7 @@ class DescriptorSpace:
         """A new, empty ``ribs.archives.GridArchive`` over this space.
 
         Every archive stores the fields of :data:`ARCHIVE_FIELDS` beside the solution,
-        so the elites keep their ids, parents, births and operators.
+        so the elites keep their ids, parents and births.
         """
         return GridArchive(
             solution_dim=solution_dim,

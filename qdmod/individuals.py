@@ -69,6 +69,28 @@ def filled(n: int, value: Any) -> np.ndarray:
     return out
 
 
+def operators_from_parents(parents: np.ndarray) -> np.ndarray:
+    """The operator of each row by the rule every built-in strategy follows.
+
+    No parent: ``"init"``; one (``parents[:, 0]`` only): ``"mutation"``; two:
+    ``"crossover"``. MAP-Elites' archive stores parents, not operators (an object field
+    costs every ``add``), and gives its elites' operators by this rule.
+
+    Parameters
+    ----------
+    parents : numpy.ndarray
+        ``(n, 2)`` parent ids, :data:`NO_PARENT` for none.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(n,)`` object array of operator names.
+    """
+    parents = np.asarray(parents)
+    names = np.array(["init", "mutation", "crossover"], dtype=object)
+    return names[(parents[:, 0] != NO_PARENT).astype(np.intp) + (parents[:, 1] != NO_PARENT)]
+
+
 @dataclass(frozen=True, eq=False)
 class Individuals:
     """A batch of individuals, stored column by column.

@@ -197,8 +197,7 @@ def test_copy_archive_is_independent_and_shares_the_genome_objects() -> None:
     def add(values, fitness, xs, ids) -> None:
         n = len(values)
         archive.add(values, np.array(fitness), np.array(xs)[:, None], id=np.array(ids),
-                    parents=np.full((n, 2), -1), birth=np.zeros(n, dtype=np.int64),
-                    operator=np.full(n, "init", dtype=object))
+                    parents=np.full((n, 2), -1), birth=np.zeros(n, dtype=np.int64))
 
     add(genomes, [1.0, 2.0], [0.5, 5.5], [0, 1])
     copied = qdmod.result.copy_archive(archive)

@@ -41,8 +41,8 @@ from qdmod.safe_state import (
     genomes_state,
 )
 
-__all__ = ["ARCHIVE_ATTRIBUTES", "LAYOUT_ATTRIBUTES", "PROPS", "STATS_FIELDS",
-           "STORE_ATTRIBUTES", "archive_state", "load_archive_state"]
+__all__ = ["ARCHIVE_ATTRIBUTES", "DROPPED_FIELDS", "LAYOUT_ATTRIBUTES", "PROPS",
+           "STATS_FIELDS", "STORE_ATTRIBUTES", "archive_state", "load_archive_state"]
 
 #: ``GridArchive`` attributes that change after construction: saved and restored.
 ARCHIVE_ATTRIBUTES = ("_rng", "_store", "_best_elite", "_objective_sum", "_stats")
@@ -61,6 +61,10 @@ PROPS = ("capacity", "occupied", "n_occupied", "occupied_list", "updates")
 #: The fields of ``ribs.archives.ArchiveStats``, all saved.
 STATS_FIELDS = ("num_elites", "coverage", "qd_score", "norm_qd_score", "obj_max", "obj_mean")
 
+#: Fields that qdmod archives once stored and no longer do, ignored when a saved state
+#: has them: ``operator`` (stored up to qdmod 0.2.0.dev0 of 2026-12-23; it follows from the
+#: parents, :func:`qdmod.individuals.operators_from_parents`).
+DROPPED_FIELDS = ("operator",)
 #: The entries of an archive state.
 _ENTRIES = ("layout", "fields", "props", "rng", "best_elite", "objective_sum", "stats")
 #: The layout attributes that are saved and compared (the others follow from them).
@@ -80,8 +84,8 @@ def archive_state(archive: GridArchive, representation: Any) -> dict[str, Any]:
     representation : qdmod.Representation
         The archive's genomes' representation: an object ``solution`` field (robot
         morphologies) is stored as the JSON of each occupied cell's genome
-        (:func:`~qdmod.safe_state.genomes_state`). Other object fields (``operator``)
-        are stored as they are, so they must hold plain values (``None``, ``str``,
+        (:func:`~qdmod.safe_state.genomes_state`). Other object fields (none of
+        qdmod's own) are stored as they are, so they must hold plain values (``None``, ``str``,
         numbers).
 
     Returns
@@ -158,6 +162,7 @@ def load_archive_state(archive: GridArchive, state: dict[str, Any], representati
     missing = [key for key in _ENTRIES if key not in state]
     if missing:
         raise StateError(f"the archive state has no {', '.join(map(repr, missing))}")
+    state = _without_dropped_fields(store, state)
     _check_layout(archive, state["layout"])
     props = _checked_props(store, state["props"])
     fields = _checked_fields(store, state["fields"], props["occupied"], representation)
@@ -183,6 +188,31 @@ def load_archive_state(archive: GridArchive, state: dict[str, Any], representati
     archive._best_elite = best
     archive._objective_sum = objective_sum
     archive._stats = stats  # type: ignore[assignment]  # pyribs infers None from __init__
+
+
+def _without_dropped_fields(store: Any, state: dict[str, Any]) -> dict[str, Any]:
+    """``state`` without the saved fields of :data:`DROPPED_FIELDS` the archive lacks.
+
+    They go from the layout, the fields and the best elite, in a shallow copy: ``state``
+    itself is not modified. Any other difference of fields is left for
+    :func:`_check_layout` to name.
+    """
+    layout, fields = state["layout"], state["fields"]
+    if not isinstance(layout, dict) or not isinstance(layout.get("fields"), dict) or \
+            not isinstance(fields, dict):
+        return state
+    dropped = [name for name in DROPPED_FIELDS
+               if name in layout["fields"] and name not in store._fields]
+    if not dropped:
+        return state
+    best = state["best_elite"]
+    if isinstance(best, dict):
+        best = {k: v for k, v in best.items() if k not in dropped}
+    return {**state,
+            "layout": {**layout, "fields": {k: v for k, v in layout["fields"].items()
+                                            if k not in dropped}},
+            "fields": {k: v for k, v in fields.items() if k not in dropped},
+            "best_elite": best}
 
 
 # -- checks ----------------------------------------------------------------------------

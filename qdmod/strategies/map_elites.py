@@ -9,7 +9,7 @@ from ribs.archives import GridArchive
 
 from qdmod.checks import check_int, is_real
 from qdmod.descriptor_space import archive_fields
-from qdmod.individuals import NO_PARENT, OK, Individuals
+from qdmod.individuals import NO_PARENT, OK, Individuals, operators_from_parents
 from qdmod.safe_state import StateError, genomes_from_state, genomes_state
 from qdmod.strategies.archive_state import archive_state, load_archive_state
 from qdmod.strategies.base import Strategy
@@ -255,13 +255,13 @@ class MapElites(Strategy):
         return self._archive
 
     def population(self) -> Individuals:
-        """The archive's elites."""
+        """The archive's elites (their operators follow from their parents)."""
         data = self._archive.data()
         n = len(data["index"])
         return Individuals(
             genomes=data["solution"],
             parents=data["parents"],
-            operators=data["operator"],
+            operators=operators_from_parents(data["parents"]),
             ids=data["id"],
             births=data["birth"],
             fitness=data["objective"],

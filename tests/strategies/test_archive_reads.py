@@ -25,7 +25,7 @@ def filled(solution_dtype: object = np.float64, seed: int = 0) -> GridArchive:
         evaluated = task.evaluate(genomes)
         archive.add(genomes, evaluated.fitness, evaluated.descriptors,
                     id=np.arange(40 * k, 40 * k + 40), parents=rng.integers(-1, 9, (40, 2)),
-                    birth=np.full(40, 40 * k), operator=np.full(40, "init", dtype=object))
+                    birth=np.full(40, 40 * k))
     assert 0 < len(archive) < archive.cells  # some cells empty, some not
     return archive
 

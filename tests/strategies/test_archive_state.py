@@ -12,7 +12,7 @@ import ribs
 from ribs.archives import ArchiveStats, GridArchive
 
 import qdmod
-from qdmod.descriptor_space import DescriptorSpace
+from qdmod.descriptor_space import ARCHIVE_FIELDS, DescriptorSpace
 from qdmod.safe_state import StateError, read_state_file, write_state_file
 from qdmod.strategies import archive_state as module
 from qdmod.strategies.archive_state import archive_state, load_archive_state
@@ -38,7 +38,18 @@ def new_archive(task: Task, seed: int, space: DescriptorSpace | None = None) -> 
                                                          seed=seed)
 
 
-def batch(task: Task, rng: np.random.Generator, n: int, first_id: int) -> dict[str, Any]:
+def archive_with_operators(task: Task, seed: int) -> GridArchive:
+    """An archive as qdmod built them up to 0.2.0.dev0: an object ``operator`` field too."""
+    rep, space = task.representation, task.descriptor_space
+    return GridArchive(solution_dim=rep.solution_dim, solution_dtype=rep.solution_dtype,
+                       dims=space.resolution,
+                       ranges=list(zip(space.lower, space.upper, strict=True)),
+                       qd_score_offset=space.qd_offset, seed=seed,
+                       extra_fields={**ARCHIVE_FIELDS, "operator": ((), object)})
+
+
+def batch(task: Task, rng: np.random.Generator, n: int, first_id: int,
+          operators: bool = False) -> dict[str, Any]:
     """A batch to add: random genomes (some of them mutated) and their evaluation."""
     rep = task.representation
     genomes = rep.random(n, rng)
@@ -51,15 +62,16 @@ def batch(task: Task, rng: np.random.Generator, n: int, first_id: int) -> dict[s
         "id": np.arange(first_id, first_id + n, dtype=np.int64),
         "parents": rng.integers(-1, max(first_id, 1), size=(n, 2)).astype(np.int64),
         "birth": np.full(n, first_id, dtype=np.int64),
-        "operator": OPERATORS[rng.integers(0, 3, size=n)],
+        **({"operator": OPERATORS[rng.integers(0, 3, size=n)]} if operators else {}),
     }
 
 
-def filled(task: Task, batches: int = 4, n: int = 30, seed: int = 0) -> GridArchive:
-    archive = new_archive(task, seed=seed)
+def filled(task: Task, batches: int = 4, n: int = 30, seed: int = 0,
+           operators: bool = False) -> GridArchive:
+    archive = archive_with_operators(task, seed) if operators else new_archive(task, seed=seed)
     rng = np.random.default_rng(seed)
     for k in range(batches):
-        archive.add(**batch(task, rng, n, first_id=k * n))
+        archive.add(**batch(task, rng, n, first_id=k * n, operators=operators))
     archive.sample_elites(5)  # advances the archive's own generator
     return archive
 
@@ -183,7 +195,42 @@ def test_object_genomes_are_stored_as_json_of_the_occupied_cells_only() -> None:
     np.testing.assert_array_equal(solution["cells"], cells)
     assert solution["genomes"]["json"] == genome_texts(task, archive._store._fields["solution"]
                                                        [cells])
+
+
+@pytest.mark.parametrize("kind", sorted(TASKS))
+def test_another_object_field_is_stored_as_it_is_and_round_trips(kind: str,
+                                                                   tmp_path: Path) -> None:
+    task = TASKS[kind]()
+    original = filled(task, operators=True)
+    state = archive_state(original, task.representation)
     assert state["fields"]["operator"].dtype == object  # plain strings, stored directly
+    restored = archive_with_operators(task, seed=9)
+    load_archive_state(restored, through_file(tmp_path, state), task.representation)
+    assert_same_archive(task, original, restored)
+
+
+@pytest.mark.parametrize("kind", sorted(TASKS))
+def test_a_state_saved_with_operators_loads_into_an_archive_without_them(
+        kind: str, tmp_path: Path) -> None:
+    """Checkpoints up to 0.2.0.dev0 stored each elite's operator; it is dropped on load."""
+    task = TASKS[kind]()
+    old = filled(task, operators=True)
+    saved = through_file(tmp_path, archive_state(old, task.representation))
+    restored = new_archive(task, seed=9)
+    load_archive_state(restored, saved, task.representation)
+    assert "operator" in saved["fields"] and "operator" in saved["layout"]["fields"]  # kept
+    assert list(restored._store._fields) == [n for n in old._store._fields if n != "operator"]
+    for name in restored._store._fields:
+        x, y = old._store._fields[name], restored._store._fields[name]
+        occupied = old._store._props["occupied"]
+        assert same_value(task, name, x[occupied], y[occupied]), name
+    assert old._rng.bit_generator.state == restored._rng.bit_generator.state
+    assert old.stats == restored.stats
+    rng = np.random.default_rng(3)
+    more = batch(task, rng, 40, first_id=1000, operators=True)
+    assert same_value(task, "status", old.add(**more)["status"],
+                      restored.add(**{k: v for k, v in more.items() if k != "operator"})["status"])
+    np.testing.assert_array_equal(old.sample_elites(9)["index"], restored.sample_elites(9)["index"])
 
 
 def test_a_mismatched_archive_is_a_state_error_naming_the_difference(tmp_path: Path) -> None:
@@ -302,7 +349,7 @@ def test_the_pyribs_internals_it_reads_are_pinned() -> None:
     assert tuple(f.name for f in dataclasses.fields(ArchiveStats)) == module.STATS_FIELDS
     assert isinstance(archive._rng, np.random.Generator)
     assert list(archive._store._fields) == ["solution", "objective", "measures", "threshold",
-                                            "id", "parents", "birth", "operator"]
+                                            "id", "parents", "birth"]
     # pyproject pins ribs to 0.12.x; a new minor version needs these internals re-read
     assert ribs.__version__.startswith("0.12."), "re-check the internals above for this pyribs"
 

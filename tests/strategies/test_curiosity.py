@@ -187,8 +187,7 @@ def test_the_outcome_read_by_id_and_by_pyribs_batch_rule_agree() -> None:
             n = len(solutions)
             fields = {} if not emitter.stores_ids else {
                 "id": np.arange(step * 100, step * 100 + n),
-                "parents": np.full((n, 2), NO_PARENT), "birth": np.zeros(n, dtype=np.int64),
-                "operator": np.full(n, "mutation", dtype=object)}
+                "parents": np.full((n, 2), NO_PARENT), "birth": np.zeros(n, dtype=np.int64)}
             scheduler.tell(evaluated.fitness, evaluated.descriptors, **fields)
         scores.append(emitter.curiosity)
     assert np.array_equal(*scores)

@@ -307,7 +307,7 @@ def test_elites_changed_between_tells_are_read_from_the_archive_again(change: st
     else:  # one elite replaced by a better solution in its cell, with a foreign id
         archive.add(elites["solution"][:1], elites["objective"][:1] + 1e6,
                     elites["measures"][:1], id=np.array([10**9]), parents=np.full((1, 2), -1),
-                    birth=np.array([0]), operator=np.array(["outside"], dtype=object))
+                    birth=np.array([0]))
     opt.step()
     entered, left = opt.strategy.membership_changes()
     ids = archive.data("id")

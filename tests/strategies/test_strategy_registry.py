@@ -7,6 +7,7 @@ import pytest
 
 import qdmod
 from qdmod.descriptor_space import archive_fields
+from qdmod.individuals import operators_from_parents
 from qdmod.strategies import register_strategy, strategy_class
 from qdmod.strategies.map_elites import MapElites
 
@@ -59,7 +60,8 @@ def test_a_plugin_registered_with_the_decorator_runs_through_the_optimizer() -> 
             data = self._archive.data()
             return qdmod.Individuals(
                 genomes=data["solution"], parents=data["parents"],
-                operators=data["operator"], ids=data["id"], births=data["birth"],
+                operators=operators_from_parents(data["parents"]), ids=data["id"],
+                births=data["birth"],
                 fitness=data["objective"], descriptors=data["measures"],
                 status=np.full(len(data["id"]), "ok", dtype=object),
                 errors=np.full(len(data["id"]), None, dtype=object),
