@@ -25,6 +25,7 @@ from ribs.archives import GridArchive
 
 import qdmod
 from qdmod.descriptor_space import archive_fields
+from qdmod.individuals import operators_from_parents
 from qdmod.strategies import Strategy, available_strategies, register_strategy
 
 SMOKE = os.environ.get("QDMOD_EXAMPLE_BUDGET") == "smoke"
@@ -79,7 +80,8 @@ class EliteMutation(Strategy):
         n = len(elites["id"])
         return qdmod.Individuals(
             genomes=elites["solution"], parents=elites["parents"],
-            operators=elites["operator"], ids=elites["id"], births=elites["birth"],
+            operators=operators_from_parents(elites["parents"]), ids=elites["id"],
+            births=elites["birth"],
             fitness=elites["objective"], descriptors=elites["measures"],
             status=np.full(n, "ok", dtype=object), errors=np.full(n, None, dtype=object),
         )

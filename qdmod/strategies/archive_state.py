@@ -62,7 +62,7 @@ PROPS = ("capacity", "occupied", "n_occupied", "occupied_list", "updates")
 STATS_FIELDS = ("num_elites", "coverage", "qd_score", "norm_qd_score", "obj_max", "obj_mean")
 
 #: Fields that qdmod archives once stored and no longer do, ignored when a saved state
-#: has them: ``operator`` (stored up to qdmod 0.2.0.dev0 of 2026-12-23; it follows from the
+#: has them: ``operator`` (stored until 2026-12-24; it follows from the
 #: parents, :func:`qdmod.individuals.operators_from_parents`).
 DROPPED_FIELDS = ("operator",)
 #: The entries of an archive state.

@@ -39,7 +39,7 @@ def new_archive(task: Task, seed: int, space: DescriptorSpace | None = None) -> 
 
 
 def archive_with_operators(task: Task, seed: int) -> GridArchive:
-    """An archive as qdmod built them up to 0.2.0.dev0: an object ``operator`` field too."""
+    """An archive as qdmod built them until 2026-12-24: an object ``operator`` field too."""
     rep, space = task.representation, task.descriptor_space
     return GridArchive(solution_dim=rep.solution_dim, solution_dtype=rep.solution_dtype,
                        dims=space.resolution,
@@ -212,7 +212,7 @@ def test_another_object_field_is_stored_as_it_is_and_round_trips(kind: str,
 @pytest.mark.parametrize("kind", sorted(TASKS))
 def test_a_state_saved_with_operators_loads_into_an_archive_without_them(
         kind: str, tmp_path: Path) -> None:
-    """Checkpoints up to 0.2.0.dev0 stored each elite's operator; it is dropped on load."""
+    """Checkpoints until 2026-12-24 stored each elite's operator; it is dropped on load."""
     task = TASKS[kind]()
     old = filled(task, operators=True)
     saved = through_file(tmp_path, archive_state(old, task.representation))

@@ -146,7 +146,7 @@ def run_digests(strategy: str, run_dir) -> dict[str, str]:
                           strategy_params={"init_size": 60, "batch_size": 60})
     result = opt.run(1200)
     archive = result.archive.data(return_type="pandas").sort_values("index")
-    # The archive stored each elite's operator up to 0.2.0.dev0 of 2026-12-23; it is
+    # The archive stored each elite's operator until 2026-12-24; it is
     # derived from the parents now, in the column it had, so the digests stand.
     archive.insert(list(archive.columns).index("birth") + 1, "operator",
                    operators_from_parents(archive[["parents_0", "parents_1"]].to_numpy()))
