@@ -48,7 +48,8 @@ def sample_cells(archive: GridArchive, n: int) -> np.ndarray:
     """The cells of ``n`` elites drawn as ``archive.sample_elites(n)`` draws them.
 
     The same generator is advanced by the same draw (uniform, with replacement), so
-    calling this instead of ``sample_elites`` changes nothing that follows.
+    calling this instead of ``sample_elites`` changes nothing that follows. An archive
+    whose class overrides ``sample_elites`` is asked to draw itself.
 
     Parameters
     ----------
@@ -67,6 +68,9 @@ def sample_cells(archive: GridArchive, n: int) -> np.ndarray:
     IndexError
         If the archive is empty, as ``sample_elites`` does.
     """
+    if type(archive).sample_elites is not GridArchive.sample_elites:
+        # an archive that draws its own way (a subclass): its own draw, all fields
+        return np.asarray(archive.sample_elites(n)["index"])
     if archive.empty:
         raise IndexError("No elements in archive.")
     store = archive._store

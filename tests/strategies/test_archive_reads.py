@@ -74,3 +74,17 @@ def test_sample_cells_of_an_empty_archive_raises_as_sample_elites_does() -> None
         sample_cells(archive, 3)
     with pytest.raises(IndexError, match="No elements"):
         archive.sample_elites(3)
+
+
+def test_an_archive_that_draws_its_own_way_is_asked_to_draw() -> None:
+    class EveryOther(GridArchive):
+        def sample_elites(self, n, replace=True):
+            cells = self._store.occupied_list[::2][:n]
+            return self._store.retrieve(cells)[1]
+
+    space = qdmod.tasks.make("sphere", dim=4).descriptor_space
+    archive = EveryOther(solution_dim=4, dims=space.resolution,
+                         ranges=list(zip(space.lower, space.upper, strict=True)))
+    archive.add(np.zeros((3, 4)), np.ones(3), np.array([[-9.0, -9.0], [0.0, 0.0], [9.0, 9.0]]))
+    # its own draw gives 2 of the 3 elites where pyribs' would give the 5 asked for
+    np.testing.assert_array_equal(sample_cells(archive, 5), archive._store.occupied_list[::2])
