@@ -1,7 +1,7 @@
 """Reads of a pyribs ``GridArchive`` that gather one field, not every field of each elite.
 
 pyribs' own reads (``data``, ``retrieve``, ``sample_elites``) copy every field of the
-elites they return: the genomes, and qdmod's ids, parents, births and operators too.
+elites they return: the genomes, and qdmod's ids, parents and births too.
 MAP-Elites needs less per batch: the id of every cell's elite (to see which children
 became elites) and the genomes and ids of the parents it draws. Gathering only those
 is what keeps :class:`~qdmod.strategies.MapElites` within a few percent of a raw

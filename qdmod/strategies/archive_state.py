@@ -62,8 +62,8 @@ PROPS = ("capacity", "occupied", "n_occupied", "occupied_list", "updates")
 STATS_FIELDS = ("num_elites", "coverage", "qd_score", "norm_qd_score", "obj_max", "obj_mean")
 
 #: Fields that qdmod archives once stored and no longer do, ignored when a saved state
-#: has them: ``operator`` (stored until 2026-12-24; it follows from the
-#: parents, :func:`qdmod.individuals.operators_from_parents`).
+#: has them: ``operator`` (stored until 2026-12-24; it follows from the parents,
+#: :func:`qdmod.individuals.operators_from_parents`).
 DROPPED_FIELDS = ("operator",)
 #: The entries of an archive state.
 _ENTRIES = ("layout", "fields", "props", "rng", "best_elite", "objective_sum", "stats")
@@ -85,8 +85,8 @@ def archive_state(archive: GridArchive, representation: Any) -> dict[str, Any]:
         The archive's genomes' representation: an object ``solution`` field (robot
         morphologies) is stored as the JSON of each occupied cell's genome
         (:func:`~qdmod.safe_state.genomes_state`). Other object fields (none of
-        qdmod's own) are stored as they are, so they must hold plain values (``None``, ``str``,
-        numbers).
+        qdmod's own) are stored as they are, so they must hold plain values
+        (``None``, ``str``, numbers).
 
     Returns
     -------
