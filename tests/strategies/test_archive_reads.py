@@ -54,8 +54,8 @@ def test_sample_cells_draws_what_sample_elites_draws_and_leaves_the_same_generat
         elites = twin.sample_elites(n)
         np.testing.assert_array_equal(cells, elites["index"])
         data = archive.data()  # the elites' fields, in the order of data["index"]
-        rows = np.searchsorted(data["index"], cells, sorter=np.argsort(data["index"]))
-        rows = np.argsort(data["index"])[rows]
+        order = np.argsort(data["index"])
+        rows = order[np.searchsorted(data["index"], cells, sorter=order)]
         for field in ("solution", "id", "parents"):
             got, want = field_at(archive, field, cells), data[field][rows]
             assert got.shape == want.shape == elites[field].shape
