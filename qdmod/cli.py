@@ -33,6 +33,7 @@ TASK_OPTIONS: dict[str, tuple[str, ...]] = {
     "terrain": ("terrain",),
     "sim_seconds": ("sim_seconds",),
     "warmup_seconds": ("warmup_seconds",),
+    "samples": ("samples",),
 }
 
 
@@ -179,6 +180,10 @@ def build_parser() -> argparse.ArgumentParser:
                      help="measured simulation time of the locomotion task (s)")
     run.add_argument("--warmup-seconds", type=_seconds, default=2.0,
                      help="warm-up before measuring (s)")
+    run.add_argument("--samples", type=_positive_int, default=None, metavar="K",
+                     help="locomotion: simulate each robot from K starts (the nominal one "
+                          "and K-1 moved by 1 mm, turned by up to 1 mrad) and record the "
+                          "median (default 1, the paper's protocol)")
     run.add_argument("--evaluations", type=_positive_int, default=20_000)
     run.add_argument("--batch-size", type=_positive_int, default=None)
     run.add_argument("--init-size", type=_positive_int, default=None)

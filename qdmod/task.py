@@ -33,6 +33,7 @@ class Evaluations:
     descriptors: np.ndarray
     status: np.ndarray | None = None
     errors: np.ndarray | None = None
+    info: dict[str, np.ndarray] | None = None
 
     def __len__(self) -> int:
         """The number of evaluations."""
@@ -71,6 +72,9 @@ class Task(ABC):
     #: one needs ``trust_checkpoint=True``. Off by default; registered tasks are stored as
     #: their config.
     pickled_state: ClassVar[bool] = False
+    #: Independent simulations per evaluation: 1 for a task whose evaluation is one;
+    #: more for a robust fitness (see :meth:`evaluate_samples`).
+    samples: int = 1
     #: Random / mutate / crossover for this task's genome type.
     representation: Representation
     #: Descriptor bounds and grid.
@@ -96,6 +100,39 @@ class Task(ABC):
         raise NotImplementedError(
             f"{type(self).__name__} must implement evaluate() or evaluate_one()"
         )
+
+    def evaluate_samples(self, genomes: np.ndarray, samples: np.ndarray) -> Evaluations:
+        """Evaluates one sample per row: sample ``samples[i]`` of ``genomes[i]``.
+
+        Only for a task with :attr:`samples` > 1, whose evaluation of a genome is
+        several independent simulations (a robust fitness, e.g. the robot task's median
+        over jittered starts). The evaluation layer then spreads the *samples* of a
+        batch over its workers, not only its genomes, and joins them with
+        :meth:`combine_samples`; ``evaluate(genomes)`` must equal
+        ``combine_samples(genomes, evaluate_samples(repeated genomes, samples))``.
+
+        Parameters
+        ----------
+        genomes : numpy.ndarray
+            ``(m, ...)`` genomes, each repeated for each of its samples.
+        samples : numpy.ndarray
+            ``(m,)`` int, which sample of its genome each row is, in ``[0, samples)``.
+        """
+        raise NotImplementedError(f"{type(self).__name__} does not evaluate samples")
+
+    def combine_samples(self, genomes: np.ndarray, per_sample: Evaluations) -> Evaluations:
+        """Joins the :attr:`samples` evaluations of each genome into one row.
+
+        Parameters
+        ----------
+        genomes : numpy.ndarray
+            ``(n, ...)`` genomes.
+        per_sample : Evaluations
+            ``n * samples`` rows, genome-major: rows ``i * samples`` to
+            ``(i + 1) * samples - 1`` are samples ``0 ... samples - 1`` of genome ``i``,
+            checked as any evaluation is (failed rows have NaN values).
+        """
+        raise NotImplementedError(f"{type(self).__name__} does not evaluate samples")
 
     def config(self) -> dict[str, Any]:
         """The task's name and constructor parameters, as JSON-serialisable values.

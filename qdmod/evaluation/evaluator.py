@@ -56,7 +56,8 @@ import numpy as np
 from qdmod.checks import check_int
 from qdmod.errors import ClusterLostError
 from qdmod.evaluation.safe import evaluate_safely
-from qdmod.evaluation.validate import failed_evaluations
+from qdmod.evaluation.samples import SampleRows, sample_rows
+from qdmod.evaluation.validate import failed_evaluations, validate_evaluations
 from qdmod.task import Evaluations, Task
 
 # Tasks as first received by this worker process, by token (one per Evaluator): later
@@ -276,6 +277,8 @@ class Evaluator:
         self._seconds_per_genome: float | None = None
         #: Chunks the last batch was cut into (0 before the first, or in-process).
         self.last_chunks = 0
+        #: What workers are sent for a task with samples > 1 (made on first use).
+        self._sample_rows: SampleRows | None = None
         if executor is not None and not isinstance(executor, Executor):
             if not callable(getattr(executor, "get_executor", None)):
                 raise TypeError(
@@ -295,15 +298,32 @@ class Evaluator:
         return "process-pool" if self._owned is not None else "executor"
 
     def evaluate(self, genomes: np.ndarray) -> Evaluations:
-        """Evaluates a batch, in order; failed genomes come back as failed rows."""
+        """Evaluates a batch, in order; failed genomes come back as failed rows.
+
+        On an executor, a task with ``samples > 1`` has its ``n * samples`` samples
+        spread over the workers (:class:`~qdmod.evaluation.samples.SampleRows`) and
+        joined here by its ``combine_samples``.
+        """
         if self._executor is None:
             return evaluate_safely(self.task, genomes)
+        samples = self.task.samples
+        if samples == 1:
+            return self._evaluate_rows(genomes, self.task, self._token)
+        if self._sample_rows is None:
+            self._sample_rows = SampleRows(self.task)
+        per_sample = self._evaluate_rows(sample_rows(genomes, samples), self._sample_rows,
+                                         f"{self._token}/samples")
+        return validate_evaluations(self.task.combine_samples(genomes, per_sample),
+                                    len(genomes), self.task.descriptor_space.dim)
+
+    def _evaluate_rows(self, genomes: np.ndarray, task: Task, token: str) -> Evaluations:
+        """Evaluates ``genomes`` with ``task`` in chunks on the executor, in order."""
         n_chunks = chunk_count(len(genomes), self._worker_count(), self.chunks_per_worker,
                                self._seconds_per_genome)
         bounds = np.linspace(0, len(genomes), n_chunks + 1).astype(int)
         chunks = [(a, b) for a, b in itertools.pairwise(bounds) if b > a]
         self.last_chunks = len(chunks)
-        futures = [self._submit(genomes[a:b]) for a, b in chunks]
+        futures = [self._submit(genomes[a:b], task, token) for a, b in chunks]
         self._wait(futures)
         parts = []
         seconds, timed = 0.0, 0
@@ -316,7 +336,7 @@ class Evaluator:
                 self._check_cluster(wait=True)  # a lost cluster is no genome's fault
                 # Not a genome's error (evaluate_safely records those): the worker died
                 # or the backend failed. Find the genomes responsible one at a time.
-                parts.append(self._isolate(genomes[a:b]))
+                parts.append(self._isolate(genomes[a:b], task, token))
         if timed:
             self._seconds_per_genome = seconds / timed
         return _concat(parts)
@@ -388,7 +408,7 @@ class Evaluator:
             _, pending = wait(pending, timeout=_WAIT_SLICE, return_when=FIRST_COMPLETED)
             self._check_cluster()
 
-    def _submit(self, genomes: np.ndarray) -> Future:
+    def _submit(self, genomes: np.ndarray, task: Task, token: str) -> Future:
         """Submits one chunk; its future gives ``(Evaluations, seconds)``."""
         assert self._executor is not None
         self._check_cluster(wait=True)
@@ -396,12 +416,12 @@ class Evaluator:
         if client is not None:
             # Impure: every chunk is new work, and the client need not hash its genomes.
             executor: Any = self._executor  # dask's ClientExecutor passes pure= on
-            return executor.submit(timed_chunk, self._token, self.task, genomes, pure=False)
+            return executor.submit(timed_chunk, token, task, genomes, pure=False)
         try:
-            return self._executor.submit(timed_chunk, self._token, self.task, genomes)
+            return self._executor.submit(timed_chunk, token, task, genomes)
         except BrokenExecutor:
             self._restart_pool()
-            return self._executor.submit(timed_chunk, self._token, self.task, genomes)
+            return self._executor.submit(timed_chunk, token, task, genomes)
 
     def _restart_pool(self) -> None:
         """Replaces a process pool broken by a dying worker (user executors are kept)."""
@@ -410,12 +430,12 @@ class Evaluator:
             self._owned = _new_pool(self.workers)
             self._executor = self._owned
 
-    def _isolate(self, genomes: np.ndarray) -> Evaluations:
+    def _isolate(self, genomes: np.ndarray, task: Task, token: str) -> Evaluations:
         """Evaluates each genome alone; one that kills its worker is recorded failed."""
-        d = self.task.descriptor_space.dim
+        d = task.descriptor_space.dim
         parts = []
         for i in range(len(genomes)):
-            future = self._submit(genomes[i : i + 1])
+            future = self._submit(genomes[i : i + 1], task, token)
             self._wait([future])
             try:
                 parts.append(future.result()[0])

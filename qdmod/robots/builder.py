@@ -35,6 +35,7 @@ Physics of a built robot
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import cast
 
@@ -177,7 +178,7 @@ class BuiltRobot:
 def build(client: int, realisation: Realisation, offset: np.ndarray, cache: ShapeCache,
           visuals: bool = False, self_collision: str = MODULE_PAIRS,
           layout: CollisionPlan | None = None, friction_anchors: bool = False,
-          position_gain: float = 0.1) -> BuiltRobot:
+          position_gain: float = 0.1, heading: float = 0.0) -> BuiltRobot:
     """Creates the robot's multibody.
 
     Parameters
@@ -202,6 +203,9 @@ def build(client: int, realisation: Realisation, offset: np.ndarray, cache: Shap
         penetration, instead of letting unconverged friction creep.
     position_gain : float
         The servos' ``positionGain`` (see :attr:`qdmod.robots.physics.Physics.servo_gain`).
+    heading : float
+        Turn (rad) of the whole robot about the vertical axis through ``offset``
+        (:mod:`qdmod.robots.starts`).
 
     Returns
     -------
@@ -214,7 +218,7 @@ def build(client: int, realisation: Realisation, offset: np.ndarray, cache: Shap
     inertials = [_inertial(piece) for piece in pieces]
     vis = [_visual(client, piece) if visuals else -1 for piece in pieces]
     base_mass, base_com, base_q, _ = inertials[0]
-    world = Frame.translation(offset).compose(pieces[0].frame)
+    world = spawn_frame(offset, heading).compose(pieces[0].frame)
     # every piece past the base has a parent
     relative = [pieces[cast(int, q.parent)].frame.inverse().compose(q.frame)
                 for q in pieces[1:]]
@@ -256,6 +260,19 @@ def build(client: int, realisation: Realisation, offset: np.ndarray, cache: Shap
     for a, b in layout.disabled:
         p.setCollisionFilterPair(body, body, a - 1, b - 1, 0, physicsClientId=client)
     return BuiltRobot(body, layout, joints, tuple(q - 1 for q in layout.group_pieces))
+
+
+def spawn_frame(offset: np.ndarray, heading: float = 0.0) -> Frame:
+    """The robot frame in the world: turned by ``heading`` (rad) about +Z, then moved.
+
+    ``offset`` ``(3,)`` is the move; the frame is exactly a translation when ``heading``
+    is 0.
+    """
+    if heading == 0.0:
+        return Frame.translation(offset)
+    c, s = math.cos(heading), math.sin(heading)
+    turn = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return Frame(turn, np.asarray(offset, dtype=float))
 
 
 def forget_filters(client: int, built: BuiltRobot) -> None:

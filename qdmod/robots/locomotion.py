@@ -9,14 +9,16 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from qdmod.checks import check_non_negative
+from qdmod.checks import check_int, check_non_negative
 from qdmod.descriptor_space import DescriptorSpace
+from qdmod.evaluation.validate import validate_evaluations
 from qdmod.individuals import FAILED
 from qdmod.robots.encoding import MorphologyError, from_json, validate
 from qdmod.robots.morphology import MAX_DEPTH, MAX_MODULES, Morphology
 from qdmod.robots.operators import MorphologyRepresentation
 from qdmod.robots.physics import DEFAULT_PHYSICS, LEGACY_PHYSICS, Physics, physics_of_task
 from qdmod.robots.simulation import SimulationResult, World, simulate
+from qdmod.robots.starts import HEADING_JITTER, NOMINAL, START_JITTER, Start, jittered_starts
 from qdmod.robots.terrains import Terrain, make_terrain
 from qdmod.task import Evaluations, Task
 
@@ -70,6 +72,20 @@ class Locomotion(Task):
         paper's values per strategy are in :data:`qdmod.paper.PAPER_TASK_PARAMS`.
     terrain_params : dict, optional
         Dimensions overriding the terrain's defaults (see :mod:`qdmod.robots.terrains`).
+    samples : int
+        Simulations per evaluation. 1 (the paper's protocol): one simulation from the
+        terrain's spawn pose. ``k > 1``: a robust fitness, the median over ``k`` starts
+        (:func:`~qdmod.robots.starts.jittered_starts`: the nominal one and ``k - 1``
+        moved by ``start_jitter`` and turned by up to ``heading_jitter``, drawn from
+        the genome, so a replay reproduces them), with every sample, their minimum and
+        maximum in the evaluation's info (``fitness_samples``, ``fitness_min``,
+        ``fitness_max``) and so in the lineage. A robot unstable from any start is
+        unstable. Workers split a batch by samples, so ``k`` samples on ``w`` workers
+        cost about ``k / w`` robots' time per robot.
+    start_jitter : float
+        Distance (m) of a perturbed start from the spawn point.
+    heading_jitter : float
+        Largest turn (rad) of a perturbed start.
     """
 
     name = "locomotion"
@@ -90,6 +106,9 @@ class Locomotion(Task):
         max_modules: int = MAX_MODULES,
         max_depth: int = MAX_DEPTH,
         terrain_params: dict[str, float] | None = None,
+        samples: int = 1,
+        start_jitter: float = START_JITTER,
+        heading_jitter: float = HEADING_JITTER,
     ) -> None:
         for label, value in (("sim_seconds", sim_seconds), ("warmup_seconds", warmup_seconds)):
             check_non_negative(f"{label} (seconds)", value)
@@ -111,6 +130,9 @@ class Locomotion(Task):
                 and all(isinstance(k, str) for k in terrain_params)):
             raise TypeError(f"terrain_params must be a dict of parameter name to number, "
                             f"got {terrain_params!r}")
+        self.samples = check_int("samples", samples, 1)
+        self.start_jitter = check_non_negative("start_jitter (m)", start_jitter)
+        self.heading_jitter = check_non_negative("heading_jitter (rad)", heading_jitter)
         self.terrain = terrain
         self.sim_seconds = float(sim_seconds)
         self.warmup_seconds = float(warmup_seconds)
@@ -155,10 +177,15 @@ class Locomotion(Task):
                                 physics=self.physics)
         return self._world
 
-    def simulate(self, genome: Morphology, record_every: int | None = None) -> SimulationResult:
-        """One full evaluation of ``genome`` (optionally recording link poses)."""
+    def simulate(self, genome: Morphology, record_every: int | None = None,
+                 start: Start = NOMINAL) -> SimulationResult:
+        """One simulation of ``genome`` from ``start`` (optionally recording link poses)."""
         return simulate(self.world, genome, self.sim_seconds, self.warmup_seconds,
-                        record_every=record_every)
+                        record_every=record_every, start=start)
+
+    def starts(self, genome: Morphology) -> tuple[Start, ...]:
+        """The :attr:`samples` starts an evaluation of ``genome`` simulates from."""
+        return jittered_starts(genome, self.samples, self.start_jitter, self.heading_jitter)
 
     def evaluate(self, genomes: np.ndarray) -> Evaluations:
         """Simulates each genome in turn; unstable or invalid ones come back as such.
@@ -167,8 +194,61 @@ class Locomotion(Task):
         and ``max_depth`` (see :func:`~qdmod.robots.encoding.validate`: unknown module
         types, bad faces or rotations, missing, NaN or out-of-range controller values,
         shared or cyclic subtrees) is not simulated: its row is "failed", with the
-        problem and its path as the error.
+        problem and its path as the error. With :attr:`samples` > 1 each genome is
+        simulated from each of its :meth:`starts` and the samples are joined by
+        :meth:`combine_samples`.
         """
+        if self.samples == 1:
+            return self._simulate_rows(genomes, np.zeros(len(genomes), dtype=np.int64))
+        k = self.samples
+        rows = np.empty(len(genomes) * k, dtype=object)
+        rows[:] = [genome for genome in genomes for _ in range(k)]
+        per_sample = self._simulate_rows(rows, np.tile(np.arange(k), len(genomes)))
+        return self.combine_samples(genomes, validate_evaluations(per_sample, len(rows), 2))
+
+    def evaluate_samples(self, genomes: np.ndarray, samples: np.ndarray) -> Evaluations:
+        """Simulates sample ``samples[i]`` of ``genomes[i]``: from its start of that index."""
+        return self._simulate_rows(genomes, np.asarray(samples, dtype=np.int64))
+
+    def combine_samples(self, genomes: np.ndarray, per_sample: Evaluations) -> Evaluations:
+        """Each genome's median fitness over its samples, with the samples as info.
+
+        A genome failed in a sample (an invalid genome fails in all) is failed; one
+        unstable from any start is unstable, the error naming the first such start.
+        Info columns: ``fitness_samples`` ``(n, samples)`` (NaN where a sample is not
+        "ok"), ``fitness_min`` and ``fitness_max`` ``(n,)``.
+        """
+        n, k = len(genomes), self.samples
+        if len(per_sample) != n * k:
+            raise ValueError(f"{len(per_sample)} sample rows for {n} genomes of {k} samples")
+        values = np.asarray(per_sample.fitness, dtype=np.float64).reshape(n, k)
+        status = np.asarray(per_sample.status, dtype=object).reshape(n, k)
+        errors = np.asarray(per_sample.errors, dtype=object).reshape(n, k)
+        descriptors = np.asarray(per_sample.descriptors, dtype=np.float64).reshape(n, k, -1)
+        out_status = np.full(n, "ok", dtype=object)
+        out_errors = np.full(n, None, dtype=object)
+        fitness = np.full(n, np.nan)
+        for i in range(n):
+            bad = [j for j in range(k) if status[i, j] != "ok"]
+            if bad:
+                failed = [j for j in bad if status[i, j] == FAILED]
+                j = (failed or bad)[0]
+                out_status[i] = status[i, j]
+                out_errors[i] = (errors[i, j] if status[i, j] == FAILED or k == 1 else
+                                 f"from start {j} of {k}: {errors[i, j]}")
+            else:
+                fitness[i] = float(np.median(values[i]))
+        with np.errstate(all="ignore"):
+            finite = np.isfinite(values)
+            low = np.where(finite.any(axis=1), np.nanmin(np.where(finite, values, np.inf),
+                                                          axis=1), np.nan)
+            high = np.where(finite.any(axis=1), np.nanmax(np.where(finite, values, -np.inf),
+                                                           axis=1), np.nan)
+        info = {"fitness_samples": values, "fitness_min": low, "fitness_max": high}
+        return Evaluations(fitness, descriptors[:, 0].copy(), out_status, out_errors, info)
+
+    def _simulate_rows(self, genomes: np.ndarray, samples: np.ndarray) -> Evaluations:
+        """Row ``i``: genome ``i`` simulated from its start ``samples[i]``."""
         n = len(genomes)
         fitness = np.full(n, np.nan)
         descriptors = np.full((n, 2), np.nan)
@@ -186,7 +266,11 @@ class Locomotion(Task):
                 status[i] = FAILED
                 errors[i] = f"invalid genome: {error}"
                 continue
-            result = self.simulate(genome)
+            sample = int(samples[i])
+            if not 0 <= sample < self.samples:
+                raise ValueError(f"sample {sample} of a task with samples={self.samples}")
+            start = NOMINAL if sample == 0 else self.starts(genome)[sample]
+            result = self.simulate(genome, start=start)
             fitness[i] = result.fitness
             descriptors[i] = result.descriptors
             status[i] = result.status
@@ -229,6 +313,9 @@ class Locomotion(Task):
             "sigma": self.representation.sigma,
             "max_modules": self.representation.max_modules,
             "max_depth": self.representation.max_depth,
+            "samples": self.samples,
+            "start_jitter": self.start_jitter,
+            "heading_jitter": self.heading_jitter,
         }
 
     @classmethod
@@ -264,8 +351,9 @@ class Locomotion(Task):
 
     def __repr__(self) -> str:
         """The task as ``Locomotion(terrain=..., sim_seconds=..., warmup_seconds=...)``."""
+        samples = f", samples={self.samples}" if self.samples > 1 else ""
         return (f"Locomotion(terrain={self.terrain!r}, sim_seconds={self.sim_seconds}, "
-                f"warmup_seconds={self.warmup_seconds})")
+                f"warmup_seconds={self.warmup_seconds}{samples})")
 
 
 _WORLDS: dict[tuple[str, Physics], World] = {}

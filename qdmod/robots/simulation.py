@@ -59,6 +59,7 @@ from qdmod.robots.geometry import Realisation, realise
 from qdmod.robots.modules import MAX_TORQUE, RECT_BOX
 from qdmod.robots.morphology import Morphology
 from qdmod.robots.physics import DEFAULT_PHYSICS, Physics
+from qdmod.robots.starts import NOMINAL, Start
 from qdmod.robots.terrains import Terrain, make_terrain
 
 #: Gravity along Z (m/s^2).
@@ -160,7 +161,7 @@ class World:
         self.rebuilds += 1
 
     def add(self, robot: Morphology | Realisation, visuals: bool = False,
-            shift: tuple[float, float] = (0.0, 0.0)) -> Robot:
+            start: Start = NOMINAL) -> Robot:
         """Builds a robot at the terrain's spawn pose and returns its handle.
 
         Parameters
@@ -169,19 +170,19 @@ class World:
             A genome (realised here) or an existing realisation.
         visuals : bool
             Give the robot coloured visual shapes, for rendering.
-        shift : tuple of float
-            Horizontal offset (m) of the spawn point, to probe how much a result depends
-            on its exact start (:mod:`qdmod.robots.audit`).
+        start : Start
+            The spawn pose relative to the terrain's (:mod:`qdmod.robots.starts`): a
+            horizontal offset and a heading, for robust evaluations and re-evaluations.
         """
         self._check_open()
         realisation = robot if isinstance(robot, Realisation) else realise(robot)
         if not self.robots and self._added >= self.rebuild_every:
             self.rebuild()
-        spawn = self.terrain.spawn_offset() + np.array([shift[0], shift[1], 0.0])
+        spawn = self.terrain.spawn_offset() + np.array([start.dx, start.dy, 0.0])
         built = build(self.client, realisation, spawn, self.shapes, visuals,
                       self.physics.self_collision,
                       friction_anchors=self.physics.friction_anchors,
-                      position_gain=self.physics.position_gain)
+                      position_gain=self.physics.position_gain, heading=start.heading)
         self._added += 1
         handle = Robot(self, built, realisation)
         self.robots.append(handle)
@@ -422,8 +423,7 @@ def _steps(seconds: float, timestep: float, name: str) -> int:
 def simulate(world: World, morphology: Morphology | Realisation, sim_seconds: float = 20.0,
              warmup_seconds: float = 2.0, record_every: int | None = None,
              on_step: Callable[[Robot, int], None] | None = None,
-             visuals: bool = False, shift: tuple[float, float] = (0.0, 0.0)
-             ) -> SimulationResult:
+             visuals: bool = False, start: Start = NOMINAL) -> SimulationResult:
     """Evaluates one robot: warm-up, then the measured period, then removal.
 
     The controllers run from ``t = 0``: the target of step ``k`` is the wave at
@@ -445,8 +445,8 @@ def simulate(world: World, morphology: Morphology | Realisation, sim_seconds: fl
         change the state, for instance apply forces).
     visuals : bool
         Give the robot visual shapes (for rendering; they do not change the physics).
-    shift : tuple of float
-        Horizontal offset (m) of the spawn point (see :meth:`World.add`).
+    start : Start
+        The spawn pose relative to the terrain's (see :meth:`World.add`).
     """
     if record_every is not None:
         record_every = check_int("record_every", record_every, 1)
@@ -454,7 +454,7 @@ def simulate(world: World, morphology: Morphology | Realisation, sim_seconds: fl
     dt = world.timestep
     n_warm = _steps(warmup_seconds, dt, "warmup_seconds")
     n_total = n_warm + _steps(sim_seconds, dt, "sim_seconds")
-    robot = world.add(morphology, visuals=visuals, shift=shift)
+    robot = world.add(morphology, visuals=visuals, start=start)
     realisation = robot.realisation
     world.evaluations += 1
     t = np.arange(n_total, dtype=np.float64) * dt
