@@ -20,7 +20,7 @@ import numpy as np
 import qdmod
 from benchmarks.physics_study import CANDIDATES
 from qdmod.paper import paper_task
-from qdmod.robots.audit import converged, from_starts
+from qdmod.robots.audit import audit_starts, converged, from_starts
 from qdmod.robots.simulation import World
 
 
@@ -42,8 +42,9 @@ def main() -> None:
         with World("flat", physics=task.physics) as chosen, \
                 World("flat", physics=task.physics.strict()) as reference:
             for genome in best["genome"]:
-                own = [r.fitness for r in from_starts(chosen, genome, 3.0, 1.0)]
-                strict = [r.fitness for r in from_starts(reference, genome, 3.0, 1.0)]
+                starts = audit_starts(genome)
+                own = [r.fitness for r in from_starts(chosen, genome, 3.0, 1.0, starts)]
+                strict = [r.fitness for r in from_starts(reference, genome, 3.0, 1.0, starts)]
                 passed += converged(float(np.median(own)), float(np.median(strict)))
                 spreads.append(float(np.ptp(own)))
         print(f"{label}: {passed}/{len(best)}, {np.median(spreads):.4f}, {max(spreads):.4f}",

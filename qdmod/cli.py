@@ -248,16 +248,35 @@ def build_parser() -> argparse.ArgumentParser:
     replay.add_argument("--height", type=_positive_int, default=360)
     audit = commands.add_parser(
         "audit", help="check that a robot run's best robots walk, not exploit the simulator",
-        description="Replays a robot run's best robots under the physics the run used and "
-                    "prints one verdict per robot; exit status 0 if every robot is trusted, "
-                    "1 if one is rejected, 2 on an error.")
+        description="Replays a robot run's best robots under the physics the run used, from "
+                    "starts 1 mm apart and along finer numerics, and prints one verdict per "
+                    "robot: walks, chaotic, lucky start, numerics-sensitive or exploit; "
+                    "exit status 0 if every robot walks, 1 if one does not, 2 on an error.")
     audit.add_argument("run_dir", type=_path, help="a run directory of the robot task")
     audit.add_argument("--top", type=_positive_int, default=10,
                        help="audit the best TOP robots of the final population (default 10)")
     audit.add_argument("--id", type=_non_negative_int, action="append", default=None,
                        dest="ids", help="audit this individual instead (repeatable)")
+    audit.add_argument("--workers", type=_positive_int, default=1,
+                       help="robots audited at once, one process each")
     audit.add_argument("--out", type=_path, default=None,
                        help="write the table as CSV (default: RUN_DIR/audit.csv)")
+    reevaluate = commands.add_parser(
+        "reevaluate", help="re-simulate a robot run's elites from fresh starts: the "
+                           "corrected archive",
+        description="Simulates each elite of a robot run from N fresh starts 1 mm apart "
+                    "under the run's physics and writes RUN_DIR/reevaluation.csv and "
+                    "reevaluation.json: each elite's median and spread, the corrected "
+                    "QD-score and best fitness, and the fraction of elites whose median "
+                    "is within 10 % (or 2 cm) of what they recorded.")
+    reevaluate.add_argument("run_dir", type=_path, help="a run directory of the robot task")
+    reevaluate.add_argument("--samples", type=_positive_int, default=5, metavar="N",
+                            help="fresh starts per elite (default 5)")
+    reevaluate.add_argument("--top", type=_positive_int, default=None, metavar="K",
+                            help="only the K best recorded elites (default: all)")
+    reevaluate.add_argument("--seed", type=_non_negative_int, default=0,
+                            help="which fresh starts (default 0)")
+    reevaluate.add_argument("--workers", type=_positive_int, default=1)
     view = commands.add_parser("view", help="open a run's Rerun recording in the viewer")
     view.add_argument("run_dir", type=_path,
                       help="a run directory (its recording.rrd) or an .rrd file")
@@ -335,8 +354,24 @@ def _optimise(args: argparse.Namespace, task: Task, logger: RerunLogger | None,
             if logger is not None:
                 logger.close()
         out = result.save(args.out)
-    print("\n".join(finish_lines(result, task, out, "ran")))
+    print("\n".join(finish_lines(result, task, out, "ran",
+                                 _best_note(result, task, args.workers))))
     return 0
+
+
+def _best_note(result: Any, task: Task, workers: int) -> str:
+    """The robot task's best robot's median over fresh starts, for the finish line."""
+    from qdmod.run_summary import best_row
+
+    best = best_row(result.population)
+    if task.name != "locomotion" or best is None or "genome" not in best:
+        return ""
+    from qdmod.robots.locomotion import Locomotion
+    from qdmod.robots.reevaluate import fresh_note
+
+    if not isinstance(task, Locomotion):
+        return ""
+    return fresh_note(task, best["genome"], workers)
 
 
 def _resume(args: argparse.Namespace) -> int:
@@ -354,7 +389,8 @@ def _resume(args: argparse.Namespace) -> int:
     finally:
         if client is not None:
             client.close()
-    print("\n".join(finish_lines(result, task, out, "resumed")))
+    print("\n".join(finish_lines(result, task, out, "resumed",
+                                 _best_note(result, task, args.workers))))
     return 0
 
 
@@ -447,7 +483,7 @@ def _best_id(population: Any, path: Path) -> int:
 #: Columns of ``qdmod audit``'s table: (header, row key, format).
 AUDIT_COLUMNS = (("id", "id", "{:d}"), ("recorded m", "recorded", "{:.4f}"),
                  ("replayed m", "fitness", "{:.4f}"), ("median m", "median_fitness", "{:.4f}"),
-                 ("strict m", "strict_fitness", "{:.4f}"),
+                 ("spread m", "spread", "{:.4f}"), ("strict m", "strict_fitness", "{:.4f}"),
                  ("still mm", "still_fitness", "{:.1f}"),
                  ("overlap mm", "penetration_mm", "{:.1f}"),
                  ("limit+ rad", "joint_excess_rad", "{:.3f}"), ("verdict", "verdict", "{}"))
@@ -457,8 +493,8 @@ def _audit_cell(row: dict[str, Any], key: str, fmt: str) -> str:
     value = row[key]
     if key == "still_fitness":
         value = 1e3 * value
-    if key == "verdict" and not row["reproducible"]:
-        value = f"{value}; lucky start"
+    if key == "verdict" and row.get("why"):
+        value = f"{value} ({row['why']})"
     try:
         return fmt.format(value)
     except (TypeError, ValueError):
@@ -468,6 +504,8 @@ def _audit_cell(row: dict[str, Any], key: str, fmt: str) -> str:
 def _audit(args: argparse.Namespace) -> int:
     from qdmod.analysis.runs import load_run, run_physics
     from qdmod.robots.audit import (
+        AUDIT_STARTS,
+        CHAOS_TOLERANCE,
         FITNESS_FLOOR,
         FITNESS_TOLERANCE,
         JOINT_TOLERANCE,
@@ -475,6 +513,7 @@ def _audit(args: argparse.Namespace) -> int:
         STILL_SECONDS,
         STILL_TOLERANCE,
         audit_run,
+        ladder,
     )
 
     run = load_run(args.run_dir)
@@ -482,13 +521,15 @@ def _audit(args: argparse.Namespace) -> int:
     run.close()
     if physics is None:
         raise ValueError(f"{args.run_dir} is not a run of the robot task 'locomotion'")
+    tolerance = f"{100 * FITNESS_TOLERANCE:.0f} % or {100 * FITNESS_FLOOR:.0f} cm"
     print(f"{args.run_dir}: physics {physics.describe()}")
     print(f"checks: still < {1e3 * STILL_TOLERANCE:.0f} mm in {STILL_SECONDS:.0f} s with "
           f"amplitudes 0; overlap <= {1e3 * PENETRATION_TOLERANCE:.0f} mm; joints within "
-          f"{JOINT_TOLERANCE} rad of the limit; median fitness over 5 starts 0.1 mm apart "
-          f"within {100 * FITNESS_TOLERANCE:.0f} % or {100 * FITNESS_FLOOR:.0f} cm of the "
-          f"same under the strict reference ({physics.strict().describe()}); 'lucky start': "
-          "the recorded fitness is not within that of the median")
+          f"{JOINT_TOLERANCE} rad of the limit; {AUDIT_STARTS} starts 1 mm apart: chaotic if "
+          f"they spread by more than {100 * CHAOS_TOLERANCE:.0f} % of their median, a lucky "
+          f"start if the recorded fitness is not within {tolerance} of it; numerics-"
+          f"sensitive if the median moves by more than that along "
+          f"{', '.join(label for label, _ in ladder(physics))}; only 'walks' is trusted")
     widths = [max(len(h), 10) for h, _, _ in AUDIT_COLUMNS]
     print("  ".join(h.rjust(w) for (h, _, _), w in zip(AUDIT_COLUMNS, widths, strict=True)))
 
@@ -496,16 +537,36 @@ def _audit(args: argparse.Namespace) -> int:
         cells = [_audit_cell(row, key, fmt) for _, key, fmt in AUDIT_COLUMNS]
         print("  ".join(c.rjust(w) for c, w in zip(cells, widths, strict=True)), flush=True)
 
-    table = audit_run(args.run_dir, top=args.top, ids=args.ids, on_robot=show)
+    table = audit_run(args.run_dir, top=args.top, ids=args.ids, on_robot=show,
+                      workers=args.workers)
     out = args.out or args.run_dir / "audit.csv"
     table.to_csv(out, index=False)
-    trusted = int((table["verdict"] == "trusted").sum())
-    differ = int((table["fitness"] != table["recorded"]).sum())
-    print(f"{trusted} of {len(table)} robots trusted -> {out}")
-    if differ:
-        print(f"note: {differ} replayed fitness(es) differ from the recorded ones (another "
-              "PyBullet build, or a changed genome file)")
-    return 0 if trusted == len(table) else 1
+    counts = table["verdict"].value_counts()
+    walks = int(counts.get("walks", 0))
+    others = ", ".join(f"{int(counts[v])} {v}" for v in counts.index if v != "walks")
+    print(f"{walks} of {len(table)} robots walk (trusted){'; ' + others if others else ''}"
+          f" -> {out}")
+    return 0 if walks == len(table) else 1
+
+
+def _reevaluate(args: argparse.Namespace) -> int:
+    from qdmod.robots.reevaluate import reevaluate_run
+
+    done = reevaluate_run(args.run_dir, samples=args.samples, top=args.top,
+                          workers=args.workers, seed=args.seed)
+    table, summary_file = done.save(args.run_dir)
+    summary = done.summary()
+    print(f"{summary['elites']} elites of {args.run_dir}, each from {args.samples} fresh "
+          f"starts: QD-score {summary['recorded_qd_score']:.4g} recorded, "
+          f"{summary['corrected_qd_score']:.4g} corrected; best fitness "
+          f"{summary['recorded_best_fitness']:.4g} m recorded (its median "
+          f"{summary['recorded_best_median']:.4g} m), {summary['corrected_best_fitness']:.4g}"
+          f" m corrected (individual {summary['corrected_best_id']}); "
+          f"{100 * summary['reproduced_fraction']:.0f} % of elites reproduce their "
+          f"recorded fitness within 10 % or 2 cm"
+          + (f"; {summary['unstable']} unstable" if summary["unstable"] else ""))
+    print(f"-> {table}, {summary_file}")
+    return 0
 
 
 def _one_line_warning(message: Warning | str, category: type[Warning], filename: str,
@@ -545,6 +606,8 @@ def _command(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
             return _audit(args)
         if args.command == "resume":
             return _resume(args)
+        if args.command == "reevaluate":
+            return _reevaluate(args)
         if args.command == "view":
             from qdmod.viewer import open_viewer
 

@@ -50,7 +50,8 @@ def best_row(population: pd.DataFrame) -> dict[str, Any] | None:
     return dict(population.iloc[int(fitness.fillna(-math.inf).to_numpy().argmax())])
 
 
-def finish_lines(result: Result, task: Task, out: str | Path, verb: str = "ran") -> list[str]:
+def finish_lines(result: Result, task: Task, out: str | Path, verb: str = "ran",
+                 best_note: str = "") -> list[str]:
     """The lines that end a ``qdmod run`` (``verb`` "ran") or ``qdmod resume`` ("resumed").
 
     Parameters
@@ -64,6 +65,9 @@ def finish_lines(result: Result, task: Task, out: str | Path, verb: str = "ran")
         The run folder the result was saved to.
     verb : str
         "ran" or "resumed".
+    best_note : str
+        Said of the best individual after its descriptors (the robot task's median over
+        fresh starts, :func:`qdmod.robots.reevaluate.fresh_note`).
     """
     out = Path(out)
     last = result.metrics.iloc[-1]
@@ -80,6 +84,8 @@ def finish_lines(result: Result, task: Task, out: str | Path, verb: str = "ran")
         what = f" ({task.fitness_description})" if task.fitness_description else ""
         head += (f"; best fitness {_number(float(best['fitness']))}{unit}{what}, "
                  f"individual {int(best['id'])} ({descriptors})")
+        if best_note:
+            head += f"; {best_note}"
     folder = shlex.quote(str(out))
     files = sorted(p.name for p in out.iterdir() if p.is_file() and not p.name.startswith("."))
     lines = [head, f"files in {out}: {', '.join(files)}"]

@@ -32,6 +32,7 @@ with optional_import("matplotlib", extra="analysis",
     from matplotlib.figure import Figure
 
 from qdmod.analysis import figures
+from qdmod.analysis.corrected import corrected_table
 from qdmod.analysis.runs import (
     RunGroups,
     ancestry_table,
@@ -243,6 +244,25 @@ def _performance_section(groups: RunGroups, report: _Report, grids: bool,
                       functools.partial(figures.niche_heatmaps, groups, statistic, space))
 
 
+def _corrected_section(groups: RunGroups, report: _Report) -> None:
+    """Recorded and corrected figures of the runs ``qdmod reevaluate`` has seen."""
+    table = corrected_table((run.name, strategy, run.path)
+                            for strategy, runs in groups.items() for run in runs)
+    if not len(table):
+        if any(run.task_name == "locomotion" for runs in groups.values() for run in runs):
+            report.notes.append("No corrected figures: no run was re-evaluated "
+                                "(`qdmod reevaluate RUN`).")
+        return
+    report.section(
+        "Recorded and corrected fitness",
+        "Each elite simulated again from fresh starts 1 mm apart (`qdmod reevaluate`); "
+        "its median is its corrected fitness. *its median*: the recorded best robot's; "
+        "*reproduced*: elites whose median is within 10 % (or 2 cm) of what they "
+        "recorded. A recorded fitness is one sample, and an archive keeps each cell's "
+        "luckiest.",
+        markdown_table(table))
+
+
 def _lineage_groups(groups: RunGroups, report: _Report) -> RunGroups:
     with_lineage = {s: [r for r in runs if r.lineage is not None] for s, runs in groups.items()}
     for strategy, runs in with_lineage.items():
@@ -345,6 +365,7 @@ def analyse(
         _runs_section(groups, report)
         grids = _spaces_known(groups, space, report)
         _performance_section(groups, report, grids, space)
+        _corrected_section(groups, report)
         if grids:
             _lineage_section(groups, report, evaluations, space)
     finally:

@@ -1,60 +1,67 @@
-"""Checks that a robot's fitness is locomotion, not a simulator artefact.
+"""Verdicts on a robot's fitness: it walks, or its fitness is luck or an artefact.
 
-Evolution selects exactly the robots for which the simulator is wrong, so a run's best
-robots are worth checking before their fitness is believed. :func:`audit_robot` replays
-one robot and runs four checks, each with a tolerance:
+Evolution selects exactly the robots for which the simulator is wrong, and, since a
+recorded fitness is one sample of a sensitive process, the robots whose sample was
+lucky. :func:`audit_robot` replays a robot many ways and gives one of five verdicts
+(:data:`VERDICTS`), the first that applies in this order:
 
-* **still**: with every controller amplitude set to 0 (the joints hold their offsets)
-  the root moves by at most :data:`STILL_TOLERANCE` in :data:`STILL_SECONDS`, measured
-  once the robot has settled (after :data:`STILL_SETTLE_SECONDS`: moving its joints to
-  their offsets may tip a robot over, which is real motion). A robot
-  that glides with its joints still is pushed by unconverged contacts.
-* **interpenetration**: no two modules overlap by more than
-  :data:`PENETRATION_TOLERANCE` at any checked step (every :data:`CHECK_EVERY` steps),
-  computed from the link poses and the modules' boxes, whatever the simulator's
-  collision filter says. Pairs in contact by construction are not checked: a module
-  with its own parent module (which includes a servo's two halves, see
-  :mod:`qdmod.robots.collision`).
-* **joint limits**: no joint goes past the +-1.57 rad limit by more than
-  :data:`JOINT_TOLERANCE`.
-* **converged**: the fitness is within :data:`FITNESS_TOLERANCE` (relative) or
-  :data:`FITNESS_FLOOR` (absolute) of the fitness under :meth:`Physics.strict`
-  settings (twice the iterations, half the step). Many evolved robots are chaotic: moving
-  the start by a tenth of a millimetre changes their fitness by more than any solver
-  setting does, and evolution keeps the lucky start. So both fitnesses are medians over
-  the :data:`STARTS` (the recorded start and four starts 0.1 mm away); the spread of
-  the five under the audited settings is reported as the robot's *sensitivity*.
+* **exploit**: the fitness is not locomotion. With every controller amplitude set to 0
+  (the joints hold their offsets) the root moves more than :data:`STILL_TOLERANCE` in
+  :data:`STILL_SECONDS` once settled (after :data:`STILL_SETTLE_SECONDS`); or two
+  modules not in contact by construction overlap by more than
+  :data:`PENETRATION_TOLERANCE` (computed from the link poses and the modules' boxes,
+  whatever the simulator's collision filter says); or a joint goes past the +-1.57 rad
+  limit by more than :data:`JOINT_TOLERANCE`; or a replay is unstable; or the fitness
+  falls at every rung of the :func:`ladder` of finer numerics and ends more than
+  :data:`FITNESS_TOLERANCE` below the audited one.
+* **chaotic**: over :data:`AUDIT_STARTS` starts moved by 1 mm (and turned by up to
+  1 mrad; :mod:`qdmod.robots.starts`) the fitness spreads (largest minus smallest) by
+  more than :data:`CHAOS_TOLERANCE` of its median (and more than :data:`FITNESS_FLOOR`):
+  how far the robot walks is not a property of the robot.
+* **lucky start**: the recorded fitness is not within :data:`FITNESS_TOLERANCE` (or
+  :data:`FITNESS_FLOOR`) of the median over those starts: selection kept a lucky sample.
+* **numerics-sensitive**: the median over those starts changes by more than
+  :data:`FITNESS_TOLERANCE` (or :data:`FITNESS_FLOOR`) at some rung of the
+  :func:`ladder` (1/360 s, 1/480 s, then :meth:`~qdmod.robots.physics.Physics.strict`),
+  or a rung's replay is unstable: the fitness depends on the solver, not only on the
+  robot. One strict replay is no reference (fitness jumps with the numerics rather than
+  converging), so the ladder is read as a whole.
+* **walks**: none of the above. Only a robot that walks is trusted.
 
-A robot passes when all four pass; an unstable replay fails the checks it stops.
-Beside them, :attr:`RobotAudit.reproducible` says whether the fitness from the recorded
-start is within the same tolerance of the median over the starts: a robot that is not
-had a lucky start, and its recorded fitness says little about how far it walks.
+Every number behind a verdict is in :meth:`RobotAudit.row`; ``docs/robot-benchmark.md``
+shows one example robot of each class.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
+import os
 from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field, replace
+from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
+from qdmod.checks import check_int
 from qdmod.robots.geometry import Realisation, realise
 from qdmod.robots.modules import JOINT_LIMIT
 from qdmod.robots.morphology import Module, Morphology
 from qdmod.robots.physics import Physics
 from qdmod.robots.separation import separation
 from qdmod.robots.simulation import STATUS_OK, Robot, SimulationResult, World, simulate
+from qdmod.robots.starts import NOMINAL, Start, jittered_starts
 from qdmod.robots.terrains import make_terrain
 
 #: Largest root displacement (m) of a robot with all amplitudes 0 over
 #: :data:`STILL_SECONDS` once it has settled.
 STILL_TOLERANCE = 0.01
 #: Measured time (s) of the still check, whatever the evaluation's own duration.
-STILL_SECONDS = 20.0
+STILL_SECONDS = 40.0
 #: Settling time (s) before the still check measures: a robot whose joints move to
 #: their offsets may tip over and rock for a few seconds, which is real motion.
 STILL_SETTLE_SECONDS = 10.0
@@ -62,17 +69,47 @@ STILL_SETTLE_SECONDS = 10.0
 PENETRATION_TOLERANCE = 0.005
 #: Largest excess (rad) of a joint angle over the joint limit.
 JOINT_TOLERANCE = 0.02
-#: Fitness agreement with the strict reference: relative, or absolute (m) if larger.
+#: Fitness agreement (lucky start, numerics): relative, or absolute (m) if larger.
 FITNESS_TOLERANCE = 0.10
 FITNESS_FLOOR = 0.02
-#: Start offsets (m) of the converged check: the recorded start, then 0.1 mm along +-x
-#: and +-y.
-STARTS = ((0.0, 0.0), (1e-4, 0.0), (-1e-4, 0.0), (0.0, 1e-4), (0.0, -1e-4))
+#: Largest spread of the fitness over the audit's starts, relative to their median
+#: (and at least :data:`FITNESS_FLOOR`), of a robot that is not chaotic.
+CHAOS_TOLERANCE = 0.30
+#: Starts of the audit: moved by this much (m) from the spawn point ...
+AUDIT_JITTER = 1e-3
+#: ... and turned by up to this much (rad), this many of them.
+AUDIT_HEADING_JITTER = 1e-3
+AUDIT_STARTS = 5
+#: The starts' stream (:func:`~qdmod.robots.starts.jittered_starts`): none of them is
+#: a start a robust evaluation used.
+AUDIT_STREAM = "audit"
 #: Physics steps between two interpenetration checks (8: 30 checks per second).
 CHECK_EVERY = 8
 
-#: The checks, in table order.
-CHECKS = ("still", "interpenetration", "joint_limits", "converged")
+#: The verdicts, in the order they are tried; only the last is trusted.
+VERDICTS = ("exploit", "chaotic", "lucky start", "numerics-sensitive", "walks")
+#: The physical checks, in table order.
+CHECKS = ("still", "interpenetration", "joint_limits")
+
+
+def ladder(physics: Physics) -> tuple[tuple[str, Physics], ...]:
+    """The finer numerics a fitness is checked along, coarsest first: (label, physics).
+
+    A step 1.5 and 2 times finer with the same solver, then
+    :meth:`~qdmod.robots.physics.Physics.strict` (a step 2 times finer with twice the
+    iterations and a hundredth of the residual); error reductions per second kept.
+    """
+    def label(settings: Physics) -> str:
+        return f"1/{1 / settings.timestep:.0f} s, {settings.solver_iterations} it"
+
+    rungs = (physics.refined(1.5), physics.refined(2), physics.strict())
+    return tuple((label(r), r) for r in rungs)
+
+
+def audit_starts(morphology: Morphology) -> tuple[Start, ...]:
+    """The :data:`AUDIT_STARTS` starts an audit replays ``morphology`` from."""
+    return jittered_starts(morphology, AUDIT_STARTS, AUDIT_JITTER, AUDIT_HEADING_JITTER,
+                           stream=AUDIT_STREAM)
 
 
 def still(morphology: Morphology) -> Morphology:
@@ -182,21 +219,25 @@ class JointProbe:
             self.excess = max(self.excess, float(np.max(np.abs(q))) - JOINT_LIMIT)
             self.speed = max(self.speed, float(np.max(np.abs(v))))
 
-
 @dataclass
 class RobotAudit:
-    """The checks of one robot.
+    """The replays of one robot and its verdict.
 
     Attributes
     ----------
+    recorded : float
+        The fitness the run recorded (NaN if not given: the nominal replay stands in).
     fitness, still_fitness : float
-        Fitness under the audited settings from the recorded start, and of the still
-        copy (NaN where the replay was unstable).
-    median_fitness, strict_fitness : float
-        Median fitness over :data:`STARTS` under the audited settings and under the
-        strict reference.
-    sensitivity : float
-        Largest minus smallest fitness over :data:`STARTS` under the audited settings.
+        Fitness from the nominal start under the audited settings, and of the still
+        copy over :data:`STILL_SECONDS` (NaN where the replay was unstable).
+    start_fitness : tuple of float
+        Fitness from each of the :func:`audit_starts` under the audited settings.
+    median_fitness : float
+        Their median (NaN if any replay was unstable).
+    spread : float
+        Their largest minus smallest.
+    ladder_fitness : dict of str to float
+        The median over the same starts at each rung of :func:`ladder`, by label.
     penetration : float
         Deepest interpenetration of two checked modules (m).
     penetration_modules : tuple of int or None
@@ -206,18 +247,20 @@ class RobotAudit:
     joint_speed : float
         Fastest joint speed (rad/s), for information.
     status : str
-        Status of the replay under the audited settings.
+        Status of the nominal replay under the audited settings.
     errors : list of str
         Why replays were unstable.
     passed : dict of str to bool
-        One verdict per check of :data:`CHECKS`.
+        The physical checks of :data:`CHECKS`.
     """
 
+    recorded: float
     fitness: float
     still_fitness: float
+    start_fitness: tuple[float, ...]
     median_fitness: float
-    strict_fitness: float
-    sensitivity: float
+    spread: float
+    ladder_fitness: dict[str, float]
     penetration: float
     penetration_modules: tuple[int, int] | None
     joint_excess: float
@@ -225,50 +268,107 @@ class RobotAudit:
     status: str
     errors: list[str] = field(default_factory=list)
     passed: dict[str, bool] = field(default_factory=dict)
+    unstable_replays: int = 0
 
     @property
-    def trusted(self) -> bool:
-        """Whether every check passed."""
-        return all(self.passed.get(check, False) for check in CHECKS)
+    def reference(self) -> float:
+        """The fitness judged: the recorded one, or the nominal replay's if none."""
+        return self.recorded if math.isfinite(self.recorded) else self.fitness
 
     @property
-    def reproducible(self) -> bool:
-        """Whether the fitness from the recorded start is within the tolerance of the median.
-
-        The median is over :data:`STARTS`: a pass means the recorded start is not a lucky
-        start of a chaotic robot. True when there is no fitness to compare (an unstable
-        replay).
-        """
-        if not (math.isfinite(self.fitness) and math.isfinite(self.median_fitness)):
-            return True
-        return converged(self.fitness, self.median_fitness)
+    def chaotic(self) -> bool:
+        """Whether the fitness spreads over the starts by more than the tolerance."""
+        if not math.isfinite(self.spread):
+            return False
+        return self.spread > max(CHAOS_TOLERANCE * abs(self.median_fitness), FITNESS_FLOOR)
 
     @property
-    def failed(self) -> list[str]:
-        """The checks that failed."""
-        return [check for check in CHECKS if not self.passed.get(check, False)]
+    def lucky_start(self) -> bool:
+        """Whether the recorded fitness is not within the tolerance of the median."""
+        if not math.isfinite(self.median_fitness):
+            return False
+        return not converged(self.reference, self.median_fitness)
 
-    def row(self) -> dict[str, Any]:
-        """A flat dict for a table."""
-        return {
-            "fitness": self.fitness, "still_fitness": self.still_fitness,
-            "median_fitness": self.median_fitness, "strict_fitness": self.strict_fitness,
-            "sensitivity": self.sensitivity, "penetration_mm": 1e3 * self.penetration,
-            "joint_excess_rad": self.joint_excess, "joint_speed": self.joint_speed,
-            "status": self.status, **{f"{c}_ok": self.passed.get(c, False) for c in CHECKS},
-            "reproducible": self.reproducible,
-            "verdict": self.verdict,
-        }
+    @property
+    def numerics_sensitive(self) -> bool:
+        """Whether some rung of the ladder moves the median beyond the tolerance."""
+        return any(not converged(value, self.median_fitness)
+                   for value in self.ladder_fitness.values())
+
+    @property
+    def falls_with_numerics(self) -> bool:
+        """Whether the median falls at every rung, ending below the tolerance."""
+        values = [self.median_fitness, *self.ladder_fitness.values()]
+        if not all(math.isfinite(v) for v in values):
+            return False
+        falling = all(b < a for a, b in itertools.pairwise(values))
+        return falling and not converged(values[-1], values[0])
+
+    @property
+    def reasons(self) -> list[str]:
+        """Why the robot is not trusted (empty when it walks), most serious first."""
+        out = [f"{check} failed" for check in CHECKS if not self.passed.get(check, False)]
+        if self.unstable_replays:
+            out.append(f"{self.unstable_replays} replay(s) unstable")
+        if self.falls_with_numerics:
+            out.append("fitness falls as the numerics get finer")
+        if out:
+            return out
+        if self.chaotic:
+            out.append(f"spread {self.spread:.3f} m over starts 1 mm apart "
+                       f"(median {self.median_fitness:.3f} m)")
+        if self.lucky_start:
+            out.append(f"recorded {self.reference:.3f} m, median over fresh starts "
+                       f"{self.median_fitness:.3f} m")
+        if self.numerics_sensitive:
+            far = [f"{label}: {value:.3f} m" for label, value in self.ladder_fitness.items()
+                   if not converged(value, self.median_fitness)]
+            out.append("median " + ", ".join(far))
+        return out
 
     @property
     def verdict(self) -> str:
-        """"trusted", or "rejected: " and the failed checks (and why a replay was unstable)."""
-        if self.trusted:
-            return "trusted"
-        text = "rejected: " + ", ".join(self.failed)
-        if self.status != STATUS_OK:
-            text += f" (replay {self.status}: {self.errors[0] if self.errors else '?'})"
-        return text
+        """One of :data:`VERDICTS`: the first that applies."""
+        physical = (not all(self.passed.get(c, False) for c in CHECKS)
+                    or self.unstable_replays > 0 or self.falls_with_numerics)
+        if physical:
+            return "exploit"
+        if self.chaotic:
+            return "chaotic"
+        if self.lucky_start:
+            return "lucky start"
+        if self.numerics_sensitive:
+            return "numerics-sensitive"
+        return "walks"
+
+    @property
+    def trusted(self) -> bool:
+        """Whether the verdict is "walks"."""
+        return self.verdict == "walks"
+
+    @property
+    def failed(self) -> list[str]:
+        """The physical checks that failed."""
+        return [check for check in CHECKS if not self.passed.get(check, False)]
+
+    def row(self) -> dict[str, Any]:
+        """A flat dict for a table: every number, the flags, the verdict and why."""
+        return {
+            "fitness": self.fitness, "still_fitness": self.still_fitness,
+            "median_fitness": self.median_fitness, "spread": self.spread,
+            "start_fitness": " ".join(f"{v:.4f}" for v in self.start_fitness),
+            **{f"ladder {label}": value for label, value in self.ladder_fitness.items()},
+            "strict_fitness": list(self.ladder_fitness.values())[-1]
+            if self.ladder_fitness else math.nan,
+            "penetration_mm": 1e3 * self.penetration,
+            "joint_excess_rad": self.joint_excess, "joint_speed": self.joint_speed,
+            "status": self.status, **{f"{c}_ok": self.passed.get(c, False) for c in CHECKS},
+            "chaotic": self.chaotic, "lucky_start": self.lucky_start,
+            "numerics_sensitive": self.numerics_sensitive,
+            "falls_with_numerics": self.falls_with_numerics,
+            "verdict": self.verdict, "trusted": self.trusted,
+            "why": "; ".join(self.reasons + self.errors[:1]),
+        }
 
 
 def converged(fitness: float, reference: float) -> bool:
@@ -279,11 +379,10 @@ def converged(fitness: float, reference: float) -> bool:
 
 
 def from_starts(world: World, morphology: Morphology | Realisation, sim_seconds: float,
-                warmup_seconds: float, starts: Sequence[tuple[float, float]] = STARTS
-                ) -> list[SimulationResult]:
-    """One evaluation per start offset of :data:`STARTS` (or ``starts``)."""
-    return [simulate(world, morphology, sim_seconds, warmup_seconds, shift=shift)
-            for shift in starts]
+                warmup_seconds: float, starts: Sequence[Start]) -> list[SimulationResult]:
+    """One evaluation per start."""
+    return [simulate(world, morphology, sim_seconds, warmup_seconds, start=start)
+            for start in starts]
 
 
 def median_fitness(results: Sequence[SimulationResult]) -> float:
@@ -295,11 +394,13 @@ def median_fitness(results: Sequence[SimulationResult]) -> float:
 def audit_robot(morphology: Morphology, physics: Physics, terrain: str = "flat",
                 sim_seconds: float = 20.0, warmup_seconds: float = 2.0,
                 terrain_params: dict[str, float] | None = None,
-                worlds: dict[Physics, World] | None = None) -> RobotAudit:
-    """Replays one robot and runs the checks.
+                worlds: dict[Physics, World] | None = None,
+                recorded: float = math.nan) -> RobotAudit:
+    """Replays one robot every way the verdicts need and returns them.
 
-    The robot is replayed as is, still, and from the :data:`STARTS` under the audited and
-    the strict settings.
+    The robot is replayed from the nominal start with probes (overlap, joint limits),
+    still, from the :func:`audit_starts` under the audited settings and at every rung
+    of the :func:`ladder`: about 45 evaluations' worth of simulation.
 
     Parameters
     ----------
@@ -311,6 +412,8 @@ def audit_robot(morphology: Morphology, physics: Physics, terrain: str = "flat",
         The evaluation, as in :class:`~qdmod.robots.locomotion.Locomotion`.
     worlds : dict, optional
         Worlds to reuse by physics (filled in as needed); closed by the caller.
+    recorded : float
+        The fitness the run recorded (NaN: judge the nominal replay's).
 
     Returns
     -------
@@ -325,6 +428,7 @@ def audit_robot(morphology: Morphology, physics: Physics, terrain: str = "flat",
                                      physics=settings)
         return worlds[settings]
 
+    starts = audit_starts(morphology)
     try:
         realisation = realise(morphology)
         penetration, joints = PenetrationProbe(realisation), JointProbe()
@@ -334,35 +438,35 @@ def audit_robot(morphology: Morphology, physics: Physics, terrain: str = "flat",
             joints(robot, k)
 
         plain = simulate(world(physics), realisation, sim_seconds, warmup_seconds,
-                         on_step=probes)
+                         on_step=probes, start=NOMINAL)
         quiet = simulate(world(physics), still(morphology), STILL_SECONDS,
                          STILL_SETTLE_SECONDS)
-        moved = from_starts(world(physics), realisation, sim_seconds, warmup_seconds,
-                            STARTS[1:])
-        strict = from_starts(world(physics.strict()), realisation, sim_seconds,
-                             warmup_seconds)
+        moved = from_starts(world(physics), realisation, sim_seconds, warmup_seconds, starts)
+        rungs = {label: from_starts(world(settings), realisation, sim_seconds,
+                                    warmup_seconds, starts)
+                 for label, settings in ladder(physics)}
     finally:
         if own:
             for w in worlds.values():
                 w.close()
     runs = [("replay", plain), ("still", quiet), *(("moved start", r) for r in moved),
-            *(("strict", r) for r in strict)]
+            *((label, r) for label, results in rungs.items() for r in results)]
     errors = [f"{label}: {r.error}" for label, r in runs if r.error]
-    starts = np.array([plain.fitness, *(r.fitness for r in moved)])
-    median, strict_median = median_fitness([plain, *moved]), median_fitness(strict)
-    sensitivity = float(starts.max() - starts.min()) if np.isfinite(starts).all() else math.nan
+    fitness = tuple(float(r.fitness) for r in moved)
+    spread = float(max(fitness) - min(fitness)) if np.isfinite(fitness).all() else math.nan
     passed = {
         "still": quiet.status == STATUS_OK and quiet.fitness <= STILL_TOLERANCE,
         "interpenetration": plain.status == STATUS_OK
         and penetration.worst <= PENETRATION_TOLERANCE,
         "joint_limits": plain.status == STATUS_OK and joints.excess <= JOINT_TOLERANCE,
-        "converged": converged(median, strict_median),
     }
-    return RobotAudit(plain.fitness, quiet.fitness, median, strict_median, sensitivity,
+    unstable = sum(r.status != STATUS_OK for _, r in runs[:2]) + sum(
+        r.status != STATUS_OK for r in moved)
+    return RobotAudit(float(recorded), plain.fitness, quiet.fitness, fitness,
+                      median_fitness(moved), spread,
+                      {label: median_fitness(results) for label, results in rungs.items()},
                       penetration.worst, penetration.worst_pair, joints.excess, joints.speed,
-                      plain.status, errors, passed)
-
-
+                      plain.status, errors, passed, unstable)
 
 
 def run_robots(run_dir: str | Path, top: int = 10, ids: Sequence[int] | None = None
@@ -438,8 +542,30 @@ def run_robots(run_dir: str | Path, top: int = 10, ids: Sequence[int] | None = N
         run.close()
 
 
+#: Worlds of an audit worker process, by terrain and physics (kept between robots).
+_WORKER_WORLDS: dict[tuple[str, str], dict[Physics, World]] = {}
+
+
+def _audit_in_worker(genome: str, physics: Physics, task: dict[str, Any],
+                     recorded: float) -> dict[str, Any]:
+    """Audits one robot (its JSON) in a worker process; the row of :func:`audit_run`."""
+    import json
+
+    from qdmod.robots.encoding import from_json
+
+    terrain = task.get("terrain", "flat")
+    params = task.get("terrain_params") or None
+    key = (json.dumps([terrain, params], sort_keys=True), repr(physics))
+    worlds = _WORKER_WORLDS.setdefault(key, {})
+    audit = audit_robot(from_json(genome), physics, terrain, task.get("sim_seconds", 20.0),
+                        task.get("warmup_seconds", 2.0), params, worlds=worlds,
+                        recorded=recorded)
+    return audit.row()
+
+
 def audit_run(run_dir: str | Path, top: int = 10, ids: Sequence[int] | None = None,
-              on_robot: Callable[[dict[str, Any]], None] | None = None) -> pd.DataFrame:
+              on_robot: Callable[[dict[str, Any]], None] | None = None,
+              workers: int = 1) -> pd.DataFrame:
     """Audits a robot run's best robots under the physics settings the run used.
 
     Parameters
@@ -452,31 +578,44 @@ def audit_run(run_dir: str | Path, top: int = 10, ids: Sequence[int] | None = No
     ids : sequence of int, optional
         Audit these individuals instead.
     on_robot : callable, optional
-        Called with each row as soon as it is done.
+        Called with each row as soon as it is done, in table order.
+    workers : int
+        Robots audited at once, each in a process of its own (1: in this process).
 
     Returns
     -------
     pandas.DataFrame
         One row per robot: ``id``, ``recorded`` fitness, then :meth:`RobotAudit.row`.
     """
-    from qdmod.robots.encoding import from_json
     from qdmod.robots.physics import physics_of_task
 
+    workers = check_int("workers", workers, 1)
     task, table = run_robots(run_dir, top, ids)
     physics = physics_of_task(task)
+    jobs = [(int(i), float(r), str(g))
+            for i, r, g in table[["id", "fitness", "genome"]].itertuples(index=False)]
     rows = []
-    worlds: dict[Physics, World] = {}
-    try:
-        for ident, recorded, genome in table[["id", "fitness", "genome"]].itertuples(
-                index=False):
-            audit = audit_robot(from_json(genome), physics, task.get("terrain", "flat"),
-                                task.get("sim_seconds", 20.0), task.get("warmup_seconds", 2.0),
-                                task.get("terrain_params") or None, worlds=worlds)
-            row = {"id": int(ident), "recorded": float(recorded), **audit.row()}
-            rows.append(row)
-            if on_robot is not None:
-                on_robot(row)
-    finally:
-        for world in worlds.values():
-            world.close()
+
+    def done(ident: int, recorded: float, row: dict[str, Any]) -> None:
+        full = {"id": ident, "recorded": recorded, **row}
+        rows.append(full)
+        if on_robot is not None:
+            on_robot(full)
+
+    if workers == 1 or len(jobs) <= 1:
+        try:
+            for ident, recorded, genome in jobs:
+                done(ident, recorded, _audit_in_worker(genome, physics, task, recorded))
+        finally:
+            for worlds in _WORKER_WORLDS.values():
+                for world in worlds.values():
+                    world.close()
+            _WORKER_WORLDS.clear()
+    else:
+        with ProcessPoolExecutor(min(workers, len(jobs), os.cpu_count() or 1),
+                                 mp_context=get_context("spawn")) as pool:
+            futures = [pool.submit(_audit_in_worker, g, physics, task, r)
+                       for _, r, g in jobs]
+            for (ident, recorded, _), future in zip(jobs, futures, strict=True):
+                done(ident, recorded, future.result())
     return pd.DataFrame(rows)

@@ -18,7 +18,14 @@ from qdmod.robots.morphology import MAX_DEPTH, MAX_MODULES, Morphology
 from qdmod.robots.operators import MorphologyRepresentation
 from qdmod.robots.physics import DEFAULT_PHYSICS, LEGACY_PHYSICS, Physics, physics_of_task
 from qdmod.robots.simulation import SimulationResult, World, simulate
-from qdmod.robots.starts import HEADING_JITTER, NOMINAL, START_JITTER, Start, jittered_starts
+from qdmod.robots.starts import (
+    EVALUATION_STREAM,
+    HEADING_JITTER,
+    NOMINAL,
+    START_JITTER,
+    Start,
+    jittered_starts,
+)
 from qdmod.robots.terrains import Terrain, make_terrain
 from qdmod.task import Evaluations, Task
 
@@ -86,6 +93,10 @@ class Locomotion(Task):
         Distance (m) of a perturbed start from the spawn point.
     heading_jitter : float
         Largest turn (rad) of a perturbed start.
+    start_stream : str
+        Which sequence of starts (:func:`~qdmod.robots.starts.jittered_starts`): the
+        evaluation's, whose first start is the nominal one, or another name (``qdmod
+        reevaluate``'s), whose starts are all perturbed and shared with no other stream.
     """
 
     name = "locomotion"
@@ -109,6 +120,7 @@ class Locomotion(Task):
         samples: int = 1,
         start_jitter: float = START_JITTER,
         heading_jitter: float = HEADING_JITTER,
+        start_stream: str = EVALUATION_STREAM,
     ) -> None:
         for label, value in (("sim_seconds", sim_seconds), ("warmup_seconds", warmup_seconds)):
             check_non_negative(f"{label} (seconds)", value)
@@ -133,6 +145,9 @@ class Locomotion(Task):
         self.samples = check_int("samples", samples, 1)
         self.start_jitter = check_non_negative("start_jitter (m)", start_jitter)
         self.heading_jitter = check_non_negative("heading_jitter (rad)", heading_jitter)
+        if not isinstance(start_stream, str) or not start_stream:
+            raise TypeError(f"start_stream must be a non-empty str, got {start_stream!r}")
+        self.start_stream = start_stream
         self.terrain = terrain
         self.sim_seconds = float(sim_seconds)
         self.warmup_seconds = float(warmup_seconds)
@@ -185,7 +200,8 @@ class Locomotion(Task):
 
     def starts(self, genome: Morphology) -> tuple[Start, ...]:
         """The :attr:`samples` starts an evaluation of ``genome`` simulates from."""
-        return jittered_starts(genome, self.samples, self.start_jitter, self.heading_jitter)
+        return jittered_starts(genome, self.samples, self.start_jitter, self.heading_jitter,
+                               self.start_stream)
 
     def evaluate(self, genomes: np.ndarray) -> Evaluations:
         """Simulates each genome in turn; unstable or invalid ones come back as such.
@@ -198,7 +214,7 @@ class Locomotion(Task):
         simulated from each of its :meth:`starts` and the samples are joined by
         :meth:`combine_samples`.
         """
-        if self.samples == 1:
+        if self.samples == 1 and self.start_stream == EVALUATION_STREAM:
             return self._simulate_rows(genomes, np.zeros(len(genomes), dtype=np.int64))
         k = self.samples
         rows = np.empty(len(genomes) * k, dtype=object)
@@ -269,7 +285,8 @@ class Locomotion(Task):
             sample = int(samples[i])
             if not 0 <= sample < self.samples:
                 raise ValueError(f"sample {sample} of a task with samples={self.samples}")
-            start = NOMINAL if sample == 0 else self.starts(genome)[sample]
+            nominal = sample == 0 and self.start_stream == EVALUATION_STREAM
+            start = NOMINAL if nominal else self.starts(genome)[sample]
             result = self.simulate(genome, start=start)
             fitness[i] = result.fitness
             descriptors[i] = result.descriptors
@@ -316,6 +333,7 @@ class Locomotion(Task):
             "samples": self.samples,
             "start_jitter": self.start_jitter,
             "heading_jitter": self.heading_jitter,
+            "start_stream": self.start_stream,
         }
 
     @classmethod

@@ -111,23 +111,45 @@ class Physics:
         """PyBullet's ``positionGain`` of the servos at this time step."""
         return 0.1 if self.servo_gain is None else self.servo_gain * self.timestep
 
+    def refined(self, factor: float, solver_iterations: int | None = None,
+                residual_threshold: float | None = None) -> Physics:
+        """The same model with a step ``factor`` times smaller.
+
+        The per-step error reductions are converted so that the same fraction of an
+        error is corrected per *second* (``factor`` steps of ``e'`` correct what one step
+        of ``e`` did: ``e' = 1 - (1 - e) ** (1 / factor)``); the servo gain is per second
+        already (qdmod 0.1's per-step gain stays per step). The solver iterations and
+        residual threshold stay unless given.
+
+        Parameters
+        ----------
+        factor : float
+            How many times finer the step is (> 0; 2 halves it).
+        solver_iterations, residual_threshold : optional
+            New solver settings.
+        """
+        if not (is_real(factor) and factor > 0):
+            raise ValueError(f"factor must be a number > 0, got {factor!r}")
+
+        def per_second(erp: float) -> float:
+            return 1.0 - (1.0 - erp) ** (1.0 / factor)
+
+        return replace(
+            self, timestep=self.timestep / factor,
+            solver_iterations=(self.solver_iterations if solver_iterations is None
+                               else solver_iterations),
+            residual_threshold=(self.residual_threshold if residual_threshold is None
+                                else residual_threshold),
+            contact_erp=per_second(self.contact_erp),
+            friction_erp=per_second(self.friction_erp), joint_erp=per_second(self.joint_erp))
+
     def strict(self) -> Physics:
-        """The reference these settings are checked against: the same model with finer numerics.
+        """The finest rung of the audit's ladder: the same model with finer numerics.
 
         Twice the solver iterations, half the step, a residual threshold a hundred times
-        smaller, and the per-step error reductions converted so that the same fraction of
-        an error is corrected per *second* (two steps of ``e'`` correct what one step of
-        ``e`` did: ``e' = 1 - sqrt(1 - e)``). The servo gain is per second already (qdmod
-        0.1's per-step gain stays per step).
+        smaller, and the error reductions per second kept (:meth:`refined`).
         """
-        def half(erp: float) -> float:
-            return 1.0 - (1.0 - erp) ** 0.5
-
-        return replace(self, timestep=self.timestep / 2,
-                       solver_iterations=2 * self.solver_iterations,
-                       residual_threshold=self.residual_threshold / 100,
-                       contact_erp=half(self.contact_erp),
-                       friction_erp=half(self.friction_erp), joint_erp=half(self.joint_erp))
+        return self.refined(2, 2 * self.solver_iterations, self.residual_threshold / 100)
 
     def engine_parameters(self) -> dict[str, Any]:
         """Keyword arguments of ``pybullet.setPhysicsEngineParameter``."""

@@ -469,7 +469,7 @@ def simulate(world: World, morphology: Morphology | Realisation, sim_seconds: fl
     times: list[float] = []
     poses: list[np.ndarray] = []
     error = None
-    start = end = None
+    origin = end = None
     control, mode, step = p.setJointMotorControlArray, p.POSITION_CONTROL, p.stepSimulation
     body, joints, client = robot.body, robot.joints, world.client
     forces, gains = robot._forces, robot._gains
@@ -482,7 +482,7 @@ def simulate(world: World, morphology: Morphology | Realisation, sim_seconds: fl
                     error = f"at t = {k * dt:.3f} s: {error}"
                     break
             if k == n_warm:
-                start = robot.root_pose()[0]
+                origin = robot.root_pose()[0]
             if record_every is not None and (k % record_every == 0 or k == n_total):
                 times.append(k * dt)
                 poses.append(robot.link_poses())
@@ -513,8 +513,8 @@ def simulate(world: World, morphology: Morphology | Realisation, sim_seconds: fl
     if error is not None:
         return SimulationResult(math.nan, (rects, servos), STATUS_UNSTABLE, error, info,
                                 trajectory)
-    assert start is not None and end is not None  # the loop reached n_total
-    displacement = end[:2] - start[:2]
-    info.update(displacement=displacement, start=start, end=end)
+    assert origin is not None and end is not None  # the loop reached n_total
+    displacement = end[:2] - origin[:2]
+    info.update(displacement=displacement, start=origin, end=end)
     fitness = float(math.hypot(displacement[0], displacement[1]))
     return SimulationResult(fitness, (rects, servos), STATUS_OK, None, info, trajectory)

@@ -44,6 +44,7 @@ from qdmod.robots.geometry import Realisation, realise
 from qdmod.robots.locomotion import Locomotion
 from qdmod.robots.morphology import Morphology
 from qdmod.robots.simulation import SimulationResult
+from qdmod.robots.starts import NOMINAL, Start
 
 #: Joint limit (rad) and speed cap (rad/s) of the servo, as in the real task.
 JOINT_LIMIT = 1.57
@@ -134,9 +135,12 @@ class SurrogateLocomotion(Locomotion):
     fitness_unit = ""
     fitness_description = "the surrogate formula, not a distance"
 
-    def simulate(self, genome: Morphology, record_every: int | None = None
-                 ) -> SimulationResult:
-        """The surrogate "evaluation": realise, then the formula (no physics)."""
+    def simulate(self, genome: Morphology, record_every: int | None = None,
+                 start: Start = NOMINAL) -> SimulationResult:
+        """The surrogate "evaluation": realise, then the formula (no physics).
+
+        The formula knows no start: every ``start`` gives the same value.
+        """
         realisation = realise(genome, self.representation.max_modules,
                               self.representation.max_depth)
         fitness = surrogate_fitness(realisation, self.sim_seconds)

@@ -11,7 +11,7 @@ import pandas as pd
 import pytest
 
 import qdmod
-from qdmod.robots.audit import audit_run
+from qdmod.robots.audit import VERDICTS, audit_run
 from qdmod.robots.locomotion import Locomotion
 from qdmod.robots.physics import DEFAULT_PHYSICS, LEGACY_PHYSICS, Physics
 
@@ -42,22 +42,28 @@ def test_a_run_records_its_physics(default_run: Path) -> None:
 
 
 def test_audit_prints_a_verdict_per_robot_and_writes_a_table(default_run: Path) -> None:
-    proc = qdmod_cmd("audit", str(default_run), "--top", "2")
+    proc = qdmod_cmd("audit", str(default_run), "--top", "2", "--workers", "2")
     assert proc.returncode in (0, 1), proc.stderr
     lines = proc.stdout.strip().splitlines()
     assert DEFAULT_PHYSICS.describe() in lines[0]
-    assert lines[1].startswith("checks: still < 10 mm in 20 s")
+    assert lines[1].startswith("checks: still < 10 mm in 40 s")
+    assert "1/360 s, 200 it, 1/480 s, 200 it, 1/960 s, 400 it" not in lines[1]
+    assert "1/360 s, 200 it, 1/480 s, 200 it, 1/480 s, 400 it" in lines[1]
     assert "verdict" in lines[2]
     rows = lines[3:5]
-    assert all("trusted" in row or "rejected: " in row for row in rows), rows
-    assert lines[5].endswith(f"robots trusted -> {default_run / 'audit.csv'}")
-    assert proc.returncode == (0 if lines[5].startswith("2 of 2") else 1)
+    assert all(any(f" {v}" in row for v in VERDICTS) for row in rows), rows
+    assert lines[5].endswith(f"-> {default_run / 'audit.csv'}")
     table = pd.read_csv(default_run / "audit.csv")
+    walks = int((table["verdict"] == "walks").sum())
+    assert lines[5].startswith(f"{walks} of 2 robots walk (trusted)")
+    assert proc.returncode == (0 if walks == 2 else 1)
     population = pd.read_csv(default_run / "population.csv")
     assert list(table["id"]) == list(population.nlargest(2, "fitness")["id"])
     # Replayed under the run's own physics: exactly what the run recorded.
     assert (table["fitness"] == table["recorded"]).all()
     assert table["strict_fitness"].notna().all() and (table["penetration_mm"] >= 0).all()
+    assert set(table["verdict"]) <= set(VERDICTS)
+    assert (table["trusted"] == (table["verdict"] == "walks")).all()
 
 
 def test_audit_of_a_qdmod_0_1_run_uses_the_physics_it_ran_under(tmp_path: Path) -> None:
