@@ -26,6 +26,7 @@ with optional_import("statsmodels", extra="analysis", purpose="the paper's repor
     import statsmodels.formula.api as smf
 
 from qdmod.analysis.ancestry import population_ancestry
+from qdmod.analysis.corrected import corrected_table
 from qdmod.analysis.figures import save_figure
 from qdmod.analysis.report import (
     ANCESTRY_FILE,
@@ -185,6 +186,13 @@ def _performance(root: Path, specs: Sequence[RunSpec], table: pd.DataFrame, out:
                  "ancestry_qd", "fitness_prediction"):
         if (out / "performance" / f"{name}.png").is_file():
             lines += [f"![{name}](performance/{name}.png)", ""]
+    corrected = corrected_table((s.key, s.label, run_directory(root, s)) for s in specs
+                                if s.experiment == "performance" and is_complete(root, s))
+    if len(corrected):
+        lines += ["Recorded and corrected fitness of the runs re-evaluated with `qdmod "
+                  "reevaluate` (each elite's median over fresh starts 1 mm apart; "
+                  "*reproduced*: within 10 % or 2 cm of what it recorded):", "",
+                  markdown_table(corrected), ""]
     panels = best_robot_panels(root, specs, perf)
     lines += [_figure(out, "best_robots", best_robots(panels, present), formats), "",
               f"*The best robot of each of the {BEST_RUNS} best runs per strategy (the "

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import astuple, dataclass
 
 import numpy as np
@@ -76,6 +77,13 @@ def targets(parameters: np.ndarray, t: float | np.ndarray) -> np.ndarray:
         ``(n, 4)`` rows of amplitude, frequency, phase, offset.
     t : float
         Seconds since the controllers started.
+
+    The sines are the C library's (``math.sin``), not NumPy's: NumPy computes float64
+    sines with other code on AVX-512 CPUs (SVML), whose last bits differ, and a chaotic
+    robot would then walk differently from one CPU to another. Where NumPy uses the C
+    library too (AVX2 CPUs), the values are the same bits.
     """
     a, w, phi, o = parameters.T
-    return np.clip(a * np.sin(w * t + phi) + o, -JOINT_LIMIT, JOINT_LIMIT)
+    angle = np.asarray(w * t + phi, dtype=np.float64)
+    sine = np.fromiter(map(math.sin, angle.ravel().tolist()), np.float64, angle.size)
+    return np.clip(a * sine.reshape(angle.shape) + o, -JOINT_LIMIT, JOINT_LIMIT)
