@@ -56,6 +56,7 @@ from qdmod.robots.geometry import (
     merge_boxes,
 )
 from qdmod.robots.modules import FRICTION, JOINT_LIMIT, MAX_TORQUE, MAX_VELOCITY
+from qdmod.robots.small_linalg import eigh3
 
 #: Force (N m) the joint-limit constraint may apply; far above what the servos produce.
 JOINT_LIMIT_FORCE = 1000.0
@@ -114,11 +115,13 @@ class ShapeCache:
 
 
 def _inertial(piece: Piece) -> tuple[float, np.ndarray, tuple[float, ...], np.ndarray]:
-    """Mass, CoM and principal-axes quaternion (piece frame), principal moments."""
+    """Mass, CoM and principal-axes quaternion (piece frame), principal moments.
+
+    The principal axes come from :func:`~qdmod.robots.small_linalg.eigh3` (moments
+    ascending, a right-handed frame), not LAPACK, so they are the same on every CPU.
+    """
     mass, com, tensor = mass_properties(piece.local_boxes())
-    moments, axes = np.linalg.eigh(tensor)
-    if np.linalg.det(axes) < 0:
-        axes[:, 2] = -axes[:, 2]
+    moments, axes = eigh3(tensor)
     return mass, com, matrix_to_quaternion(axes), moments
 
 

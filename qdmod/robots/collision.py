@@ -47,6 +47,7 @@ from qdmod.optional import require
 from qdmod.robots.geometry import Frame, PlacedBox, Realisation
 from qdmod.robots.modules import JOINT_LIMIT, SERVO
 from qdmod.robots.separation import rotation_z, separation
+from qdmod.robots.small_linalg import matmul3, matvec3
 
 #: Self-collision modes. Every pair of modules collides except those in contact by
 #: construction (see the module docstring).
@@ -335,11 +336,16 @@ def _in_joint(boxes: Sequence[PlacedBox], to_joint: Frame
 def _cylinder_bounds(centres: np.ndarray, rotations: np.ndarray, halves: np.ndarray
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Radial (from the Z axis) and height ranges of axis-aligned boxes."""
-    extent = np.einsum("nij,nj->ni", np.abs(rotations), halves)
+    extent = matvec3(np.abs(rotations), halves)
     lo, hi = centres - extent, centres + extent
     near = np.stack([np.maximum(0.0, np.maximum(lo[:, k], -hi[:, k])) for k in (0, 1)], -1)
     far = np.stack([np.maximum(np.abs(lo[:, k]), np.abs(hi[:, k])) for k in (0, 1)], -1)
-    return np.hypot(*near.T), np.hypot(*far.T), lo[:, 2], hi[:, 2]
+    return _radius(near), _radius(far), lo[:, 2], hi[:, 2]
+
+
+def _radius(xy: np.ndarray) -> np.ndarray:
+    """``(n,)`` distances from the Z axis of ``(n, 2)`` points, ``sqrt(x x + y y)``."""
+    return np.sqrt(xy[:, 0] * xy[:, 0] + xy[:, 1] * xy[:, 1])
 
 
 def reachable(fixed: Sequence[PlacedBox], moving: Sequence[PlacedBox], to_joint: Frame,
@@ -437,7 +443,7 @@ def _turned_gaps(ca: np.ndarray, ra: np.ndarray, ha: np.ndarray, cb: np.ndarray,
     is ``(p, k)``).
     """
     turn = rotation_z(angles)                                          # (p, k, 3, 3)
-    moved_c = np.einsum("pkab,pb->pka", turn, cb)                      # (p, k, 3)
-    moved_r = np.einsum("pkab,pbc->pkac", turn, rb)                    # (p, k, 3, 3)
+    moved_c = matvec3(turn, cb[:, None])                               # (p, k, 3)
+    moved_r = matmul3(turn, rb[:, None])                               # (p, k, 3, 3)
     return separation(ca[:, None], ra[:, None], ha[:, None], moved_c, moved_r,
                       hb[:, None])

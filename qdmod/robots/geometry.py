@@ -58,6 +58,7 @@ from qdmod.robots.modules import (
     rotation_about_x,
 )
 from qdmod.robots.morphology import MAX_DEPTH, MAX_MODULES, Module, Morphology
+from qdmod.robots.small_linalg import dot3, matmul3, matvec3, rmatvec3
 
 #: Interpenetration (m) below which two boxes, or a box and the ground, only touch.
 OVERLAP_TOLERANCE = 1e-4
@@ -97,17 +98,16 @@ class Frame:
 
     def compose(self, other: Frame) -> Frame:
         """``self * other``: ``other`` is expressed in this frame."""
-        return Frame(self.rotation @ other.rotation,
-                     self.position + self.rotation @ other.position)
+        return Frame(matmul3(self.rotation, other.rotation),
+                     self.position + matvec3(self.rotation, other.position))
 
     def inverse(self) -> Frame:
         """The inverse transform."""
-        rt = self.rotation.T
-        return Frame(rt, -rt @ self.position)
+        return Frame(self.rotation.T, -rmatvec3(self.rotation, self.position))
 
     def apply(self, point: Sequence[float]) -> np.ndarray:
         """A point ``(3,)`` of the local frame, in the parent frame."""
-        return self.position + self.rotation @ np.asarray(point, dtype=float)
+        return self.position + matvec3(self.rotation, point)
 
     def quaternion(self) -> tuple[float, float, float, float]:
         """The rotation as a PyBullet quaternion ``(x, y, z, w)``."""
@@ -312,7 +312,7 @@ def child_frame(part_frame: Frame, face_name: str, kind: str, rotation: int) -> 
     local = _CHILD_LOCAL.get(key)
     if local is None:
         face = FACES[kind][face_name]
-        local = Frame(face_frame(face) @ rotation_about_x(rotation),
+        local = Frame(matmul3(face_frame(face), rotation_about_x(rotation)),
                       np.asarray(face.position, dtype=float))
         _CHILD_LOCAL[key] = local
     return part_frame.compose(local)
@@ -340,7 +340,7 @@ def module_boxes(kind: str, frame: Frame, index: int = -1) -> tuple[tuple[Placed
 
 def below_ground(box: PlacedBox, tolerance: float = OVERLAP_TOLERANCE) -> bool:
     """Whether ``box`` reaches more than ``tolerance`` below the ground plane ``z = 0``."""
-    reach = np.abs(box.frame.rotation[2]) @ box.half_extents
+    reach = dot3(np.abs(box.frame.rotation[2]), box.half_extents)
     return bool(box.frame.position[2] - reach < -tolerance)
 
 
@@ -371,13 +371,12 @@ def boxes_overlap(boxes: Sequence[PlacedBox], others: Sequence[PlacedBox],
     cb = np.stack([o.frame.position for o in others])[None]
     hb = np.stack([o.half_extents for o in others])[None]
     # Everything in A's frame: r[i, j] = A_i . B_j, t = A^T (cb - ca).
-    r = np.swapaxes(ra, -1, -2) @ rb                                   # (m, n, 3, 3)
-    t = np.einsum("mnki,mnk->mni", np.broadcast_to(ra, r.shape), cb - ca)
+    r = matmul3(np.swapaxes(ra, -1, -2), rb)                           # (m, n, 3, 3)
+    t = rmatvec3(ra, cb - ca)                                          # (m, n, 3)
     ar = np.abs(r)
     # Face normals of A (rows i) and of B (columns j).
-    pen_a = ha + np.einsum("mnij,mnj->mni", ar, np.broadcast_to(hb, t.shape)) - np.abs(t)
-    pen_b = (np.einsum("mnij,mni->mnj", ar, np.broadcast_to(ha, t.shape)) + hb
-             - np.abs(np.einsum("mnij,mni->mnj", r, t)))
+    pen_a = ha + matvec3(ar, hb) - np.abs(t)
+    pen_b = rmatvec3(ar, ha) + hb - np.abs(rmatvec3(r, t))
     # Edge cross products A_i x B_j, lengths sin(angle(A_i, B_j)).
     rad_a = (ha[..., _NEXT, None] * ar[..., _PREV, :] + ha[..., _PREV, None] * ar[..., _NEXT, :])
     rad_b = (hb[..., None, _NEXT] * ar[..., :, _PREV] + hb[..., None, _PREV] * ar[..., :, _NEXT])
@@ -408,7 +407,7 @@ class _Placed:
         for b in boxes:
             n = len(self.boxes)
             self.centres[n] = b.frame.position
-            self.extents[n] = np.abs(b.frame.rotation) @ b.half_extents
+            self.extents[n] = matvec3(np.abs(b.frame.rotation), b.half_extents)
             self.aligned = self.aligned and axis_aligned(b.frame.rotation)
             self.boxes.append(b)
 
@@ -420,7 +419,7 @@ class _Placed:
         if self.aligned and all(axis_aligned(b.frame.rotation) for b in boxes):
             # Axis-aligned boxes: the 15 SAT axes reduce exactly to X, Y and Z.
             centres = np.stack([b.frame.position for b in boxes])[:, None]
-            extents = np.stack([np.abs(b.frame.rotation) @ b.half_extents
+            extents = np.stack([matvec3(np.abs(b.frame.rotation), b.half_extents)
                                 for b in boxes])[:, None]
             pen = extents + self.extents[None, :n] - np.abs(centres - self.centres[None, :n])
             return bool((pen > tolerance).all(-1).any())
@@ -449,7 +448,7 @@ def merge_boxes(boxes: Sequence[tuple[Frame, np.ndarray, float]]
     """
     cuboids = set()
     for frame, half, _ in boxes:
-        extent = np.abs(frame.rotation) @ np.asarray(half)
+        extent = matvec3(np.abs(frame.rotation), half)
         lo = np.round((frame.position - extent) / GRID).astype(np.int64)
         hi = np.round((frame.position + extent) / GRID).astype(np.int64)
         cuboids.add((tuple(lo.tolist()), tuple(hi.tolist())))
@@ -574,9 +573,40 @@ def mass_properties(boxes: Sequence[tuple[Frame, np.ndarray, float]]
     com = sum((m * f.position for f, _, m in boxes), np.zeros(3)) / mass
     inertia = np.zeros((3, 3))
     for frame, half, m in boxes:
-        size2 = (2.0 * np.asarray(half)) ** 2
-        local = np.diag(m / 12.0 * (size2.sum() - size2))    # solid box about its centre
-        d = frame.position - com
-        inertia += frame.rotation @ local @ frame.rotation.T
-        inertia += m * (d @ d * np.eye(3) - np.outer(d, d))  # parallel axis
+        turned, shifted = box_inertia(frame, half, m, com)
+        inertia += turned
+        inertia += shifted
     return mass, com, inertia
+
+
+def box_inertia(frame: Frame, half_extents: ArrayLike, mass: float, point: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """The two terms of a solid box's inertia tensor about ``point``, in its parent frame.
+
+    Written out elementwise (:mod:`qdmod.robots.small_linalg`), so the bits do not
+    depend on the CPU's BLAS kernels.
+
+    Parameters
+    ----------
+    frame : Frame
+        The box's centre and axes.
+    half_extents : array_like
+        ``(3,)`` half sizes along the box's axes (m).
+    mass : float
+        kg.
+    point : numpy.ndarray
+        ``(3,)`` the reference point (the centre of mass of a group of boxes).
+
+    Returns
+    -------
+    turned : numpy.ndarray
+        ``(3, 3)`` the box's tensor about its centre, turned into the parent frame.
+    shifted : numpy.ndarray
+        ``(3, 3)`` the parallel-axis term of moving it to ``point``.
+    """
+    size2 = (2.0 * np.asarray(half_extents, dtype=np.float64)) ** 2
+    total = size2[0] + size2[1] + size2[2]
+    local = np.diag(mass / 12.0 * (total - size2))            # solid box about its centre
+    d = frame.position - point
+    turned = matmul3(matmul3(frame.rotation, local), frame.rotation.T)
+    return turned, mass * (dot3(d, d) * np.eye(3) - np.outer(d, d))

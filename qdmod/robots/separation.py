@@ -17,7 +17,11 @@ This is what the realisation's overlap test, the collision-pair pruning of
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+
+from qdmod.robots.small_linalg import matmul3, matvec3, rmatvec3
 
 _NEXT = np.array([1, 2, 0])
 _PREV = np.array([2, 0, 1])
@@ -44,12 +48,12 @@ def separation(ca: np.ndarray, ra: np.ndarray, ha: np.ndarray,
     ca, cb, ha, hb = (np.asarray(x, dtype=np.float64) for x in (ca, cb, ha, hb))
     ra, rb = np.asarray(ra, dtype=np.float64), np.asarray(rb, dtype=np.float64)
     # Everything in A's frame: r[i, j] = A_i . B_j, t = A^T (cb - ca).
-    r = np.swapaxes(ra, -1, -2) @ rb                                   # (..., 3, 3)
-    t = np.einsum("...ki,...k->...i", ra, cb - ca)                      # (..., 3)
+    r = matmul3(np.swapaxes(ra, -1, -2), rb)                           # (..., 3, 3)
+    t = rmatvec3(ra, cb - ca)                                          # (..., 3)
     ar = np.abs(r) + 1e-12                      # guards the cross axes of parallel edges
-    gap_a = np.abs(t) - ha - np.einsum("...ij,...j->...i", ar, hb)      # A's normals
-    tb = np.einsum("...ij,...i->...j", r, t)
-    gap_b = np.abs(tb) - hb - np.einsum("...ij,...i->...j", ar, ha)     # B's normals
+    gap_a = np.abs(t) - ha - matvec3(ar, hb)                           # A's normals
+    tb = rmatvec3(r, t)
+    gap_b = np.abs(tb) - hb - rmatvec3(ar, ha)                         # B's normals
     # Edge cross products A_i x B_j, of length sin(angle(A_i, B_j)).
     rad_a = (ha[..., _NEXT, None] * ar[..., _PREV, :] + ha[..., _PREV, None] * ar[..., _NEXT, :])
     rad_b = (hb[..., None, _NEXT] * ar[..., :, _PREV] + hb[..., None, _PREV] * ar[..., :, _NEXT])
@@ -61,9 +65,16 @@ def separation(ca: np.ndarray, ra: np.ndarray, ha: np.ndarray,
 
 
 def rotation_z(angles: np.ndarray) -> np.ndarray:
-    """``(..., 3, 3)`` rotations by ``angles`` ``(...)`` (rad) about +Z."""
+    """``(..., 3, 3)`` rotations by ``angles`` ``(...)`` (rad) about +Z.
+
+    The cosines and sines come from :func:`math.cos` and :func:`math.sin` (the C
+    library's), once per distinct angle, not from NumPy's ufuncs, whose kernels NumPy
+    picks per CPU.
+    """
     angles = np.asarray(angles, dtype=np.float64)
-    c, s = np.cos(angles), np.sin(angles)
+    distinct, where = np.unique(angles, return_inverse=True)
+    c = np.array([math.cos(a) for a in distinct.tolist()])[where].reshape(angles.shape)
+    s = np.array([math.sin(a) for a in distinct.tolist()])[where].reshape(angles.shape)
     out = np.zeros((*angles.shape, 3, 3))
     out[..., 0, 0], out[..., 0, 1], out[..., 1, 0], out[..., 1, 1] = c, -s, s, c
     out[..., 2, 2] = 1.0
