@@ -69,6 +69,46 @@ def filled(n: int, value: Any) -> np.ndarray:
     return out
 
 
+def concat_info(infos: list[dict[str, np.ndarray] | None],
+                sizes: list[int]) -> dict[str, np.ndarray] | None:
+    """Concatenates the ``info`` columns of consecutive parts of a batch, row-wise.
+
+    A part that lacks a column (no info at all: a chunk whose evaluation failed whole)
+    gets NaN rows for it, of the column's trailing shape in the other parts.
+
+    Parameters
+    ----------
+    infos : list of dict or None
+        Each part's info: name -> ``(n_i,)`` or ``(n_i, k)`` float64 array.
+    sizes : list of int
+        Each part's row count ``n_i``.
+
+    Returns
+    -------
+    dict or None
+        Name -> ``(sum n_i, ...)`` float64, names in the order first seen; None if no
+        part has a column.
+
+    Raises
+    ------
+    ValueError
+        If a column has different trailing shapes in two parts (naming it).
+    """
+    trailing: dict[str, tuple[int, ...]] = {}
+    for info in infos:
+        for name, column in (info or {}).items():
+            shape = tuple(np.shape(column)[1:])
+            if trailing.setdefault(name, shape) != shape:
+                raise ValueError(f"info column {name!r} has rows of shape {shape} in one "
+                                 f"part and {trailing[name]} in another")
+    if not trailing:
+        return None
+    return {name: np.concatenate([
+        np.asarray(info[name], dtype=np.float64) if info is not None and name in info
+        else np.full((size, *shape), np.nan) for info, size in zip(infos, sizes, strict=True)])
+        for name, shape in trailing.items()}
+
+
 def operators_from_parents(parents: np.ndarray) -> np.ndarray:
     """The operator of each row by the rule every built-in strategy follows.
 
@@ -116,6 +156,10 @@ class Individuals:
         ``(n,)`` str: :data:`OK`, :data:`FAILED` or :data:`UNSTABLE`.
     errors : numpy.ndarray or None
         ``(n,)`` object, the error text of failed evaluations, else None.
+    info : dict of str to numpy.ndarray, or None
+        The task's per-evaluation information (:attr:`qdmod.task.Evaluations.info`):
+        name -> ``(n,)`` or ``(n, k)`` float64. The Optimizer gives it to its
+        callbacks (the lineage recorder stores it), not to the strategy.
     """
 
     genomes: np.ndarray
@@ -127,6 +171,7 @@ class Individuals:
     descriptors: np.ndarray | None = None
     status: np.ndarray | None = None
     errors: np.ndarray | None = None
+    info: dict[str, np.ndarray] | None = None
 
     def __post_init__(self) -> None:
         """Checks that ``parents``, ``operators`` and every other field have a row per genome."""
@@ -135,10 +180,14 @@ class Individuals:
             raise ValueError(f"parents must have shape ({n}, 2), got {self.parents.shape}")
         if self.operators.shape != (n,):
             raise ValueError(f"operators must have shape ({n},), got {self.operators.shape}")
-        for f in fields(self)[3:]:
+        for f in fields(self)[3:-1]:
             value = getattr(self, f.name)
             if value is not None and len(value) != n:
                 raise ValueError(f"{f.name} has {len(value)} rows, genomes have {n}")
+        for name, column in (self.info or {}).items():
+            if len(column) != n:
+                raise ValueError(f"info column {name!r} has {len(column)} rows, genomes "
+                                 f"have {n}")
 
     @classmethod
     def offspring(
@@ -199,23 +248,31 @@ class Individuals:
 
     def take(self, index: np.ndarray | slice) -> Individuals:
         """Returns the rows selected by an integer array, a bool mask or a slice."""
-        columns = {
+        columns: dict[str, Any] = {
             f.name: getattr(self, f.name)[index]
             for f in fields(self)
-            if getattr(self, f.name) is not None
+            if getattr(self, f.name) is not None and f.name != "info"
         }
+        if self.info is not None:
+            columns["info"] = {name: column[index] for name, column in self.info.items()}
         return Individuals(**columns)
 
     @staticmethod
     def concat(batches: list[Individuals]) -> Individuals:
-        """Concatenates batches row-wise; a column is kept only if every batch has it."""
+        """Concatenates batches row-wise; a column is kept only if every batch has it.
+
+        ``info`` is kept if any batch has it, NaN rows filling in (:func:`concat_info`).
+        """
         if not batches:
             raise ValueError("cannot concatenate an empty list of batches")
-        columns = {}
-        for f in fields(Individuals):
+        columns: dict[str, Any] = {}
+        for f in fields(Individuals)[:-1]:
             values = [getattr(b, f.name) for b in batches]
             if all(v is not None for v in values):
                 columns[f.name] = np.concatenate(values)
+        info = concat_info([b.info for b in batches], [len(b) for b in batches])
+        if info is not None:
+            columns["info"] = info
         return Individuals(**columns)
 
     def to_frame(self, descriptor_names: list[str] | None = None) -> pd.DataFrame:

@@ -379,16 +379,19 @@ class Optimizer:
         descriptors: np.ndarray,
         status: np.ndarray | None = None,
         errors: np.ndarray | None = None,
+        info: dict[str, np.ndarray] | None = None,
     ) -> dict[str, Any]:
         """Gives the evaluation of the pending batch, row for row; returns its metrics.
 
         Non-finite fitness or descriptors mark a row failed (it never enters an
-        archive). ``status`` may mark rows "failed" or "unstable" explicitly.
+        archive). ``status`` may mark rows "failed" or "unstable" explicitly. ``info``
+        holds named numeric columns of per-evaluation information, ``(n,)`` or
+        ``(n, k)`` each (:attr:`qdmod.task.Evaluations.info`), which the lineage keeps.
         """
         if self._pending is None:
             raise RuntimeError("tell() called without a pending batch: ask() first")
         checked = validate_evaluations(
-            Evaluations(fitness, descriptors, status, errors),
+            Evaluations(fitness, descriptors, status, errors, info),
             len(self._pending),
             self.task.descriptor_space.dim,
         )
@@ -404,7 +407,9 @@ class Optimizer:
             status=checked.status,
             errors=checked.errors,
         )
-        self.strategy.tell(batch)
+        self.strategy.tell(batch)  # without the info: strategies have no use for it
+        if checked.info is not None:
+            batch = batch.with_(info=checked.info)
         self._pending = None
         self.state.evaluations += len(batch)
         row = self._record(batch)

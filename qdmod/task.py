@@ -9,6 +9,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from qdmod.descriptor_space import DescriptorSpace
+from qdmod.individuals import concat_info
 from qdmod.representation import Representation
 
 
@@ -27,16 +28,61 @@ class Evaluations:
         marks non-finite values as failed).
     errors : numpy.ndarray, optional
         ``(n,)`` object, an error text per row or None.
+    info : dict of str to numpy.ndarray, optional
+        Per-evaluation information beyond fitness and descriptors: named numeric
+        columns, each ``(n,)`` or ``(n, k)`` (stored as float64), e.g. a robust
+        fitness's ``{"fitness_samples": (n, 3), "fitness_iqr": (n,)}``. The lineage
+        store keeps every row's values (``LineageStore.evaluation_info()``); rows
+        marked failed or unstable keep theirs (NaN is allowed). Strategies and archives
+        do not see it. None (the default) or empty: no information.
     """
 
     fitness: np.ndarray
     descriptors: np.ndarray
     status: np.ndarray | None = None
     errors: np.ndarray | None = None
+    info: dict[str, np.ndarray] | None = None
 
     def __len__(self) -> int:
         """The number of evaluations."""
         return len(self.fitness)
+
+
+def concat_evaluations(parts: list[Evaluations]) -> Evaluations:
+    """Concatenates checked evaluations row-wise, in order (chunks of one batch).
+
+    Every part must have ``status`` and ``errors`` (as
+    :func:`~qdmod.evaluation.validate_evaluations` makes them). ``info`` is kept if any
+    part has it: a part without a column (a chunk that failed whole) gets NaN rows for
+    it, of the column's trailing shape (:func:`qdmod.individuals.concat_info`).
+
+    Parameters
+    ----------
+    parts : list of Evaluations
+        At least one.
+
+    Returns
+    -------
+    Evaluations
+        The rows of every part, in order.
+
+    Raises
+    ------
+    ValueError
+        If ``parts`` is empty, or an info column has different trailing shapes in two
+        parts.
+    """
+    if not parts:
+        raise ValueError("cannot concatenate an empty list of evaluations")
+    if len(parts) == 1:
+        return parts[0]
+    return Evaluations(
+        fitness=np.concatenate([p.fitness for p in parts]),
+        descriptors=np.concatenate([p.descriptors for p in parts]),
+        status=np.concatenate([p.status for p in parts]),
+        errors=np.concatenate([p.errors for p in parts]),
+        info=concat_info([p.info for p in parts], [len(p) for p in parts]),
+    )
 
 
 class Task(ABC):

@@ -57,7 +57,7 @@ from qdmod.checks import check_int
 from qdmod.errors import ClusterLostError
 from qdmod.evaluation.safe import evaluate_safely
 from qdmod.evaluation.validate import failed_evaluations
-from qdmod.task import Evaluations, Task
+from qdmod.task import Evaluations, Task, concat_evaluations
 
 # Tasks as first received by this worker process, by token (one per Evaluator): later
 # chunks reuse the cached object so that the state it built lazily (a simulator, a
@@ -211,15 +211,6 @@ def chunk_count(n: int, workers: int, chunks_per_worker: int,
     return max(1, min(n, count))
 
 
-def _concat(parts: list[Evaluations]) -> Evaluations:
-    return Evaluations(
-        fitness=np.concatenate([p.fitness for p in parts]),
-        descriptors=np.concatenate([p.descriptors for p in parts]),
-        status=np.concatenate([p.status for p in parts]),
-        errors=np.concatenate([p.errors for p in parts]),
-    )
-
-
 def _alive() -> bool:
     """A no-op task: a worker that can run it started up fine."""
     return True
@@ -319,7 +310,7 @@ class Evaluator:
                 parts.append(self._isolate(genomes[a:b]))
         if timed:
             self._seconds_per_genome = seconds / timed
-        return _concat(parts)
+        return concat_evaluations(parts)
 
     def _worker_count(self) -> int:
         """How many workers the executor has (at least ``workers``)."""
@@ -427,7 +418,7 @@ class Evaluator:
                 parts.append(failed_evaluations(
                     1, d, f"the evaluation's worker process died or failed: "
                           f"{type(exc).__name__}: {exc}"))
-        return _concat(parts)
+        return concat_evaluations(parts)
 
     def _check_workers_start(self) -> None:
         """Raises if a fresh pool's workers die before running anything.

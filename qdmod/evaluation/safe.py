@@ -7,7 +7,7 @@ import traceback
 import numpy as np
 
 from qdmod.evaluation.validate import failed_evaluations, validate_evaluations
-from qdmod.task import Evaluations, Task
+from qdmod.task import Evaluations, Task, concat_evaluations
 
 
 def _error_text(exc: BaseException) -> str:
@@ -21,7 +21,8 @@ def evaluate_safely(task: Task, genomes: np.ndarray) -> Evaluations:
 
     The whole batch goes to ``task.evaluate`` first (fast path for vectorised tasks).
     If that raises, each genome is evaluated alone, so only the genomes that really
-    fail are marked failed, with the exception's type, message and location.
+    fail are marked failed, with the exception's type, message and location; the
+    others keep their ``info`` (the failed ones get NaN in its columns).
     """
     n, d = len(genomes), task.descriptor_space.dim
     try:
@@ -29,10 +30,4 @@ def evaluate_safely(task: Task, genomes: np.ndarray) -> Evaluations:
     except Exception as exc:
         if n == 1:
             return failed_evaluations(1, d, _error_text(exc))
-    parts = [evaluate_safely(task, genomes[i : i + 1]) for i in range(n)]
-    return Evaluations(
-        fitness=np.concatenate([p.fitness for p in parts]),
-        descriptors=np.concatenate([p.descriptors for p in parts]),
-        status=np.concatenate([p.status for p in parts]),
-        errors=np.concatenate([p.errors for p in parts]),
-    )
+    return concat_evaluations([evaluate_safely(task, genomes[i : i + 1]) for i in range(n)])

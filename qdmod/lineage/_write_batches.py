@@ -133,7 +133,8 @@ def batch_checksum(previous: str | None, of: dict[str, Any]) -> str:
     ``births``, ``entered``, ``left``, the float64 arrays ``fitness`` and
     ``descriptors`` (n, d), the text columns ``status``, ``operators`` and ``errors``
     as lists (None for one with a single value; ``distinct``: the set of each one's
-    values, by name), and ``genomes_sha256``.
+    values, by name), ``genomes_sha256`` and ``info_sha256`` (None, or absent, for a
+    batch without info: its checksum is then what it was before info existed).
     """
     descriptors = of["descriptors"]
     n, d = descriptors.shape
@@ -148,6 +149,9 @@ def batch_checksum(previous: str | None, of: dict[str, Any]) -> str:
     for name in ("status", "operators", "errors"):
         digest.update(text_column_bytes(n, of[name], of["distinct"][name]))
     digest.update((of["genomes_sha256"] or "").encode())
+    info_sha256 = of.get("info_sha256")
+    if info_sha256 is not None:
+        digest.update(b"\0info\0" + info_sha256.encode())
     return digest.hexdigest()
 
 
@@ -163,6 +167,8 @@ def apply_plan(db: sqlite3.Connection | sqlite3.Cursor, plan: dict[str, Any]) ->
                         (of["batch"] - 1,)).fetchone() if of["batch"] else None
     checksum = batch_checksum(None if before is None else before[0], of)
     row = (*plan["batch_row"][:-1], checksum)
+    for statement in plan.get("setup", ()):
+        db.execute(statement)
     for statement, columns, count in plan["inserts"]:
         if columns:
             rows: Any = zip(*(sql_values(kind, values) for kind, values in columns),

@@ -9,12 +9,15 @@ and other such modules of ``qdmod.lineage``, so that the writer process can impo
 
 Values are normalised the way SQLite stores them: rows in id order, a NaN float is NULL
 (read back as NaN), -0.0 is 0.0, no parent is NULL (read back as -1), entered and left
-ids sorted.
+ids sorted. A batch's ``info`` (:attr:`qdmod.task.Evaluations.info`) is one JSON object
+per row (:func:`info_texts`), stored in the ``evaluation_info`` table.
 """
 
 from __future__ import annotations
 
 import hashlib
+import json
+import math
 import sqlite3
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -24,7 +27,7 @@ import numpy as np
 
 from qdmod.lineage._write_batches import NO_PARENT, batch_checksum, write_plans
 from qdmod.lineage.genomes import compress_genome
-from qdmod.lineage.schema import EVENTS, STATUS_CODES
+from qdmod.lineage.schema import CREATE_EVALUATION_INFO, EVENTS, STATUS_CODES
 
 if TYPE_CHECKING:
     from qdmod.individuals import Individuals
@@ -37,6 +40,47 @@ def canonical_floats(values: np.ndarray) -> np.ndarray:
     """``values`` as float64 the way SQLite gives them back: one NaN, no -0.0."""
     values = np.asarray(values, dtype=np.float64)
     return np.where(np.isnan(values), np.nan, values) + 0.0
+
+
+def _json_number(value: float) -> str:
+    """A float as JSON: its shortest repr, NaN as null, infinities as SQLite writes them."""
+    if value != value:
+        return "null"
+    if value in (math.inf, -math.inf):
+        return "9e999" if value > 0 else "-9e999"
+    return repr(value)
+
+
+def info_texts(info: dict[str, np.ndarray], rows: Sequence[int] | None = None) -> list[str]:
+    """A batch's info columns as one JSON object per row, as ``evaluation_info`` holds them.
+
+    Parameters
+    ----------
+    info : dict of str to numpy.ndarray
+        Name -> ``(n,)`` or ``(n, k)`` float64.
+    rows : sequence of int, optional
+        The rows in the order wanted (the batch's id order); None: as they are.
+
+    Returns
+    -------
+    list of str
+        ``{"name":value,...}`` per row, the columns in ``info``'s order; a value is a
+        number (a list of numbers for an ``(n, k)`` column): the float's repr, which reads
+        back as the same float64, bit for bit; NaN as null; infinities as ``9e999`` and
+        ``-9e999`` (as SQLite's JSON functions write them; they read back as infinities).
+    """
+    keys = [json.dumps(name) + ":" for name in info]
+    listed = [np.asarray(column, dtype=np.float64).tolist() for column in info.values()]
+    n = len(listed[0]) if listed else 0
+    texts = []
+    for i in range(n) if rows is None else rows:
+        parts = []
+        for key, values in zip(keys, listed, strict=True):
+            value = values[i]
+            parts.append(key + ("[" + ",".join(map(_json_number, value)) + "]"
+                                if isinstance(value, list) else _json_number(value)))
+        texts.append("{" + ",".join(parts) + "}")
+    return texts
 
 
 def batch_columns(batch: Individuals, batch_index: int, evaluation: int,
@@ -61,6 +105,7 @@ def batch_columns(batch: Individuals, batch_index: int, evaluation: int,
         Names the events.
     genomes : sequence of str, optional
         One serialised genome per row (compressed by the writer); None stores none.
+        The batch's ``info`` columns, if any, are passed as ``"info"`` (else None).
     copy : bool
         Copy the arrays, so that the caller may reuse them before the batch is written.
 
@@ -89,7 +134,9 @@ def batch_columns(batch: Individuals, batch_index: int, evaluation: int,
             "status": None if succeeded else take(batch.status),
             "errors": None if succeeded else take(batch.errors),
             "entered": take(entered), "left": take(left),
-            "genomes": None if genomes is None else list(genomes)}
+            "genomes": None if genomes is None else list(genomes),
+            "info": None if not batch.info else
+            {name: take(column) for name, column in batch.info.items()}}
 
 
 def write_columns(db: sqlite3.Connection, batches: list[dict[str, Any]]) -> list[str]:
@@ -137,6 +184,9 @@ class BatchRows:
         The compressed genomes (:mod:`qdmod.lineage.genomes`); None when not stored.
     entered, left : numpy.ndarray
         Sorted int64 ids that entered / left the population or archive at this batch.
+    info : list of str or None, or None
+        Each row's info as its JSON text (:func:`info_texts`); None when the batch has
+        none (or no rows).
     """
 
     batch: int
@@ -152,6 +202,7 @@ class BatchRows:
     genomes: list[bytes | None] | None
     entered: np.ndarray
     left: np.ndarray
+    info: list[str | None] | None = None
 
     @classmethod
     def from_batch(cls, batch: Individuals, batch_index: int, evaluation: int,
@@ -200,6 +251,10 @@ class BatchRows:
         if texts is not None:
             rows = range(n) if order is None else order.tolist()
             stored = [compress_genome(texts[i]) for i in rows]
+        info = columns.get("info")
+        info_rows: list[str | None] | None = None
+        if info and n:
+            info_rows = list(info_texts(info, None if order is None else order.tolist()))
         return cls(
             batch=int(columns["batch"]), evaluation=int(columns["evaluation"]),
             ids=ordered(ids, np.int64),
@@ -212,6 +267,7 @@ class BatchRows:
             status=status, operators=operators, errors=errors, genomes=stored,
             entered=np.sort(np.asarray(columns["entered"], dtype=np.int64)),
             left=np.sort(np.asarray(columns["left"], dtype=np.int64)),
+            info=info_rows,
         )
 
     def _distinct(self, texts: np.ndarray) -> set[Any]:
@@ -237,6 +293,19 @@ class BatchRows:
                 digest.update(len(blob).to_bytes(8, "little") + blob)
         return digest.hexdigest()
 
+    def info_sha256(self) -> str | None:
+        """The SHA-256 of the rows' info texts, each length-prefixed (None: no info)."""
+        if self.info is None:
+            return None
+        digest = hashlib.sha256(b"qdmod.lineage.evaluation_info\0")
+        for text in self.info:
+            if text is None:
+                digest.update(b"\xff" * 8)
+            else:
+                data = text.encode()
+                digest.update(len(data).to_bytes(8, "little") + data)
+        return digest.hexdigest()
+
     def checksum(self, previous: str | None, genomes_sha256: str | None) -> str:
         """The batch's checksum: SHA-256 of its rows, chained to the batch before.
 
@@ -247,6 +316,9 @@ class BatchRows:
         genomes_sha256 : str or None
             :meth:`genomes_sha256` of the genomes, given so that the rows can be
             checked without reading the genomes (which the store keeps next to it).
+
+        A batch with ``info`` has it in its checksum too (:meth:`info_sha256`); one
+        without has the checksum it had before info existed.
         """
         return batch_checksum(previous, self._checksum_of(genomes_sha256))
 
@@ -260,7 +332,7 @@ class BatchRows:
                 **{name: column.tolist() if len(self._distinct(column)) > 1 else None
                    for name, column in texts.items()},
                 "distinct": {name: self._distinct(column) for name, column in texts.items()},
-                "genomes_sha256": genomes_sha256}
+                "genomes_sha256": genomes_sha256, "info_sha256": self.info_sha256()}
 
     def plan(self, membership: str) -> dict[str, Any]:
         """The batch ready for SQL (:mod:`qdmod.lineage._write_batches`).
@@ -278,7 +350,9 @@ class BatchRows:
             :func:`~qdmod.lineage._write_batches.sql_values`); ``batch_sql`` and
             ``batch_row``: the ``batches`` row, its checksum (last) left to the writer;
             ``checksum_of``: what the writer computes it from, with the checksum of the
-            batch before as the store holds it; ``batch``: the batch's index.
+            batch before as the store holds it; ``batch``: the batch's index;
+            ``setup``: statements run before the inserts (creating ``evaluation_info``
+            if the batch has info and the table is not there yet).
 
         An integer or text column with one value for the whole batch (its batch, and
         often its operator, birth, status, error and second parent) is a literal of the
@@ -305,6 +379,11 @@ class BatchRows:
             inserts.append(("INSERT INTO genomes VALUES (?, ?)",
                             [("int", self.ids[kept]), ("list", [self.genomes[i] for i in kept])],
                             len(kept)))
+        setup = []
+        if self.info is not None:
+            setup.append(CREATE_EVALUATION_INFO)
+            inserts.append(("INSERT INTO evaluation_info VALUES (?, ?)",
+                            [("int", self.ids), ("list", self.info)], n))
         for event, ids in zip(EVENTS[membership], (self.entered, self.left), strict=True):
             if len(ids):
                 inserts.append((f"INSERT INTO events VALUES ({int(self.evaluation)}, "
@@ -314,7 +393,7 @@ class BatchRows:
         row = (self.batch, self.evaluation, n, events, int(self.ids[0]) if n else None,
                int(self.ids[-1]) if n else None, genomes_sha256, None)
         return {
-            "batch": self.batch, "inserts": inserts, "batch_row": row,
+            "batch": self.batch, "setup": setup, "inserts": inserts, "batch_row": row,
             "batch_sql": "INSERT INTO batches (batch, evaluation, size, events, first_id, "
                          "last_id, genomes_sha256, checksum) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
             "checksum_of": self._checksum_of(genomes_sha256)}

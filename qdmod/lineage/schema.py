@@ -30,6 +30,19 @@
     (:meth:`qdmod.lineage.batch_rows.BatchRows.checksum`, chained to the batch
     before) and ``legacy_checksum`` (the checksum a store of schema 2 had for the
     batch before it was migrated, NULL otherwise).
+``evaluation_info``
+    ``(id INTEGER PRIMARY KEY, info TEXT NOT NULL)``: the per-evaluation information a
+    task returned (:attr:`qdmod.task.Evaluations.info`), one JSON object per individual
+    whose batch had some: ``{"name": value, ...}``, a float for an ``(n,)`` column, a
+    list of floats for an ``(n, k)`` one, NaN as ``null``, infinities as ``9e999`` and
+    ``-9e999`` (:func:`qdmod.lineage.batch_rows.info_texts`). Optional: it is created, in the
+    transaction of the first batch with info, only by a run whose task returns info
+    (:data:`CREATE_EVALUATION_INFO`), so a store without info is exactly what it was
+    before (its tables, rows and checksums), and a store of an earlier qdmod (schema 3
+    without the table) opens, resumes and takes batches with info with no migration
+    and no new schema version: a reader that finds no table reads no info. A batch's
+    info is in its checksum (and only then: a batch without info keeps the checksum it
+    always had), so removed or changed info rows break the chain as other rows do.
 """
 
 from __future__ import annotations
@@ -39,6 +52,10 @@ import sqlite3
 
 #: 3: a row per individual and per event (2: packed batches with checksums; 1: without).
 SCHEMA_VERSION = 3
+#: Creates the optional ``evaluation_info`` table (if missing), with the first batch
+#: that has info.
+CREATE_EVALUATION_INFO = ("CREATE TABLE IF NOT EXISTS evaluation_info "
+                          "(id INTEGER PRIMARY KEY, info TEXT NOT NULL)")
 #: Event names by membership kind: (entering, leaving).
 EVENTS = {"archive": ("inserted", "replaced"), "population": ("survived", "removed")}
 #: The statuses an individual can have.

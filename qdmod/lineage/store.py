@@ -3,7 +3,10 @@
 One file per run (the tables: :mod:`qdmod.lineage.schema`): a row per individual and
 per membership event, written batch by batch, so that any SQL client can query a
 finished or a running run (``sqlite3 lineage.sqlite 'select count(*) from
-individuals'``). Genomes are stored zlib-compressed (:mod:`qdmod.lineage.genomes`).
+individuals'``). Genomes are stored zlib-compressed (:mod:`qdmod.lineage.genomes`), and
+the per-evaluation info a task returns (:attr:`qdmod.task.Evaluations.info`) as a JSON
+object per individual, in the optional ``evaluation_info`` table
+(:meth:`evaluation_info`).
 
 Writing. Each batch is one transaction, run on a thread of the store's own
 (:class:`~qdmod.lineage.writer.BackgroundWriter`) beside the optimiser; :meth:`flush`
@@ -62,7 +65,14 @@ from qdmod.lineage.schema import (
     descriptor_columns,
     individual_columns,
 )
-from qdmod.lineage.stored_rows import Columns, batch_column, batch_rows, depths, wal_mode
+from qdmod.lineage.stored_rows import (
+    Columns,
+    batch_column,
+    batch_rows,
+    depths,
+    info_values,
+    wal_mode,
+)
 from qdmod.lineage.writer import BackgroundWriter
 from qdmod.lineage.writer_process import ProcessWriter, _WriterNotStarted, _WriterProcessError
 
@@ -91,6 +101,12 @@ def meta_checksum(entries: dict[str, str]) -> str:
     """The SHA-256 of the ``meta`` entries (key -> stored text), but ``meta_sha256``."""
     body = {k: v for k, v in entries.items() if k != META_CHECKSUM}
     return hashlib.sha256(json.dumps(body, sort_keys=True).encode()).hexdigest()
+
+
+def _has_info_table(db: sqlite3.Connection) -> bool:
+    """Whether the store has the optional ``evaluation_info`` table (see its schema)."""
+    return db.execute("SELECT 1 FROM sqlite_master WHERE type = 'table' AND "
+                      "name = 'evaluation_info'").fetchone() is not None
 
 
 def _names(value: Any) -> list[str]:
@@ -491,6 +507,9 @@ class LineageStore:
             removed = db.execute("DELETE FROM batches WHERE batch >= ?", (batches,)).rowcount
             db.execute("DELETE FROM genomes WHERE id IN (SELECT id FROM individuals WHERE "
                        "batch >= ?)", (batches,))
+            if _has_info_table(db):
+                db.execute("DELETE FROM evaluation_info WHERE id IN (SELECT id FROM "
+                           "individuals WHERE batch >= ?)", (batches,))
             db.execute("DELETE FROM individuals WHERE batch >= ?", (batches,))
             db.execute("DELETE FROM events WHERE batch >= ?", (batches,))
         self._cache = None
@@ -598,6 +617,10 @@ class LineageStore:
         join = " LEFT JOIN genomes g ON g.id = i.id" if genomes else ""
         limit = "" if upto is None else f" AND batch < {int(upto)}"
         with self._reading() as db:
+            info = _has_info_table(db)
+            if info:
+                columns += ", e.info"
+                join += " LEFT JOIN evaluation_info e ON e.id = i.id"
             start_id = db.execute("SELECT MIN(first_id) FROM batches WHERE batch >= ?",
                                   (first,)).fetchone()[0]
             previous = None
@@ -622,7 +645,7 @@ class LineageStore:
                 rows = people.fetchmany(size) if size else []
                 changes = events.fetchmany(n_events) if n_events else []
                 batch = batch_rows(b, evaluation, rows, changes, d, enter, genomes,
-                                    vocabulary)
+                                   vocabulary, info)
                 if len(batch) != size or len(changes) != n_events \
                         or (len(batch) and (batch_column(rows) != b)):
                     raise _Damaged(b, "does not match its checksum")
@@ -736,7 +759,10 @@ class LineageStore:
     def individual(self, id_: int, genomes: bool = True) -> pd.Series:
         """One individual's row, its batch checked; ``KeyError`` if it was never recorded.
 
-        ``TypeError`` if ``id_`` is not an integer.
+        ``TypeError`` if ``id_`` is not an integer. An individual whose evaluation
+        returned info (:attr:`qdmod.task.Evaluations.info`) has it under ``"info"``, a
+        dict: name -> float, or list of floats for an ``(n, k)`` column, NaN where the
+        task gave NaN; the others have no ``"info"`` entry.
         """
         id_ = check_int("id_", id_)
         if not _INT64_MIN <= id_ <= _INT64_MAX:  # no id is; SQLite could not even look
@@ -777,7 +803,33 @@ class LineageStore:
         if genomes:
             series["genome"] = (None if checked.genomes is None
                                 else genome_text(checked.genomes[row]))
+        text = None if checked.info is None else checked.info[row]
+        if text is not None:
+            series["info"] = info_values(text)
         return pd.Series(series, name=0)
+
+    def evaluation_info(self) -> pd.DataFrame:
+        """Every recorded individual's info, each batch checked: a row per individual.
+
+        The frame is indexed by ``id`` (ascending), with a column per info name
+        (:attr:`qdmod.task.Evaluations.info`): floats for an ``(n,)`` column, and for
+        an ``(n, k)`` column a list of ``k`` floats per row (``np.stack(frame[name])``
+        makes the array again), NaN where the task gave NaN or an individual's batch
+        lacked the name. Individuals whose evaluation returned no info are not in it;
+        a store without info gives an empty frame.
+        """
+        ids: list[int] = []
+        records: list[dict[str, Any]] = []
+        for batch in self._checked():
+            if batch.info is None:
+                continue
+            for id_, text in zip(batch.ids.tolist(), batch.info, strict=True):
+                if text is not None:
+                    ids.append(id_)
+                    records.append(info_values(text))
+        frame = pd.DataFrame.from_records(records, index=pd.Index(ids, dtype=np.int64,
+                                                                  name="id"))
+        return frame
 
     def events(self) -> pd.DataFrame:
         """Every membership event, batch by batch (entering before leaving)."""

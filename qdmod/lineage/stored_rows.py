@@ -6,6 +6,8 @@
 
 from __future__ import annotations
 
+import json
+import math
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -85,13 +87,16 @@ def interned(values: Sequence[Any], vocabulary: dict[Any, Any]) -> np.ndarray:
 
 def batch_rows(b: int, evaluation: int, rows: list[tuple[Any, ...]],
                 changes: list[tuple[Any, ...]], d: int, enter: str,
-                genomes: bool, vocabulary: dict[Any, Any]) -> BatchRows:
+                genomes: bool, vocabulary: dict[Any, Any], info: bool = False) -> BatchRows:
     """One batch's rows as read back (see :meth:`LineageStore._batches` for the columns).
 
-    ``vocabulary`` interns the text columns across batches (:func:`interned`).
+    ``vocabulary`` interns the text columns across batches (:func:`interned`). With
+    ``info``, the last column of each row is its ``evaluation_info`` text (or None).
     """
     n = len(rows)
-    values = list(zip(*rows, strict=True)) if n else [()] * (9 + d + int(genomes))
+    values = list(zip(*rows, strict=True)) if n else \
+        [()] * (9 + d + int(genomes) + int(info))
+    texts = values[9 + d + int(genomes)] if info else ()
     ids = np.array(values[0], dtype=np.int64)
     parents = np.array([values[1], values[2]], dtype=np.int64).T.reshape(n, 2)
     descriptors = np.array(values[6:6 + d], dtype=np.float64).T.reshape(n, d)
@@ -107,7 +112,28 @@ def batch_rows(b: int, evaluation: int, rows: list[tuple[Any, ...]],
         genomes=list(values[9 + d]) if genomes and any(v is not None for v in values[9 + d])
         else None,
         entered=np.sort(event_ids[came]), left=np.sort(event_ids[~came]),
+        info=list(texts) if any(t is not None for t in texts) else None,
     )
+
+
+def info_values(text: str) -> dict[str, Any]:
+    """One ``evaluation_info`` text as name -> float (or list of floats), null as NaN.
+
+    Raises
+    ------
+    ValueError
+        If ``text`` is not a JSON object (a damaged row).
+    """
+    values = json.loads(text)
+    if not isinstance(values, dict):
+        raise ValueError(f"an evaluation_info row is not a JSON object: {text[:80]!r}")
+    return {name: _nan_for_null(value) for name, value in values.items()}
+
+
+def _nan_for_null(value: Any) -> Any:
+    if isinstance(value, list):
+        return [_nan_for_null(v) for v in value]
+    return math.nan if value is None else float(value)
 
 
 def depths(root: int, ids: np.ndarray, parent_0: np.ndarray,
