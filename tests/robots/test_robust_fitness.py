@@ -115,3 +115,21 @@ def test_starts_of_a_morphology_are_those_its_evaluation_uses(genomes) -> None:
     replayed = [task.simulate(genome, start=s).fitness for s in task.starts(genome)]
     evaluated = task.evaluate(genomes[1:2]).info["fitness_samples"][0]
     np.testing.assert_array_equal(evaluated, replayed)
+
+
+def test_a_robust_run_records_every_sample_in_its_lineage(tmp_path) -> None:
+    import qdmod
+
+    task = Locomotion(**SHORT, samples=3)
+    with qdmod.Optimizer("map-elites", task, seed=4, workers=2, run_dir=tmp_path / "run",
+                         strategy_params={"batch_size": 6, "init_size": 6}) as opt:
+        result = opt.run(evaluations=12)
+        info = result.lineage.evaluation_info()
+        individuals = result.lineage.individuals().set_index("id")
+    assert len(info) == 12 and list(info.index) == sorted(individuals.index)
+    samples = np.stack(info["fitness_samples"])
+    assert samples.shape == (12, 3)
+    ok = individuals["status"] == "ok"
+    np.testing.assert_array_equal(individuals.loc[ok, "fitness"],
+                                  np.median(samples[ok.to_numpy()], axis=1))
+    np.testing.assert_array_equal(info["fitness_min"], np.nanmin(samples, axis=1))
