@@ -103,11 +103,15 @@ def _parallel(s: Sizes) -> list[Measurement]:
 
 def _physics(s: Sizes) -> list[Measurement]:
     from benchmarks.exploits import exploit_measurements, exploit_table
+    from benchmarks.still_robots import still_measurements, still_scan
 
-    return exploit_measurements(exploit_table(robots=s["robots"], evaluations=s["evaluations"],
+    rows = exploit_measurements(exploit_table(robots=s["robots"], evaluations=s["evaluations"],
                                               sim_seconds=s["sim_seconds"], top=s["top"],
                                               seed=s["seed"]),
                                 sim_seconds=s["sim_seconds"])
+    if s["still_robots"] > 0:
+        rows += still_measurements(still_scan(s["still_robots"]))
+    return rows
 
 
 def _ancestry(s: Sizes) -> list[Measurement]:
@@ -132,8 +136,9 @@ PARTS: dict[str, Part] = {part.name: part for part in (
          {"terrains": ["flat"], "cases": ["10/5"], "repeats": 1}),
     Part("physics", "exploit checks (still robots, interpenetration, joint limits, "
          "converged fitness) of random robots and of evolved elites", _physics,
-         {"robots": 12, "evaluations": 800, "sim_seconds": 8.0, "top": 10, "seed": 0},
-         {"robots": 3, "evaluations": 120, "sim_seconds": 3.0, "top": 3}),
+         {"robots": 12, "evaluations": 800, "sim_seconds": 8.0, "top": 10, "seed": 0,
+          "still_robots": 300},
+         {"robots": 3, "evaluations": 120, "sim_seconds": 3.0, "top": 3, "still_robots": 10}),
     Part("sphere", "qdmod MAP-Elites against a raw pyribs loop on the 100-D sphere", _sphere,
          {"iterations": 1000, "repeats": 3, "seed": 1},
          {"iterations": 200, "repeats": 1}),

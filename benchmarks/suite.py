@@ -44,6 +44,10 @@ SIZE_OPTIONS: dict[str, tuple[str, dict[str, Any]]] = {
         "type": positive_int_argument,
         "help": "lineage, rerun: robots per run; physics: evaluations of the MAP-Elites "
                 "run; ancestry: evaluations of the arm run"}),
+    "still_robots": ("--still-robots", {
+        "type": int,
+        "help": "physics: seeded random robots held still for 40 s after settling "
+                "(benchmarks/still_robots.py; 0: none)"}),
     "repeats": ("--repeats", {
         "type": positive_int_argument,
         "help": "every part: repeats (robot: each robot's best of this many)"}),

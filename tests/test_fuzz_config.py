@@ -244,6 +244,8 @@ PHYSICS_PARAMETERS: dict[str, st.SearchStrategy] = {
                                     st.just(math.inf)),
     "cone_friction": st.one_of(st.integers(), st.none(), st.text(max_size=3)),
     "friction_anchors": st.one_of(st.integers(), st.none(), st.text(max_size=3)),
+    "rolling_friction": st.one_of(st.floats(max_value=-1e-300), nans, not_finite_numbers,
+                                  st.just(math.inf)),
     "contact_erp": not_probabilities,
     "friction_erp": not_probabilities,
     "joint_erp": not_probabilities,

@@ -24,7 +24,8 @@ Physics of a built robot
   position targets to them too). The position motors have
   ``MAX_TORQUE`` and a velocity clamp of ``MAX_VELOCITY``; the clamp is set once per
   joint here and kept by the per-step ``setJointMotorControlArray`` calls.
-* Lateral friction ``FRICTION`` on every link, the base included. Bullet multiplies the
+* Lateral friction ``FRICTION`` on every link, the base included, and the physics'
+  rolling friction (:attr:`qdmod.robots.physics.Physics.rolling_friction`). Bullet multiplies the
   friction of the two bodies in contact, so robot on terrain gets ``0.9 * 0.9``.
 * Self-collision (``URDF_USE_SELF_COLLISION_INCLUDE_PARENT``) between every pair of
   pieces except the plan's disabled pairs, each turned off with
@@ -177,7 +178,7 @@ class BuiltRobot:
 def build(client: int, realisation: Realisation, offset: np.ndarray, cache: ShapeCache,
           visuals: bool = False, self_collision: str = MODULE_PAIRS,
           layout: CollisionPlan | None = None, friction_anchors: bool = False,
-          position_gain: float = 0.1) -> BuiltRobot:
+          position_gain: float = 0.1, rolling_friction: float = 0.0) -> BuiltRobot:
     """Creates the robot's multibody.
 
     Parameters
@@ -202,6 +203,9 @@ def build(client: int, realisation: Realisation, offset: np.ndarray, cache: Shap
         penetration, instead of letting unconverged friction creep.
     position_gain : float
         The servos' ``positionGain`` (see :attr:`qdmod.robots.physics.Physics.servo_gain`).
+    rolling_friction : float
+        Every link's ``rollingFriction`` (m; see
+        :attr:`qdmod.robots.physics.Physics.rolling_friction`).
 
     Returns
     -------
@@ -245,7 +249,8 @@ def build(client: int, realisation: Realisation, offset: np.ndarray, cache: Shap
     for i, (_, _, _, moments) in enumerate(inertials):
         p.changeDynamics(body, i - 1, lateralFriction=FRICTION,
                          localInertiaDiagonal=moments.tolist(),
-                         frictionAnchor=int(friction_anchors), physicsClientId=client)
+                         frictionAnchor=int(friction_anchors),
+                         rollingFriction=rolling_friction, physicsClientId=client)
     joints = tuple(q - 1 for q in layout.joint_pieces)
     for j in joints:
         p.changeDynamics(body, j, jointLowerLimit=-JOINT_LIMIT, jointUpperLimit=JOINT_LIMIT,

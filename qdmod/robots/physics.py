@@ -44,6 +44,15 @@ class Physics:
         Bullet's friction anchors on every robot link: a contact that sticks corrects
         the tangential drift of its contact point (as contact ERP corrects penetration)
         instead of letting an unconverged friction solve creep.
+    rolling_friction : float
+        Rolling friction of every robot link (m; ``changeDynamics(rollingFriction)``):
+        a contact resists turning about its point with a torque of up to this times its
+        normal force. 0.001 (under 1 % of a servo's torque for a whole robot's weight)
+        stops robots held still from creeping: a servo stalled against another module
+        presses the two together with tens of newtons, feet end at their friction
+        limits, and without a rolling constraint the unconverged solve rocks the robot
+        on its contacts by about 1 mm/s (``docs/robot-benchmark.md``). 0: none (qdmod
+        0.1, and runs recorded before the setting existed).
     contact_erp, friction_erp, joint_erp : float
         Fractions of a contact penetration, of a friction anchor's drift and of a
         joint-limit violation corrected per step (``contactERP``, ``frictionERP``,
@@ -69,6 +78,7 @@ class Physics:
     residual_threshold: float = 1e-7
     cone_friction: bool = False
     friction_anchors: bool = True
+    rolling_friction: float = 0.001
     contact_erp: float = 0.08
     friction_erp: float = 0.2
     joint_erp: float = 0.2
@@ -86,6 +96,8 @@ class Physics:
         for name in ("cone_friction", "friction_anchors"):
             if not isinstance(getattr(self, name), bool):
                 raise TypeError(f"{name} must be a bool, got {getattr(self, name)!r}")
+        check_non_negative("rolling_friction", self.rolling_friction)
+        object.__setattr__(self, "rolling_friction", float(self.rolling_friction))
         for name in ("contact_erp", "friction_erp", "joint_erp"):
             value = getattr(self, name)
             if not (is_real(value) and 0 <= value <= 1):
@@ -151,6 +163,8 @@ class Physics:
         """The settings a run recorded.
 
         None (a run of qdmod 0.1) gives :data:`LEGACY_PHYSICS` with that run's ``timestep``.
+        A config without ``rolling_friction`` was recorded before that setting existed,
+        when robots had none: it means 0.
 
         Raises
         ------
@@ -166,17 +180,20 @@ class Physics:
         unknown = sorted(set(config) - known)
         if unknown:
             raise ValueError(f"unknown physics settings {unknown}; known: {sorted(known)}")
-        return cls(**config)
+        return cls(**{"rolling_friction": 0.0, **config})
 
     def describe(self) -> str:
         """One line: ``1/240 s, 20 iterations, ...``."""
         gain = "0.1 per step" if self.servo_gain is None else f"{self.servo_gain:g}/s"
+        rolling = (f", rolling friction {self.rolling_friction:g} m"
+                   if self.rolling_friction else "")
         hz = 1.0 / self.timestep
         step = f"1/{hz:.0f} s" if abs(hz - round(hz)) < 1e-6 else f"{self.timestep:g} s"
         return (f"step {step}, {self.solver_iterations} solver iterations "
                 f"(residual {self.residual_threshold:g}), "
                 f"{'cone' if self.cone_friction else 'two-direction'} friction"
-                f"{' with anchors' if self.friction_anchors else ''}, "
+                f"{' with anchors' if self.friction_anchors else ''}"
+                f"{rolling}, "
                 f"contact ERP {self.contact_erp:g}, "
                 f"servo gain {gain}, "
                 f"self-collision {self.self_collision}")
@@ -195,8 +212,8 @@ def physics_of_task(task_config: dict[str, Any]) -> Physics:
 
 #: What qdmod 0.1 simulated with: 20 iterations, each link skipping its parent link.
 LEGACY_PHYSICS = Physics(solver_iterations=20, residual_threshold=1e-7, cone_friction=False,
-                         friction_anchors=False, contact_erp=0.08, friction_erp=0.2,
-                         joint_erp=0.2, servo_gain=None, self_collision=LEGACY_LINKS,
-                         max_penetration=None)
+                         friction_anchors=False, rolling_friction=0.0, contact_erp=0.08,
+                         friction_erp=0.2, joint_erp=0.2, servo_gain=None,
+                         self_collision=LEGACY_LINKS, max_penetration=None)
 #: qdmod's settings (chosen in ``docs/robot-benchmark.md``).
 DEFAULT_PHYSICS = Physics()

@@ -181,7 +181,8 @@ class World:
         built = build(self.client, realisation, spawn, self.shapes, visuals,
                       self.physics.self_collision,
                       friction_anchors=self.physics.friction_anchors,
-                      position_gain=self.physics.position_gain)
+                      position_gain=self.physics.position_gain,
+                      rolling_friction=self.physics.rolling_friction)
         self._added += 1
         handle = Robot(self, built, realisation)
         self.robots.append(handle)

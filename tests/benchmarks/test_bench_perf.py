@@ -89,17 +89,19 @@ def test_prints_a_header_and_one_markdown_table(cheap_run) -> None:
 def test_the_physics_part_audits_random_robots_and_evolved_elites(tmp_path) -> None:
     path = tmp_path / "physics.csv"
     status, _, _ = run(["bench", "perf", "--quick", "--only", "physics", "--robots", "1",
-                        "--evaluations", "120", "--sim-seconds", "0.5", "--out", str(path)])
+                        "--evaluations", "120", "--sim-seconds", "0.5", "--still-robots", "2",
+                        "--out", str(path)])
     assert status == 0
     table = pd.read_csv(path, comment="#")
     assert set(table["part"]) == {"physics"}
     sources = {m.split(": ")[1].split(" (")[0] for m in table["measurement"]}
-    assert sources == {"random robots, 20+2 s", "MAP-Elites elites, 0.5+2 s"}
+    assert sources == {"random robots, 20+2 s", "MAP-Elites elites, 0.5+2 s",
+                       "still random robots, 10 s settle + 40 s"}
     passed = table[table["measurement"].str.contains("check passed")]
     assert len(passed) == 8 and passed["value"].between(0, 100).all()
     assert (passed["target"] == ">= 100").all()
     worst = table[table["measurement"].str.startswith("worst")]
-    assert len(worst) == 6 and (worst["value"] >= 0).all() and worst["target"].notna().all()
+    assert len(worst) == 7 and (worst["value"] >= 0).all() and worst["target"].notna().all()
 
 
 def test_markdown_out_file(tmp_path) -> None:
