@@ -1,20 +1,20 @@
 """Whether a robot's fitness disagreement with the strict reference is non-convergence or chaos.
 
-``qdmod audit``'s *converged* check compares a robot's median fitness over five starts
-0.1 mm apart with the same under ``Physics.strict()``. This replays robots on a ladder
+The study behind ``qdmod audit``'s ladder (:func:`qdmod.robots.audit.ladder`) of
+finer numerics. This replays robots on a ladder
 of ever stricter settings (the audited physics, ``strict()``, ``strict().strict()``) from
 the same starts and prints, per robot and rung, the median fitness and the spread
 (largest minus smallest) over the starts. If the fitness were decided by an unconverged
 solver, the medians would settle as the settings get stricter; if the gait is chaotic,
 the rungs disagree with each other as much as the first two do, and the spread over
-starts 0.1 mm apart is as large as the disagreement.
+the audit's starts 1 mm apart is as large as the disagreement.
 
 Usage::
 
     python -m benchmarks.convergence_ladder AUDIT_CSV [--physics LABEL] [--all]
 
 ``AUDIT_CSV`` is an audit table of ``benchmarks/physics_study.py`` (one per
-candidate, with genomes); its robots rejected by the converged check are replayed (all
+candidate, with genomes); its numerics-sensitive robots are replayed (all
 elites with ``--all``) under the candidate ``LABEL`` of the study.
 """
 
@@ -27,7 +27,7 @@ import numpy as np
 import pandas as pd
 
 from benchmarks.physics_study import CANDIDATES
-from qdmod.robots.audit import STARTS, from_starts
+from qdmod.robots.audit import AUDIT_STARTS, audit_starts, from_starts
 from qdmod.robots.encoding import from_json
 from qdmod.robots.simulation import World
 
@@ -45,11 +45,11 @@ def main() -> None:
     table = pd.read_csv(args.audits)
     robots = table[table["source"] == "elite"]
     if not args.all:
-        robots = robots[~robots["converged_ok"].astype(bool)]
+        robots = robots[robots["numerics_sensitive"].astype(bool)]
     base = CANDIDATES[args.physics]
     ladder = {"audited": base, "strict": base.strict(), "strict x2": base.strict().strict()}
     print(f"{len(robots)} robots of {args.audits} under {args.physics!r}; medians and "
-          f"spreads (m) over {len(STARTS)} starts 0.1 mm apart, {args.sim_seconds:g} + 2 s")
+          f"spreads (m) over {AUDIT_STARTS} starts 1 mm apart, {args.sim_seconds:g} + 2 s")
     rows = []
     worlds = {name: World("flat", physics=physics) for name, physics in ladder.items()}
     try:
@@ -58,7 +58,8 @@ def main() -> None:
             row = {"run": robot.run, "modules": robot.modules, "recorded": robot.fitness}
             for name, world in worlds.items():
                 fitness = np.array([r.fitness for r in
-                                    from_starts(world, morphology, args.sim_seconds, 2.0)])
+                                    from_starts(world, morphology, args.sim_seconds, 2.0,
+                                                audit_starts(morphology))])
                 row[f"{name} median"] = float(np.median(fitness))
                 row[f"{name} spread"] = float(np.ptp(fitness))
             rows.append(row)

@@ -134,7 +134,10 @@ def cost_of_samples(samples: int, robots: int = 12, rounds: int = 2, workers: in
 
 
 def write_readme(out: Path) -> Path:
-    """``out/README.md`` from every run folder in ``out`` (and ``cost.json``)."""
+    """``out/README.md`` from every run folder in ``out`` (and ``cost.json``).
+
+    Also ``out/study.md``, the same without its title, which the docs include.
+    """
     from qdmod.analysis.report import markdown_table
 
     summaries = [json.loads(p.read_text()) for p in sorted(out.glob("*/summary.json"))]
@@ -174,8 +177,10 @@ def write_readme(out: Path) -> Path:
                   f"({c['ratio']:.2f}x; {c['robots']} random robots, 20 + 2 s, best of "
                   "alternating rounds); the largest robot alone, its samples split over "
                   f"the workers: {c['largest_robot_alone_s']:.3f} s.", ""]
+    body = "\n".join(lines[2:])
+    (out / "study.md").write_text(body)            # included by docs/robot-benchmark.md
     path = out / "README.md"
-    path.write_text("\n".join(lines))
+    path.write_text("\n".join(lines[:2]) + body)
     return path
 
 

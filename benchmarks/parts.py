@@ -134,8 +134,9 @@ PARTS: dict[str, Part] = {part.name: part for part in (
          {"terrains": ["flat", "wall", "ripple"], "cases": ["2/1", "5/2", "10/5", "20/10"],
           "robots": 10, "sim_seconds": 20.0, "repeats": 2, "seed": 0},
          {"terrains": ["flat"], "cases": ["10/5"], "repeats": 1}),
-    Part("physics", "exploit checks (still robots, interpenetration, joint limits, "
-         "converged fitness) of random robots and of evolved elites", _physics,
+    Part("physics", "exploit checks (still robots, interpenetration, joint limits) and "
+         "audit verdicts of random robots and evolved elites, the elites reproduced by "
+         "fresh starts, robots held still", _physics,
          {"robots": 12, "evaluations": 800, "sim_seconds": 8.0, "top": 10, "seed": 0,
           "still_robots": 300},
          {"robots": 3, "evaluations": 120, "sim_seconds": 3.0, "top": 3, "still_robots": 10}),

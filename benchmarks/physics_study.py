@@ -245,11 +245,13 @@ def candidate_row(label: str, physics: Physics, table: pd.DataFrame,
     for source, group in table.groupby("source", sort=False):
         for check in CHECKS:
             row[f"{source}_{check}"] = f"{int(group[f'{check}_ok'].sum())}/{len(group)}"
-        trusted = int((group["verdict"] == "trusted").sum())
+        trusted = int(group["trusted"].astype(bool).sum())
         row[f"{source}_trusted"] = f"{trusted}/{len(group)}"
+        steady = int((~group["numerics_sensitive"].astype(bool)).sum())
+        row[f"{source}_numerics"] = f"{steady}/{len(group)}"
         row[f"{source}_worst_still_mm"] = 1e3 * group["still_fitness"].max()
         row[f"{source}_best_fitness"] = group["fitness"].max()
-        row[f"{source}_lucky_starts"] = int((~group["reproducible"].astype(bool)).sum())
+        row[f"{source}_lucky_starts"] = int(group["lucky_start"].astype(bool).sum())
     return row
 
 
@@ -265,8 +267,9 @@ def study_markdown(study: pd.DataFrame) -> str:
     -------
     str
     """
-    header = ("| candidate | µs per 1/240 s | random robots: still, overlap, limits, converged "
-              "| evolved elites: still, overlap, limits, converged | elites trusted "
+    header = ("| candidate | µs per 1/240 s | random robots: still, overlap, limits, steady "
+              "along the ladder | evolved elites: still, overlap, limits, steady along the "
+              "ladder | elites trusted "
               "| worst still drift of an elite | elites on a lucky start |")
     lines = [header, "|" + "---|" * 7]
     for row in study.itertuples(index=False):
@@ -274,7 +277,8 @@ def study_markdown(study: pd.DataFrame) -> str:
         cost = "" if pd.isna(data["us_per_step"]) else f"{data['us_per_step']:.0f}"
         cells = {}
         for source in ("random", "elite"):
-            cells[source] = ", ".join(str(data.get(f"{source}_{check}", "")) for check in CHECKS)
+            cells[source] = ", ".join(str(data.get(f"{source}_{check}", ""))
+                                      for check in (*CHECKS, "numerics"))
         label = f"**{data['label']}** (default)" if data["default"] else data["label"]
         lines.append(f"| {label} | {cost} | {cells['random']} | {cells['elite']} | "
                      f"{data.get('elite_trusted', '')} | "

@@ -23,21 +23,22 @@ def audits(source: str, failed: dict[str, int], n: int) -> pd.DataFrame:
     rows = []
     for i in range(n):
         row = {"source": source, "fitness": 0.1 * i, "still_fitness": 0.001 * i,
-               "reproducible": i != 0}
+               "lucky_start": i == 0, "numerics_sensitive": i < failed.get("numerics", 0)}
         for check in CHECKS:
             row[f"{check}_ok"] = i >= failed.get(check, 0)
-        row["verdict"] = "trusted" if all(row[f"{c}_ok"] for c in CHECKS) else "rejected"
+        row["trusted"] = (all(row[f"{c}_ok"] for c in CHECKS) and not row["lucky_start"]
+                          and not row["numerics_sensitive"])
         rows.append(row)
     return pd.DataFrame(rows)
 
 
 def test_a_candidates_row_counts_its_checks_per_source() -> None:
     table = pd.concat([audits("random", {"still": 1}, 4),
-                       audits("elite", {"converged": 3, "interpenetration": 1}, 5)])
+                       audits("elite", {"numerics": 3, "interpenetration": 1}, 5)])
     row = candidate_row("200 it", CANDIDATES["200 it"], table, {"us_per_step": 130.0,
                                                                "eval_s": 0.7})
-    assert row["random_still"] == "3/4" and row["random_converged"] == "4/4"
-    assert row["elite_converged"] == "2/5" and row["elite_interpenetration"] == "4/5"
+    assert row["random_still"] == "3/4" and row["random_numerics"] == "4/4"
+    assert row["elite_numerics"] == "2/5" and row["elite_interpenetration"] == "4/5"
     assert row["elite_trusted"] == "2/5"
     assert row["elite_worst_still_mm"] == 4.0
     assert row["elite_lucky_starts"] == 1
