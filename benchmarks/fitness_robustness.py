@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import tempfile
 import time
@@ -128,6 +129,7 @@ def cost_of_samples(samples: int, robots: int = 12, rounds: int = 2, workers: in
             times["alone"].append(time.perf_counter() - start)
     single = min(times["one"])
     return {"samples": samples, "workers": workers, "robots": robots,
+            "load_average": os.getloadavg()[0],
             "one_sample_s": single, "k_samples_on_workers_s": min(times["many"]),
             "ratio": min(times["many"]) / single,
             "largest_robot_alone_s": min(times["alone"])}
@@ -176,7 +178,8 @@ def write_readme(out: Path) -> Path:
                   f"{c['one_sample_s']:.3f} s for one sample in one process "
                   f"({c['ratio']:.2f}x; {c['robots']} random robots, 20 + 2 s, best of "
                   "alternating rounds); the largest robot alone, its samples split over "
-                  f"the workers: {c['largest_robot_alone_s']:.3f} s.", ""]
+                  f"the workers: {c['largest_robot_alone_s']:.3f} s (load average "
+                  f"{c.get('load_average', float('nan')):.1f} at the end).", ""]
     body = "\n".join(lines[2:])
     (out / "study.md").write_text(body)            # included by docs/robot-benchmark.md
     path = out / "README.md"
@@ -203,8 +206,8 @@ def main(argv: list[str] | None = None) -> int:
         (args.out / "cost.json").write_text(json.dumps(cost, indent=2) + "\n")
         write_readme(args.out)
         print(f"cost: {cost}", flush=True)
-    for samples in args.samples:
-        for name in args.runs:
+    for name in args.runs:          # both k of a run before the next run
+        for samples in args.samples:
             if (args.out / f"{name}-k{samples}" / "summary.json").is_file():
                 print(f"{name} k={samples}: already there", flush=True)
                 continue
