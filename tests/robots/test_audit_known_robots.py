@@ -2,8 +2,9 @@
 
 qdmod 0.1's gliders (they slide with their joints held still) and the swinger (a module
 swung through the root) under qdmod 0.1's physics are exploits; evolved elites of
-today's physics whose fitness is chaotic, and a steady walker, are recorded in
-``tests/robots/data/audit_robots.json`` with the evaluation they were found at.
+today's physics whose fitness is chaotic are recorded in
+``tests/robots/data/audit_robots.json`` with the evaluation they were found at; the
+two-servo walker of :mod:`qdmod.robots.examples` walks.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import pytest
 from qdmod.robots.audit import audit_robot
 from qdmod.robots.controller import WaveController
 from qdmod.robots.encoding import from_json
+from qdmod.robots.examples import two_servo_walker
 from qdmod.robots.morphology import Module, Morphology
 from qdmod.robots.physics import DEFAULT_PHYSICS, LEGACY_PHYSICS
 
@@ -53,3 +55,9 @@ def test_known_robots_get_their_verdict(name: str) -> None:
                         warmup_seconds=KNOWN["warmup_seconds"],
                         recorded=float.fromhex(robot["recorded"]))
     assert audit.verdict == robot["verdict"], audit.row()
+
+
+def test_a_steady_walker_walks() -> None:
+    audit = audit_robot(two_servo_walker(), DEFAULT_PHYSICS)
+    assert audit.verdict == "walks" and audit.trusted, audit.row()
+    assert audit.spread < 0.05 and audit.median_fitness > 0.5      # metres
