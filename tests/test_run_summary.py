@@ -4,6 +4,7 @@ run files sorted best first."""
 from __future__ import annotations
 
 import io
+import json
 import os
 import re
 import signal
@@ -128,3 +129,18 @@ def test_after_ctrl_c_only_qdmods_own_teardown_errors_are_shown() -> None:
     assert done.returncode == 0, done.stderr
     assert "OutputString has no attribute" not in done.stderr, done.stderr
     assert "Store has no attribute _db" in done.stderr, done.stderr
+
+
+def test_a_robot_run_ends_with_its_best_robots_median_over_fresh_starts(tmp_path) -> None:
+    out = tmp_path / "robots"
+    done = subprocess.run(
+        [sys.executable, "-m", "qdmod.cli", "run", "--task", "locomotion", "--sim-seconds", "1",
+         "--warmup-seconds", "0.5", "--evaluations", "10", "--batch-size", "5",
+         "--init-size", "5", "--seed", "2", "--no-progress", "--samples", "2",
+         "--out", str(out)], capture_output=True, text=True, timeout=600,
+        env={**os.environ, "PYTHONPATH": os.getcwd()})
+    assert done.returncode == 0, done.stderr
+    head = done.stdout.strip().splitlines()[0]
+    assert "best fitness" in head and "from 5 fresh starts 1 mm apart it walks" in head, head
+    config = json.loads((out / "config.json").read_text())
+    assert config["task"]["samples"] == 2        # --samples reached the task
