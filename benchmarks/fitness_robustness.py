@@ -72,10 +72,9 @@ def study_run(name: str, samples: int, out: Path, scratch: Path, workers: int = 
     fresh = reevaluate_run(run_dir, samples=FRESH, top=TOP, workers=workers).table
     audit = audit_run(run_dir, top=TOP, workers=workers)
     population = result.population.set_index("id")
-    elites = fresh.merge(audit[["id", "verdict", "why", "median_fitness", "spread",
-                                "strict_fitness", "still_fitness", "penetration_mm"]]
-                         .rename(columns={"median_fitness": "audit_median",
-                                          "spread": "audit_spread"}), on="id")
+    audited = audit.drop(columns=["recorded"]).rename(
+        columns=lambda c: c if c in ("id", "verdict", "why") else f"audit_{c}")
+    elites = fresh.merge(audited, on="id")
     elites["genome"] = [to_json(population.loc[i, "genome"]) for i in elites["id"]]
     summary = {
         "run": name, "strategy": strategy, "samples": samples, "seed": seed,
