@@ -98,10 +98,18 @@ def test_the_physics_part_audits_random_robots_and_evolved_elites(tmp_path) -> N
     assert sources == {"random robots, 20+2 s", "MAP-Elites elites, 0.5+2 s",
                        "still random robots, 10 s settle + 40 s"}
     passed = table[table["measurement"].str.contains("check passed")]
-    assert len(passed) == 8 and passed["value"].between(0, 100).all()
+    assert len(passed) == 6 and passed["value"].between(0, 100).all()   # 3 checks x 2
     assert (passed["target"] == ">= 100").all()
     worst = table[table["measurement"].str.startswith("worst")]
     assert len(worst) == 7 and (worst["value"] >= 0).all() and worst["target"].notna().all()
+    verdicts = table[table["measurement"].str.startswith("audit verdict")]
+    assert len(verdicts) == 10          # five verdicts, random robots and elites
+    for source in ("random robots", "MAP-Elites elites"):
+        shares = verdicts[verdicts["measurement"].str.contains(source)]["value"]
+        assert shares.sum() == pytest.approx(100)
+    reproduced = table[table["measurement"].str.contains("fresh starts")]
+    assert len(reproduced) == 1 and reproduced["value"].between(0, 100).all()
+    assert (reproduced["target"] == ">= 90").all()
 
 
 def test_markdown_out_file(tmp_path) -> None:
