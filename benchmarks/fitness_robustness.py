@@ -179,10 +179,16 @@ def write_readme(out: Path) -> Path:
                   "alternating rounds); the largest robot alone, its samples split over "
                   f"the workers: {c['largest_robot_alone_s']:.3f} s (load average "
                   f"{c.get('load_average', float('nan')):.1f} at the end).", ""]
+    present = {(s["run"], s["samples"]) for s in summaries}
+    missing = [f"{name} (k = {k})" for name in RUNS for k in (1, 3) if (name, k) not in present]
+    if missing:
+        lines += [f"Not yet run: {', '.join(missing)}. `python -m "
+                  "benchmarks.fitness_robustness` runs them (each finished run is written "
+                  "at once; those present are skipped).", ""]
     body = "\n".join(lines[2:])
     (out / "study.md").write_text(body)            # included by docs/robot-benchmark.md
     path = out / "README.md"
-    path.write_text("\n".join(lines[:2]) + body)
+    path.write_text(lines[0] + "\n\n" + body)
     return path
 
 
