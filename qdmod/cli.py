@@ -50,6 +50,9 @@ def task_from_args(args: argparse.Namespace) -> Task:
     """
     spec = task_spec(args.task)
     accepted = spec.parameters()
+    if getattr(args, "samples", None) is not None and "samples" not in accepted:
+        raise ValueError(f"--samples: task {spec.name!r} takes no samples (only a task "
+                         "whose evaluation is several simulations does, e.g. locomotion)")
     params = paper_task_params(args.strategy, spec.name)
     for option, names in TASK_OPTIONS.items():
         value = getattr(args, option, None)

@@ -133,3 +133,12 @@ def test_a_robust_run_records_every_sample_in_its_lineage(tmp_path) -> None:
     np.testing.assert_array_equal(individuals.loc[ok, "fitness"],
                                   np.median(samples[ok.to_numpy()], axis=1))
     np.testing.assert_array_equal(info["fitness_min"], np.nanmin(samples, axis=1))
+
+
+def test_samples_for_a_task_without_them_is_a_clear_error(tmp_path, capsys) -> None:
+    from qdmod.cli import main
+
+    assert main(["run", "--task", "sphere", "--dim", "2", "--evaluations", "10",
+                 "--samples", "3", "--no-progress", "--out", str(tmp_path / "s")]) == 2
+    assert "--samples: task 'sphere' takes no samples" in capsys.readouterr().err
+    assert not (tmp_path / "s").exists()         # refused before anything was written
