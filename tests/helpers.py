@@ -123,3 +123,29 @@ def registered_task(name: str, entry_point, **options) -> Iterator[qdmod.tasks.T
         registry._SPECS.update(saved[0])
         registry._ALIASES.clear()
         registry._ALIASES.update(saved[1])
+
+
+def info_of(genomes: np.ndarray) -> dict[str, np.ndarray]:
+    """The info :class:`InfoSphere` returns: element-wise, so a row's values do not
+    depend on the rows evaluated with it (``spread (n,)``, ``samples (n, 3)``)."""
+    g = np.asarray(genomes, dtype=float)
+    samples = np.stack([g[:, 0] * 2.0, g[:, 1] + g[:, 2], g[:, 3] / 3.0], axis=1)
+    samples[g[:, 2] > 0.5, 1] = np.nan
+    return {"spread": g[:, 0] - g[:, 1], "samples": samples}
+
+
+class InfoSphere(qdmod.tasks.Sphere):
+    """A sphere returning :func:`info_of`; genomes with x[0] > 1 raise (their batch is
+    evaluated genome by genome), those with x[1] > 1 are unstable (and keep their info)."""
+
+    name = "info-sphere"
+    pickled_state = True  # not registered: its checkpoints hold it as a pickle
+
+    def evaluate(self, genomes: np.ndarray) -> qdmod.Evaluations:
+        genomes = np.asarray(genomes, dtype=float)
+        if (genomes[:, 0] > 1.0).any():
+            raise RuntimeError("simulated crash on a broken genome")
+        result = super().evaluate(genomes)
+        status = np.where(genomes[:, 1] > 1.0, "unstable", "ok").astype(object)
+        return qdmod.Evaluations(result.fitness, result.descriptors, status=status,
+                                 info=info_of(genomes))

@@ -13,31 +13,7 @@ from qdmod.evaluation import Evaluator, evaluate_safely, validate_evaluations
 from qdmod.evaluation.validate import failed_evaluations
 from qdmod.task import concat_evaluations
 
-from helpers import WorkerKillingSphere
-
-
-def info_of(genomes: np.ndarray) -> dict[str, np.ndarray]:
-    """Element-wise, so a row's values do not depend on the rows evaluated with it."""
-    g = np.asarray(genomes, dtype=float)
-    samples = np.stack([g[:, 0] * 2.0, g[:, 1] + g[:, 2], g[:, 3] / 3.0], axis=1)
-    samples[g[:, 2] > 0.5, 1] = np.nan
-    return {"spread": g[:, 0] - g[:, 1], "samples": samples}
-
-
-class InfoSphere(qdmod.tasks.Sphere):
-    """A sphere returning ``spread (n,)`` and ``samples (n, 3)``; genomes with x[0] > 1
-    raise, those with x[1] > 1 are unstable (and keep their info)."""
-
-    name = "info-sphere"
-
-    def evaluate(self, genomes: np.ndarray) -> qdmod.Evaluations:
-        genomes = np.asarray(genomes, dtype=float)
-        if (genomes[:, 0] > 1.0).any():
-            raise RuntimeError("simulated crash on a broken genome")
-        result = super().evaluate(genomes)
-        status = np.where(genomes[:, 1] > 1.0, "unstable", "ok").astype(object)
-        return qdmod.Evaluations(result.fitness, result.descriptors, status=status,
-                                 info=info_of(genomes))
+from helpers import InfoSphere, WorkerKillingSphere, info_of
 
 
 class InfoKillingSphere(WorkerKillingSphere):
