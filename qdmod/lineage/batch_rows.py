@@ -19,7 +19,7 @@ import hashlib
 import json
 import math
 import sqlite3
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -285,26 +285,15 @@ class BatchRows:
         """The SHA-256 of the compressed genomes, each length-prefixed (None: none)."""
         if self.genomes is None:
             return None
-        digest = hashlib.sha256(b"qdmod.lineage.genomes\0")
-        for blob in self.genomes:
-            if blob is None:
-                digest.update(b"\xff" * 8)
-            else:
-                digest.update(len(blob).to_bytes(8, "little") + blob)
-        return digest.hexdigest()
+        return _length_prefixed_sha256(b"qdmod.lineage.genomes\0", self.genomes)
 
     def info_sha256(self) -> str | None:
         """The SHA-256 of the rows' info texts, each length-prefixed (None: no info)."""
         if self.info is None:
             return None
-        digest = hashlib.sha256(b"qdmod.lineage.evaluation_info\0")
-        for text in self.info:
-            if text is None:
-                digest.update(b"\xff" * 8)
-            else:
-                data = text.encode()
-                digest.update(len(data).to_bytes(8, "little") + data)
-        return digest.hexdigest()
+        return _length_prefixed_sha256(
+            b"qdmod.lineage.evaluation_info\0",
+            (None if text is None else text.encode() for text in self.info))
 
     def checksum(self, previous: str | None, genomes_sha256: str | None) -> str:
         """The batch's checksum: SHA-256 of its rows, chained to the batch before.
@@ -425,3 +414,14 @@ class BatchRows:
         columns += [(f"descriptor_{j}", *floats(column))
                     for j, column in enumerate(self.descriptors.T)]
         return [*columns, ("status", *texts(self.status)), ("error", *texts(self.errors))]
+
+
+def _length_prefixed_sha256(tag: bytes, items: Iterable[bytes | None]) -> str:
+    """SHA-256 of ``tag`` then each item, length-prefixed (8 bytes of 0xff for None)."""
+    digest = hashlib.sha256(tag)
+    for item in items:
+        if item is None:
+            digest.update(b"\xff" * 8)
+        else:
+            digest.update(len(item).to_bytes(8, "little") + item)
+    return digest.hexdigest()
