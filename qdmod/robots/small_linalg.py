@@ -81,9 +81,7 @@ def rmatvec3(a: ArrayLike, v: ArrayLike) -> np.ndarray:
         ``(..., 3)``: ``out[..., j] = a[..., 0, j] v[..., 0] + a[..., 1, j] v[..., 1]
         + a[..., 2, j] v[..., 2]``, summed left to right.
     """
-    a, v = np.asarray(a, dtype=np.float64), np.asarray(v, dtype=np.float64)
-    return (a[..., 0, :] * v[..., 0:1] + a[..., 1, :] * v[..., 1:2]
-            + a[..., 2, :] * v[..., 2:3])
+    return matvec3(np.swapaxes(np.asarray(a, dtype=np.float64), -1, -2), v)
 
 
 def dot3(u: ArrayLike, v: ArrayLike) -> np.ndarray:
