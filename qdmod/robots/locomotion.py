@@ -254,12 +254,10 @@ class Locomotion(Task):
                                  f"from start {j} of {k}: {errors[i, j]}")
             else:
                 fitness[i] = float(np.median(values[i]))
-        with np.errstate(all="ignore"):
-            finite = np.isfinite(values)
-            low = np.where(finite.any(axis=1), np.nanmin(np.where(finite, values, np.inf),
-                                                          axis=1), np.nan)
-            high = np.where(finite.any(axis=1), np.nanmax(np.where(finite, values, -np.inf),
-                                                           axis=1), np.nan)
+        finite = np.isfinite(values)
+        some = finite.any(axis=1)
+        low = np.where(some, np.where(finite, values, np.inf).min(axis=1), np.nan)
+        high = np.where(some, np.where(finite, values, -np.inf).max(axis=1), np.nan)
         info = {"fitness_samples": values, "fitness_min": low, "fitness_max": high}
         return Evaluations(fitness, descriptors[:, 0].copy(), out_status, out_errors, info)
 
