@@ -64,9 +64,9 @@ def add_paper_arguments(parser: argparse.ArgumentParser) -> None:
                         help="performance runs per strategy (default: the scale's); the "
                              "runs are the scale's first N, keys and seeds unchanged")
     parser.add_argument("--ablation", type=_ablations, default=(), metavar="NAME[,NAME]",
-                        help="switch on defects of the original framework that change the "
-                             f"search ({', '.join(ABLATIONS)}; default: none), in the runs "
-                             "of the strategy each changes")
+                        help="switch on defects of the original framework "
+                             f"({', '.join(ABLATIONS)}; default: none), in the runs of the "
+                             "strategy each changes (a physics defect: every run)")
     parser.add_argument("--runs-from", type=Path, default=None, metavar="BASE",
                         help="with --ablation: link the finished runs of the unablated "
                              "suite at BASE that the ablations leave unchanged instead of "
@@ -141,8 +141,9 @@ def _share_runs(out: Path, base: Path, scale: Any, experiments: tuple[str, ...],
 
 def run_paper(args: argparse.Namespace) -> int:
     """Runs (or resumes) every planned run, then writes the report; the exit status."""
+    from qdmod.paper.finished import FINISHED_DIR
     from qdmod.paper.report import write_report
-    from qdmod.paper.runner import execute
+    from qdmod.paper.runner import execute, restore_finished
 
     if args.workers < 1:
         raise ValueError(f"--workers must be a positive integer, got {args.workers}")
@@ -162,12 +163,16 @@ def run_paper(args: argparse.Namespace) -> int:
     formats = tuple(f.strip() for f in args.formats.split(",") if f.strip())
     start = time.perf_counter()
     failed = []
+    restored = restore_finished(args.out, specs)
+    if restored:
+        print(f"unpacked {len(restored)} finished run(s) from {args.out / FINISHED_DIR}")
     if not args.report_only:
         client = connect_scheduler(args.scheduler)
         try:
             for i, spec in enumerate(specs, 1):
                 try:
-                    done = execute(spec, args.out, workers=args.workers, executor=client)
+                    done = execute(spec, args.out, workers=args.workers, executor=client,
+                                   check_top=scale.check_top)
                 except (ValueError, TypeError, OSError, RuntimeError) as exc:
                     failed.append(spec.key)
                     print(f"[{i}/{len(specs)}] {spec.key}: FAILED: {exc}", file=sys.stderr)

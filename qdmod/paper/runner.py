@@ -1,11 +1,15 @@
-"""Runs one :class:`~qdmod.paper.plan.RunSpec`, resumably.
+"""Runs one :class:`~qdmod.paper.plan.RunSpec`, resumably, and keeps it once finished.
 
 A run's directory holds its checkpoint while it runs and ``complete.json`` once its
-result is saved. Running a spec again skips a complete run, resumes one with a
-checkpoint (bit for bit as if it had never stopped) and restarts one that died before
-its first checkpoint. The Optimizer holds the run directory's lock
-(:mod:`qdmod.run_lock`) while it runs and saves, so two suites sharing a directory never
-write to one run at once: the second gets a :class:`~qdmod.run_lock.RunLockedError`.
+result is saved. A robot performance run's best robots are then re-evaluated and audited
+(:func:`check_best_robots`), and the finished run is packed into
+``OUT/finished/KEY.tar.xz`` (:mod:`qdmod.paper.finished`), the file to commit; a packed
+run is unpacked again (:func:`restore_finished`) instead of being run. Running a spec
+again skips a complete run, resumes one with a checkpoint (bit for bit as if it had
+never stopped) and restarts one that died before its first checkpoint. The Optimizer
+holds the run directory's lock (:mod:`qdmod.run_lock`) while it runs and saves, so two
+suites sharing a directory never write to one run at once: the second gets a
+:class:`~qdmod.run_lock.RunLockedError`.
 """
 
 from __future__ import annotations
@@ -24,7 +28,9 @@ import pandas as pd
 from qdmod.checkpoint import CHECKPOINT_NAME
 from qdmod.individuals import object_array
 from qdmod.optimizer import Optimizer
+from qdmod.paper.finished import finished_path, pack, unpack
 from qdmod.paper.plan import RunSpec
+from qdmod.paper.task_params import ROBOT_TASK
 from qdmod.run_lock import empty_run_dir
 from qdmod.task import Task
 from qdmod.tasks import make
@@ -33,6 +39,10 @@ from qdmod.tasks import make
 COMPLETE = "complete.json"
 #: Batches between checkpoints of a benchmark run.
 CHECKPOINT_EVERY = 5
+#: Fresh starts of that re-evaluation.
+CHECK_STARTS = 5
+#: The audit's table in a run's directory (as ``qdmod audit`` writes it).
+AUDIT_FILE = "audit.csv"
 
 
 def run_directory(root: str | Path, spec: RunSpec | str) -> Path:
@@ -43,6 +53,62 @@ def run_directory(root: str | Path, spec: RunSpec | str) -> Path:
 def is_complete(root: str | Path, spec: RunSpec) -> bool:
     """Whether ``spec``'s run finished and saved its result."""
     return (run_directory(root, spec) / COMPLETE).is_file()
+
+
+def restore_finished(root: str | Path, specs: list[RunSpec]) -> list[str]:
+    """Unpacks every packed finished run of ``specs`` whose run folder is not complete.
+
+    After a fresh clone this puts the committed runs back under ``root/runs/``, where the
+    suite skips them and the report reads them.
+
+    Returns
+    -------
+    list of str
+        The keys unpacked.
+    """
+    restored = []
+    for spec in specs:
+        packed = finished_path(root, spec)
+        if packed.is_file() and not is_complete(root, spec):
+            unpack(packed, run_directory(root, spec))
+            restored.append(spec.key)
+    return restored
+
+
+def check_best_robots(spec: RunSpec, directory: str | Path, top: int = 10,
+                      workers: int = 1) -> bool:
+    """Re-evaluates and audits a finished robot performance run's best robots.
+
+    The ``top`` best of the final population are re-evaluated from
+    :data:`CHECK_STARTS` fresh starts (``reevaluation.csv`` and ``.json``,
+    :func:`qdmod.robots.reevaluate.reevaluate_run`) and audited (``audit.csv``,
+    :func:`qdmod.robots.audit.audit_run`). Each step is skipped when its file is
+    there, so an interrupted check resumes; other runs are left alone.
+
+    Returns
+    -------
+    bool
+        Whether anything was computed.
+    """
+    from qdmod.analysis.corrected import SUMMARY_FILE
+    from qdmod.robots.audit import audit_run
+    from qdmod.robots.reevaluate import reevaluate_run
+
+    if spec.task != ROBOT_TASK or spec.experiment != "performance" or top < 1:
+        return False
+    directory = Path(directory)
+    computed = False
+    if not (directory / SUMMARY_FILE).is_file():
+        reevaluate_run(directory, samples=CHECK_STARTS, top=top,
+                       workers=workers).save(directory)
+        computed = True
+    if not (directory / AUDIT_FILE).is_file():
+        table = audit_run(directory, top=top, workers=workers)
+        scratch = directory / f".{AUDIT_FILE}.tmp"
+        table.to_csv(scratch, index=False)
+        os.replace(scratch, directory / AUDIT_FILE)
+        computed = True
+    return computed
 
 
 def share_unchanged_runs(root: str | Path, base: str | Path, specs: list[RunSpec],
@@ -120,8 +186,13 @@ def execute(
     *,
     workers: int = 1,
     executor: Executor | Any | None = None,
+    check_top: int = 0,
 ) -> dict[str, Any]:
-    """Runs ``spec`` to completion (or skips it if complete); returns its summary.
+    """Runs ``spec`` to completion (or skips it if complete), checks and packs it.
+
+    A packed run (:func:`~qdmod.paper.finished.finished_path`) is unpacked instead of
+    run. A finished robot performance run is then checked (:func:`check_best_robots`);
+    the finished run is packed whenever anything changed or its packed file is missing.
 
     Parameters
     ----------
@@ -131,18 +202,40 @@ def execute(
     workers : int
         Local worker processes (ignored with ``executor``).
     executor : concurrent.futures.Executor or dask.distributed.Client, optional
+    check_top : int
+        Best robots of a robot performance run to check (0: none; the suite passes its
+        scale's :attr:`~qdmod.paper.scales.Scale.check_top`).
 
     Returns
     -------
     dict
-        ``key``, ``status`` ("skipped", "resumed" or "ran"), ``evaluations``,
+        ``key``, ``status`` ("ran", "resumed"; "checked" or "packed" for a finished run
+        whose check or packed file was missing; "skipped" otherwise), ``evaluations``,
         ``best_fitness`` and ``seconds`` (wall time of this call).
     """
     directory = run_directory(root, spec)
-    if is_complete(root, spec):
-        summary = json.loads((directory / COMPLETE).read_text())
-        return {**summary, "status": "skipped", "seconds": 0.0}
+    packed = finished_path(root, spec)
+    if not is_complete(root, spec) and packed.is_file():
+        unpack(packed, directory)
     start = time.perf_counter()
+    status = "skipped"
+    if not is_complete(root, spec):
+        status = _run(spec, root, directory, workers, executor)
+    if directory.is_symlink():  # shared from the suite without ablations, kept there
+        summary = json.loads((directory / COMPLETE).read_text())
+        return {**summary, "status": status, "seconds": time.perf_counter() - start}
+    checked = check_best_robots(spec, directory, check_top, workers)
+    if status != "skipped" or checked or not packed.is_file():
+        pack(directory, packed)
+        if status == "skipped":
+            status = "checked" if checked else "packed"
+    summary = json.loads((directory / COMPLETE).read_text())
+    return {**summary, "status": status, "seconds": time.perf_counter() - start}
+
+
+def _run(spec: RunSpec, root: str | Path, directory: Path, workers: int,
+         executor: Executor | Any | None) -> str:
+    """Runs (or resumes) ``spec`` until ``complete.json`` is written; "ran" or "resumed"."""
     if (directory / CHECKPOINT_NAME).is_file():
         status = "resumed"
         optimizer = Optimizer.resume(directory, workers=workers, executor=executor)
@@ -174,4 +267,4 @@ def execute(
             "source": spec.source,
         }
         (directory / COMPLETE).write_text(json.dumps(summary, indent=2) + "\n")
-    return {**summary, "status": status, "seconds": time.perf_counter() - start}
+    return status

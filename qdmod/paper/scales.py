@@ -70,6 +70,14 @@ class Scale:
         Runs per strategy and grid point.
     sweep_evaluations : int
         Evaluations per sweep run.
+    feature_distance : float or None
+        Where the transfer terrains' first feature begins (m from the start: the wall
+        terrain's platform edge, the ripple's first ring), within what the scale's robots
+        walk in ``sim_seconds`` (:mod:`qdmod.paper.transfer_terrains`); None: the
+        terrains' default dimensions.
+    check_top : int
+        Best robots of each robot performance run re-evaluated from fresh starts and
+        audited once the run is finished (:func:`qdmod.paper.runner.check_best_robots`).
     """
 
     name: str
@@ -84,6 +92,8 @@ class Scale:
     sweep_sigma: tuple[float, ...] = PAPER_SIGMA
     sweep_repetitions: int = 2
     sweep_evaluations: int = 100_000
+    feature_distance: float | None = None
+    check_top: int = 10
 
     def __post_init__(self) -> None:
         """Checks that QDSA's initial population is smaller than every run's budget."""
@@ -150,13 +160,13 @@ SCALES: dict[str, Scale] = {
         name="smoke", repetitions=2, evaluations=150, batch_size=10,
         sim_seconds=1.0, warmup_seconds=0.5, transfer_repetitions=1,
         sweep_p_morph=(0.05, 0.4), sweep_sigma=(0.01,), sweep_repetitions=1,
-        sweep_evaluations=75,
+        sweep_evaluations=75, feature_distance=0.05, check_top=2,
     ),
     "small": Scale(
         name="small", repetitions=5, evaluations=800, batch_size=20,
         transfer_repetitions=5,
         sweep_p_morph=(0.05, 0.4), sweep_sigma=(0.005, 0.05), sweep_repetitions=1,
-        sweep_evaluations=400,
+        sweep_evaluations=400, feature_distance=0.25,
     ),
     "medium": Scale(
         name="medium", repetitions=10, evaluations=30_000, batch_size=200,
