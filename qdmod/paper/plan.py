@@ -20,9 +20,10 @@ import hashlib
 from dataclasses import dataclass, field
 from typing import Any
 
-from qdmod.paper.ablations import ablated_params, get_ablations
+from qdmod.paper.ablations import ablated_params, ablated_physics, get_ablations
 from qdmod.paper.scales import PAPER_STRATEGIES, Scale
 from qdmod.paper.task_params import ROBOT_TASK, SURROGATE_TASK, paper_task_params
+from qdmod.paper.transfer_terrains import transfer_terrain_params
 
 TERRAINS_TRANSFER = ("wall", "ripple")
 
@@ -83,7 +84,7 @@ class RunSpec:
         return PAPER_STRATEGIES.get(self.strategy, self.strategy)
 
 
-def _task_params(scale: Scale, strategy: str, **overrides: float) -> dict[str, Any]:
+def _task_params(scale: Scale, strategy: str, **overrides: Any) -> dict[str, Any]:
     return {"sim_seconds": scale.sim_seconds, "warmup_seconds": scale.warmup_seconds,
             **paper_task_params(strategy), **overrides}
 
@@ -105,11 +106,15 @@ def transfer_runs(scale: Scale) -> list[RunSpec]:
 
     SOFO and MOFD also continue QDSA's. A MAP-Elites transfer starts from every elite of
     its source (its first batch is the whole archive); SOFO and MOFD start from their
-    usual population size, filled with the source's best individuals first.
+    usual population size, filled with the source's best individuals first. The
+    terrains' first feature is the scale's ``feature_distance`` from the start
+    (:func:`~qdmod.paper.transfer_terrains.transfer_terrain_params`).
     """
     runs = []
     n = min(scale.transfer_repetitions, scale.repetitions)
     for terrain in TERRAINS_TRANSFER:
+        sized = ({} if scale.feature_distance is None else
+                 {"terrain_params": transfer_terrain_params(terrain, scale.feature_distance)})
         for rep in range(n):
             pairs = [(s, s) for s in PAPER_STRATEGIES]
             pairs += [(s, "map-elites") for s in PAPER_STRATEGIES if s != "map-elites"]
@@ -120,7 +125,7 @@ def transfer_runs(scale: Scale) -> list[RunSpec]:
                     experiment="transfer", strategy=strategy, terrain=terrain,
                     repetition=rep, evaluations=scale.transfer_evaluations,
                     strategy_params=scale.strategy_params(strategy),
-                    task_params=_task_params(scale, strategy),
+                    task_params=_task_params(scale, strategy, **sized),
                     source=f"performance/{source}-flat-r{rep}", source_strategy=source,
                 ))
     return runs
@@ -160,8 +165,9 @@ def plan(scale: Scale, experiments: tuple[str, ...] = tuple(EXPERIMENTS),
 
     The surrogate task ignores the terrain, so it has no transfer experiment. Each
     named ablation (:data:`~qdmod.paper.ablations.ABLATIONS`) switches its defect on in
-    the runs of the strategy it changes; keys and seeds stay those of the unablated
-    suite, so the two compare run for run.
+    the runs of the strategy it changes (a physics defect: in every run, through the
+    task's ``physics``); keys and seeds stay those of the unablated suite, so the two
+    compare run for run.
     """
     switched = get_ablations(ablations)
     unknown = [e for e in experiments if e not in EXPERIMENTS]
@@ -173,12 +179,19 @@ def plan(scale: Scale, experiments: tuple[str, ...] = tuple(EXPERIMENTS),
     if task == SURROGATE_TASK and "transfer" in experiments:
         raise ValueError("the surrogate task ignores the terrain: it has no transfer "
                          "experiment (choose from performance, genealogy, sweep)")
+    physics = ablated_physics(switched)
+    if physics is not None and task == SURROGATE_TASK:
+        names = ", ".join(a.name for a in switched if a.physics)
+        raise ValueError(f"the ablation(s) {names} change the robot physics, and the "
+                         "surrogate task has none: run them on the robot task")
     wanted = set(experiments)
     if "transfer" in wanted or "genealogy" in wanted:
         wanted.add("performance")
     return [dataclasses.replace(
                 spec, task=task, ablations=tuple(a.name for a in switched),
-                strategy_params=ablated_params(spec.strategy, spec.strategy_params, switched))
+                strategy_params=ablated_params(spec.strategy, spec.strategy_params, switched),
+                task_params=spec.task_params if physics is None
+                else {**spec.task_params, "physics": physics})
             for name in EXECUTION_ORDER if name in wanted for spec in EXPERIMENTS[name](scale)]
 
 

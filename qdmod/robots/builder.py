@@ -183,6 +183,7 @@ def build(client: int, realisation: Realisation, offset: np.ndarray, cache: Shap
           visuals: bool = False, self_collision: str = MODULE_PAIRS,
           layout: CollisionPlan | None = None, friction_anchors: bool = False,
           position_gain: float = 0.1, rolling_friction: float = 0.0,
+          base_friction: float | None = None,
           heading: float = 0.0) -> BuiltRobot:
     """Creates the robot's multibody.
 
@@ -211,6 +212,9 @@ def build(client: int, realisation: Realisation, offset: np.ndarray, cache: Shap
     rolling_friction : float
         Every link's ``rollingFriction`` (m; see
         :attr:`qdmod.robots.physics.Physics.rolling_friction`).
+    base_friction : float, optional
+        The root link's lateral friction (default: ``FRICTION``, as every link; see
+        :attr:`qdmod.robots.physics.Physics.base_friction`).
     heading : float
         Turn (rad) of the whole robot about the vertical axis through ``offset``
         (:mod:`qdmod.robots.starts`).
@@ -255,7 +259,8 @@ def build(client: int, realisation: Realisation, offset: np.ndarray, cache: Shap
     if body < 0:
         raise RuntimeError("PyBullet could not create the robot's multibody")
     for i, (_, _, _, moments) in enumerate(inertials):
-        p.changeDynamics(body, i - 1, lateralFriction=FRICTION,
+        friction = FRICTION if i > 0 or base_friction is None else base_friction
+        p.changeDynamics(body, i - 1, lateralFriction=friction,
                          localInertiaDiagonal=moments.tolist(),
                          frictionAnchor=int(friction_anchors),
                          rollingFriction=rolling_friction, physicsClientId=client)
@@ -282,6 +287,24 @@ def spawn_frame(offset: np.ndarray, heading: float = 0.0) -> Frame:
     c, s = math.cos(heading), math.sin(heading)
     turn = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
     return Frame(turn, np.asarray(offset, dtype=float))
+
+
+def world_boxes(realisation: Realisation, offset: np.ndarray, heading: float = 0.0
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The realised boxes in the world at the spawn pose (:func:`spawn_frame`).
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        ``(n, 3)`` centres, ``(n, 3, 3)`` rotations and ``(n, 3)`` half extents, as
+        :meth:`qdmod.robots.terrains.Terrain.spawn_lift` takes them.
+    """
+    frame = spawn_frame(offset, heading)
+    placed = [frame.compose(box.frame) for box in realisation.boxes]
+    return (np.array([f.position for f in placed], dtype=float).reshape(-1, 3),
+            np.array([f.rotation for f in placed], dtype=float).reshape(-1, 3, 3),
+            np.array([box.half_extents for box in realisation.boxes],
+                     dtype=float).reshape(-1, 3))
 
 
 def forget_filters(client: int, built: BuiltRobot) -> None:

@@ -53,7 +53,7 @@ from qdmod.optional import optional_import
 with optional_import("pybullet", extra="robots", purpose="the modular-robot benchmark"):
     import pybullet as p
 
-from qdmod.robots.builder import BuiltRobot, ShapeCache, build, forget_filters
+from qdmod.robots.builder import BuiltRobot, ShapeCache, build, forget_filters, world_boxes
 from qdmod.robots.controller import targets as wave_targets
 from qdmod.robots.geometry import Realisation, realise
 from qdmod.robots.modules import MAX_TORQUE, RECT_BOX
@@ -179,11 +179,15 @@ class World:
         if not self.robots and self._added >= self.rebuild_every:
             self.rebuild()
         spawn = self.terrain.spawn_offset() + np.array([start.dx, start.dy, 0.0])
+        if self.terrain.rises_above_spawn:  # rest on a ring or wall, not inside it
+            spawn[2] += self.terrain.spawn_lift(*world_boxes(realisation, spawn,
+                                                             start.heading))
         built = build(self.client, realisation, spawn, self.shapes, visuals,
                       self.physics.self_collision,
                       friction_anchors=self.physics.friction_anchors,
                       position_gain=self.physics.position_gain,
-                      rolling_friction=self.physics.rolling_friction, heading=start.heading)
+                      rolling_friction=self.physics.rolling_friction,
+                      base_friction=self.physics.base_friction, heading=start.heading)
         self._added += 1
         handle = Robot(self, built, realisation)
         self.robots.append(handle)

@@ -7,9 +7,12 @@ PyBullet client by :meth:`Terrain.build`; nothing is rebuilt between evaluations
 Every terrain body gets lateral friction :data:`~qdmod.robots.modules.FRICTION`.
 
 The robot spawns at the origin with the bottom of its root Rect on the surface
-(:attr:`Terrain.spawn_height`). The *terrain area* is the square ``|x|, |y| <= extent``
-between ``floor - FALL_MARGIN`` and ``top + FLY_MARGIN``; a root outside it has left
-the terrain (see :mod:`qdmod.robots.simulation`).
+(:attr:`Terrain.spawn_height`); a robot that would spawn inside a box rising above that
+surface (a ripple's ring, the wall, when they are placed near the start) is raised to
+rest on it instead (:meth:`Terrain.spawn_lift`) and settles in the warm-up. The *terrain
+area* is the square ``|x|, |y| <= extent`` between ``floor - FALL_MARGIN`` and ``top +
+FLY_MARGIN``; a root outside it has left the terrain (see
+:mod:`qdmod.robots.simulation`).
 
 Kinds
 -----
@@ -50,6 +53,10 @@ from qdmod.robots.modules import FRICTION
 FALL_MARGIN = 0.5
 #: How far above the highest surface a root may go before it has flown off (m).
 FLY_MARGIN = 5.0
+
+
+#: Gap (m) left under a robot raised onto a terrain box at its spawn.
+SPAWN_CLEARANCE = 0.001
 
 
 @dataclass(frozen=True)
@@ -115,6 +122,84 @@ class Terrain:
     def spawn_offset(self) -> np.ndarray:
         """``(3,)`` translation from the robot frame (ground ``z = 0``) to the world."""
         return np.array([0.0, 0.0, self.spawn_height])
+
+    @cached_property
+    def _raised_boxes(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The boxes that rise above the spawn surface, as arrays.
+
+        Their xy centres ``(m, 2)``, xy axes ``(m, 2, 2)`` (rows), xy half extents
+        ``(m, 2)`` and tops ``(m,)``.
+        """
+        raised = [b for b in self.boxes()
+                  if b.center[2] + b.half_extents[2] > self.spawn_height]
+        centres = np.array([b.center[:2] for b in raised], dtype=float).reshape(-1, 2)
+        c = np.array([math.cos(b.yaw) for b in raised])
+        s = np.array([math.sin(b.yaw) for b in raised])
+        axes = np.stack([np.stack([c, s], -1), np.stack([-s, c], -1)], 1).reshape(-1, 2, 2)
+        halves = np.array([b.half_extents[:2] for b in raised], dtype=float).reshape(-1, 2)
+        tops = np.array([b.center[2] + b.half_extents[2] for b in raised], dtype=float)
+        return centres, axes, halves, tops
+
+    @property
+    def rises_above_spawn(self) -> bool:
+        """Whether a box of the terrain rises above the spawn surface.
+
+        A robot may then need :meth:`spawn_lift`; False on flat ground.
+        """
+        return bool(len(self._raised_boxes[3]))
+
+    def spawn_lift(self, centres: np.ndarray, rotations: np.ndarray,
+                   half_extents: np.ndarray) -> float:
+        """How far (m) to raise a robot spawned with these boxes to clear the terrain.
+
+        A robot spawns with its lowest box on the spawn surface. Where a terrain box
+        (a ripple's ring, the wall) rises above that surface under one of the robot's
+        boxes, the robot is raised to rest on top of it, plus :data:`SPAWN_CLEARANCE`,
+        and settles in the warm-up; elsewhere it is not raised (0). The boxes overlap
+        when their footprints on the ground do (a separating-axis test on the exact
+        footprints) and the terrain box's top is above the robot box's bottom.
+
+        Parameters
+        ----------
+        centres, rotations, half_extents : numpy.ndarray
+            The robot's boxes in the world at its spawn pose: ``(n, 3)`` centres,
+            ``(n, 3, 3)`` rotations (columns: the box's axes), ``(n, 3)`` half sizes.
+        """
+        t_centres, t_axes, t_halves, tops = self._raised_boxes
+        if not len(tops) or not len(centres):
+            return 0.0
+        r = np.asarray(rotations, dtype=float)
+        h = np.asarray(half_extents, dtype=float)
+        bottoms = centres[:, 2] - (h[:, 0] * np.abs(r[:, 2, 0]) + h[:, 1] * np.abs(r[:, 2, 1])
+                                   + h[:, 2] * np.abs(r[:, 2, 2]))
+        # Candidate separating axes: the terrain box's two, and the normals of the
+        # robot box's footprint edges (its axes projected on the ground, turned by 90°).
+        robot_axes = np.stack([-r[:, 1, :], r[:, 0, :]], -1)          # (n, 3, 2)
+        norms = np.hypot(robot_axes[..., 0], robot_axes[..., 1])[..., None]
+        # an axis standing vertical has no footprint edge: test along x instead
+        robot_axes = np.where(norms > 1e-12, robot_axes / np.where(norms > 1e-12, norms, 1.0),
+                              np.array([1.0, 0.0]))
+        n, m = len(centres), len(tops)
+        axes = np.concatenate([np.broadcast_to(t_axes[None], (n, m, 2, 2)),
+                               np.broadcast_to(robot_axes[:, None], (n, m, 3, 2))], 2)
+        ax, ay = axes[..., 0], axes[..., 1]                            # (n, m, 5)
+        delta = centres[:, None, :2] - t_centres[None]                 # (n, m, 2)
+        gap = np.abs(delta[..., 0:1] * ax + delta[..., 1:2] * ay)
+        robot_reach = (h[:, None, None, 0] * np.abs(r[:, None, None, 0, 0] * ax
+                                                    + r[:, None, None, 1, 0] * ay)
+                       + h[:, None, None, 1] * np.abs(r[:, None, None, 0, 1] * ax
+                                                      + r[:, None, None, 1, 1] * ay)
+                       + h[:, None, None, 2] * np.abs(r[:, None, None, 0, 2] * ax
+                                                      + r[:, None, None, 1, 2] * ay))
+        ta = t_axes[None, :, None]                                     # (1, m, 1, 2, 2)
+        terrain_reach = (t_halves[None, :, None, 0] * np.abs(ta[..., 0, 0] * ax
+                                                             + ta[..., 0, 1] * ay)
+                         + t_halves[None, :, None, 1] * np.abs(ta[..., 1, 0] * ax
+                                                               + ta[..., 1, 1] * ay))
+        overlap = np.all(gap < robot_reach + terrain_reach, axis=2)   # (n, m)
+        needed = np.where(overlap, tops[None] - bottoms[:, None], 0.0)
+        lift = float(needed.max())
+        return lift + SPAWN_CLEARANCE if lift > 0 else 0.0
 
     def contains(self, position: Sequence[float] | np.ndarray) -> bool:
         """Whether a point ``(3,)`` lies within the terrain area."""
