@@ -42,8 +42,9 @@ from qdmod.paper import findings as check
 from qdmod.paper.ablations import get_ablations
 from qdmod.paper.figures import RobotPanel, best_robots, sweep_grid, transfer_fitness
 from qdmod.paper.plan import SURROGATE_TASK, TERRAINS_TRANSFER, RunSpec
-from qdmod.paper.runner import is_complete, make_task, run_directory
+from qdmod.paper.runner import AUDIT_FILE, is_complete, make_task, run_directory
 from qdmod.paper.scales import PAPER_STRATEGIES, SCALES, Scale
+from qdmod.paper.transfer_check import ABSOLUTE_CHANGE, RELATIVE_CHANGE, terrain_contact
 from qdmod.robots.physics import Physics
 
 ORDER = list(PAPER_STRATEGIES.values())  # SOFO, MOFD, QDSA
@@ -80,7 +81,10 @@ def run_table(root: str | Path, specs: Sequence[RunSpec]) -> pd.DataFrame:
     ``repetition``, ``p_morph``, ``sigma``, ``evaluations``, ``best_fitness``,
     ``coverage_reachable``, ``qd_score``, ``run_seconds`` and, for performance runs,
     ``age``, ``num_ancestors``, ``ancestry_cells``, ``ancestry_coverage``,
-    ``ancestry_coverage_reachable``, ``ancestry_qd_score``.
+    ``ancestry_coverage_reachable``, ``ancestry_qd_score``; for transfer runs
+    ``first_robots`` (the source's robots in the first batch) and ``met_terrain`` (how
+    many of them scored differently than on flat ground,
+    :func:`~qdmod.paper.transfer_check.terrain_contact`).
     """
     rows = []
     for spec in specs:
@@ -100,6 +104,39 @@ def run_table(root: str | Path, specs: Sequence[RunSpec]) -> pd.DataFrame:
         }
         if spec.experiment == "performance":
             row.update(_ancestry_means(directory, spec))
+        if spec.experiment == "transfer" and spec.source is not None:
+            contact = terrain_contact(directory, run_directory(root, spec.source),
+                                      make_task(spec))
+            row.update(met_terrain=contact.changed, first_robots=contact.robots)
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def audit_verdicts(root: Path, specs: Sequence[RunSpec]) -> pd.DataFrame:
+    """Per strategy: how many of the checked best robots got each audit verdict.
+
+    Read from the ``audit.csv`` the suite writes into each finished robot performance run
+    (:func:`qdmod.paper.runner.check_best_robots`); runs without one are left out.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``strategy``, ``runs``, ``robots``, one per verdict
+        (:data:`qdmod.robots.audit.VERDICTS`) and ``trusted`` (the share that *walks*).
+    """
+    from qdmod.robots.audit import VERDICTS
+
+    rows = []
+    for label in ORDER:
+        tables = [pd.read_csv(run_directory(root, s) / AUDIT_FILE) for s in specs
+                  if s.experiment == "performance" and s.label == label
+                  and is_complete(root, s) and (run_directory(root, s) / AUDIT_FILE).is_file()]
+        if not tables:
+            continue
+        verdicts = pd.concat(tables)["verdict"]
+        row: dict[str, Any] = {"strategy": label, "runs": len(tables), "robots": len(verdicts)}
+        row.update({v: int((verdicts == v).sum()) for v in VERDICTS})
+        row["trusted"] = f"{(verdicts == 'walks').mean():.0%}"
         rows.append(row)
     return pd.DataFrame(rows)
 
@@ -193,6 +230,12 @@ def _performance(root: Path, specs: Sequence[RunSpec], table: pd.DataFrame, out:
                   "reevaluate` (each elite's median over fresh starts 1 mm apart; "
                   "*reproduced*: within 10 % or 2 cm of what it recorded):", "",
                   markdown_table(corrected), ""]
+    verdicts = audit_verdicts(root, specs)
+    if len(verdicts):
+        lines += ["`qdmod audit` of the same best robots (*walks*: still when its servos "
+                  "are held, no overlap or joint-limit excess, the same fitness from starts "
+                  "1 mm apart and under finer numerics; only *walks* is trusted):", "",
+                  markdown_table(verdicts), ""]
     panels = best_robot_panels(root, specs, perf)
     lines += [_figure(out, "best_robots", best_robots(panels, present), formats), "",
               f"*The best robot of each of the {BEST_RUNS} best runs per strategy (the "
@@ -291,13 +334,28 @@ def _transfer(table: pd.DataFrame, out: Path, formats: Sequence[str]
         part = transfer[transfer["terrain"] == terrain]
         own = [g for g in ORDER if (part["group"] == g).any()]
         seeded = [g for g in ["SOFO†", "MOFD†", "QDSA"] if (part["group"] == g).any()]
+        met, robots = int(part["met_terrain"].sum()), int(part["first_robots"].sum())
         lines += [f"### {terrain}", "",
-                  markdown_table(summary_table(part.assign(strategy=part["group"]),
-                                               {"best_fitness": "best fitness (m)",
-                                                "coverage_reachable": "coverage of "
-                                                "reachable cells"},
-                                               [g for g in groups if g in set(part["group"])])),
-                  ""]
+                  f"Robots that met the terrain: {met} of the {robots} flat-ground robots "
+                  f"the {len(part)} runs started from ({met / max(robots, 1):.0%}) scored "
+                  f"differently here in their first evaluation (by more than "
+                  f"{RELATIVE_CHANGE:.0%} and {ABSOLUTE_CHANGE * 1000:g} mm).", ""]
+        if met == 0:
+            error = (f"the transfer to {terrain} measured nothing: every robot scored its "
+                     "flat-ground fitness, so none reached the terrain's feature in the "
+                     "simulated time (place the feature nearer, `Scale.feature_distance`, "
+                     "or simulate longer)")
+            lines += [f"**Error: {error}.**", ""]
+            found += [check.Finding(f"QDSA regains the best fitness after the transfer to "
+                                    f"{terrain}", check.NOT_MEASURED, error),
+                      check.Finding(f"From QDSA's population, SOFO, MOFD and QDSA do not "
+                                    f"differ on {terrain}", check.NOT_MEASURED, error)]
+            continue
+        summary = summary_table(part.assign(strategy=part["group"]),
+                                {"best_fitness": "best fitness (m)",
+                                 "coverage_reachable": "coverage of reachable cells"},
+                                [g for g in groups if g in set(part["group"])])
+        lines += [markdown_table(summary), ""]
         found += [
             check.best_of(f"QDSA regains the best fitness after the transfer to {terrain}",
                           part, "best_fitness", "QDSA", own),
@@ -405,7 +463,7 @@ def _header(scale: Scale, commands: Sequence[str], table: pd.DataFrame, wall_sec
         f"- Versions: {versions}",
         f"- Robot physics: {physics}",
         "- Ablations (the original framework's defects switched back on): " + (
-            "; ".join(f"`{a.name}` in {PAPER_STRATEGIES[a.strategy]}: {a.defect}"
+            "; ".join(f"`{a.name}` in {a.changes}: {a.defect}"
                       for a in ablated)
             or "none: every defect of the original framework is fixed"),
         f"- Scale: `{json.dumps(scale.to_dict())}`",

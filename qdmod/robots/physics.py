@@ -71,6 +71,12 @@ class Physics:
         A contact deeper than this (m) ends the evaluation as "unstable": modules inside
         each other or inside the terrain, which the contact solver would push apart
         explosively. None: not checked (qdmod 0.1).
+    base_friction : float or None
+        Lateral friction of the robot's base link only (the root module and the modules
+        fixed rigidly to it, which qdmod builds as one link); None: the same as every
+        other link (:data:`~qdmod.robots.modules.FRICTION`). The original framework left it at
+        PyBullet's 0.5 (its ablation ``base-friction``, :mod:`qdmod.paper.ablations`).
+        Recorded in :meth:`config` only when set, so configs without it mean None.
     """
 
     timestep: float = TIMESTEP
@@ -85,6 +91,7 @@ class Physics:
     servo_gain: float | None = 24.0
     self_collision: str = MODULE_PAIRS
     max_penetration: float | None = 0.02
+    base_friction: float | None = None
 
     def __post_init__(self) -> None:
         """Checks every setting and stores the numbers as floats (the iterations as an int)."""
@@ -111,6 +118,9 @@ class Physics:
         if self.max_penetration is not None:
             check_non_negative("max_penetration", self.max_penetration)
             object.__setattr__(self, "max_penetration", float(self.max_penetration))
+        if self.base_friction is not None:
+            check_non_negative("base_friction", self.base_friction)
+            object.__setattr__(self, "base_friction", float(self.base_friction))
         if self.self_collision not in SELF_COLLISION_MODES:
             raise ValueError(f"self_collision must be one of {SELF_COLLISION_MODES}, "
                              f"got {self.self_collision!r}")
@@ -176,8 +186,15 @@ class Physics:
         }
 
     def config(self) -> dict[str, Any]:
-        """Plain JSON-able settings (what ``config.json`` records)."""
-        return asdict(self)
+        """Plain JSON-able settings (what ``config.json`` records).
+
+        ``base_friction`` is left out while it is None (the configs recorded before it
+        existed stay the configs of the same physics).
+        """
+        config = asdict(self)
+        if config["base_friction"] is None:
+            del config["base_friction"]
+        return config
 
     @classmethod
     def from_config(cls, config: dict[str, Any] | None, timestep: float | None = None
@@ -217,7 +234,9 @@ class Physics:
                 f"{' with anchors' if self.friction_anchors else ''}"
                 f"{rolling}, "
                 f"contact ERP {self.contact_erp:g}, "
-                f"servo gain {gain}, "
+                + (f"root friction {self.base_friction:g}, "
+                   if self.base_friction is not None else "")
+                + f"servo gain {gain}, "
                 f"self-collision {self.self_collision}")
 
 

@@ -9,6 +9,7 @@ import io
 import json
 import re
 import shutil
+import tarfile
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +19,7 @@ import pytest
 from qdmod.cli import main
 from qdmod.lineage.store import LineageStore
 from qdmod.paper.findings import VERDICTS
+from qdmod.paper.finished import finished_path
 from qdmod.paper.plan import plan
 from qdmod.paper.runner import COMPLETE, execute, final_genomes, make_task, run_directory
 from qdmod.paper.scales import SCALES
@@ -65,6 +67,9 @@ def test_the_numbers_are_sane(suite: tuple[Path, str]) -> None:
     assert set(transfer["terrain"]) == {"wall", "ripple"}
     sweep = runs[runs["experiment"] == "sweep"]
     assert set(sweep["p_morph"]) == set(SMOKE.sweep_p_morph)
+    for terrain, part in transfer.groupby("terrain"):  # the terrain changed some scores
+        assert part["met_terrain"].sum() > 0, terrain
+        assert (part["met_terrain"] <= part["first_robots"]).all()
 
 
 def test_the_report_has_every_section_figure_and_finding(suite: tuple[Path, str]) -> None:
@@ -88,6 +93,35 @@ def test_the_report_has_every_section_figure_and_finding(suite: tuple[Path, str]
     assert set(found["verdict"]) <= set(VERDICTS)
     assert all(f"**{v}**: {c}" in report for v, c in zip(found["verdict"], found["claim"],
                                                          strict=True))
+
+
+def test_each_performance_runs_best_robots_are_reevaluated_audited_and_packed(
+        suite: tuple[Path, str]) -> None:
+    """The scale's ``check_top`` best robots of every robot performance run, not others."""
+    from qdmod.paper.report import audit_verdicts
+    from qdmod.robots.audit import VERDICTS as AUDIT_VERDICTS
+
+    out, _ = suite
+    for spec in plan(SMOKE):
+        directory = run_directory(out, spec)
+        with tarfile.open(finished_path(out, spec), "r:xz") as tar:
+            packed = set(tar.getnames())
+        if spec.experiment != "performance":
+            assert not (directory / "audit.csv").exists(), spec.key
+            continue
+        audit = pd.read_csv(directory / "audit.csv")
+        population = pd.read_csv(directory / "population.csv")
+        best = population.nlargest(SMOKE.check_top, "fitness")
+        assert sorted(audit["id"]) == sorted(best["id"]), spec.key
+        assert set(audit["verdict"]) <= set(AUDIT_VERDICTS)
+        summary = json.loads((directory / "reevaluation.json").read_text())
+        assert summary["elites"] == SMOKE.check_top
+        assert {"audit.csv", "reevaluation.csv", "reevaluation.json"} <= packed
+    verdicts = audit_verdicts(out, plan(SMOKE))
+    assert list(verdicts["strategy"]) == ["SOFO", "MOFD", "QDSA"]
+    assert (verdicts["robots"] == SMOKE.repetitions * SMOKE.check_top).all()
+    assert (verdicts[list(AUDIT_VERDICTS)].sum(axis=1) == verdicts["robots"]).all()
+    assert "`qdmod audit` of the same best robots" in (out / "report.md").read_text()
 
 
 def test_the_genealogy_reads_the_ancestry_table_the_analysis_wrote(
@@ -157,7 +191,8 @@ def test_an_unfinished_run_continues_to_the_uninterrupted_result(tmp_path: Path)
                                 + 4 * SMOKE.batch_size)
     execute(short, tmp_path / "cut")
     cut = run_directory(tmp_path / "cut", spec)
-    (cut / COMPLETE).unlink()  # as if the process had died after that checkpoint
+    (cut / COMPLETE).unlink()  # as if the process had died after that checkpoint,
+    finished_path(tmp_path / "cut", spec).unlink()  # before it was finished and packed
     done = execute(spec, tmp_path / "cut")
     assert done["status"] == "resumed"
     whole = run_directory(tmp_path / "whole", spec)
