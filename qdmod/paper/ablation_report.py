@@ -3,7 +3,8 @@
 It reads finished suites (each written by ``qdmod bench paper``, one of them without
 ablations) and sets their findings side by side: a finding *depends on* a defect when
 its verdict with the defect switched on differs from its verdict with every defect
-fixed.
+fixed, both verdicts saying something (:data:`UNDECIDED`). A change to or from an
+inconclusive verdict is not a dependence: the comparison "cannot tell".
 """
 
 from __future__ import annotations
@@ -17,10 +18,14 @@ from pathlib import Path
 import pandas as pd
 
 from qdmod.paper.cli import SUITE_FILE
-from qdmod.paper.findings import REPRODUCED
+from qdmod.paper.findings import INCONCLUSIVE, NOT_MEASURED, REPRODUCED
 
 #: The label of the suite with every defect fixed.
 FIXED = "defects fixed"
+#: The verdict of a finding a suite's findings.csv does not hold.
+NOT_ASSESSED = "not assessed"
+#: Verdicts that say nothing either way: a change to or from one is not a dependence.
+UNDECIDED = (INCONCLUSIVE, NOT_MEASURED, NOT_ASSESSED)
 
 
 @dataclass(frozen=True)
@@ -83,13 +88,28 @@ def compare(suites: Sequence[Suite]) -> pd.DataFrame:
     table = base.findings[["claim"]].copy()
     for suite in suites:
         verdicts = suite.findings.set_index("claim")["verdict"]
-        table[suite.label] = table["claim"].map(verdicts).fillna("not assessed")
+        table[suite.label] = table["claim"].map(verdicts).fillna(NOT_ASSESSED)
     others = [s for s in suites if s.ablations]
-    table["depends on"] = [
-        ", ".join(s.label.removeprefix("with ") for s in others
-                  if row[s.label] != row[base.label]) or "none"
-        for _, row in table.iterrows()]
+    table["depends on"] = [_dependence(row, base, others) for _, row in table.iterrows()]
     return table
+
+
+def _dependence(row: pd.Series, base: Suite, others: Sequence[Suite]) -> str:
+    """The defects a finding's verdict depends on, and those it cannot tell about.
+
+    ``"none"`` when no verdict changes; a defect whose suite (or the fixed one) has an
+    :data:`UNDECIDED` verdict where the other differs is listed after "cannot tell:".
+    """
+    changed = [s for s in others if row[s.label] != row[base.label]]
+    told = [row[base.label] not in UNDECIDED and row[s.label] not in UNDECIDED
+            for s in changed]
+    decided = [s.label.removeprefix("with ") for s, t in zip(changed, told, strict=True) if t]
+    untold = [s.label.removeprefix("with ") for s, t in zip(changed, told, strict=True)
+              if not t]
+    parts = [", ".join(decided)] if decided else []
+    if untold:
+        parts.append("cannot tell: " + ", ".join(untold))
+    return "; ".join(parts) or "none"
 
 
 def comparison_markdown(suites: Sequence[Suite]) -> str:
@@ -102,11 +122,15 @@ def comparison_markdown(suites: Sequence[Suite]) -> str:
         counts = performance.groupby("strategy").size().to_dict()
         runs = ", ".join(f"{name} {n}" for name, n in sorted(counts.items())) or "none"
         reproduced = int((suite.findings["verdict"] == REPRODUCED).sum())
+        inconclusive = int((suite.findings["verdict"] == INCONCLUSIVE).sum())
         lines.append(f"- **{suite.label}**: `{suite.root.name}` ({suite.scale} scale, "
                      f"{suite.task}; performance runs: {runs}); {reproduced} of "
-                     f"{len(suite.findings)} findings reproduced")
+                     f"{len(suite.findings)} findings reproduced, {inconclusive} "
+                     "inconclusive")
     lines += ["", "A finding depends on a defect when its verdict with the defect switched "
-              "on differs from its verdict with every defect fixed.", "",
+              "on differs from its verdict with every defect fixed. An inconclusive verdict "
+              "(too few runs for a test that is not significant to count) says nothing "
+              "either way: a change to or from it is listed as *cannot tell*.", "",
               "| finding | " + " | ".join(labels) + " | depends on |",
               "|---|" + "---|" * (len(labels) + 1)]
     lines += [f"| {row['claim']} | " + " | ".join(row[label] for label in labels)

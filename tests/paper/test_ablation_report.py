@@ -60,3 +60,14 @@ def test_compare_refuses_what_it_cannot_compare(tmp_path: Path,
                  "--out", str(tmp_path / "x.md")]) == 2
     assert "suite.json is missing" in capsys.readouterr().err
     assert not (tmp_path / "x.md").exists()
+
+
+def test_an_inconclusive_verdict_is_no_dependence(tmp_path: Path) -> None:
+    fixed = write_suite(tmp_path / "fixed", [], ["inconclusive", "reproduced"])
+    stale = write_suite(tmp_path / "stale", ["stale-diversity"],
+                        ["reproduced", "inconclusive"])
+    table = compare([read_suite(fixed), read_suite(stale)])
+    assert table["depends on"].tolist() == ["cannot tell: stale-diversity"] * 2
+    page = tmp_path / "ablations.md"
+    assert main(["bench", "compare", str(fixed), str(stale), "--out", str(page)]) == 0
+    assert "1 of 2 findings reproduced, 1 inconclusive" in page.read_text()

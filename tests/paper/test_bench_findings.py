@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
+from scipy import stats
 
 from qdmod.paper import findings
 from qdmod.paper.report import sweep_models
@@ -15,6 +16,11 @@ def _frame(samples: dict[str, list[float]]) -> pd.DataFrame:
                          for v in values])
 
 
+def _overlapping(n: int) -> pd.DataFrame:
+    """A and B interleaved, B's mean 0.5 ahead: no test can tell them apart."""
+    return _frame({"A": [float(v) for v in range(n)], "B": [v + 0.5 for v in range(n)]})
+
+
 def test_a_clear_winner_with_enough_runs_is_reproduced() -> None:
     frame = _frame({"A": [1, 2, 3, 4, 5, 6], "B": [7, 8, 9, 10, 11, 12],
                     "C": [13, 14, 15, 16, 17, 18]})
@@ -23,33 +29,88 @@ def test_a_clear_winner_with_enough_runs_is_reproduced() -> None:
     assert "C 15.5" in found.evidence
 
 
-def test_a_winner_that_overlaps_is_not_significant() -> None:
-    frame = _frame({"A": [1, 5, 3, 7, 2, 6], "B": [2, 6, 4, 8, 3, 7]})
+def test_many_runs_and_a_large_difference_are_reproduced() -> None:
+    rng = np.random.default_rng(3)
+    frame = _frame({"A": list(rng.normal(0, 1, 30)), "B": list(rng.normal(0, 1, 30)),
+                    "C": list(rng.normal(2, 1, 30))})
+    found = findings.best_of("C is best", frame, "value", "C", ["A", "B", "C"])
+    assert found.verdict == findings.REPRODUCED
+    assert "power 0.70 at Cohen's d = 0.8 (n = 30 v 30, 30 v 30)" in found.evidence
+    assert findings.all_differ("all", frame, "value", ["A", "C"]).verdict == \
+        findings.REPRODUCED
+
+
+def test_with_power_an_overlapping_winner_is_not_significant() -> None:
+    frame = _overlapping(30)
+    assert findings.power(30, 30) >= findings.MIN_POWER
     assert findings.best_of("B", frame, "value", "B", ["A", "B"]).verdict == \
+        findings.NOT_SIGNIFICANT
+    # the mean ordered otherwise, with tests that would have seen the paper's effect
+    assert findings.best_of("A", frame, "value", "A", ["A", "B"]).verdict == \
+        findings.NOT_REPRODUCED
+    assert findings.all_differ("all", frame, "value", ["A", "B"]).verdict == \
         findings.NOT_SIGNIFICANT
 
 
-def test_a_loser_is_not_reproduced_and_lowest_flips_the_claim() -> None:
+def test_below_half_power_a_test_that_finds_nothing_is_inconclusive() -> None:
+    # 6 runs against 6 can reach p < 0.05 (smallest p 0.002), but would see a large
+    # effect only a quarter of the time
+    assert findings.smallest_p(6, 6) < findings.ALPHA
+    assert findings.power(6, 6) < findings.MIN_POWER
+    frame = _overlapping(6)
+    for found in (findings.best_of("B", frame, "value", "B", ["A", "B"]),
+                  findings.best_of("A", frame, "value", "A", ["A", "B"]),
+                  findings.all_differ("all", frame, "value", ["A", "B"]),
+                  findings.none_differ("same", frame, "value", ["A", "B"])):
+        assert found.verdict == findings.INCONCLUSIVE, found
+        assert f"power {findings.power(6, 6):.2f}" in found.evidence
+        assert "below 0.5" in found.evidence
+
+
+def test_a_significant_test_decides_whatever_the_power() -> None:
     frame = _frame({"A": [1, 2, 3, 4, 5, 6], "B": [7, 8, 9, 10, 11, 12]})
+    assert findings.power(6, 6) < findings.MIN_POWER
+    # another strategy significantly better: the data contradict the claim
     assert findings.best_of("A", frame, "value", "A", ["A", "B"]).verdict == \
         findings.NOT_REPRODUCED
     assert findings.best_of("A", frame, "value", "A", ["A", "B"], lowest=True).verdict == \
         findings.REPRODUCED
+    assert findings.none_differ("same", frame, "value", ["A", "B"]).verdict == \
+        findings.NOT_REPRODUCED
 
 
 def test_two_runs_against_two_can_never_be_significant() -> None:
     assert findings.smallest_p(2, 2) == pytest.approx(1 / 3)
     assert findings.smallest_p(5, 5, comparisons=3) == pytest.approx(6 / 252)
+    assert findings.power(2, 2) == 0.0
     frame = _frame({"A": [0.0, 0.1], "B": [5.0, 6.0]})
-    assert findings.best_of("B", frame, "value", "B", ["A", "B"]).verdict == \
-        findings.TOO_FEW_RUNS
-    assert findings.none_differ("same", frame, "value", ["A", "B"]).verdict == \
-        findings.TOO_FEW_RUNS
+    checks = [findings.best_of("B", frame, "value", "B", ["A", "B"]),
+              # A's mean is behind, yet 2 runs cannot say it is not the best
+              findings.best_of("A", frame, "value", "A", ["A", "B"]),
+              findings.all_differ("all", frame, "value", ["A", "B"]),
+              findings.none_differ("same", frame, "value", ["A", "B"])]
+    for found in checks:
+        assert found.verdict == findings.INCONCLUSIVE, found
+        assert "no test can reach p < 0.05 with 2 runs against 2" in found.evidence
+
+
+def test_the_power_is_the_mann_whitney_tests_and_the_same_every_time() -> None:
+    # Noether's approximation for 30 against 30 at d = 0.8, alpha 0.05: 0.82
+    p = float(stats.norm.cdf(findings.EFFECT_SIZE / np.sqrt(2)))
+    noether = float(stats.norm.cdf(np.sqrt(12 * 30 * 30 / 60) * (p - 0.5)
+                                   - stats.norm.ppf(0.975)))
+    assert findings.power(30, 30) == pytest.approx(noether, abs=0.04)
+    assert findings.power(30, 30) == findings.power(30, 30)
+    assert findings.power(12, 30) == findings.power(30, 12)
+    # more runs, more power; more comparisons (a stricter Holm level), less
+    assert findings.power(10, 10) < findings.power(20, 20) < findings.power(30, 30)
+    assert findings.power(30, 30, comparisons=3) < findings.power(30, 30)
+    assert findings.power(5, 5, comparisons=3) < findings.MIN_POWER
 
 
 def test_no_difference_is_reproduced_only_when_none_is_significant() -> None:
-    same = _frame({"A": list(range(8)), "B": [v + 0.5 for v in range(8)],
-                   "C": list(range(7, -1, -1))})
+    same = _frame({"A": list(range(30)), "B": [v + 0.5 for v in range(30)],
+                   "C": list(range(29, -1, -1))})
     assert findings.none_differ("same", same, "value", ["A", "B", "C"]).verdict == \
         findings.REPRODUCED
     apart = _frame({"A": list(range(8)), "B": list(range(100, 108))})
