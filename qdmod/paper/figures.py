@@ -22,7 +22,8 @@ from qdmod.analysis.figures import box_and_points, strategy_styles
 
 
 def transfer_fitness(frame: pd.DataFrame, terrains: Sequence[str],
-                     groups: Sequence[str]) -> Figure:
+                     groups: Sequence[str],
+                     ylabel: str = "final best fitness (m)") -> Figure:
     """Final best fitness of every transfer run, one panel per terrain.
 
     Parameters
@@ -33,6 +34,8 @@ def transfer_fitness(frame: pd.DataFrame, terrains: Sequence[str],
         One panel each, in order.
     groups : sequence of str
         The x-axis categories (e.g. ``SOFO``, ``MOFD``, ``QDSA``, ``SOFO†``), in order.
+    ylabel : str
+        The fitness axis's label (with the task's unit, if it has one).
     """
     styles = strategy_styles(list(dict.fromkeys(g.rstrip("†") for g in groups)))
     fig = Figure(figsize=(1.0 + 1.3 * len(groups) * len(terrains), 3.6),
@@ -45,12 +48,13 @@ def transfer_fitness(frame: pd.DataFrame, terrains: Sequence[str],
         box_and_points(ax, samples, groups, [styles[g.rstrip("†")] for g in groups])
         ax.set_title(f"{terrain} terrain")
         ax.grid(axis="y", alpha=0.3)
-    axes[0].set_ylabel("final best fitness (m)")
+    axes[0].set_ylabel(ylabel)
     return fig
 
 
 def sweep_grid(frame: pd.DataFrame, strategies: Sequence[str],
-               best: dict[str, tuple[float, float]] | None = None) -> Figure:
+               best: dict[str, tuple[float, float]] | None = None,
+               label: str = "mean final best fitness (m)") -> Figure:
     """Mean final best fitness over the (p_morph, sigma) grid, one panel per strategy.
 
     Parameters
@@ -61,6 +65,8 @@ def sweep_grid(frame: pd.DataFrame, strategies: Sequence[str],
         Panels, in order.
     best : dict of str to (p_morph, sigma), optional
         A combination to mark per strategy (the model's choice).
+    label : str
+        The colour bar's label (with the task's unit, if it has one).
     """
     p_values = np.sort(frame["p_morph"].unique())
     s_values = np.sort(frame["sigma"].unique())
@@ -90,7 +96,7 @@ def sweep_grid(frame: pd.DataFrame, strategies: Sequence[str],
         ax.set_title(strategy)
     axes[0].set_ylabel("controller sigma")
     if image is not None:
-        fig.colorbar(image, ax=list(axes), label="mean final best fitness (m)")
+        fig.colorbar(image, ax=list(axes), label=label)
     return fig
 
 
@@ -105,12 +111,16 @@ class RobotPanel:
     run : str
         Its run, e.g. ``r3``.
     fitness : float
-        Its recorded fitness (m).
+        Its recorded fitness: metres under physics, the surrogate's formula (no unit)
+        when ``surrogate``.
     descriptors : mapping of str to float
         Its descriptor values, by name.
     image : numpy.ndarray or None
         Its picture (``(h, w, 3)`` uint8); None with ``note`` saying why.
     note : str
+    surrogate : bool
+        Whether it was evolved on the surrogate task: its caption then says "surrogate
+        fitness", without a unit.
     """
 
     strategy: str
@@ -119,6 +129,20 @@ class RobotPanel:
     descriptors: Mapping[str, float]
     image: np.ndarray | None = None
     note: str = ""
+    surrogate: bool = False
+
+    @property
+    def caption(self) -> str:
+        """Its title line: the run and the fitness, e.g. ``r3: 1.234 m``.
+
+        A surrogate-evolved robot reads ``r3: surrogate fitness 1.234``; a robot without
+        a fitness (not pictured) just its run.
+        """
+        if not np.isfinite(self.fitness):
+            return self.run
+        if self.surrogate:
+            return f"{self.run}: surrogate fitness {self.fitness:.3f}"
+        return f"{self.run}: {self.fitness:.3f} m"
 
 
 def best_robots(panels: Sequence[RobotPanel], strategies: Sequence[str]) -> Figure:
@@ -155,5 +179,5 @@ def best_robots(panels: Sequence[RobotPanel], strategies: Sequence[str]) -> Figu
                         transform=ax.transAxes, fontsize=8)
             values = ", ".join(f"{name.replace('_', ' ')} {value:g}"
                                for name, value in panel.descriptors.items())
-            ax.set_title(f"{panel.run}: {panel.fitness:.3f} m\n{values}", fontsize=8)
+            ax.set_title(f"{panel.caption}\n{values}", fontsize=8)
     return fig

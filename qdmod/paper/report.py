@@ -41,7 +41,7 @@ from qdmod.lineage.store import LineageStore
 from qdmod.paper import findings as check
 from qdmod.paper.ablations import get_ablations
 from qdmod.paper.figures import RobotPanel, best_robots, sweep_grid, transfer_fitness
-from qdmod.paper.plan import SURROGATE_TASK, TERRAINS_TRANSFER, RunSpec
+from qdmod.paper.plan import ROBOT_TASK, SURROGATE_TASK, TERRAINS_TRANSFER, RunSpec
 from qdmod.paper.runner import is_complete, make_task, run_directory
 from qdmod.paper.scales import PAPER_STRATEGIES, SCALES, Scale
 from qdmod.robots.physics import Physics
@@ -49,13 +49,36 @@ from qdmod.robots.physics import Physics
 ORDER = list(PAPER_STRATEGIES.values())  # SOFO, MOFD, QDSA
 #: The ratios of the paper's own scale, by name (the report's header).
 PAPER_RATIOS = SCALES["paper"].ratios()
-#: The per-run columns of the summary table, with their labels.
+#: The per-run columns of the summary table, with their labels (under physics; see
+#: :func:`summary_metrics` for the surrogate's).
 SUMMARY_METRICS = {
     "best_fitness": "best fitness (m)",
     "coverage_reachable": "coverage of reachable cells",
     "qd_score": "QD-score",
     "ancestry_coverage_reachable": "ancestry coverage of reachable cells",
 }
+
+
+def is_surrogate(specs: Sequence[RunSpec]) -> bool:
+    """Whether the suite's runs are on the surrogate task (a formula, no unit)."""
+    return any(spec.task == SURROGATE_TASK for spec in specs)
+
+
+def fitness_label(specs: Sequence[RunSpec], what: str = "best fitness") -> str:
+    """``what`` (a name of the fitness) as the suite's tables and axes label it.
+
+    Under physics the fitness is a distance: ``"best fitness (m)"``. On the surrogate
+    it is a formula without a unit: ``"best surrogate fitness"``.
+    """
+    if not is_surrogate(specs):
+        return f"{what} (m)"
+    head, _, tail = what.rpartition("fitness")
+    return f"{head}surrogate fitness{tail}"
+
+
+def summary_metrics(specs: Sequence[RunSpec]) -> dict[str, str]:
+    """:data:`SUMMARY_METRICS` with the fitness labelled for the suite's task."""
+    return {**SUMMARY_METRICS, "best_fitness": fitness_label(specs)}
 
 
 def _ancestry_means(directory: Path, spec: RunSpec) -> dict[str, float]:
@@ -138,14 +161,16 @@ def best_robot_panels(root: Path, specs: Sequence[RunSpec], table: pd.DataFrame,
             directory = run_directory(root, spec)
             names = make_task(spec).descriptor_space.names
             label = f"r{spec.repetition}"
+            surrogate = spec.task == SURROGATE_TASK
             try:
-                _, robots = run_robots(directory, top=1)
+                _, robots = run_robots(directory, top=1, tasks=(ROBOT_TASK, SURROGATE_TASK))
                 robot = robots.iloc[0]
                 population = pd.read_csv(directory / "population.csv")
                 row = population[population["id"] == robot["id"]].iloc[0]
                 descriptors = {name: float(row[name]) for name in names if name in row}
             except (ValueError, IndexError, OSError) as exc:
-                panels.append(RobotPanel(strategy, label, np.nan, {}, note=str(exc)))
+                panels.append(RobotPanel(strategy, label, np.nan, {}, note=str(exc),
+                                         surrogate=surrogate))
                 continue
             try:
                 image = robot_picture(from_json(robot["genome"]), spec.terrain,
@@ -155,7 +180,7 @@ def best_robot_panels(root: Path, specs: Sequence[RunSpec], table: pd.DataFrame,
             except (ValueError, RuntimeError) as exc:
                 image, note = None, f"no picture: {exc}"
             panels.append(RobotPanel(strategy, label, float(robot["fitness"]), descriptors,
-                                     image, note))
+                                     image, note, surrogate=surrogate))
     return panels
 
 
@@ -166,7 +191,7 @@ def _performance(root: Path, specs: Sequence[RunSpec], table: pd.DataFrame, out:
     if perf.empty:
         return [*lines, "No performance run is complete.", ""], []
     present = [s for s in ORDER if (perf["strategy"] == s).any()]
-    metrics = {k: v for k, v in SUMMARY_METRICS.items() if k in perf}
+    metrics = {k: v for k, v in summary_metrics(specs).items() if k in perf}
     lines += [
         "Final values per strategy: mean ± 95% confidence half-width (n runs).", "",
         markdown_table(summary_table(perf, metrics, present)), "",
@@ -197,7 +222,10 @@ def _performance(root: Path, specs: Sequence[RunSpec], table: pd.DataFrame, out:
     lines += [_figure(out, "best_robots", best_robots(panels, present), formats), "",
               f"*The best robot of each of the {BEST_RUNS} best runs per strategy (the "
               "paper's best-robots figure), replayed by qdmod under the suite's physics "
-              "and pictured once settled, with its recorded fitness and descriptors.*", ""]
+              "and pictured once settled, with its recorded "
+              + ("surrogate fitness (the formula it was evolved on, no unit; not a "
+                 "distance under the physics pictured)" if is_surrogate(specs)
+                 else "fitness") + " and descriptors.*", ""]
     found = [
         check.best_of("QDSA (MAP-Elites) evolves the highest-performing robots",
                       perf, "best_fitness", "QDSA", present),
@@ -275,8 +303,8 @@ def _genealogy(root: Path, specs: Sequence[RunSpec], table: pd.DataFrame
     return lines, found
 
 
-def _transfer(table: pd.DataFrame, out: Path, formats: Sequence[str]
-              ) -> tuple[list[str], list[check.Finding]]:
+def _transfer(table: pd.DataFrame, specs: Sequence[RunSpec], out: Path,
+              formats: Sequence[str]) -> tuple[list[str], list[check.Finding]]:
     transfer = table[table["experiment"] == "transfer"]
     lines = ["## 2. Terrain transfer", ""]
     if transfer.empty:
@@ -293,7 +321,7 @@ def _transfer(table: pd.DataFrame, out: Path, formats: Sequence[str]
         seeded = [g for g in ["SOFO†", "MOFD†", "QDSA"] if (part["group"] == g).any()]
         lines += [f"### {terrain}", "",
                   markdown_table(summary_table(part.assign(strategy=part["group"]),
-                                               {"best_fitness": "best fitness (m)",
+                                               {"best_fitness": fitness_label(specs),
                                                 "coverage_reachable": "coverage of "
                                                 "reachable cells"},
                                                [g for g in groups if g in set(part["group"])])),
@@ -304,8 +332,10 @@ def _transfer(table: pd.DataFrame, out: Path, formats: Sequence[str]
             check.none_differ(f"From QDSA's population, SOFO, MOFD and QDSA do not differ "
                               f"on {terrain}", part, "best_fitness", seeded),
         ]
-    lines += [_figure(out, "transfer_fitness", transfer_fitness(transfer, terrains, groups),
-                      formats), "", "*Final best fitness of every transfer run.*", ""]
+    figure = transfer_fitness(transfer, terrains, groups,
+                              ylabel=fitness_label(specs, "final best fitness"))
+    lines += [_figure(out, "transfer_fitness", figure, formats), "",
+              "*Final best fitness of every transfer run.*", ""]
     return lines, found
 
 
@@ -336,8 +366,8 @@ def sweep_models(sweep: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def _sweep(table: pd.DataFrame, out: Path, formats: Sequence[str]
-           ) -> tuple[list[str], list[check.Finding]]:
+def _sweep(table: pd.DataFrame, specs: Sequence[RunSpec], out: Path,
+           formats: Sequence[str]) -> tuple[list[str], list[check.Finding]]:
     sweep = table[table["experiment"] == "sweep"]
     lines = ["## 4. Parameter sweep", ""]
     if sweep.empty:
@@ -345,7 +375,8 @@ def _sweep(table: pd.DataFrame, out: Path, formats: Sequence[str]
     present = [s for s in ORDER if (sweep["strategy"] == s).any()]
     means = (sweep.groupby(["strategy", "p_morph", "sigma"], sort=False)["best_fitness"]
              .agg(["mean", "count"]).reset_index()
-             .rename(columns={"mean": "mean best fitness (m)", "count": "runs"}))
+             .rename(columns={"mean": fitness_label(specs, "mean best fitness"),
+                              "count": "runs"}))
     models = sweep_models(sweep)
     best = {strategy: (p_morph, sigma) for strategy, p_morph, sigma
             in zip(models["strategy"], models["best_p_morph"], models["best_sigma"],
@@ -355,12 +386,35 @@ def _sweep(table: pd.DataFrame, out: Path, formats: Sequence[str]
               "has as many coefficients as runs); the circled cell is its best "
               "combination:", "",
               markdown_table(models), "",
-              _figure(out, "sweep_grid", sweep_grid(sweep, present, best), formats), "",
+              _figure(out, "sweep_grid", sweep_grid(sweep, present, best, label=fitness_label(
+                  specs, "mean final best fitness")), formats), "",
               "*Mean final best fitness over the sweep's grid.*", ""]
     found = [check.best_of("QDSA is on average better than SOFO and MOFD, whatever the "
                            "parameters (all sweep runs pooled)", sweep, "best_fitness",
                            "QDSA", present)]
     return lines, found
+
+
+#: How the report's verdicts are reached (:mod:`qdmod.paper.findings`), in words.
+VERDICTS_TEXT = (
+    "Every comparison is a two-sided Mann-Whitney U test, Holm-corrected among the pairs "
+    "of a metric (alpha 0.05). A significant test decides whatever the number of runs: a "
+    "claim that a strategy is best is *reproduced* when its mean is ahead of every other "
+    "and every test against it is significant, and *not reproduced* when another "
+    "strategy's mean is ahead and its test against it is significant. Otherwise a test "
+    "that is not significant counts only if it could have detected the paper's effect: "
+    "p < 0.05 within reach at these run counts and a power of at least "
+    f"{check.MIN_POWER:g} for a large effect (Cohen's d = {check.EFFECT_SIZE:g}; the paper "
+    "reports no means or spreads to take an effect size from). If not, the verdict is "
+    "*inconclusive* (e.g. 2 runs against 2, where the smallest possible p is 1/3, or 10 "
+    "against 10 among three strategies, power "
+    f"{check.power(10, 10, 3):.2f}), never *not reproduced*. With that power a best-of "
+    "claim is *not significant* when its mean is ahead but a test is not significant, and "
+    "*not reproduced* when another mean is ahead. A claim that every pair differs is "
+    "*reproduced* when every test is significant (else *inconclusive* or *not "
+    "significant*); a claim of no difference is *not reproduced* when a test is "
+    "significant and *reproduced* when none is and the tests had that power. A threshold "
+    "(R², coverage) is *reproduced* or *not reproduced* as the value stands.")
 
 
 def _suite_physics(root: Path) -> Physics:
@@ -451,21 +505,17 @@ def write_report(root: str | Path, scale: Scale, specs: Sequence[RunSpec], *,
     sections = []
     if len(table):
         for part in (_performance(root, specs, table, root, formats),
-                     _transfer(table, root, formats),
+                     _transfer(table, specs, root, formats),
                      _genealogy(root, specs, table),
-                     _sweep(table, root, formats)):
+                     _sweep(table, specs, root, formats)):
             sections += part[0]
             found += part[1]
     frame = pd.DataFrame([vars(f) for f in found], columns=["claim", "verdict", "evidence"])
     frame.to_csv(root / "findings.csv", index=False)
+    counts = frame["verdict"].value_counts()
     lines += ["## The paper's findings at this scale", "",
-              f"{(frame['verdict'] == check.REPRODUCED).sum()} of {len(frame)} reproduced. "
-              "A claim that a strategy is best is *reproduced* when its mean is highest and "
-              "every Holm-corrected Mann-Whitney U test against it has p < 0.05, *not "
-              "significant* when its mean is highest but a test is not, *too few runs* when no "
-              "test could reach p < 0.05 with this many repetitions (e.g. 2 runs against 2: "
-              "the smallest possible p is 1/3). A claim of no difference is *reproduced* "
-              "when no test is significant and the tests could have been.", ""]
+              f"{counts.get(check.REPRODUCED, 0)} of {len(frame)} reproduced, "
+              f"{counts.get(check.INCONCLUSIVE, 0)} inconclusive. " + VERDICTS_TEXT, ""]
     lines += [f"- **{f.verdict}**: {f.claim}. {f.evidence}" for f in found] + [""]
     # The header and findings alone (no figures), for pages that include the results.
     (root / "summary.md").write_text("\n".join(lines[1:]))

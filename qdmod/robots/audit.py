@@ -469,12 +469,14 @@ def audit_robot(morphology: Morphology, physics: Physics, terrain: str = "flat",
                       plain.status, errors, passed, unstable)
 
 
-def run_robots(run_dir: str | Path, top: int = 10, ids: Sequence[int] | None = None
-               ) -> tuple[dict[str, Any], pd.DataFrame]:
+def run_robots(run_dir: str | Path, top: int = 10, ids: Sequence[int] | None = None,
+               tasks: Sequence[str] = ("locomotion",)) -> tuple[dict[str, Any], pd.DataFrame]:
     """A robot run's best robots: its task config and a table of ``top`` (or ``ids``).
 
     The genomes come from ``population_genomes.jsonl`` (row ``i`` is population row
-    ``i``) or, for individuals not in the final population, from the lineage.
+    ``i``) or, for individuals not in the final population, from the lineage. ``tasks``
+    are the task names accepted: the robot task by default (whose fitness an audit can
+    check); the best-robots figure also takes the surrogate's robots, to picture them.
 
     Returns
     -------
@@ -485,16 +487,16 @@ def run_robots(run_dir: str | Path, top: int = 10, ids: Sequence[int] | None = N
     Raises
     ------
     ValueError
-        Not a robot run, or no genomes for the asked individuals.
+        Not a run of one of ``tasks``, or no genomes for the asked individuals.
     """
     from qdmod.analysis.runs import load_run
 
     run = load_run(run_dir)
     try:
         task = dict(run.config.get("task") or {})
-        if task.get("name") != "locomotion":
+        if task.get("name") not in tasks:
             raise ValueError(f"{run.path} is a run of task {task.get('name')!r}, not of the "
-                             "robot task 'locomotion'")
+                             f"robot task {' or '.join(map(repr, tasks))}")
         population = run.population
         if population is None or "fitness" not in population:
             raise ValueError(f"{run.path} has no population.csv with fitness values")

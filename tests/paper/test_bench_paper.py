@@ -217,6 +217,21 @@ def test_the_surrogate_suite_runs_without_transfer_and_says_so(
     assert report.startswith("# qdmod benchmark suite: the paper's experiments at smoke "
                              "scale on the surrogate robot task (a formula, not physics)")
     assert "## 3. Genealogy" in report and "best_robots.png" in report
+    # the surrogate's fitness has no unit, and its robots' captions say what it is
+    assert "| best surrogate fitness |" in report and "fitness (m)" not in report
+    assert "recorded surrogate fitness (the formula it was evolved on, no unit" in report
+    # 2 runs against 2 cannot be significant: inconclusive, never "not reproduced"
+    found = pd.read_csv(out / "findings.csv")
+    tested = found[found["evidence"].str.contains("Holm:")]
+    assert len(tested) and (tested["verdict"] == "inconclusive").all(), tested
+    assert tested["evidence"].str.contains("no test can reach p < 0.05 with").all()
+    from qdmod.paper.report import best_robot_panels
+    specs = plan(SMOKE, ("performance", "genealogy", "sweep"), "surrogate-locomotion")
+    panels = best_robot_panels(out, specs, runs[runs["experiment"] == "performance"], runs=1)
+    assert [q.strategy for q in panels] == ["SOFO", "MOFD", "QDSA"]
+    for panel in panels:  # pictured under physics, captioned with the surrogate's number
+        assert panel.surrogate and panel.image is not None, panel.note
+        assert panel.caption == f"{panel.run}: surrogate fitness {panel.fitness:.3f}"
     # One task per output directory, and no transfer on a task that ignores the terrain.
     assert main(["bench", "paper", "--scale", "smoke", "--out", str(out)]) == 2
     assert "task 'surrogate-locomotion'" in capsys.readouterr().err
