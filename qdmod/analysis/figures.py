@@ -5,6 +5,13 @@ global state, no GUI backend: ``fig.savefig`` renders PNG with Agg and PDF with 
 PDF backend; in a notebook the figure displays as usual). Strategies get colours of
 the Okabe-Ito palette, safe for colour-blind readers, plus a marker each; grids use
 viridis (fitness) and cividis (counts).
+
+A band over runs is the mean's 95% t interval clipped to the quantity's range
+(:data:`QUANTITY_RANGES`; a fitness to its task's floor, :func:`fitness_floor`): a
+distance, a count or a QD-score is not negative and a coverage is at most 1. The true
+mean lies in that range, so clipping never takes it out of the interval (the band still
+covers it at least 95% of the time); it only drops values the quantity cannot have.
+Axes of counts (evaluations, descriptors that count modules) get integer ticks.
 """
 
 from __future__ import annotations
@@ -23,6 +30,7 @@ with optional_import("matplotlib", extra="analysis",
                      purpose="qdmod.analysis (figures and reports)"):
     from matplotlib import colormaps, patheffects
     from matplotlib.axes import Axes
+    from matplotlib.axis import XAxis, YAxis
     from matplotlib.cm import ScalarMappable
     from matplotlib.colors import Colormap, ListedColormap, Normalize
     from matplotlib.figure import Figure
@@ -54,6 +62,25 @@ _EMPTY_COLOR, _UNREACHABLE_COLOR = "#FFFFFF", "#D9D9D9"
 
 #: Runs grouped by strategy, as :func:`~qdmod.analysis.runs.load_runs` returns them.
 Groups = Mapping[str, Sequence[Run]]
+#: An interval of values, ``(low, high)``; either end may be infinite.
+Bounds = tuple[float, float]
+UNBOUNDED: Bounds = (-np.inf, np.inf)
+#: The values each quantity can take, by its column name (its band is clipped to them):
+#: coverages are fractions, counts and QD-scores (sums of ``fitness - offset`` with the
+#: offset below any fitness) are not negative. The fitness's range depends on the task
+#: (:func:`fitness_floor`).
+QUANTITY_RANGES: dict[str, Bounds] = {
+    "coverage": (0.0, 1.0),
+    "coverage_reachable": (0.0, 1.0),
+    "qd_score": (0.0, np.inf),
+    "num_elites": (0.0, np.inf),
+    "num_ancestors": (0.0, np.inf),
+    "age": (0.0, np.inf),
+    "ancestry_cells": (0.0, np.inf),
+    "ancestry_coverage": (0.0, 1.0),
+    "ancestry_coverage_reachable": (0.0, 1.0),
+    "ancestry_qd_score": (0.0, np.inf),
+}
 
 
 # -- shared helpers -------------------------------------------------------------------
@@ -79,13 +106,41 @@ def _legend(fig: Figure, styles: Mapping[str, Mapping[str, str]]) -> None:
                frameon=False)
 
 
-def _band(ax: Axes, x: np.ndarray, values: np.ndarray, style: Mapping[str, str]) -> None:
-    """Mean line and 95% CI band over runs (``values`` is ``(runs, len(x))``)."""
+def fitness_floor(groups: Groups, space: DescriptorSpace | None = None) -> float:
+    """The lowest fitness the runs' tasks allow, the floor of a fitness band.
+
+    The lowest QD-score offset of the runs' descriptor spaces (``space`` if given), which
+    a task sets below its worst possible fitness (:class:`~qdmod.DescriptorSpace`): 0
+    for the robot task, whose fitness is a distance. ``-inf`` (no floor) when a run's
+    task cannot be rebuilt.
+    """
+    floors = []
+    for runs in groups.values():
+        for run in runs:
+            try:
+                floors.append(float(descriptor_space(run, space).qd_offset))
+            except (KeyError, TypeError, ValueError, ImportError, OSError):
+                return -np.inf
+    return min(floors, default=-np.inf)
+
+
+def _band(ax: Axes, x: np.ndarray, values: np.ndarray, style: Mapping[str, str],
+          bounds: Bounds = UNBOUNDED) -> None:
+    """Mean line and 95% CI band over runs (``values`` is ``(runs, len(x))``).
+
+    The band is clipped to ``bounds``, the values the quantity can take.
+    """
     ci = mean_ci(values, axis=0)
     marker_every = max(1, len(x) // 8)
     ax.plot(x, ci.mean, color=style["color"], marker=style["marker"], markevery=marker_every,
             markersize=4, lw=1.5)
-    ax.fill_between(x, ci.low, ci.high, color=style["color"], alpha=0.25, lw=0)
+    low, high = np.clip(ci.low, *bounds), np.clip(ci.high, *bounds)
+    ax.fill_between(x, low, high, color=style["color"], alpha=0.25, lw=0)
+
+
+def _integer_ticks(axis: XAxis | YAxis) -> None:
+    """Ticks at whole numbers only, for an axis of counts."""
+    axis.set_major_locator(MaxNLocator(integer=True))
 
 
 def _scientific(ax: Axes, axis: Literal["both", "x", "y"] = "both") -> None:
@@ -94,10 +149,14 @@ def _scientific(ax: Axes, axis: Literal["both", "x", "y"] = "both") -> None:
 
 
 def _metric_panel(ax: Axes, groups: Groups, column: str, ylabel: str,
-                  styles: Mapping[str, Mapping[str, str]], scale: float = 1.0) -> None:
+                  styles: Mapping[str, Mapping[str, str]], scale: float = 1.0,
+                  bounds: Bounds | None = None) -> None:
+    """Mean and CI over runs of a ``metrics.csv`` column (``bounds``: its range, scaled)."""
+    bounds = QUANTITY_RANGES.get(column, UNBOUNDED) if bounds is None else bounds
     for strategy, runs in groups.items():
         grid, values = curve_matrix(runs, column)
-        _band(ax, grid, values * scale, styles[strategy])
+        _band(ax, grid, values * scale, styles[strategy], bounds)
+    _integer_ticks(ax.xaxis)
     ax.set_xlabel("evaluations")
     ax.set_ylabel(ylabel)
     ax.grid(alpha=0.3)
@@ -105,13 +164,19 @@ def _metric_panel(ax: Axes, groups: Groups, column: str, ylabel: str,
 
 
 def _table_panel(ax: Axes, table: pd.DataFrame, column: str, ylabel: str,
-                 styles: Mapping[str, Mapping[str, str]]) -> None:
-    """Mean and CI over runs of a per-(run, evaluations) column, per strategy."""
+                 styles: Mapping[str, Mapping[str, str]],
+                 bounds: Bounds | None = None) -> None:
+    """Mean and CI over runs of a per-(run, evaluations) column, per strategy.
+
+    ``bounds`` is the column's range (default: :data:`QUANTITY_RANGES`).
+    """
+    bounds = QUANTITY_RANGES.get(column, UNBOUNDED) if bounds is None else bounds
     for strategy, rows in table.groupby("strategy", sort=False):
         wide = rows.pivot_table(index="run", columns="evaluations", values=column,
                                 aggfunc="mean", dropna=False)
         _band(ax, wide.columns.to_numpy(np.float64), wide.to_numpy(np.float64),
-              styles[str(strategy)])
+              styles[str(strategy)], bounds)
+    _integer_ticks(ax.xaxis)
     ax.set_xlabel("evaluations")
     ax.set_ylabel(ylabel)
     ax.grid(alpha=0.3)
@@ -133,11 +198,17 @@ def save_figure(fig: Figure, directory: str | Path, name: str,
 
 # -- performance and diversity ------------------------------------------------------
 
-def fitness_over_evaluations(groups: Groups) -> Figure:
-    """Best fitness in the population over evaluations: mean and 95% CI per strategy."""
+def fitness_over_evaluations(groups: Groups, floor: float | None = None) -> Figure:
+    """Best fitness in the population over evaluations: mean and 95% CI per strategy.
+
+    The band is clipped below at ``floor``, the lowest fitness the task allows (default:
+    :func:`fitness_floor` of the runs; 0 for the robot task's distance).
+    """
     fig, (ax,) = _figure()
     styles = strategy_styles(list(groups))
-    _metric_panel(ax, groups, "best_fitness", "best fitness", styles)
+    floor = fitness_floor(groups) if floor is None else floor
+    _metric_panel(ax, groups, "best_fitness", "best fitness", styles,
+                  bounds=(floor, np.inf))
     _legend(fig, styles)
     return fig
 
@@ -321,8 +392,19 @@ def _draw_grid(ax: Axes, values: np.ndarray, space: DescriptorSpace, cmap: str |
                       / ((extent[3] - extent[2]) / space.resolution[1]), adjustable="box")
     ax.set_xlabel(space.names[0])
     ax.set_ylabel(space.names[1] if space.dim > 1 else "")
+    if _counts(space, 0):
+        _integer_ticks(ax.xaxis)
     if space.dim == 1:
         ax.set_yticks([])
+    elif _counts(space, 1):
+        _integer_ticks(ax.yaxis)
+
+
+def _counts(space: DescriptorSpace, i: int) -> bool:
+    """Whether descriptor ``i`` is a count: unit cells centred on whole numbers."""
+    width = (space.upper[i] - space.lower[i]) / space.resolution[i]
+    centre = space.lower[i] + width / 2
+    return bool(np.isclose(width, 1.0) and np.isclose(centre, round(centre)))
 
 
 def _single_colour(colour: str) -> Colormap:
@@ -428,7 +510,8 @@ def ancestry_qd_metrics(table: pd.DataFrame, names: Sequence[str] | None = None)
 
 
 def fitness_prediction(table: pd.DataFrame, model: FitnessModel,
-                       names: Sequence[str] | None = None) -> Figure:
+                       names: Sequence[str] | None = None,
+                       floor: float = -np.inf) -> Figure:
     """The linear model's predicted maximum fitness against the observed one.
 
     Left, as in the paper: per strategy, the observed maximum fitness (mean and 95% CI
@@ -444,11 +527,15 @@ def fitness_prediction(table: pd.DataFrame, model: FitnessModel,
         :func:`~qdmod.analysis.statistics.fit_fitness_model` of ``table``.
     names : sequence of str, optional
         Colour order of the strategies.
+    floor : float
+        The lowest fitness the task allows (:func:`fitness_floor`): the observed band's
+        lower clip. Default: none.
     """
     styles = _table_styles(table, names)
     used = table.iloc[model.rows].assign(predicted=model.predicted)
     fig, axes = _figure(ncols=2)
-    _table_panel(axes[0], used, "max_fitness", "maximum fitness", styles)
+    _table_panel(axes[0], used, "max_fitness", "maximum fitness", styles,
+                 bounds=(floor, np.inf))
     for strategy, rows in used.groupby("strategy", sort=False):
         mean = rows.groupby("evaluations")["predicted"].mean()
         axes[0].plot(mean.index, mean.to_numpy(), color=styles[str(strategy)]["color"],

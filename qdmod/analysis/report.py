@@ -221,7 +221,9 @@ def _performance_section(groups: RunGroups, report: _Report, grids: bool,
     )
     report.section("Figures")
     report.figure("fitness", "Best fitness in the population over evaluations: mean and "
-                  "95% CI over runs.", lambda: figures.fitness_over_evaluations(groups))
+                  "95% CI over runs (clipped to the fitness's range).",
+                  lambda: figures.fitness_over_evaluations(
+                      groups, figures.fitness_floor(groups, space)))
     fitness_tests = tests_table(final, {"best_fitness": "best fitness"}, order)
     report.figure("final_fitness", "Best fitness after the last evaluation, every run; "
                   "brackets mark significant differences (Mann-Whitney U, Holm).",
@@ -317,7 +319,8 @@ def _lineage_section(groups: RunGroups, report: _Report, evaluations: Sequence[i
     if model is not None:
         report.figure("fitness_prediction", "Maximum fitness observed (mean and 95% CI) "
                       "and predicted by the linear model.",
-                      lambda: figures.fitness_prediction(table, model, order))
+                      lambda: figures.fitness_prediction(
+                          table, model, order, figures.fitness_floor(lineage, space)))
     for strategy, runs in lineage.items():
         best = max(runs, key=lambda r: float(r.metrics["best_fitness"].iloc[-1]))
         report.figure(f"ancestry_tree_{_safe_name(strategy)}",

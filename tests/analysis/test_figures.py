@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
-from matplotlib.colors import to_hex
+from matplotlib.colors import Normalize, to_hex
 from matplotlib.figure import Figure
 from matplotlib.patches import FancyArrowPatch
 
@@ -153,3 +153,77 @@ def test_strategy_styles_are_distinct_okabe_ito() -> None:
     assert len({s["color"] for s in styles.values()}) == 8
     assert {s["color"] for s in styles.values()} == set(F.OKABE_ITO)
     assert len({s["marker"] for s in styles.values()}) == 8
+
+
+def _curves(column: str, values: list[list[float]], evaluations=(1, 2, 3)) -> pd.DataFrame:
+    """A per-(run, evaluations) table: run i has ``values[i]`` at every count."""
+    return pd.DataFrame([{"strategy": "S", "run": f"r{i}", "evaluations": k, column: v}
+                         for i, run in enumerate(values) for k, v in zip(evaluations, run,
+                                                                        strict=True)]
+                        ).assign(**{c: 1.0 for c in ("num_ancestors", "age",
+                                                     "ancestry_coverage_reachable",
+                                                     "ancestry_qd_score")
+                                    if c != column})
+
+
+def _band_y(ax) -> tuple[float, float]:
+    """The lowest and highest y of the axes' (one) confidence band, as drawn."""
+    (band,) = ax.collections
+    y = np.concatenate([path.vertices[:, 1] for path in band.get_paths()])
+    return float(y.min()), float(y.max())
+
+
+def test_a_band_is_clipped_to_the_range_of_its_quantity() -> None:
+    # 0, 0 and 3 ancestors: mean 1, 95% half-width 4.3, so the t interval starts at -3.3
+    counts = _curves("num_ancestors", [[0, 0, 0], [0, 0, 0], [3, 3, 3]])
+    fig = F.ancestors_and_age(counts)
+    low, high = _band_y(fig.axes[0])
+    assert low == 0.0
+    assert high == pytest.approx(1 + 4.302653, rel=1e-6)  # t(0.975, 2 df) * sqrt(3)/sqrt(3)
+    # a coverage is at most 1
+    coverage = _curves("ancestry_coverage_reachable", [[0.9] * 3, [1.0] * 3, [1.0] * 3])
+    assert _band_y(F.ancestry_qd_metrics(coverage).axes[0])[1] == 1.0
+
+
+def test_a_distance_band_does_not_go_below_zero() -> None:
+    # best fitness (m) 0, 0.05 and 0.6: 0.217 ± 0.84, drawn from 0
+    rows = _curves("max_fitness", [[0.0, 0.0, 0.0], [0.05, 0.05, 0.05], [0.6, 0.6, 0.6]])
+    rows["ancestry_coverage_reachable"] = [0.1, 0.2, 0.3, 0.2, 0.3, 0.4, 0.5, 0.6, 0.8]
+    rows["ancestry_qd_score"] = [1.0, 2.0, 2.5, 1.5, 2.0, 3.0, 4.0, 5.0, 7.0]
+    model = fit_fitness_model(rows)
+    low, _ = _band_y(F.fitness_prediction(rows, model, floor=0.0).axes[0])
+    assert low == 0.0
+    unclipped, _ = _band_y(F.fitness_prediction(rows, model).axes[0])
+    assert unclipped < -0.5
+
+
+def test_the_fitness_floor_is_the_tasks_qd_offset(groups) -> None:
+    assert F.fitness_floor(groups) == pytest.approx(-(np.pi**2))  # the arm's offset
+    assert F.fitness_floor({}) == -np.inf
+
+
+def _integers_in_view(ticks: np.ndarray, limits: tuple[float, float]) -> bool:
+    shown = ticks[(ticks >= min(limits)) & (ticks <= max(limits))]
+    return len(shown) > 0 and bool(np.all(shown == np.round(shown)))
+
+
+def test_axes_of_counts_get_integer_ticks() -> None:
+    fig = F.ancestors_and_age(_curves("num_ancestors", [[1, 2, 3], [2, 3, 4]]))
+    fig.canvas.draw()
+    for ax in fig.axes:
+        assert _integers_in_view(ax.get_xticks(), ax.get_xlim())  # evaluations 1 to 3
+    # a grid of module counts: 1 to 3 rect modules, 0 to 2 servo modules
+    space = qdmod.DescriptorSpace(("rect_modules", "servo_modules"), (0.5, -0.5),
+                                  (3.5, 2.5), (3, 3))
+    grid = Figure()
+    ax = grid.subplots()
+    F._draw_grid(ax, np.arange(9.0).reshape(3, 3), space, "viridis", Normalize(0, 8))
+    grid.canvas.draw()
+    assert _integers_in_view(ax.get_xticks(), ax.get_xlim())
+    assert _integers_in_view(ax.get_yticks(), ax.get_ylim())
+    # a continuous descriptor keeps its fractional ticks
+    smooth = qdmod.DescriptorSpace(("x", "y"), (0.0, 0.0), (1.0, 1.0), (4, 4))
+    ax = Figure().subplots()
+    F._draw_grid(ax, np.zeros((4, 4)), smooth, "viridis", Normalize(0, 1))
+    ax.figure.canvas.draw()
+    assert not _integers_in_view(ax.get_xticks(), ax.get_xlim())
