@@ -61,11 +61,11 @@ def _transfer_table(met: int) -> pd.DataFrame:
 
 
 def test_a_transfer_whose_robots_never_met_the_terrain_is_an_error(tmp_path: Path) -> None:
-    lines, found = _transfer(_transfer_table(met=0), tmp_path, ("png",))
+    lines, found = _transfer(_transfer_table(met=0), plan(SCALES["smoke"]), tmp_path, ("png",))
     text = "\n".join(lines)
     assert "**Error: the transfer to ripple measured nothing" in text
     assert "Robots that met the terrain: 0 of the 100" in text
     assert [f.verdict for f in found] == [check.NOT_MEASURED, check.NOT_MEASURED]
-    lines, found = _transfer(_transfer_table(met=3), tmp_path, ("png",))
+    lines, found = _transfer(_transfer_table(met=3), plan(SCALES["smoke"]), tmp_path, ("png",))
     assert "Error" not in "\n".join(lines)
     assert check.NOT_MEASURED not in [f.verdict for f in found]

@@ -1,0 +1,221 @@
+"""Does the surrogate rank robots as the physics does? Spearman over 2 000 robots.
+
+The surrogate task (:class:`qdmod.robots.SurrogateLocomotion`) replaces the PyBullet
+simulation by a formula so the search and the genealogy can be studied at the paper's
+budget. What it allows one to conclude depends on how well its fitness ranks robots as
+the physics does. This study scores the same robots both ways:
+
+* ``random``: robots as a run's initial population draws them (the task's
+  ``random_one``), :data:`RANDOM` of them;
+* ``elite``: the final populations of runs on the surrogate, MAP-Elites, NSGA-II and the
+  GA at the paper's parameters (:data:`ELITE_RUNS` each, :data:`ELITE_EVALUATIONS`
+  evaluations), the robots selection on the surrogate actually produces.
+
+Each robot gets its surrogate fitness and its physics fitness (``Locomotion``, default
+physics, 20 + 2 s, one start: the paper's protocol). The result is the Spearman rank
+correlation overall, per source, and within each band of realised module count (robots
+of one size compete for the same cells), with a scatter figure.
+
+Resumable: robots are scored in chunks of :data:`CHUNK`, each appended to
+``OUT/robots.csv`` as it finishes; a run again scores only what is missing. ``OUT`` gets
+``robots.csv`` (with genomes), ``summary.json``, ``scatter.png`` and ``README.md``::
+
+    python -m benchmarks.surrogate_physics --out benchmarks/results/surrogate-physics
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+#: Random robots scored.
+RANDOM = 1500
+#: Surrogate runs per strategy whose final populations are scored.
+ELITE_RUNS = 3
+#: Evaluations of each of those runs.
+ELITE_EVALUATIONS = 3000
+#: Robots scored under physics per chunk (one append to robots.csv).
+CHUNK = 100
+#: Bands of realised modules (inclusive bounds) for the within-band correlations.
+BANDS = ((1, 4), (5, 8), (9, 12), (13, 20))
+#: The seed of the random robots (elite runs use their own seeds).
+SEED = 2027
+
+
+def candidates(seed: int = SEED, random_robots: int = RANDOM,
+               elite_runs: int = ELITE_RUNS, elite_evaluations: int = ELITE_EVALUATIONS
+               ) -> pd.DataFrame:
+    """Every robot of the study, in a fixed order: ``source``, ``run``, ``genome``.
+
+    The elites come from surrogate runs of each strategy at the paper's parameters, with
+    batches of 50 and initial populations of 50 (MAP-Elites 250: five batches).
+    """
+    import qdmod
+    from qdmod.paper import paper_task
+    from qdmod.robots.encoding import to_json
+
+    rows: list[dict[str, Any]] = []
+    task = paper_task("map-elites", "surrogate")
+    rng = np.random.default_rng(seed)
+    rows += [{"source": "random", "run": "", "genome": to_json(
+        task.representation.random_one(rng))} for _ in range(random_robots)]
+    for strategy in ("map-elites", "nsga2", "ga"):
+        for run in range(elite_runs):
+            params: dict[str, Any] = {"batch_size": 50,
+                                      "init_size": 250 if strategy == "map-elites" else 50}
+            if strategy == "ga":
+                params["elitism"] = 3  # 5 % of its population, as in the paper
+            result = qdmod.Optimizer(strategy, paper_task(strategy, "surrogate"),
+                                     seed=1000 + run, strategy_params=params
+                                     ).run(elite_evaluations)
+            rows += [{"source": "elite", "run": f"{strategy}-{run}",
+                      "genome": to_json(genome)} for genome in result.population["genome"]]
+    frame = pd.DataFrame(rows).drop_duplicates("genome", ignore_index=True)
+    return frame
+
+
+def score(genomes: list[str], workers: int) -> pd.DataFrame:
+    """Surrogate and physics fitness and the descriptors of ``genomes`` (JSON texts)."""
+    from qdmod.evaluation.evaluator import Evaluator
+    from qdmod.individuals import object_array
+    from qdmod.paper import paper_task
+    from qdmod.robots.encoding import from_json
+
+    batch = object_array([from_json(text) for text in genomes])
+    surrogate = paper_task("map-elites", "surrogate").evaluate(batch)
+    physics = paper_task("map-elites", "locomotion")
+    with Evaluator(physics, workers=workers) as evaluator:
+        simulated = evaluator.evaluate(batch)
+    names = list(physics.descriptor_space.names)
+    return pd.DataFrame({
+        "surrogate": surrogate.fitness, "physics": simulated.fitness,
+        "status": simulated.status,
+        **{name: simulated.descriptors[:, j] for j, name in enumerate(names)},
+    })
+
+
+def spearman(frame: pd.DataFrame) -> dict[str, Any]:
+    """Spearman's rho (with its p-value and n) of surrogate against physics fitness."""
+    from scipy.stats import spearmanr
+
+    if len(frame) < 3:
+        return {"n": len(frame), "rho": float("nan"), "p": float("nan")}
+    result = spearmanr(frame["surrogate"], frame["physics"])
+    return {"n": len(frame), "rho": float(result.statistic), "p": float(result.pvalue)}
+
+
+def summarise(robots: pd.DataFrame) -> dict[str, Any]:
+    """The correlations: overall, per source, per band of realised modules, per both."""
+    ok = robots[np.isfinite(robots["physics"]) & np.isfinite(robots["surrogate"])]
+    modules = ok["rect_modules"] + ok["servo_modules"]  # the root counts as a Rect
+    out: dict[str, Any] = {"robots": len(robots), "scored": len(ok),
+                           "overall": spearman(ok), "by_source": {}, "by_band": {}}
+    for source, part in ok.groupby("source"):
+        out["by_source"][source] = spearman(part)
+    for low, high in BANDS:
+        band = ok[(modules >= low) & (modules <= high)]
+        key = f"{low}-{high} modules"
+        out["by_band"][key] = {"all": spearman(band), **{
+            source: spearman(part) for source, part in band.groupby("source")}}
+    return out
+
+
+def scatter(robots: pd.DataFrame, path: Path) -> None:
+    """Surrogate against physics fitness, random robots and elites apart."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.8), constrained_layout=True)
+    for source, colour in (("random", "tab:grey"), ("elite", "tab:red")):
+        part = robots[robots["source"] == source]
+        ax.scatter(part["surrogate"], part["physics"], s=6, alpha=0.5, color=colour,
+                   label=f"{source} ({len(part)})")
+    ax.set_xlabel("surrogate fitness (a formula, no unit)")
+    ax.set_ylabel("physics fitness (m walked in 20 s)")
+    ax.legend()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def _rho(entry: dict[str, Any]) -> str:
+    return f"{entry['rho']:.2f} (n = {entry['n']})" if entry["n"] >= 3 else "n < 3"
+
+
+def readme(summary: dict[str, Any], command: str) -> str:
+    """``OUT/README.md``: the correlations and what they allow one to conclude."""
+    overall = summary["overall"]["rho"]
+    lines = [
+        "# The surrogate against the physics: Spearman rank correlation", "",
+        f"Written by `{command}` (`benchmarks/surrogate_physics.py`). {summary['scored']} "
+        f"of {summary['robots']} robots scored both by the surrogate task's formula and "
+        "by PyBullet (default physics, 20 + 2 s, one start). `robots.csv` has every robot "
+        "with its genome; `scatter.png` the scatter.", "",
+        "| robots | all | random | elite |", "|---|---|---|---|",
+        "| all sizes | " + " | ".join(
+            _rho(summary["overall"] if k == "all" else summary["by_source"].get(
+                k, {"n": 0})) for k in ("all", "random", "elite")) + " |",
+    ]
+    for band, entry in summary["by_band"].items():
+        lines.append(f"| {band} | " + " | ".join(
+            _rho(entry.get(k, {"n": 0})) for k in ("all", "random", "elite")) + " |")
+    strong = overall >= 0.7
+    lines += ["", "![scatter](scatter.png)", "", "What it allows one to conclude: " + (
+        f"the surrogate ranks robots much as the physics does (rho {overall:.2f}), so a "
+        "search that does well on it is likely to find robots that walk; its absolute "
+        "values still mean nothing in metres."
+        if strong else
+        f"the surrogate ranks robots only loosely as the physics does (rho "
+        f"{overall:.2f}; within a size band and among elites, see above). Findings on the "
+        "surrogate are about the search algorithms and the genealogy on a landscape of "
+        "this shape (its descriptors, operators and reachable cells are the robot "
+        "task's), not about which robots walk: which strategy evolves the best *walking* "
+        "robots can only be answered under physics."), ""]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Scores the missing robots chunk by chunk, then writes the summary and figure."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path,
+                        default=Path("benchmarks/results/surrogate-physics"))
+    parser.add_argument("--random", type=int, default=RANDOM)
+    parser.add_argument("--elite-runs", type=int, default=ELITE_RUNS)
+    parser.add_argument("--elite-evaluations", type=int, default=ELITE_EVALUATIONS)
+    parser.add_argument("--workers", type=int, default=2)
+    args = parser.parse_args(argv)
+    args.out.mkdir(parents=True, exist_ok=True)
+    command = "python -m benchmarks.surrogate_physics " + " ".join(argv or sys.argv[1:])
+    plan_file = args.out / "candidates.csv"
+    if plan_file.is_file():
+        plan = pd.read_csv(plan_file, keep_default_na=False)
+    else:
+        plan = candidates(SEED, args.random, args.elite_runs, args.elite_evaluations)
+        plan.to_csv(plan_file, index=False)
+    robots_file = args.out / "robots.csv"
+    done = pd.read_csv(robots_file, keep_default_na=False) if robots_file.is_file() else None
+    start = 0 if done is None else len(done)
+    for begin in range(start, len(plan), CHUNK):
+        chunk = plan.iloc[begin:begin + CHUNK].reset_index(drop=True)
+        scored = pd.concat([chunk, score(list(chunk["genome"]), args.workers)], axis=1)
+        scored.to_csv(robots_file, mode="a", header=begin == 0, index=False)
+        print(f"scored {begin + len(chunk)} of {len(plan)}", flush=True)
+    robots = pd.read_csv(robots_file, keep_default_na=False)
+    robots[["surrogate", "physics"]] = robots[["surrogate", "physics"]].astype(float)
+    summary = summarise(robots)
+    (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    scatter(robots, args.out / "scatter.png")
+    (args.out / "README.md").write_text(readme(summary, command.strip()))
+    print(json.dumps(summary["overall"]))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
