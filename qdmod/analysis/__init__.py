@@ -20,18 +20,25 @@ from qdmod.analysis.runs import (
     metrics_table,
 )
 from qdmod.analysis.statistics import (
+    FITNESS_MODELS,
+    PAPER_MODEL,
     FitnessModel,
     MeanCI,
+    ModelSpec,
     fit_fitness_model,
+    fit_fitness_models,
     mean_ci,
     pairwise_mannwhitney,
 )
 
 __all__ = [
+    "FITNESS_MODELS",
+    "PAPER_MODEL",
     "AncestryGraph",
     "FitnessModel",
     "Genealogy",
     "MeanCI",
+    "ModelSpec",
     "Run",
     "analyse",
     "ancestry_graph",
@@ -42,6 +49,7 @@ __all__ = [
     "descriptor_space",
     "final_table",
     "fit_fitness_model",
+    "fit_fitness_models",
     "load_run",
     "load_runs",
     "mean_ci",

@@ -2,8 +2,23 @@
 
 For an individual ``x`` of a population at evaluation ``k``:
 
-* *number of ancestors*: the number of distinct individuals reachable from ``x``
-  through parent links (both parents of a crossover), ``x`` itself excluded;
+* *number of ancestors*, counted two ways, reported side by side:
+
+  - ``num_ancestors``: the number of *distinct* individuals reachable from ``x``
+    through parent links (both parents of a crossover), ``x`` itself excluded (an
+    ancestor reached along several paths counts once);
+  - ``num_ancestors_multiplicity``: the ancestors counted *with multiplicity*, the
+    number of nodes of the fully expanded ancestry tree, ``x`` excluded (an ancestor
+    reached along ``k`` paths counts ``k`` times):
+    ``m(x) = sum over the parents p of x of (1 + m(p))``, 0 for an individual without
+    recorded parents. A crossover of one individual with itself has one parent. With
+    two parents per crossover it grows exponentially with the depth of the ancestry,
+    so it is computed by dynamic programming over the genealogy, in float64 (``inf``
+    past about 1.8e308), and as ``log10_ancestors_multiplicity`` =
+    ``log10(1 + m(x))`` (the log10 of the expanded tree's size with ``x`` itself; 0
+    for an individual without ancestors) in log space, which never overflows. The
+    paper (Nordmoen et al.) defines "the size of the ancestry" without saying which;
+    ``docs/stepping-stones.md`` argues it most likely means this one;
 * *age*: ``k`` minus the evaluation count at which ``x`` entered the population;
 * *ancestry coverage* and *ancestry QD-score*: the ancestors projected into the
   task's descriptor grid (an "ancestor repertoire" holding, per cell, the best
@@ -14,6 +29,7 @@ For an individual ``x`` of a population at evaluation ``k``:
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -76,6 +92,7 @@ class Genealogy:
                 else np.asarray(space.reachable, dtype=bool).ravel())
         self._reachable_cells = flat
         self.reachable = np.where(self.cells >= 0, flat[np.maximum(self.cells, 0)], False)
+        self._multiplicity: tuple[np.ndarray, np.ndarray] | None = None
 
     @classmethod
     def from_store(cls, store: LineageStore, space: DescriptorSpace) -> Genealogy:
@@ -207,8 +224,81 @@ class Genealogy:
             frontier = step
         return seen
 
+    def parent_first_order(self) -> np.ndarray:
+        """The rows in an order that puts every parent before its children.
+
+        The rows themselves when they already are (a recorded run: a parent has a
+        smaller id than its child); else the rows by their generation depth (the
+        longest path back to an individual without parents), found one generation of
+        all rows at a time.
+
+        Raises
+        ------
+        ValueError
+            The parent links form a cycle (not a genealogy).
+        """
+        n = len(self.ids)
+        if not np.any(self.parents >= np.arange(n)[:, None]):
+            return np.arange(n)
+        has = self.parents >= 0
+        safe = np.maximum(self.parents, 0)
+        depth = np.zeros(n, dtype=np.int64)
+        for _ in range(n + 1):
+            deeper = np.where(has, depth[safe] + 1, 0).max(axis=1)
+            if np.array_equal(deeper, depth):
+                return np.argsort(depth, kind="stable")
+            depth = deeper
+        raise ValueError("the parent links form a cycle: not a genealogy")
+
+    def ancestors_with_multiplicity(self) -> tuple[np.ndarray, np.ndarray]:
+        """Every row's ancestors counted with multiplicity, as a count and as log10.
+
+        ``m(x) = sum over the distinct recorded parents p of x of (1 + m(p))``: the
+        number of nodes of ``x``'s fully expanded ancestry tree, ``x`` excluded (each
+        path to an ancestor counted), by dynamic programming in
+        :meth:`parent_first_order`. Computed once per genealogy.
+
+        Returns
+        -------
+        count : numpy.ndarray
+            ``(individuals,)`` float64 ``m(x)``; exact below 2**53, ``inf`` where it
+            exceeds the float64 range.
+        log10_size : numpy.ndarray
+            ``(individuals,)`` ``log10(1 + m(x))``, the log10 of the expanded tree's
+            size with ``x`` itself, computed in log space (finite however deep the
+            ancestry; 0 without ancestors).
+        """
+        if self._multiplicity is None:
+            self._multiplicity = self._multiplicity_by_dynamic_programming()
+        return self._multiplicity
+
+    def _multiplicity_by_dynamic_programming(self) -> tuple[np.ndarray, np.ndarray]:
+        """The two arrays of :meth:`ancestors_with_multiplicity`, one pass over the rows."""
+        n = len(self.ids)
+        count = [0.0] * n
+        log_size = [0.0] * n  # natural log of 1 + count, from the parents' log sizes
+        parents = self.parents.tolist()
+        for row in self.parent_first_order().tolist():
+            first, second = parents[row]
+            linked = [p for p in dict.fromkeys((first, second)) if p >= 0]
+            if not linked:
+                continue
+            count[row] = sum(1.0 + count[p] for p in linked)
+            # 1 + m(x) = 1 + sum_p (1 + m(p)) = exp(0) + sum_p exp(log_size[p])
+            top = max(log_size[p] for p in linked)
+            log_size[row] = top + math.log(
+                math.exp(-top) + sum(math.exp(log_size[p] - top) for p in linked))
+        return (np.array(count, dtype=np.float64),
+                np.array(log_size, dtype=np.float64) / math.log(10.0))
+
     def metrics(self, member_ids: Sequence[int]) -> pd.DataFrame:
-        """Number of ancestors, ancestry coverage and ancestry QD-score per member."""
+        """Number of ancestors (distinct and with multiplicity), ancestry coverage and QD-score.
+
+        One row per member: ``id``, ``num_ancestors`` (distinct),
+        ``num_ancestors_multiplicity`` and ``log10_ancestors_multiplicity`` (see
+        :meth:`ancestors_with_multiplicity`), ``ancestry_cells``, ``ancestry_coverage``,
+        ``ancestry_coverage_reachable`` and ``ancestry_qd_score``.
+        """
         member_ids = [int(i) for i in member_ids]
         ancestors = self.ancestor_matrix(member_ids).tocoo()
         member, row = ancestors.row, ancestors.col
@@ -227,9 +317,13 @@ class Genealogy:
         n_reachable = np.bincount(owner, weights=self._reachable_cells[cell],
                                   minlength=everyone).astype(np.int64)
         qd = np.bincount(owner, weights=best - self.space.qd_offset, minlength=everyone)
+        with_multiplicity, log10_size = self.ancestors_with_multiplicity()
+        rows = self._rows_of_recorded(member_ids)
         return pd.DataFrame({
             "id": member_ids,
             "num_ancestors": counts,
+            "num_ancestors_multiplicity": with_multiplicity[rows],
+            "log10_ancestors_multiplicity": log10_size[rows],
             "ancestry_cells": n_cells,
             "ancestry_coverage": n_cells / self.space.cells,
             "ancestry_coverage_reachable": n_reachable / self.space.reachable_cells,
@@ -245,11 +339,12 @@ def population_ancestry(
 ) -> pd.DataFrame:
     """Stepping-stone metrics of every member of the population at ``evaluation``.
 
-    One row per member: ``id``, ``fitness``, ``age``, ``num_ancestors``,
-    ``ancestry_cells``, ``ancestry_coverage`` (over all cells),
-    ``ancestry_coverage_reachable`` (over the reachable cells), ``ancestry_qd_score``.
-    ``evaluation``
-    defaults to the end of the run.
+    One row per member: ``id``, ``fitness``, ``age``, ``num_ancestors`` (distinct),
+    ``num_ancestors_multiplicity``, ``log10_ancestors_multiplicity`` (with multiplicity:
+    :meth:`Genealogy.ancestors_with_multiplicity`), ``ancestry_cells``,
+    ``ancestry_coverage`` (over all cells), ``ancestry_coverage_reachable`` (over the
+    reachable cells), ``ancestry_qd_score``. ``evaluation`` defaults to the end of the
+    run.
     """
     k = store.evaluations if evaluation is None else check_int("evaluation", evaluation)
     genealogy = genealogy or Genealogy.from_store(store, space)

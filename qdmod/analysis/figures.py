@@ -396,17 +396,21 @@ def _table_styles(table: pd.DataFrame, names: Sequence[str] | None) -> dict[str,
 
 
 def ancestors_and_age(table: pd.DataFrame, names: Sequence[str] | None = None) -> Figure:
-    """Population mean of the number of ancestors (left) and of the age (right).
+    """Population means of the number of ancestors, counted both ways, and of the age.
 
-    Mean and 95% CI over runs at each evaluation count of ``table``
+    Left: distinct ancestors; middle: ancestors with multiplicity, as log10 of the
+    expanded ancestry tree's size (:mod:`qdmod.analysis.ancestry`); right: age. Mean
+    and 95% CI over runs at each evaluation count of ``table``
     (:func:`~qdmod.analysis.runs.ancestry_table`). Age is the number of evaluations
     since the individual entered the population. ``names`` fixes the strategies'
     colour order (default: the table's order).
     """
     styles = _table_styles(table, names)
-    fig, axes = _figure(ncols=2)
-    _table_panel(axes[0], table, "num_ancestors", "number of ancestors", styles)
-    _table_panel(axes[1], table, "age", "age (evaluations)", styles)
+    fig, axes = _figure(ncols=3, width=4.2)
+    _table_panel(axes[0], table, "num_ancestors", "distinct ancestors", styles)
+    _table_panel(axes[1], table, "log10_ancestors_multiplicity",
+                 "log10 ancestors with multiplicity", styles)
+    _table_panel(axes[2], table, "age", "age (evaluations)", styles)
     _legend(fig, {s: styles[s] for s in dict.fromkeys(table["strategy"])})
     return fig
 

@@ -8,9 +8,10 @@
 Runs are grouped by the strategy each recorded. The report (``report.md``) holds the
 final best fitness, coverage and QD-score per strategy (mean and 95% CI over runs),
 the pairwise Mann-Whitney U tests with Holm-corrected p-values, the stepping-stone
-metrics of the final populations and the linear model predicting maximum fitness from
-them. Figures that need a lineage store or a known descriptor space are skipped, with a
-note, for runs that lack them.
+metrics of the final populations (ancestors counted distinct and with multiplicity) and
+the linear model predicting maximum fitness from them, in every specification
+(:data:`~qdmod.analysis.statistics.FITNESS_MODELS`). Figures that need a lineage store
+or a known descriptor space are skipped, with a note, for runs that lack them.
 """
 
 from __future__ import annotations
@@ -44,6 +45,7 @@ from qdmod.analysis.runs import (
 from qdmod.analysis.statistics import (
     FitnessModel,
     fit_fitness_model,
+    fit_fitness_models,
     mean_ci,
     pairwise_mannwhitney,
 )
@@ -55,9 +57,28 @@ ANCESTRY_FILE = "ancestry.csv"
 FINAL_METRICS = {"best_fitness": "best fitness", "coverage": "coverage",
                  "qd_score": "QD-score"}
 #: Stepping-stone metrics summarised at the last evaluation count: column -> label.
-ANCESTRY_METRICS = {"num_ancestors": "number of ancestors", "age": "age (evaluations)",
+#: Ancestors are counted both ways (:mod:`qdmod.analysis.ancestry`): distinct, and with
+#: multiplicity (the expanded ancestry tree, as the population mean of its log10 size).
+ANCESTRY_METRICS = {"num_ancestors": "distinct ancestors",
+                    "log10_ancestors_multiplicity": "log10 ancestors with multiplicity",
+                    "age": "age (evaluations)",
                     "ancestry_coverage_reachable": "ancestry coverage of reachable cells",
                     "ancestry_qd_score": "ancestry QD-score"}
+#: Why :data:`~qdmod.analysis.statistics.PAPER_MODEL` is the specification of the
+#: fitness model the paper's wording supports best (said in every report).
+MODEL_READING = (
+    "The paper's wording (\"The linear model predicts maximum obtained fitness based on "
+    "logarithmic coverage and QD-score, both from ancestry\", its estimate drawn over "
+    "generations beside the fitness curves) supports `max_fitness ~ log(coverage) + "
+    "qd_score` over every run × evaluation count best: \"logarithmic\" qualifies "
+    "coverage alone (both logged would read \"the logarithms of coverage and QD-score\"), "
+    "and a prediction drawn over time is fitted on the time series, not on final points. "
+    "The verdict on the paper's claim (`qdmod bench paper`: R² ≥ 0.8) uses it; the other "
+    "rows are the readings the wording leaves open, and "
+    "`log(evaluations)` alone, a baseline of how much the evaluation count explains "
+    "without any ancestry metric (ancestry metrics and maximum fitness all grow with "
+    "time)."
+)
 
 
 # -- formatting -------------------------------------------------------------------------
@@ -119,10 +140,35 @@ def tests_table(frame: pd.DataFrame, metrics: Mapping[str, str],
     return pd.concat(parts, ignore_index=True)
 
 
+#: The coefficients' labels, per term of :data:`~qdmod.analysis.statistics.MODEL_TERMS`.
+_TERM_LABELS = {"log_ancestry_coverage": "log(ancestry coverage)",
+                "ancestry_qd_score": "ancestry QD-score",
+                "log_ancestry_qd_score": "log(ancestry QD-score)",
+                "log_evaluations": "log(evaluations)"}
+
+
+def models_table(models: pd.DataFrame) -> pd.DataFrame:
+    """:func:`~qdmod.analysis.statistics.fit_fitness_models`'s table, for a report.
+
+    One row per specification: its formula, the points fitted, ``n``, R², adjusted R²
+    and which is the paper's reading (with why a specification could not be fitted).
+    """
+    return pd.DataFrame({
+        "specification": [f"`{f}`" for f in models["specification"]],
+        "points": models["points"],
+        "n": models["n"].astype(int),
+        "R²": models["rsquared"],
+        "adjusted R²": models["rsquared_adj"],
+        "reading": ["the paper's (verdict)" if paper else (note or "variant")
+                    for paper, note in zip(models["paper_reading"], models["note"],
+                                           strict=True)],
+    })
+
+
 def model_table(model: FitnessModel) -> pd.DataFrame:
     """The fitted coefficients with their standard errors and p-values."""
     return pd.DataFrame({
-        "term": ["intercept", "log(ancestry coverage)", "ancestry QD-score"],
+        "term": ["intercept", *(_TERM_LABELS[t] for t in model.spec.terms)],
         "coefficient": model.params.to_numpy(),
         "std. error": model.bse.to_numpy(),
         "p": model.pvalues.to_numpy(),
@@ -306,9 +352,14 @@ def _lineage_section(groups: RunGroups, report: _Report, evaluations: Sequence[i
             f"observations (run × evaluation count; {dropped} with zero ancestry "
             "coverage left out). The paper reports R² = 0.9084.",
             markdown_table(model_table(model)),
+            "Every specification of the model, fitted on the same observations (those "
+            "with positive ancestry coverage and QD-score):",
+            markdown_table(models_table(fit_fitness_models(table))),
+            MODEL_READING,
         ]
     report.section("Stepping stones (genealogy)", *paragraphs)
-    report.figure("ancestors_age", "Number of ancestors and age (evaluations since "
+    report.figure("ancestors_age", "Number of ancestors, distinct and with multiplicity "
+                  "(log10 of the expanded ancestry tree's size), and age (evaluations since "
                   "entering the population), population means: mean and 95% CI over runs.",
                   lambda: figures.ancestors_and_age(table, order))
     report.figure("ancestry_qd", "Ancestry coverage and ancestry QD-score (each "
@@ -457,10 +508,12 @@ def run_analyse(args: argparse.Namespace) -> int:
 __all__ = [
     "ANCESTRY_METRICS",
     "FINAL_METRICS",
+    "MODEL_READING",
     "add_analyse_command",
     "analyse",
     "markdown_table",
     "model_table",
+    "models_table",
     "run_analyse",
     "summary_table",
     "tests_table",

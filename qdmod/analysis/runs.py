@@ -368,7 +368,8 @@ def default_evaluations(groups: Mapping[str, Sequence[Run]], count: int = 10) ->
 
 #: Columns of :func:`ancestry_table`.
 ANCESTRY_COLUMNS = ("strategy", "run", "seed", "evaluations", "population", "fitness",
-                    "max_fitness", "age", "num_ancestors", "ancestry_cells",
+                    "max_fitness", "age", "num_ancestors", "num_ancestors_multiplicity",
+                    "log10_ancestors_multiplicity", "ancestry_cells",
                     "ancestry_coverage", "ancestry_coverage_reachable", "ancestry_qd_score")
 
 
@@ -382,7 +383,10 @@ def ancestry_table(
     Uses :func:`qdmod.analysis.ancestry_over_time` on every run with a lineage store
     (others are left out). ``max_fitness`` is the run's best fitness then (its
     ``best_fitness`` metric, read with :func:`step_values`); ``fitness`` the
-    population's mean fitness.
+    population's mean fitness. The ancestors are counted both ways (population means of
+    ``num_ancestors``, distinct, and of ``num_ancestors_multiplicity`` and
+    ``log10_ancestors_multiplicity``, with multiplicity; see
+    :mod:`qdmod.analysis.ancestry`).
 
     Parameters
     ----------

@@ -30,13 +30,15 @@ from qdmod.analysis.corrected import corrected_table
 from qdmod.analysis.figures import save_figure
 from qdmod.analysis.report import (
     ANCESTRY_FILE,
+    MODEL_READING,
     analyse,
     markdown_table,
+    models_table,
     summary_table,
     tests_table,
 )
 from qdmod.analysis.runs import ancestry_table, load_runs
-from qdmod.analysis.statistics import fit_fitness_model
+from qdmod.analysis.statistics import PAPER_MODEL, fit_fitness_model, fit_fitness_models
 from qdmod.lineage.store import LineageStore
 from qdmod.paper import findings as check
 from qdmod.paper.ablations import get_ablations
@@ -79,7 +81,9 @@ def run_table(root: str | Path, specs: Sequence[RunSpec]) -> pd.DataFrame:
     (the label, with ``†`` for a run seeded from QDSA's population), ``terrain``,
     ``repetition``, ``p_morph``, ``sigma``, ``evaluations``, ``best_fitness``,
     ``coverage_reachable``, ``qd_score``, ``run_seconds`` and, for performance runs,
-    ``age``, ``num_ancestors``, ``ancestry_cells``, ``ancestry_coverage``,
+    ``age``, ``num_ancestors`` (distinct), ``num_ancestors_multiplicity``,
+    ``log10_ancestors_multiplicity`` (with multiplicity), ``ancestry_cells``,
+    ``ancestry_coverage``,
     ``ancestry_coverage_reachable``, ``ancestry_qd_score``.
     """
     rows = []
@@ -237,6 +241,43 @@ def _ancestry_over_time(root: Path, specs: Sequence[RunSpec]) -> pd.DataFrame:
                 run.close()
 
 
+#: The genealogy section's columns (final-population means per run), with their labels:
+#: ancestors counted both ways (:mod:`qdmod.analysis.ancestry`).
+GENEALOGY_METRICS = {"age": "age (evaluations)", "num_ancestors": "distinct ancestors",
+                     "log10_ancestors_multiplicity": "log10 ancestors with multiplicity",
+                     "ancestry_coverage_reachable": "ancestry coverage of reachable cells",
+                     "ancestry_qd_score": "ancestry QD-score"}
+
+
+def _fitness_model_lines(over_time: pd.DataFrame) -> tuple[list[str], float]:
+    """The fitness model in every specification; the paper's reading's R² (the verdict's)."""
+    try:
+        model = fit_fitness_model(over_time, spec=PAPER_MODEL)
+    except ValueError as exc:
+        return [f"The fitness model could not be fitted: {exc}.", ""], np.nan
+    models = fit_fitness_models(over_time)
+    r2 = model.rsquared
+    return [f"Linear model `{PAPER_MODEL.formula}` over {PAPER_MODEL.points} (coverage: "
+            f"of reachable cells; both from ancestry): R² = {r2:.4f} (n = {model.n}; the "
+            "paper reports 0.9084); coefficients in performance/report.md. Every "
+            "specification, fitted "
+            "on the same observations:", "",
+            markdown_table(models_table(models)), "", MODEL_READING, ""], r2
+
+
+def _ancestor_findings(perf: pd.DataFrame, present: Sequence[str]) -> list[check.Finding]:
+    """The paper's claim on the number of ancestors, once per way of counting them."""
+    found = [check.best_of("SOFO's robots have by far the most ancestors (counted distinct: "
+                           "`num_ancestors`)", perf, "num_ancestors", "SOFO", present)]
+    if "log10_ancestors_multiplicity" in perf:
+        found.append(check.best_of(
+            "SOFO's robots have by far the most ancestors (counted with multiplicity, the "
+            "count the paper most likely means: `log10_ancestors_multiplicity`, log10 of "
+            "the expanded ancestry tree's size)", perf, "log10_ancestors_multiplicity",
+            "SOFO", present))
+    return found
+
+
 def _genealogy(root: Path, specs: Sequence[RunSpec], table: pd.DataFrame
                ) -> tuple[list[str], list[check.Finding]]:
     perf = table[table["experiment"] == "performance"]
@@ -244,33 +285,27 @@ def _genealogy(root: Path, specs: Sequence[RunSpec], table: pd.DataFrame
     if perf.empty or "ancestry_coverage_reachable" not in perf:
         return [*lines, "No performance run with a lineage is complete.", ""], []
     present = [s for s in ORDER if (perf["strategy"] == s).any()]
-    columns = {"age": "age (evaluations)", "num_ancestors": "number of ancestors",
-               "ancestry_coverage_reachable": "ancestry coverage of reachable cells",
-               "ancestry_qd_score": "ancestry QD-score"}
-    lines += ["Final-population means per run, then mean ± 95% CI over runs:", "",
+    columns = {k: v for k, v in GENEALOGY_METRICS.items() if k in perf}
+    lines += ["Final-population means per run, then mean ± 95% CI over runs. Ancestors "
+              "are counted two ways: *distinct* (an ancestor reached along several paths "
+              "once) and *with multiplicity* (each path once: the nodes of the fully "
+              "expanded ancestry tree, shown as the population mean of log10 of its size "
+              "with the individual itself); see docs/stepping-stones.md.", "",
               markdown_table(summary_table(perf, columns, present)), ""]
-    over_time = _ancestry_over_time(root, specs)
-    try:
-        model = fit_fitness_model(over_time)
-        r2, n = model.rsquared, model.n
-        lines += [f"Linear model `max_fitness ~ log(ancestry coverage of reachable cells) + "
-                  f"ancestry QD-score` "
-                  f"over every run and evaluation count: R² = {r2:.4f} (n = {n}; the paper "
-                  "reports 0.9084); coefficients in performance/report.md.", ""]
-    except ValueError as exc:
-        r2 = np.nan
-        lines += [f"The fitness model could not be fitted: {exc}.", ""]
+    model_lines, r2 = _fitness_model_lines(_ancestry_over_time(root, specs))
+    lines += model_lines
     found = [
         check.best_of("SOFO's generational replacement gives the youngest population",
                       perf, "age", "SOFO", present, lowest=True),
-        check.best_of("SOFO's robots have by far the most ancestors", perf,
-                      "num_ancestors", "SOFO", present),
+        *_ancestor_findings(perf, present),
         check.best_of("QDSA's ancestors cover the largest area of the descriptor space",
                       perf, "ancestry_coverage_reachable", "QDSA", present),
         check.best_of("QDSA's ancestors are both diverse and high-performing "
                       "(ancestry QD-score)", perf, "ancestry_qd_score", "QDSA", present),
-        check.at_least("Ancestry coverage and QD-score predict maximum fitness "
-                       "(linear model)", r2, 0.8, "R²"),
+        check.at_least("Ancestry coverage and QD-score predict maximum fitness (linear model "
+                       f"`{PAPER_MODEL.formula}` over {PAPER_MODEL.points}, the reading of "
+                       "the paper's wording; the other specifications' R² in section 3)",
+                       r2, 0.8, "R²"),
     ]
     return lines, found
 

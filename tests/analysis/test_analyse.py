@@ -26,6 +26,7 @@ from qdmod.analysis import (
 )
 from qdmod.analysis.report import add_analyse_command, analyse, run_analyse
 from qdmod.analysis.runs import default_evaluations, descriptor_space, step_values
+from qdmod.analysis.statistics import FITNESS_MODELS
 from qdmod.lineage import LineageStore
 from qdmod.representations import GaussianVector
 
@@ -84,6 +85,12 @@ def test_stepping_stone_metrics_of_a_hand_built_lineage(tmp_path) -> None:
     assert sorted(final.index) == [1, 8, 9, 10]
     # Ancestors: 9 <- 6, 7 <- 3, 4, 5 <- 0, 1 (0 reached four ways, counted once).
     assert final["num_ancestors"].to_dict() == {1: 0, 8: 1, 9: 7, 10: 5}
+    # With multiplicity (each path once): m(3) = 2, m(4) = m(5) = 1, m(6) = (1 + 2) +
+    # (1 + 1) = 5, m(7) = 2, so m(9) = (1 + 5) + (1 + 2) = 9 (0 three times) and
+    # m(10) = 1 + 5 = 6 (0 twice).
+    assert final["num_ancestors_multiplicity"].to_dict() == {1: 0, 8: 1, 9: 9, 10: 6}
+    np.testing.assert_allclose(final.loc[[1, 8, 9, 10], "log10_ancestors_multiplicity"],
+                               np.log10([1, 2, 10, 7]))
     # Age at evaluation 11: 1 entered at 3, 8 at 9, 9 and 10 at 11.
     assert final["age"].to_dict() == {1: 8, 8: 2, 9: 0, 10: 0}
     # Ancestry of 9 projected, best ancestor per cell: (0,0) max(1, 3, 0.2) = 3,
@@ -113,6 +120,7 @@ def test_stepping_stone_metrics_of_a_hand_built_lineage(tmp_path) -> None:
     over_time = ancestry_over_time(store, SPACE, [6, 11]).set_index("evaluations")
     assert over_time.loc[6, "num_ancestors"] == pytest.approx(1.0)
     assert over_time.loc[11, "num_ancestors"] == pytest.approx(13 / 4)
+    assert over_time.loc[11, "num_ancestors_multiplicity"] == pytest.approx(16 / 4)
     assert over_time.loc[11, "ancestry_qd_score"] == pytest.approx((1.5 + 15.5 + 12) / 4)
     assert over_time.loc[11, "age"] == pytest.approx(10 / 4)
     # The SQL ancestry query agrees on the shared ancestor and the crossover parents.
@@ -262,16 +270,27 @@ def test_analyse_writes_every_figure_and_a_report_with_sane_numbers(run_dirs, tm
     for row in tests:
         p, p_holm = float(row[6]), float(row[7])
         assert 0 < p <= p_holm <= 1
+    assert ("| strategy | distinct ancestors | log10 ancestors with multiplicity | age "
+            "(evaluations) | ancestry coverage of reachable cells | ancestry QD-score |") in text
     stones = _table_after(text, "## Stepping stones")
     assert [row[0] for row in stones] == ["map-elites", "nsga2"]
     for row in stones:
-        assert 0 <= _mean(row[3]) <= 1  # ancestry coverage
+        assert _mean(row[1]) >= 1 and _mean(row[2]) >= math.log10(2)  # one ancestor at least
+        assert 0 <= _mean(row[4]) <= 1  # ancestry coverage
     r2 = float(re.search(r"R² = ([0-9.]+) over (\d+) observations", text).group(1))
     assert 0 <= r2 <= 1
     model = _table_after(text, "The paper reports")
     assert [row[0] for row in model] == ["intercept", "log(ancestry coverage)",
                                          "ancestry QD-score"]
     assert all(math.isfinite(float(row[1])) for row in model)
+    variants = _table_after(text, "Every specification of the model")
+    assert [row[0] for row in variants] == [f"`{spec.formula}`" for spec in FITNESS_MODELS]
+    assert [row[1] for row in variants] == [spec.points for spec in FITNESS_MODELS]
+    assert [row[5] for row in variants].count("the paper's (verdict)") == 1
+    assert variants[0][5] == "the paper's (verdict)"
+    assert float(variants[0][3]) == pytest.approx(r2, abs=1e-4)  # the model above
+    assert all(0 <= float(row[3]) <= 1 for row in variants)
+    assert "\"logarithmic\" qualifies coverage alone" in text
     assert "Strategy `ga` has no lineage store" in text
 
 

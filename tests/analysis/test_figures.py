@@ -52,7 +52,7 @@ FIGURES = {
     "max": (lambda g, t: F.max_fitness_heatmaps(g), 2 + 1),  # two panels + colour bar
     "mean": (lambda g, t: F.mean_fitness_heatmaps(g), 3),
     "count": (lambda g, t: F.runs_per_niche_heatmaps(g), 3),
-    "ancestors": (lambda g, t: F.ancestors_and_age(t), 2),
+    "ancestors": (lambda g, t: F.ancestors_and_age(t), 3),  # distinct, multiplicity, age
     "ancestry_qd": (lambda g, t: F.ancestry_qd_metrics(t), 2),
     "prediction": (lambda g, t: F.fitness_prediction(t, fit_fitness_model(t)), 2),
     "tree": (lambda g, t: F.ancestry_tree(g["ga"][0]), 3),

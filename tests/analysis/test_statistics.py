@@ -11,8 +11,12 @@ import pytest
 from scipy import stats
 
 from qdmod.analysis.statistics import (
+    FITNESS_MODELS,
+    MODEL_COLUMNS,
+    PAPER_MODEL,
     TEST_COLUMNS,
     fit_fitness_model,
+    fit_fitness_models,
     holm,
     mean_ci,
     pairwise_mannwhitney,
@@ -178,3 +182,120 @@ def test_fitness_model_needs_enough_rows() -> None:
                           "ancestry_qd_score": [1.0, 2.0, 3.0, 4.0]})
     with pytest.raises(ValueError, match="at least 4 rows"):
         fit_fitness_model(table)
+
+
+def _runs_over_time(truth: str, runs: int = 12, times: int = 8, noise: float = 0.05,
+                    seed: int = 5) -> pd.DataFrame:
+    """Runs x evaluation counts whose maximum fitness follows the specification ``truth``.
+
+    Coverage and QD-score vary between runs and over time independently of each other
+    and of the evaluation count, so each specification predicts only its own truth well.
+    """
+    rng = np.random.default_rng(seed)
+    n = runs * times
+    frame = pd.DataFrame({
+        "run": np.repeat([f"r{i}" for i in range(runs)], times),
+        "evaluations": np.tile(np.arange(1, times + 1) * 1000, runs),
+        "ancestry_coverage_reachable": rng.uniform(0.02, 1.0, n),
+        "ancestry_qd_score": rng.uniform(1.0, 500.0, n),
+    })
+    c, q = frame["ancestry_coverage_reachable"], frame["ancestry_qd_score"]
+    signal = {"log-coverage + qd": 1.0 + 0.8 * np.log(c) + 0.01 * q,
+              "log-log": 1.0 + 0.8 * np.log(c) + 1.5 * np.log(q),
+              "time": 2.0 * np.log(frame["evaluations"])}[truth]
+    frame["max_fitness"] = signal + rng.normal(0.0, noise * np.std(signal), n)
+    return frame
+
+
+def _r2(models: pd.DataFrame) -> dict[tuple[str, str], float]:
+    return {(s, p): r for s, p, r in models[["specification", "points", "rsquared"]]
+            .itertuples(index=False)}
+
+
+EVERY = "every run × evaluation count"
+FINAL = "each run's last evaluation count"
+
+
+def test_every_specification_is_listed_in_order_with_the_paper_reading_first() -> None:
+    models = fit_fitness_models(_runs_over_time("log-coverage + qd"))
+    assert list(models.columns) == list(MODEL_COLUMNS)
+    assert models["specification"].tolist() == [
+        "max_fitness ~ log(coverage) + qd_score", "max_fitness ~ log(coverage) + log(qd_score)",
+        "max_fitness ~ log(evaluations)", "max_fitness ~ log(coverage) + qd_score",
+        "max_fitness ~ log(coverage) + log(qd_score)"]
+    assert models["points"].tolist() == [EVERY, EVERY, EVERY, FINAL, FINAL]
+    assert models["paper_reading"].tolist() == [True, False, False, False, False]
+    assert FITNESS_MODELS[0] == PAPER_MODEL and not PAPER_MODEL.final_only
+    assert models["n"].tolist() == [96, 96, 96, 12, 12]  # the same rows; one per run
+    assert (models["note"] == "").all()
+
+
+@pytest.mark.parametrize(("truth", "best"), [
+    ("log-coverage + qd", ("max_fitness ~ log(coverage) + qd_score", EVERY)),
+    ("log-log", ("max_fitness ~ log(coverage) + log(qd_score)", EVERY)),
+    ("time", ("max_fitness ~ log(evaluations)", EVERY)),
+])
+def test_the_true_specification_explains_its_data_best(truth, best) -> None:
+    r2 = _r2(fit_fitness_models(_runs_over_time(truth)))
+    every = {key: value for key, value in r2.items() if key[1] == EVERY}
+    assert max(every, key=every.__getitem__) == best
+    assert every[best] > 0.99  # noise is 5 % of the signal's spread
+    assert all(value < 0.9 for key, value in every.items() if key != best)
+    if truth != "time":  # the same model on final points fits its truth too
+        assert r2[(best[0], FINAL)] > 0.95
+    else:  # all runs end at the same count: ancestry explains nothing of time
+        assert all(r2[(s, FINAL)] < 0.9 for s, p in r2 if p == FINAL)
+
+
+def test_each_variant_is_least_squares_by_hand_on_the_shared_rows() -> None:
+    table = _runs_over_time("log-log", noise=0.5)
+    table.loc[3, "ancestry_qd_score"] = 0.0  # no log: left out of every variant
+    table.loc[7, "ancestry_coverage_reachable"] = 0.0
+    models = fit_fitness_models(table)
+    keep = table.drop(index=[3, 7])
+    final = keep[keep["evaluations"] == table.groupby("run")["evaluations"]
+                 .transform("max").loc[keep.index]]
+    by_hand = {
+        0: (keep, [np.log(keep["ancestry_coverage_reachable"]), keep["ancestry_qd_score"]]),
+        1: (keep, [np.log(keep["ancestry_coverage_reachable"]),
+                   np.log(keep["ancestry_qd_score"])]),
+        2: (keep, [np.log(keep["evaluations"])]),
+        3: (final, [np.log(final["ancestry_coverage_reachable"]), final["ancestry_qd_score"]]),
+    }
+    for index, (rows, columns) in by_hand.items():
+        design = np.column_stack([np.ones(len(rows)), *columns])
+        beta, *_ = np.linalg.lstsq(design, rows["max_fitness"], rcond=None)
+        residual = np.sum((rows["max_fitness"] - design @ beta) ** 2)
+        total = np.sum((rows["max_fitness"] - rows["max_fitness"].mean()) ** 2)
+        assert models.loc[index, "n"] == len(rows)
+        assert models.loc[index, "rsquared"] == pytest.approx(1 - residual / total, rel=1e-10)
+    # fit_fitness_model alone keeps the rows its specification can use: row 3 (zero
+    # QD-score) for the paper's model, as before, not for the log-log one.
+    assert fit_fitness_model(table).n == len(table) - 1
+    log_log = fit_fitness_model(table, spec=FITNESS_MODELS[1])
+    assert log_log.n == len(table) - 2 and log_log.spec == FITNESS_MODELS[1]
+    assert list(log_log.params.index) == ["const", "log_ancestry_coverage",
+                                          "log_ancestry_qd_score"]
+    assert log_log.rsquared == pytest.approx(models.loc[1, "rsquared"], rel=1e-12)
+
+
+def test_predict_follows_the_specification() -> None:
+    table = _runs_over_time("time")
+    model = fit_fitness_model(table, spec=FITNESS_MODELS[2])
+    np.testing.assert_allclose(
+        model.predict(table["ancestry_coverage_reachable"], table["ancestry_qd_score"],
+                      table["evaluations"]), model.predicted, rtol=1e-9)
+    with pytest.raises(ValueError, match="needs evaluations"):
+        model.predict(np.array([0.5]), np.array([1.0]))
+
+
+def test_a_variant_without_enough_rows_is_reported_not_fitted() -> None:
+    table = _runs_over_time("log-coverage + qd", runs=3)  # 3 final points, 3 coefficients
+    models = fit_fitness_models(table).set_index(["specification", "points"])
+    final = models.loc[("max_fitness ~ log(coverage) + qd_score", FINAL)]
+    assert np.isnan(final["rsquared"]) and final["n"] == 0
+    assert "needs at least 4 rows" in final["note"] and "got 3" in final["note"]
+    assert np.isfinite(models.loc[("max_fitness ~ log(coverage) + qd_score", EVERY),
+                                  "rsquared"])
+    with pytest.raises(ValueError, match="needs the columns"):
+        fit_fitness_models(table.drop(columns=["run"]))

@@ -6,8 +6,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from qdmod.analysis import FITNESS_MODELS, fit_fitness_model
 from qdmod.paper import findings
-from qdmod.paper.report import sweep_models
+from qdmod.paper.report import _ancestor_findings, _fitness_model_lines, sweep_models
 
 
 def _frame(samples: dict[str, list[float]]) -> pd.DataFrame:
@@ -79,3 +80,40 @@ def test_the_sweep_model_picks_the_grid_point_with_the_highest_fitness() -> None
     assert models.loc[0, "best_p_morph"] == 0.4
     assert models.loc[0, "best_sigma"] == 0.05
     assert 0 < models.loc[0, "rsquared"] <= 1
+
+
+def test_the_ancestor_claim_is_checked_once_per_count_and_says_which() -> None:
+    # SOFO has the fewest distinct ancestors but by far the most with multiplicity.
+    perf = pd.DataFrame([{"group": g, "strategy": g, "num_ancestors": distinct + i,
+                          "log10_ancestors_multiplicity": log10 + 0.01 * i}
+                         for g, distinct, log10 in (("SOFO", 200, 40.0), ("MOFD", 900, 3.0),
+                                                    ("QDSA", 600, 4.0))
+                         for i in range(6)])
+    distinct, with_multiplicity = _ancestor_findings(perf, ["SOFO", "MOFD", "QDSA"])
+    assert "counted distinct: `num_ancestors`" in distinct.claim
+    assert distinct.verdict == findings.NOT_REPRODUCED
+    assert "counted with multiplicity" in with_multiplicity.claim
+    assert "`log10_ancestors_multiplicity`" in with_multiplicity.claim
+    assert with_multiplicity.verdict == findings.REPRODUCED
+    # a table written without the count with multiplicity: the distinct claim only
+    assert len(_ancestor_findings(perf.drop(columns=["log10_ancestors_multiplicity"]),
+                                  ["SOFO", "MOFD", "QDSA"])) == 1
+
+
+def test_the_genealogy_lists_every_model_and_gives_the_paper_readings_r2() -> None:
+    rng = np.random.default_rng(2)
+    table = pd.DataFrame({"run": np.repeat(np.arange(6), 5),
+                          "evaluations": np.tile(np.arange(1, 6) * 100, 6),
+                          "ancestry_coverage_reachable": rng.uniform(0.05, 1, 30),
+                          "ancestry_qd_score": rng.uniform(1, 50, 30)})
+    table["max_fitness"] = (np.log(table["ancestry_coverage_reachable"])
+                            + 0.1 * table["ancestry_qd_score"] + rng.normal(0, 0.01, 30))
+    lines, r2 = _fitness_model_lines(table)
+    text = "\n".join(lines)
+    assert r2 == pytest.approx(fit_fitness_model(table).rsquared) and r2 > 0.99
+    for spec in FITNESS_MODELS:
+        assert f"| `{spec.formula}` | {spec.points} |" in text
+    assert text.count("the paper's (verdict)") == 1
+    assert "\"logarithmic\" qualifies coverage alone" in text
+    lines, r2 = _fitness_model_lines(table.head(3))
+    assert np.isnan(r2) and "could not be fitted" in lines[0]

@@ -84,7 +84,7 @@ def test_the_report_has_every_section_figure_and_finding(suite: tuple[Path, str]
     for image in re.findall(r"!\[[^\]]*\]\(([^)]+)\)", performance):
         assert (out / "performance" / image).stat().st_size > 1000, image
     found = pd.read_csv(out / "findings.csv")
-    assert len(found) == 14
+    assert len(found) == 15  # the ancestor claim once per count: distinct, with multiplicity
     assert set(found["verdict"]) <= set(VERDICTS)
     assert all(f"**{v}**: {c}" in report for v, c in zip(found["verdict"], found["claim"],
                                                          strict=True))
