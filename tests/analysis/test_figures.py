@@ -52,7 +52,7 @@ FIGURES = {
     "max": (lambda g, t: F.max_fitness_heatmaps(g), 2 + 1),  # two panels + colour bar
     "mean": (lambda g, t: F.mean_fitness_heatmaps(g), 3),
     "count": (lambda g, t: F.runs_per_niche_heatmaps(g), 3),
-    "ancestors": (lambda g, t: F.ancestors_and_age(t), 2),
+    "ancestors": (lambda g, t: F.ancestors_and_age(t), 3),  # distinct, multiplicity, age
     "ancestry_qd": (lambda g, t: F.ancestry_qd_metrics(t), 2),
     "prediction": (lambda g, t: F.fitness_prediction(t, fit_fitness_model(t)), 2),
     "tree": (lambda g, t: F.ancestry_tree(g["ga"][0]), 3),
@@ -161,6 +161,7 @@ def _curves(column: str, values: list[list[float]], evaluations=(1, 2, 3)) -> pd
                          for i, run in enumerate(values) for k, v in zip(evaluations, run,
                                                                         strict=True)]
                         ).assign(**{c: 1.0 for c in ("num_ancestors", "age",
+                                                     "log10_ancestors_multiplicity",
                                                      "ancestry_coverage_reachable",
                                                      "ancestry_qd_score")
                                     if c != column})
