@@ -35,7 +35,7 @@ import numpy as np
 import pandas as pd
 
 #: Random robots scored.
-RANDOM = 1500
+RANDOM = 1400
 #: Surrogate runs per strategy whose final populations are scored.
 ELITE_RUNS = 3
 #: Evaluations of each of those runs.
