@@ -315,5 +315,5 @@ def test_an_ablated_suite_switches_the_defect_on_says_so_and_keeps_to_itself(
         with pytest.raises(SystemExit):
             main(["bench", "paper", "--out", str(tmp_path / "x"), *bad])
     err = capsys.readouterr().err
-    assert "unknown ablation(s) 'glide' (valid: stale-diversity)" in err
+    assert "unknown ablation(s) 'glide' (valid: stale-diversity, contact-erp-zero, " in err
     assert "expected a positive integer, got 0" in err
