@@ -15,6 +15,7 @@ from qdmod.errors import MissingDependencyError, QdmodError
 from qdmod.evaluation.cluster import connect_scheduler
 from qdmod.paper.bench_command import add_bench_command, run_bench
 from qdmod.paper.task_params import paper_task_params
+from qdmod.robots.engines import ENGINES
 from qdmod.run_files import RunFolderError
 from qdmod.run_lock import LOCK_NAME, check_unlocked, empty_run_dir
 from qdmod.run_summary import finish_lines, ignore_foreign_teardown, interrupted_line
@@ -34,6 +35,7 @@ TASK_OPTIONS: dict[str, tuple[str, ...]] = {
     "sim_seconds": ("sim_seconds",),
     "warmup_seconds": ("warmup_seconds",),
     "samples": ("samples",),
+    "engine": ("engine",),
 }
 
 
@@ -53,6 +55,9 @@ def task_from_args(args: argparse.Namespace) -> Task:
     if getattr(args, "samples", None) is not None and "samples" not in accepted:
         raise ValueError(f"--samples: task {spec.name!r} takes no samples (only a task "
                          "whose evaluation is several simulations does, e.g. locomotion)")
+    if getattr(args, "engine", None) is not None and "engine" not in accepted:
+        raise ValueError(f"--engine: task {spec.name!r} has no physics engine (only a "
+                         "simulated task does, e.g. locomotion)")
     params = paper_task_params(args.strategy, spec.name)
     for option, names in TASK_OPTIONS.items():
         value = getattr(args, option, None)
@@ -179,6 +184,10 @@ def build_parser() -> argparse.ArgumentParser:
                      help="sphere dimension (default 100) or arm degrees of freedom (20)")
     run.add_argument("--terrain", choices=("flat", "wall", "ripple"), default="flat",
                      help="terrain of the locomotion task")
+    run.add_argument("--engine", choices=ENGINES, default=None,
+                     help="physics engine of the locomotion task: pybullet (the default, the "
+                          "paper's) or mujoco (pip install 'qdmod[mujoco]'; fidelity not "
+                          "yet studied)")
     run.add_argument("--sim-seconds", type=_seconds, default=20.0,
                      help="measured simulation time of the locomotion task (s)")
     run.add_argument("--warmup-seconds", type=_seconds, default=2.0,

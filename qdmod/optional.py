@@ -6,6 +6,9 @@ pymoo, DEAP, gymnasium, tqdm). The rest comes with an extra (:data:`EXTRAS`):
 - ``qdmod[robots]``, pybullet (and pillow, for ``qdmod replay``'s GIFs): the
   modular-robot benchmark (the simulation, ``qdmod.robots.Locomotion``,
   ``qdmod replay``, ``qdmod audit``, ``qdmod bench paper``);
+- ``qdmod[mujoco]``, mujoco: the benchmark's second physics engine
+  (``Locomotion(engine="mujoco")``, ``qdmod run --engine mujoco``; with ``qdmod[robots]``,
+  whose robot geometry it shares);
 - ``qdmod[rerun]``, rerun-sdk: the Rerun viewer (``qdmod.viewer``, ``qdmod run --rerun``);
 - ``qdmod[dask]``, dask[distributed]: evaluating on a Dask cluster (``--scheduler``);
 - ``qdmod[analysis]``, statsmodels and matplotlib: ``qdmod.analysis`` (statistics,
@@ -43,6 +46,7 @@ __all__ = ["BANNERS", "EXTRAS", "MissingDependencyError", "missing_dependency", 
 #: qdmod's extras, each with the distributions it installs (as pip names them).
 EXTRAS: dict[str, tuple[str, ...]] = {
     "robots": ("pybullet", "pillow"),
+    "mujoco": ("mujoco",),
     "rerun": ("rerun-sdk",),
     "dask": ("dask[distributed]",),
     "analysis": ("statsmodels", "matplotlib"),

@@ -2,7 +2,8 @@
 
 ``qdmod.robots.Locomotion`` is the paper's task (``qdmod.robots.SurrogateLocomotion``
 its cheap stand-in for studying the search); ``qdmod.robots.evaluate`` simulates
-one robot; ``qdmod.robots.Physics`` holds the simulator settings;
+one robot; ``qdmod.robots.Physics`` holds the simulator settings
+(``qdmod.robots.MujocoPhysics`` those of the second engine, MuJoCo);
 ``gymnasium.make("qdmod/ModularRobot-v0")`` gives the environment. The simulator
 (PyBullet) is imported only when one of these is first used.
 """
@@ -11,11 +12,14 @@ from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["DEFAULT_PHYSICS", "LEGACY_PHYSICS", "Locomotion", "Module", "Morphology", "Physics",
+__all__ = ["DEFAULT_MUJOCO_PHYSICS", "DEFAULT_PHYSICS", "ENGINES", "LEGACY_PHYSICS",
+           "Locomotion", "Module", "Morphology", "MujocoPhysics", "Physics",
            "SurrogateLocomotion", "WaveController", "evaluate"]
 
 from qdmod.robots.controller import WaveController
+from qdmod.robots.engines import ENGINES
 from qdmod.robots.morphology import Module, Morphology
+from qdmod.robots.mujoco_physics import DEFAULT_MUJOCO_PHYSICS, MujocoPhysics
 from qdmod.robots.physics import DEFAULT_PHYSICS, LEGACY_PHYSICS, Physics
 
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import json
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
@@ -16,13 +16,18 @@ with optional_import("pybullet", extra="robots", purpose="the modular-robot benc
     import pybullet as p
 
 from qdmod.robots.encoding import MorphologyError, from_json
+from qdmod.robots.engines import MUJOCO, PYBULLET, check_engine
 from qdmod.robots.examples import two_servo_walker
 from qdmod.robots.modules import JOINT_LIMIT
 from qdmod.robots.morphology import MAX_MODULES, Morphology
+from qdmod.robots.mujoco_physics import MujocoPhysics
 from qdmod.robots.physics import Physics
 from qdmod.robots.registration import ENV_ID
 from qdmod.robots.simulation import Robot, World, instability
 from qdmod.robots.terrains import make_terrain
+
+if TYPE_CHECKING:
+    from qdmod.robots.mujoco_world import MujocoRobot, MujocoWorld
 
 __all__ = ["ENV_ID", "ModularRobotEnv"]
 
@@ -42,9 +47,10 @@ class ModularRobotEnv(gym.Env):
 
     The robot is built by the same code as the locomotion task's evaluations (one
     :class:`~qdmod.robots.simulation.World` per environment, with its own PyBullet
-    client). Spaces have a fixed size for any morphology of up to ``max_joints``
-    servos: unused action entries are ignored, and the observation's ``joint_mask``
-    says which joint entries are real.
+    client, or with ``engine="mujoco"`` one
+    :class:`~qdmod.robots.mujoco_world.MujocoWorld`). Spaces have a fixed size for any
+    morphology of up to ``max_joints`` servos: unused action entries are ignored, and
+    the observation's ``joint_mask`` says which joint entries are real.
 
     Observations (a ``Dict``): ``joint_positions`` and ``joint_velocities``
     ``(max_joints,)``, ``joint_mask`` ``(max_joints,)`` (1 for a real joint),
@@ -76,8 +82,14 @@ class ModularRobotEnv(gym.Env):
         Size of rendered frames.
     terrain_params : dict, optional
         Dimensions overriding the terrain's defaults.
-    physics : Physics, optional
-        Simulator settings (:data:`~qdmod.robots.physics.DEFAULT_PHYSICS` by default).
+    physics : Physics or MujocoPhysics, optional
+        Simulator settings of the engine (:data:`~qdmod.robots.physics.DEFAULT_PHYSICS`
+        or :data:`~qdmod.robots.mujoco_physics.DEFAULT_MUJOCO_PHYSICS` by default).
+    engine : {"pybullet", "mujoco"}
+        The physics engine (:mod:`qdmod.robots.engines`). With MuJoCo the servo targets
+        are re-applied every physics step, so the speed cap follows the joint
+        (:meth:`~qdmod.robots.mujoco_world.MujocoRobot.set_targets`); rendering is
+        PyBullet's only.
     """
 
     # an instance attribute in gymnasium's Env: __init__ sets this env's own render_fps
@@ -93,17 +105,35 @@ class ModularRobotEnv(gym.Env):
         width: int = 320,
         height: int = 240,
         terrain_params: dict[str, float] | None = None,
-        physics: Physics | None = None,
+        physics: Physics | MujocoPhysics | None = None,
+        engine: str = PYBULLET,
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} "
                              f"or None, got {render_mode!r}")
+        self.engine = check_engine(engine)
+        if engine == MUJOCO and render_mode is not None:
+            raise ValueError("render_mode: rendering needs engine='pybullet' (the MuJoCo "
+                             "engine does not render yet)")
         self.frame_skip = check_int("frame_skip", frame_skip, 1)
         self.max_joints = check_int("max_joints", max_joints, 0)
         self.width, self.height = check_int("width", width, 1), check_int("height", height, 1)
         self.morphology = two_servo_walker() if morphology is None else _morphology(morphology)
         self.render_mode = render_mode
-        self.world = World(make_terrain(terrain, **(terrain_params or {})), physics=physics)
+        ground = make_terrain(terrain, **(terrain_params or {}))
+        self.world: World | MujocoWorld
+        if engine == MUJOCO:
+            from qdmod.robots.mujoco_world import MujocoWorld
+
+            if physics is not None and not isinstance(physics, MujocoPhysics):
+                raise TypeError(f"physics of engine 'mujoco' must be a MujocoPhysics, "
+                                f"got {physics!r}")
+            self.world = MujocoWorld(ground, physics=physics)
+        else:
+            if physics is not None and not isinstance(physics, Physics):
+                raise TypeError(f"physics of engine 'pybullet' must be a Physics, "
+                                f"got {physics!r}")
+            self.world = World(ground, physics=physics)
         self.metadata = {**self.metadata,
                          "render_fps": round(1.0 / (self.world.timestep * frame_skip))}
         n = self.max_joints
@@ -118,7 +148,7 @@ class ModularRobotEnv(gym.Env):
             "root_linear_velocity": spaces.Box(-inf, inf, (3,), dtype=np.float64),
             "root_angular_velocity": spaces.Box(-inf, inf, (3,), dtype=np.float64),
         })
-        self.robot: Robot | None = None
+        self.robot: Robot | MujocoRobot | None = None
         self._start = np.zeros(2)
         self._distance = 0.0
         self._steps = 0
@@ -138,7 +168,11 @@ class ModularRobotEnv(gym.Env):
             self.morphology = _morphology(options["morphology"])
         if self.robot is not None:
             self.robot.remove()
-        self.robot = self.world.add(self.morphology, visuals=self.render_mode is not None)
+        if isinstance(self.world, World):
+            self.robot = self.world.add(self.morphology,
+                                        visuals=self.render_mode is not None)
+        else:
+            self.robot = self.world.add(self.morphology)
         if self.robot.n_joints > self.max_joints:
             n = self.robot.n_joints
             self.robot.remove()
@@ -162,11 +196,17 @@ class ModularRobotEnv(gym.Env):
         if not np.isfinite(action).all():
             raise ValueError("action contains NaN or infinite targets")
         targets = np.clip(action[: self.robot.n_joints], -JOINT_LIMIT, JOINT_LIMIT)
-        self.robot.set_targets(targets.tolist())
-        for _ in range(self.frame_skip):
-            self.world.step()
+        robot = self.robot
+        if isinstance(robot, Robot):
+            robot.set_targets(targets.tolist())
+            for _ in range(self.frame_skip):
+                robot.step()
+        else:
+            for _ in range(self.frame_skip):  # the speed cap follows the joint angle
+                robot.set_targets(targets)
+                robot.step()
         self._steps += 1
-        problem = instability(self.robot, self.world.terrain)
+        problem = self._instability()
         if problem is not None:
             return self._observation(safe=True), 0.0, True, False, self._info("unstable",
                                                                               problem)
@@ -175,9 +215,19 @@ class ModularRobotEnv(gym.Env):
         self._distance = distance
         return self._observation(), reward, False, False, self._info("ok")
 
+    def _instability(self) -> str | None:
+        """Why the robot's state is impossible (the engine's check), or None."""
+        robot = self.robot
+        if isinstance(robot, Robot):
+            return instability(robot, self.world.terrain)
+        from qdmod.robots.mujoco_world import instability as mujoco_instability
+
+        assert robot is not None
+        return mujoco_instability(robot, self.world.terrain)
+
     def render(self) -> np.ndarray | None:
         """An ``(height, width, 3)`` uint8 frame from a camera following the robot."""
-        if self.render_mode != "rgb_array":
+        if self.render_mode != "rgb_array" or not isinstance(self.world, World):
             return None
         target = [0.0, 0.0, 0.0] if self.robot is None else self.robot.root_pose()[0].tolist()
         view = p.computeViewMatrixFromYawPitchRoll(
@@ -192,8 +242,9 @@ class ModularRobotEnv(gym.Env):
         return np.asarray(rgba, dtype=np.uint8).reshape(self.height, self.width, 4)[..., :3]
 
     def close(self) -> None:
-        """Releases the PyBullet client."""
-        if self.robot is not None and self.world.client >= 0:
+        """Releases the PyBullet client (nothing to release for MuJoCo)."""
+        if self.robot is not None and (not isinstance(self.world, World)
+                                       or self.world.client >= 0):
             self.robot.remove()
         self.robot = None
         self.world.close()

@@ -14,7 +14,9 @@ from qdmod.descriptor_space import DescriptorSpace
 from qdmod.evaluation.validate import validate_evaluations
 from qdmod.individuals import FAILED
 from qdmod.robots.encoding import MorphologyError, from_json, validate
+from qdmod.robots.engines import MUJOCO, PYBULLET, check_engine, engine_of_task
 from qdmod.robots.morphology import MAX_DEPTH, MAX_MODULES, Morphology
+from qdmod.robots.mujoco_physics import DEFAULT_MUJOCO_PHYSICS, MujocoPhysics
 from qdmod.robots.operators import MorphologyRepresentation
 from qdmod.robots.physics import DEFAULT_PHYSICS, LEGACY_PHYSICS, Physics, physics_of_task
 from qdmod.robots.simulation import SimulationResult, World, simulate
@@ -30,6 +32,7 @@ from qdmod.robots.terrains import Terrain, make_terrain
 from qdmod.task import Evaluations, Task
 
 if TYPE_CHECKING:
+    from qdmod.robots.mujoco_world import MujocoWorld
     from qdmod.robots.rerun_view import RobotView
 
 
@@ -69,11 +72,14 @@ class Locomotion(Task):
     terrain : {"flat", "wall", "ripple"}
     sim_seconds, warmup_seconds : float
         Measured and warm-up durations (s).
-    physics : Physics or dict, optional
-        Simulator settings (time step, solver, self-collision), or their
-        :meth:`~qdmod.robots.physics.Physics.config` dict;
-        :data:`~qdmod.robots.physics.DEFAULT_PHYSICS` by default. Recorded in the run's
-        config, so runs under different physics are never pooled.
+    physics : Physics, MujocoPhysics or dict, optional
+        Simulator settings (time step, solver, self-collision), or their ``config()``
+        dict: a :class:`~qdmod.robots.physics.Physics`
+        (:data:`~qdmod.robots.physics.DEFAULT_PHYSICS` by default) for PyBullet, a
+        :class:`~qdmod.robots.mujoco_physics.MujocoPhysics`
+        (:data:`~qdmod.robots.mujoco_physics.DEFAULT_MUJOCO_PHYSICS` by default) for
+        MuJoCo. Recorded in the run's config, so runs under different physics are
+        never pooled.
     p_morph, p_ctrl, sigma, max_modules, max_depth
         The representation's parameters (see :class:`MorphologyRepresentation`); the
         paper's values per strategy are in :data:`qdmod.paper.PAPER_TASK_PARAMS`.
@@ -97,6 +103,13 @@ class Locomotion(Task):
         Which sequence of starts (:func:`~qdmod.robots.starts.jittered_starts`): the
         evaluation's, whose first start is the nominal one, or another name (``qdmod
         reevaluate``'s), whose starts are all perturbed and shared with no other stream.
+    engine : {"pybullet", "mujoco"}
+        The physics engine (:mod:`qdmod.robots.engines`). PyBullet is the default and
+        the paper's; MuJoCo (``pip install 'qdmod[mujoco]'``,
+        :mod:`qdmod.robots.mujoco_world`) builds the same robots on the same terrains,
+        with a fidelity not yet studied (``docs/robot-benchmark.md``). A MuJoCo task's
+        config records ``engine``, the MuJoCo version and every MuJoCo setting; a
+        PyBullet task's config is what it was before the engine existed.
     """
 
     name = "locomotion"
@@ -109,7 +122,7 @@ class Locomotion(Task):
         terrain: str = "flat",
         sim_seconds: float = 20.0,
         warmup_seconds: float = 2.0,
-        physics: Physics | Mapping[str, Any] | None = None,
+        physics: Physics | MujocoPhysics | Mapping[str, Any] | None = None,
         *,
         p_morph: float = 0.2,
         p_ctrl: float = 1.0,
@@ -121,19 +134,29 @@ class Locomotion(Task):
         start_jitter: float = START_JITTER,
         heading_jitter: float = HEADING_JITTER,
         start_stream: str = EVALUATION_STREAM,
+        engine: str = PYBULLET,
     ) -> None:
         for label, value in (("sim_seconds", sim_seconds), ("warmup_seconds", warmup_seconds)):
             check_non_negative(f"{label} (seconds)", value)
+        self.engine = check_engine(engine)
+        settings: type[Physics] | type[MujocoPhysics] = (
+            MujocoPhysics if engine == MUJOCO else Physics)
         if physics is None:
-            physics = DEFAULT_PHYSICS
+            physics = DEFAULT_MUJOCO_PHYSICS if engine == MUJOCO else DEFAULT_PHYSICS
         elif isinstance(physics, Mapping):
             try:
-                physics = Physics.from_config(dict(physics))
+                physics = settings.from_config(dict(physics))
             except (TypeError, ValueError) as exc:
                 raise type(exc)(f"physics: {exc}") from None
-        if not isinstance(physics, Physics):
-            raise TypeError(f"physics must be a qdmod.robots.Physics or its config() dict, "
-                            f"got {physics!r}")
+        if not isinstance(physics, settings):
+            raise TypeError(f"physics of engine {engine!r} must be a qdmod.robots."
+                            f"{settings.__name__} or its config() dict, got {physics!r}")
+        if engine == MUJOCO:
+            from qdmod.robots.mujoco_physics import require_mujoco
+
+            self.mujoco_version: str | None = require_mujoco().__version__
+        else:
+            self.mujoco_version = None
         if not isinstance(terrain, str | Terrain):
             raise TypeError(f"terrain must be a terrain name ('flat', 'wall' or 'ripple') "
                             f"or a Terrain, got {terrain!r}")
@@ -151,14 +174,14 @@ class Locomotion(Task):
         self.terrain = terrain
         self.sim_seconds = float(sim_seconds)
         self.warmup_seconds = float(warmup_seconds)
-        self.physics = physics
+        self.physics: Physics | MujocoPhysics = physics
         self.terrain_params = dict(terrain_params or {})
         self.representation = MorphologyRepresentation(
             p_morph=p_morph, p_ctrl=p_ctrl, sigma=sigma, max_modules=max_modules,
             max_depth=max_depth,
         )
         self.descriptor_space = module_count_space(max_modules)
-        self._world: World | None = None
+        self._world: World | MujocoWorld | None = None
         # Fail now, not in a worker, on an unknown terrain or a bad parameter.
         make_terrain(terrain, **self.terrain_params)
 
@@ -185,18 +208,33 @@ class Locomotion(Task):
         return self.physics.timestep
 
     @property
-    def world(self) -> World:
-        """The World of this process (built on first use, then kept)."""
+    def world(self) -> World | MujocoWorld:
+        """The world of this process (built on first use, then kept).
+
+        A :class:`~qdmod.robots.simulation.World` for PyBullet, a
+        :class:`~qdmod.robots.mujoco_world.MujocoWorld` for MuJoCo.
+        """
         if self._world is None:
-            self._world = World(make_terrain(self.terrain, **self.terrain_params),
-                                physics=self.physics)
+            terrain = make_terrain(self.terrain, **self.terrain_params)
+            if isinstance(self.physics, MujocoPhysics):
+                from qdmod.robots.mujoco_world import MujocoWorld
+
+                self._world = MujocoWorld(terrain, physics=self.physics)
+            else:
+                self._world = World(terrain, physics=self.physics)
         return self._world
 
     def simulate(self, genome: Morphology, record_every: int | None = None,
                  start: Start = NOMINAL) -> SimulationResult:
         """One simulation of ``genome`` from ``start`` (optionally recording link poses)."""
-        return simulate(self.world, genome, self.sim_seconds, self.warmup_seconds,
-                        record_every=record_every, start=start)
+        world = self.world
+        if isinstance(world, World):
+            return simulate(world, genome, self.sim_seconds, self.warmup_seconds,
+                            record_every=record_every, start=start)
+        from qdmod.robots.mujoco_world import simulate as simulate_mujoco
+
+        return simulate_mujoco(world, genome, self.sim_seconds, self.warmup_seconds,
+                               record_every=record_every, start=start)
 
     def starts(self, genome: Morphology) -> tuple[Start, ...]:
         """The :attr:`samples` starts an evaluation of ``genome`` simulates from."""
@@ -314,9 +352,11 @@ class Locomotion(Task):
     def config(self) -> dict[str, Any]:
         """Parameters of this task (the representation's are saved separately).
 
-        The physics is given as its :meth:`~qdmod.robots.physics.Physics.config` dict.
+        The physics is given as its ``config()`` dict. A MuJoCo task adds ``engine``
+        ("mujoco") and ``mujoco_version``; a PyBullet task records no engine (its config
+        is what it was before the MuJoCo engine existed).
         """
-        return {
+        config = {
             "name": self.name,
             "terrain": self.terrain,
             "terrain_params": self.terrain_params,
@@ -333,15 +373,30 @@ class Locomotion(Task):
             "heading_jitter": self.heading_jitter,
             "start_stream": self.start_stream,
         }
+        if self.engine != PYBULLET:
+            config.update(engine=self.engine, mujoco_version=self.mujoco_version)
+        return config
 
     @classmethod
     def from_config(cls, config: dict[str, Any]) -> Locomotion:
         """The task a run recorded with :meth:`config`.
 
         A config without ``physics`` is from qdmod 0.1, which recorded only the time
-        step: it gets :data:`~qdmod.robots.physics.LEGACY_PHYSICS` with that step.
+        step: it gets :data:`~qdmod.robots.physics.LEGACY_PHYSICS` with that step. A
+        config without ``engine`` is a PyBullet task. A MuJoCo task recorded under
+        another MuJoCo version than the installed one is restored with a warning (its
+        results may differ in the last bits).
         """
         params = {k: v for k, v in config.items() if k != "name"}
+        engine = engine_of_task(params)
+        if engine == MUJOCO:
+            recorded = params.pop("mujoco_version", None)
+            params["physics"] = MujocoPhysics.from_config(params.get("physics"))
+            task = cls(params.pop("terrain", "flat"), **params)
+            if recorded is not None and recorded != task.mujoco_version:
+                warnings.warn(f"the task was recorded with MuJoCo {recorded}; MuJoCo "
+                              f"{task.mujoco_version} is installed", stacklevel=2)
+            return task
         params["physics"] = physics_of_task(params)
         params.pop("timestep", None)
         return cls(params.pop("terrain", "flat"), **params)
@@ -357,6 +412,8 @@ class Locomotion(Task):
         if "physics" not in state:  # pickled by qdmod 0.1: it simulated the legacy way
             timestep = state.pop("timestep", LEGACY_PHYSICS.timestep)
             state["physics"] = Physics.from_config(None, timestep)
+        state.setdefault("engine", PYBULLET)  # pickled before the MuJoCo engine existed
+        state.setdefault("mujoco_version", None)
         self.__dict__.update(state)
 
     def close(self) -> None:
@@ -368,8 +425,9 @@ class Locomotion(Task):
     def __repr__(self) -> str:
         """The task as ``Locomotion(terrain=..., sim_seconds=..., warmup_seconds=...)``."""
         samples = f", samples={self.samples}" if self.samples > 1 else ""
+        engine = f", engine={self.engine!r}" if self.engine != PYBULLET else ""
         return (f"Locomotion(terrain={self.terrain!r}, sim_seconds={self.sim_seconds}, "
-                f"warmup_seconds={self.warmup_seconds}{samples})")
+                f"warmup_seconds={self.warmup_seconds}{samples}{engine})")
 
 
 _WORLDS: dict[tuple[str, Physics], World] = {}

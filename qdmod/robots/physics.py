@@ -245,7 +245,19 @@ def physics_of_task(task_config: dict[str, Any]) -> Physics:
 
     A config without ``physics`` is from qdmod 0.1, which recorded only the time step:
     it means :data:`LEGACY_PHYSICS` with that step.
+
+    Raises
+    ------
+    ValueError
+        If the task ran on another engine than PyBullet (its ``engine``): its settings
+        are not PyBullet's, and its robots are not to be replayed in PyBullet as if
+        they were.
     """
+    engine = task_config.get("engine", "pybullet")
+    if engine != "pybullet":
+        raise ValueError(f"the task ran on the {engine!r} engine, not PyBullet: its "
+                         f"physics is not a qdmod.robots.Physics (replaying, auditing and "
+                         f"reporting {engine!r} runs is not supported yet)")
     if "physics" in task_config:
         return Physics.from_config(task_config["physics"])
     return Physics.from_config(None, task_config.get("timestep"))
