@@ -28,6 +28,7 @@ QDMOD_DIR = ROOT / "qdmod"
 OPTIONAL = {
     "pybullet": ("robots", "pybullet"),
     "PIL": ("robots", "pillow"),
+    "mujoco": ("mujoco", "mujoco"),
     "rerun": ("rerun", "rerun-sdk"),
     "dask": ("dask", "dask[distributed]"),
     "distributed": ("dask", "dask[distributed]"),
@@ -96,6 +97,11 @@ CASES = [
     ("pybullet", "import gymnasium; gymnasium.make('qdmod/ModularRobot-v0')",
      "the modular-robot benchmark"),
     ("PIL", "import qdmod.robots.replay", "the robot replay (qdmod replay)"),
+    ("mujoco", "qdmod.robots.Locomotion(engine='mujoco')", "the MuJoCo engine (engine='mujoco')"),
+    ("mujoco", "import qdmod.robots.mujoco_world as w\nw.MujocoWorld()",
+     "the MuJoCo engine (engine='mujoco')"),
+    ("mujoco", "import gymnasium; gymnasium.make('qdmod/ModularRobot-v0', engine='mujoco')",
+     "the MuJoCo engine (engine='mujoco')"),
     ("rerun", "qdmod.RerunLogger", "the Rerun viewer (qdmod.viewer)"),
     ("rerun", "import qdmod.viewer.blueprint", "the Rerun viewer (qdmod.viewer)"),
     ("distributed", "from qdmod.evaluation.cluster import connect_scheduler\n"
@@ -178,7 +184,7 @@ def test_require_checks_its_own_arguments(kwargs: dict, error: type[Exception],
 
 
 def test_the_extras_are_those_of_the_docs() -> None:
-    assert set(EXTRAS) == {"robots", "rerun", "dask", "analysis", "all"}
+    assert set(EXTRAS) == {"robots", "mujoco", "rerun", "dask", "analysis", "all"}
     assert set(EXTRAS["all"]) == {p for e, ps in EXTRAS.items() if e != "all" for p in ps}
     assert {extra for extra, _ in OPTIONAL.values()} == set(EXTRAS) - {"all"}
 
