@@ -533,6 +533,11 @@ def _audit(args: argparse.Namespace) -> int:
     run.close()
     if physics is None:
         raise ValueError(f"{args.run_dir} is not a run of the robot task 'locomotion'")
+    from qdmod.robots.physics import Physics
+
+    if not isinstance(physics, Physics):
+        raise ValueError(f"{args.run_dir} ran on the MuJoCo engine; auditing MuJoCo runs is "
+                         "not supported yet (only PyBullet runs)")
     tolerance = f"{100 * FITNESS_TOLERANCE:.0f} % or {100 * FITNESS_FLOOR:.0f} cm"
     print(f"{args.run_dir}: physics {physics.describe()}")
     print(f"checks: still < {1e3 * STILL_TOLERANCE:.0f} mm in {STILL_SECONDS:.0f} s with "

@@ -290,3 +290,28 @@ def test_workers_get_the_same_bits_as_the_process() -> None:
         there = pool.evaluate(genomes)
     assert np.array_equal(here.fitness, there.fitness, equal_nan=True)
     assert np.array_equal(here.descriptors, there.descriptors)
+
+
+def test_a_mujoco_run_from_the_command_line_records_its_engine(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from qdmod.analysis.runs import check_same_physics, load_run
+    from qdmod.cli import main
+
+    def run(out: Path, *engine: str) -> None:
+        assert main(["run", "--task", "locomotion", *engine, "--evaluations", "8",
+                     "--init-size", "4", "--batch-size", "4", "--sim-seconds", "0.5",
+                     "--warmup-seconds", "0.25", "--seed", "1", "--no-progress",
+                     "--out", str(out)]) == 0
+
+    out, bullet = tmp_path / "run", tmp_path / "bullet"
+    run(out, "--engine", "mujoco")
+    run(bullet)
+    task = json.loads((out / "config.json").read_text())["task"]
+    assert task["engine"] == "mujoco" and task["mujoco_version"] == mujoco.__version__
+    assert MujocoPhysics.from_config(task["physics"]) == DEFAULT_MUJOCO_PHYSICS
+    # never pooled with a PyBullet run, nor audited in PyBullet as if it were one
+    with pytest.raises(ValueError, match="cannot be pooled"):
+        check_same_physics([load_run(out), load_run(bullet)])
+    capsys.readouterr()
+    assert main(["audit", str(out)]) == 2
+    assert "MuJoCo engine" in capsys.readouterr().err
