@@ -22,8 +22,10 @@ The same genome realises the same robot as in PyBullet (:mod:`qdmod.robots.build
   touch, or never move relative to each other, as in PyBullet);
 * the terrain is an infinite plane at :attr:`Terrain.plane_height` and the static boxes
   of :meth:`Terrain.boxes`, all in the world body;
-* every geom has the physics' friction, ``condim``, ``solref`` and ``solimp``; margin and
-  gap 0. Every option qdmod relies on is written explicitly, MuJoCo's defaults included.
+* every geom has the physics' friction, ``condim``, ``solref`` and ``solimp`` (with
+  MuJoCo's default torsional and rolling coefficients, 0.005 and 0.0001, which only
+  ``condim`` 4 and 6 use); margin and gap 0. Every option qdmod relies on is written
+  explicitly, MuJoCo's defaults included.
 
 Numbers are written with 17 significant digits, so the model holds exactly the
 floats qdmod computed.
@@ -70,8 +72,11 @@ def joint_name(joint: int) -> str:
     return f"servo{joint}"
 
 
-def terrain_mjcf(terrain: Terrain, physics: MujocoPhysics) -> str:
-    """The terrain's geoms (for the world body): a plane and its static boxes."""
+def terrain_mjcf(terrain: Terrain) -> str:
+    """The terrain's geoms (for the world body): a plane and its static boxes.
+
+    They take the model's geom defaults (friction, ``condim``, ``solref``, ``solimp``).
+    """
     lines = [f'<geom name="ground" type="plane" size="0 0 1" '
              f'pos="0 0 {_num(terrain.plane_height)}"/>']
     for i, box in enumerate(terrain.boxes()):

@@ -91,7 +91,7 @@ class MujocoWorld:
         self.terrain = make_terrain(terrain, **terrain_params)
         self.physics = physics
         self.evaluations = 0
-        self._terrain_xml = terrain_mjcf(self.terrain, physics)
+        self._terrain_xml = terrain_mjcf(self.terrain)
 
     @property
     def timestep(self) -> float:
