@@ -16,7 +16,9 @@ Instability: a model MuJoCo rejects, a MuJoCo warning (non-finite or huge ``qpos
 ``qvel`` or ``qacc``, after which MuJoCo resets the state; full contact or constraint
 buffers), a non-finite or impossibly fast root, a root outside the terrain area, or a
 contact deeper than ``physics.max_penetration`` ends the evaluation as "unstable" with
-the reason (MuJoCo's own message where MuJoCo gives one); nothing is raised.
+the reason (MuJoCo's own message where MuJoCo gives one); nothing is raised. MuJoCo
+itself also prints such a warning on standard error and appends it to
+``MUJOCO_LOG.TXT`` in the working directory.
 """
 
 from __future__ import annotations

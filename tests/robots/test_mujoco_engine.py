@@ -236,7 +236,9 @@ def test_without_mujoco_the_engine_is_one_line_naming_the_extra() -> None:
                                    "pip install 'qdmod[mujoco]'")
 
 
-def test_an_exploding_simulation_is_unstable_with_mujocos_message(flat: MujocoWorld) -> None:
+def test_an_exploding_simulation_is_unstable_with_mujocos_message(
+        flat: MujocoWorld, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)  # MuJoCo appends its warnings to ./MUJOCO_LOG.TXT
     def explode(robot: MujocoRobot, k: int) -> None:
         if k == 100:
             robot.data.qvel[:] = np.nan
