@@ -51,7 +51,7 @@ SEED = 2027
 def candidates(seed: int = SEED, random_robots: int = RANDOM,
                elite_runs: int = ELITE_RUNS, elite_evaluations: int = ELITE_EVALUATIONS
                ) -> pd.DataFrame:
-    """Every robot of the study, in a fixed order: ``source``, ``run``, ``genome``.
+    """Every robot of the study, in a fixed shuffled order: ``source``, ``run``, ``genome``.
 
     The elites come from surrogate runs of each strategy at the paper's parameters, with
     batches of 50 and initial populations of 50 (MAP-Elites 250: five batches).
@@ -77,7 +77,9 @@ def candidates(seed: int = SEED, random_robots: int = RANDOM,
             rows += [{"source": "elite", "run": f"{strategy}-{run}",
                       "genome": to_json(genome)} for genome in result.population["genome"]]
     frame = pd.DataFrame(rows).drop_duplicates("genome", ignore_index=True)
-    return frame
+    # random robots and elites interleaved, so that a study stopped early holds both
+    order = np.random.default_rng(seed).permutation(len(frame))
+    return frame.iloc[order].reset_index(drop=True)
 
 
 def score(genomes: list[str], workers: int) -> pd.DataFrame:
@@ -155,9 +157,12 @@ def readme(summary: dict[str, Any], command: str) -> str:
     lines = [
         "# The surrogate against the physics: Spearman rank correlation", "",
         f"Written by `{command}` (`benchmarks/surrogate_physics.py`). {summary['scored']} "
-        f"of {summary['robots']} robots scored both by the surrogate task's formula and "
-        "by PyBullet (default physics, 20 + 2 s, one start). `robots.csv` has every robot "
-        "with its genome; `scatter.png` the scatter.", "",
+        f"of the {summary.get('planned', summary['robots'])} planned robots scored both "
+        "by the surrogate task's formula and by PyBullet (default physics, 20 + 2 s, one "
+        "start)" + ("" if summary["scored"] >= summary.get("planned", 0) else
+                    ", so far: the study resumes where it stopped") + ". `robots.csv` "
+        "has every robot scored with its genome, `candidates.csv` every planned one; "
+        "`scatter.png` the scatter.", "",
         "| robots | all | random | elite |", "|---|---|---|---|",
         "| all sizes | " + " | ".join(
             _rho(summary["overall"] if k == "all" else summary["by_source"].get(
@@ -190,6 +195,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--elite-runs", type=int, default=ELITE_RUNS)
     parser.add_argument("--elite-evaluations", type=int, default=ELITE_EVALUATIONS)
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--summary-only", action="store_true",
+                        help="summarise the robots scored so far, score nothing")
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     command = "python -m benchmarks.surrogate_physics " + " ".join(argv or sys.argv[1:])
@@ -202,14 +209,14 @@ def main(argv: list[str] | None = None) -> int:
     robots_file = args.out / "robots.csv"
     done = pd.read_csv(robots_file, keep_default_na=False) if robots_file.is_file() else None
     start = 0 if done is None else len(done)
-    for begin in range(start, len(plan), CHUNK):
+    for begin in range(len(plan) if args.summary_only else start, len(plan), CHUNK):
         chunk = plan.iloc[begin:begin + CHUNK].reset_index(drop=True)
         scored = pd.concat([chunk, score(list(chunk["genome"]), args.workers)], axis=1)
         scored.to_csv(robots_file, mode="a", header=begin == 0, index=False)
         print(f"scored {begin + len(chunk)} of {len(plan)}", flush=True)
     robots = pd.read_csv(robots_file, keep_default_na=False)
     robots[["surrogate", "physics"]] = robots[["surrogate", "physics"]].astype(float)
-    summary = summarise(robots)
+    summary = {**summarise(robots), "planned": len(plan)}
     (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     scatter(robots, args.out / "scatter.png")
     (args.out / "README.md").write_text(readme(summary, command.strip()))
