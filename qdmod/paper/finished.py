@@ -29,6 +29,7 @@ from qdmod.checkpoint import (
     PREVIOUS_NAME,
 )
 from qdmod.paper.plan import RunSpec
+from qdmod.run_files import RunFolderError
 from qdmod.run_lock import LOCK_NAME
 
 #: The folder of a suite's output directory holding the packed finished runs.
@@ -38,10 +39,6 @@ SUFFIX = ".tar.xz"
 #: Files of a run folder that are never packed: they serve a run still going.
 NOT_PACKED = frozenset({CHECKPOINT_NAME, PREVIOUS_NAME, LEGACY_NAME, LEGACY_PREVIOUS_NAME,
                         LOCK_NAME})
-
-
-class FinishedRunError(ValueError):
-    """A packed run cannot be read: the file is not a tar.xz of plain files."""
 
 
 def finished_path(root: str | Path, spec: RunSpec | str) -> Path:
@@ -103,7 +100,7 @@ def unpack(source: str | Path, directory: str | Path) -> Path:
 
     Raises
     ------
-    FinishedRunError
+    qdmod.RunFolderError
         ``source`` is not a tar.xz of plain files with plain names (it is named).
     """
     source, directory = Path(source), Path(directory)
@@ -116,13 +113,13 @@ def unpack(source: str | Path, directory: str | Path) -> Path:
                 bad = [m.name for m in members
                        if not m.isfile() or Path(m.name).name != m.name or m.name in NOT_PACKED]
                 if bad:
-                    raise FinishedRunError(f"{source} holds {', '.join(map(repr, bad))}, "
+                    raise RunFolderError(f"{source} holds {', '.join(map(repr, bad))}, "
                                            "not the plain files of a finished run")
                 tar.extractall(scratch, filter="data")
         except (tarfile.TarError, EOFError, OSError) as exc:
             if isinstance(exc, FileNotFoundError) and not source.exists():
                 raise
-            raise FinishedRunError(f"{source} is not a readable packed run ({exc}); "
+            raise RunFolderError(f"{source} is not a readable packed run ({exc}); "
                                    "delete it to run that run again") from exc
         if directory.exists() or directory.is_symlink():
             if directory.is_symlink() or directory.is_file():
@@ -136,5 +133,5 @@ def unpack(source: str | Path, directory: str | Path) -> Path:
     return directory
 
 
-__all__ = ["FINISHED_DIR", "NOT_PACKED", "SUFFIX", "FinishedRunError", "finished_path", "pack",
+__all__ = ["FINISHED_DIR", "NOT_PACKED", "SUFFIX", "finished_path", "pack",
            "unpack"]

@@ -16,8 +16,6 @@ from __future__ import annotations
 
 from typing import Any
 
-from qdmod.robots.terrains import TERRAINS, RippleTerrain, WallTerrain
-
 #: The horizontal dimensions of each terrain kind, scaled together.
 HORIZONTAL: dict[str, tuple[str, ...]] = {
     "wall": ("platform_half_size", "ditch_width", "wall_distance", "wall_thickness"),
@@ -26,6 +24,8 @@ HORIZONTAL: dict[str, tuple[str, ...]] = {
 
 
 def _default(kind: str, name: str) -> float:
+    from qdmod.robots.terrains import TERRAINS  # imports pybullet: only when sizing
+
     return float(getattr(TERRAINS[kind](), name))
 
 
@@ -36,9 +36,9 @@ def first_feature(kind: str, params: dict[str, Any] | None = None) -> float:
     ``params`` override the defaults, as in :func:`~qdmod.robots.terrains.make_terrain`.
     """
     params = params or {}
-    if kind == WallTerrain.kind:
+    if kind == "wall":
         return float(params.get("platform_half_size", _default(kind, "platform_half_size")))
-    if kind == RippleTerrain.kind:
+    if kind == "ripple":
         radius = params.get("first_radius", _default(kind, "first_radius"))
         thickness = params.get("thickness", _default(kind, "thickness"))
         return float(radius - thickness / 2)
@@ -62,11 +62,13 @@ def transfer_terrain_params(kind: str, feature_distance: float) -> dict[str, flo
     if not feature_distance > 0:
         raise ValueError(f"feature_distance must be positive, got {feature_distance!r}")
     factor = feature_distance / first_feature(kind)
-    if kind == RippleTerrain.kind:  # the ring's inner side, not its centre line, is placed
+    if kind == "ripple":  # the ring's inner side, not its centre line, is placed
         thickness = _default(kind, "thickness")
         factor = (feature_distance + thickness / 2) / _default(kind, "first_radius")
     params = {name: round(_default(kind, name) * factor, 6) for name in HORIZONTAL[kind]}
-    TERRAINS[kind](**params)  # consistent, or the terrain's own error
+    from qdmod.robots.terrains import make_terrain
+
+    make_terrain(kind, **params)  # consistent, or the terrain's own error
     return params
 
 

@@ -20,7 +20,6 @@ from qdmod.cli import main
 from qdmod.paper.finished import (
     FINISHED_DIR,
     NOT_PACKED,
-    FinishedRunError,
     finished_path,
     pack,
     unpack,
@@ -28,6 +27,7 @@ from qdmod.paper.finished import (
 from qdmod.paper.plan import SURROGATE_TASK, plan
 from qdmod.paper.runner import COMPLETE, run_directory
 from qdmod.paper.scales import SCALES
+from qdmod.run_files import RunFolderError
 
 SMOKE = SCALES["smoke"]
 COMMAND = ["bench", "paper", "--scale", "smoke", "--task", "surrogate", "--experiments",
@@ -116,7 +116,7 @@ def test_a_broken_packed_file_is_named_and_loses_nothing(suite: Path, tmp_path: 
     target = tmp_path / "run"
     target.mkdir()
     (target / "metrics.csv").write_text("kept\n")
-    with pytest.raises(FinishedRunError, match=r"broken\.tar\.xz"):
+    with pytest.raises(RunFolderError, match=r"broken\.tar\.xz"):
         unpack(broken, target)
     assert (target / "metrics.csv").read_text() == "kept\n"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["broken.tar.xz", "run"]
@@ -130,6 +130,6 @@ def test_a_packed_file_with_anything_but_plain_run_files_is_refused(
     payload.write_text("x\n")
     with tarfile.open(source, "w:xz") as tar:
         tar.add(payload, arcname=member)
-    with pytest.raises(FinishedRunError, match=f"crafted.tar.xz holds '{member}'"):
+    with pytest.raises(RunFolderError, match=f"crafted.tar.xz holds '{member}'"):
         unpack(source, tmp_path / "run")
     assert not (tmp_path / "run").exists() and not (tmp_path / "escape.csv").exists()
