@@ -44,13 +44,12 @@ from qdmod.robots.mujoco_model import (
 )
 from qdmod.robots.mujoco_physics import DEFAULT_MUJOCO_PHYSICS, MujocoPhysics, require_mujoco
 from qdmod.robots.simulation import (
-    CHECK_EVERY,
     MAX_ROOT_SPEED,
-    STATUS_OK,
     STATUS_UNSTABLE,
     SimulationResult,
-    Trajectory,
     _steps,
+    protocol_result,
+    run_protocol,
 )
 from qdmod.robots.starts import NOMINAL, Start
 from qdmod.robots.terrains import Terrain, make_terrain
@@ -341,13 +340,6 @@ def simulate(world: MujocoWorld, morphology: Morphology | Realisation,
     mj_step, model, data = world.mujoco.mj_step, robot.model, robot.data
     t = np.arange(n_total, dtype=np.float64) * dt
     targets = wave_targets(realisation.controllers, t[:, None])  # (n_total, joints)
-    # Steps where something happens besides control and physics; plain steps in between.
-    marked = {0, n_warm, n_total, *range(0, n_total, CHECK_EVERY)}
-    if record_every is not None:
-        marked.update(range(0, n_total, record_every))
-    if on_step is not None:
-        marked.update(range(n_total))
-    marks = sorted(marked)
     control: Callable[[np.ndarray], None] | None
     if not robot.n_joints:
         control = None
@@ -358,42 +350,17 @@ def simulate(world: MujocoWorld, morphology: Morphology | Realisation,
             ctrl[:] = row
     else:
         control = robot.set_targets
-    times: list[float] = []
-    poses: list[np.ndarray] = []
-    error = None
-    origin = end = None
-    k = 0
-    for i, k in enumerate(marks):
-        if k % CHECK_EVERY == 0 or k == n_total:
-            error = instability(robot, world.terrain)
-            if error is not None:
-                error = f"at t = {k * dt:.3f} s: {error}"
-                break
-        if k == n_warm:
-            origin = robot.root_pose()[0]
-        if record_every is not None and (k % record_every == 0 or k == n_total):
-            times.append(k * dt)
-            poses.append(robot.link_poses())
-        if k == n_total:
-            end = robot.root_pose()[0]
-            break
-        if on_step is not None:
-            on_step(robot, k)
+
+    def advance(k: int, until: int) -> None:
         if control is not None:
-            for j in range(k, marks[i + 1]):
+            for j in range(k, until):
                 control(targets[j])
                 mj_step(model, data)
         else:
-            for _ in range(k, marks[i + 1]):
+            for _ in range(k, until):
                 mj_step(model, data)
-    info.update(steps=k, wall_time=time.perf_counter() - start_time)
-    trajectory = (Trajectory(np.array(times), np.array(poses))
-                  if record_every is not None else None)
-    if error is not None:
-        return SimulationResult(math.nan, (rects, servos), STATUS_UNSTABLE, error, info,
-                                trajectory)
-    assert origin is not None and end is not None  # the loop reached n_total
-    displacement = end[:2] - origin[:2]
-    info.update(displacement=displacement, start=origin, end=end)
-    fitness = float(math.hypot(displacement[0], displacement[1]))
-    return SimulationResult(fitness, (rects, servos), STATUS_OK, None, info, trajectory)
+
+    measured = run_protocol(robot, lambda: instability(robot, world.terrain), advance,
+                            dt, n_warm, n_total, record_every, on_step)
+    info.update(steps=measured.steps, wall_time=time.perf_counter() - start_time)
+    return protocol_result(measured, (rects, servos), info)

@@ -425,6 +425,92 @@ def _steps(seconds: float, timestep: float, name: str) -> int:
     return round(check_non_negative(f"{name} (seconds)", seconds) / timestep)
 
 
+def protocol_marks(n_warm: int, n_total: int, record_every: int | None,
+                   every_step: bool) -> list[int]:
+    """The steps of an evaluation where something happens besides control and physics.
+
+    Checks every :data:`CHECK_EVERY` steps, the end of the warm-up, the end, the recorded
+    frames and, with ``every_step`` (an ``on_step`` hook), every step; the steps between
+    two marks are plain control and physics.
+    """
+    marked = {0, n_warm, n_total, *range(0, n_total, CHECK_EVERY)}
+    if record_every is not None:
+        marked.update(range(0, n_total, record_every))
+    if every_step:
+        marked.update(range(n_total))
+    return sorted(marked)
+
+
+@dataclass
+class Protocol:
+    """What :func:`run_protocol` measured of one evaluation."""
+
+    steps: int
+    error: str | None
+    origin: np.ndarray | None
+    end: np.ndarray | None
+    trajectory: Trajectory | None
+
+
+def run_protocol(robot: Any, check: Callable[[], str | None],
+                 advance: Callable[[int, int], None], dt: float, n_warm: int, n_total: int,
+                 record_every: int | None = None,
+                 on_step: Callable[[Any, int], None] | None = None) -> Protocol:
+    """Runs the evaluation protocol shared by every engine: checks, marks and records.
+
+    At each mark (:func:`protocol_marks`) the state is checked every
+    :data:`CHECK_EVERY` steps and at the end (``check()``: an error message or None;
+    the first ends the evaluation), the root's position is taken at the end of the
+    warm-up and at the end, link poses are recorded every ``record_every`` steps, and
+    ``on_step(robot, k)`` is called; ``advance(k, next_mark)`` then controls and steps
+    the engine through the plain steps up to the next mark. ``robot`` has
+    ``root_pose()`` and ``link_poses()``.
+    """
+    marks = protocol_marks(n_warm, n_total, record_every, on_step is not None)
+    times: list[float] = []
+    poses: list[np.ndarray] = []
+    error = None
+    origin = end = None
+    k = 0
+    for i, k in enumerate(marks):
+        if k % CHECK_EVERY == 0 or k == n_total:
+            error = check()
+            if error is not None:
+                error = f"at t = {k * dt:.3f} s: {error}"
+                break
+        if k == n_warm:
+            origin = robot.root_pose()[0]
+        if record_every is not None and (k % record_every == 0 or k == n_total):
+            times.append(k * dt)
+            poses.append(robot.link_poses())
+        if k == n_total:
+            end = robot.root_pose()[0]
+            break
+        if on_step is not None:
+            on_step(robot, k)
+        advance(k, marks[i + 1])
+    trajectory = (Trajectory(np.array(times), np.array(poses))
+                  if record_every is not None else None)
+    return Protocol(k, error, origin, end, trajectory)
+
+
+def protocol_result(measured: Protocol, counts: tuple[int, int], info: dict[str, Any]
+                    ) -> SimulationResult:
+    """The :class:`SimulationResult` of a measured evaluation (``info`` is completed).
+
+    Unstable on an error; otherwise the fitness is the root's horizontal displacement
+    from the end of the warm-up to the end.
+    """
+    if measured.error is not None:
+        return SimulationResult(math.nan, counts, STATUS_UNSTABLE, measured.error, info,
+                                measured.trajectory)
+    assert measured.origin is not None and measured.end is not None  # reached the end
+    displacement = measured.end[:2] - measured.origin[:2]
+    info.update(displacement=displacement, start=measured.origin, end=measured.end)
+    fitness = float(math.hypot(displacement[0], displacement[1]))
+    return SimulationResult(fitness, counts, STATUS_OK, None, info, measured.trajectory)
+
+
 def simulate(world: World, morphology: Morphology | Realisation, sim_seconds: float = 20.0,
              warmup_seconds: float = 2.0, record_every: int | None = None,
              on_step: Callable[[Robot, int], None] | None = None,
@@ -434,7 +520,8 @@ def simulate(world: World, morphology: Morphology | Realisation, sim_seconds: fl
     The controllers run from ``t = 0``: the target of step ``k`` is the wave at
     ``t = k * timestep``. Every :data:`CHECK_EVERY` steps and at the end the root is
     checked for a non-finite state, a speed above :data:`MAX_ROOT_SPEED` and leaving
-    the terrain area; the first failure ends the evaluation as "unstable".
+    the terrain area; the first failure ends the evaluation as "unstable"
+    (:func:`run_protocol`).
 
     Parameters
     ----------
@@ -464,62 +551,29 @@ def simulate(world: World, morphology: Morphology | Realisation, sim_seconds: fl
     world.evaluations += 1
     t = np.arange(n_total, dtype=np.float64) * dt
     targets = wave_targets(realisation.controllers, t[:, None]).tolist()  # (n_total, joints)
-    # Steps where something happens besides control and physics; plain steps in between.
-    marked = {0, n_warm, n_total, *range(0, n_total, CHECK_EVERY)}
-    if record_every is not None:
-        marked.update(range(0, n_total, record_every))
-    if on_step is not None:
-        marked.update(range(n_total))
-    marks = sorted(marked)
-    times: list[float] = []
-    poses: list[np.ndarray] = []
-    error = None
-    origin = end = None
     control, mode, step = p.setJointMotorControlArray, p.POSITION_CONTROL, p.stepSimulation
     body, joints, client = robot.body, robot.joints, world.client
     forces, gains = robot._forces, robot._gains
-    k = 0
+
+    def advance(k: int, until: int) -> None:
+        if joints:
+            for j in range(k, until):
+                control(body, joints, mode, targets[j], forces=forces,
+                        positionGains=gains, physicsClientId=client)
+                step(client)
+        else:
+            for _ in range(k, until):
+                step(client)
+
     try:
-        for i, k in enumerate(marks):
-            if k % CHECK_EVERY == 0 or k == n_total:
-                error = instability(robot, world.terrain)
-                if error is not None:
-                    error = f"at t = {k * dt:.3f} s: {error}"
-                    break
-            if k == n_warm:
-                origin = robot.root_pose()[0]
-            if record_every is not None and (k % record_every == 0 or k == n_total):
-                times.append(k * dt)
-                poses.append(robot.link_poses())
-            if k == n_total:
-                end = robot.root_pose()[0]
-                break
-            if on_step is not None:
-                on_step(robot, k)
-            if joints:
-                for j in range(k, marks[i + 1]):
-                    control(body, joints, mode, targets[j], forces=forces,
-                            positionGains=gains, physicsClientId=client)
-                    step(client)
-            else:
-                for _ in range(k, marks[i + 1]):
-                    step(client)
+        measured = run_protocol(robot, lambda: instability(robot, world.terrain), advance,
+                                dt, n_warm, n_total, record_every, on_step)
     finally:
         robot.remove()
-    rects, servos = realisation.counts
     info: dict[str, Any] = {
         "realised_modules": len(realisation.modules),
         "unrealised_modules": len(realisation.unrealised),
-        "steps": k,
+        "steps": measured.steps,
         "wall_time": time.perf_counter() - start_time,
     }
-    trajectory = (Trajectory(np.array(times), np.array(poses))
-                  if record_every is not None else None)
-    if error is not None:
-        return SimulationResult(math.nan, (rects, servos), STATUS_UNSTABLE, error, info,
-                                trajectory)
-    assert origin is not None and end is not None  # the loop reached n_total
-    displacement = end[:2] - origin[:2]
-    info.update(displacement=displacement, start=origin, end=end)
-    fitness = float(math.hypot(displacement[0], displacement[1]))
-    return SimulationResult(fitness, (rects, servos), STATUS_OK, None, info, trajectory)
+    return protocol_result(measured, realisation.counts, info)
