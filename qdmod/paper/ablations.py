@@ -9,14 +9,18 @@ that does not ask for them by name.
 * Defects of the *search* change one strategy's runs through a strategy parameter:
   ``stale-diversity`` (MOFD).
 * Defects of the *physics* change every robot run through its
-  :class:`~qdmod.robots.physics.Physics`: ``contact-erp-zero``, ``base-friction`` and
-  ``original-solver``. The surrogate task has no physics, so a suite on it refuses them.
+  :class:`~qdmod.robots.physics.Physics`: ``contact-erp-zero``, ``base-friction``,
+  ``original-solver`` and ``original-spacing`` (the body's geometry: a servo's base
+  shortened so that a Rect attached through a servo sits 0.143 m from its parent Rect,
+  as in the original, where qdmod's boxes end to end give 0.177 m). The surrogate task
+  has no physics, so a suite on it refuses them.
 
-Not switchable: the original's geometry (a Rect attached through a servo 0.143 m from
-the previous Rect's centre, with built-in overlaps, where qdmod's boxes end to end give
-0.177 m; axis-aligned overlap tests; wrongly composed rotations) changes which modules a
-genome realises and where, i.e. the robot task's genotype-to-phenotype map; joint limits
-only on the targets and the heightfield rebuilt on every reset are not replayed either.
+Not switchable: the original's built-in box overlaps (its servo's moving box centred
+0.02 m behind the hinge, inside the base; ``original-spacing`` gives its spacing with
+boxes that do not interpenetrate, which every pair of modules colliding requires), its
+axis-aligned overlap tests and wrongly composed rotations (which modules a genome
+realises and where); joint limits only on the targets and the heightfield rebuilt on
+every reset are not replayed either.
 :data:`qdmod.robots.physics.LEGACY_PHYSICS` is *qdmod 0.1's* settings (20 solver
 iterations, each link skipping its parent's collisions, PyBullet's per-step servo gain),
 not the original framework's, and replays none of its defects.
@@ -27,6 +31,8 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
+
+from qdmod.robots.modules import ORIGINAL_SERVO_BASE_LENGTH
 
 
 @dataclass(frozen=True)
@@ -97,6 +103,15 @@ ABLATIONS: dict[str, Ablation] = {
         defect="50 solver iterations with cone friction (qdmod: 200 iterations with two "
                "friction directions; the ablation keeps qdmod's friction anchors and "
                "rolling friction)",
+    ),
+    "original-spacing": Ablation(
+        name="original-spacing",
+        strategy=None,
+        physics={"servo_base_length": ORIGINAL_SERVO_BASE_LENGTH},
+        defect="a Rect attached through a servo 0.143 m from its parent Rect's centre, "
+               "legs about a fifth shorter (qdmod: boxes end to end, 0.177 m; the "
+               "ablation shortens the servo's base box to 0.021 m, its mass kept, and "
+               "does not replay the original's overlapping boxes)",
     ),
 }
 

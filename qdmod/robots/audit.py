@@ -430,7 +430,7 @@ def audit_robot(morphology: Morphology, physics: Physics, terrain: str = "flat",
 
     starts = audit_starts(morphology)
     try:
-        realisation = realise(morphology)
+        realisation = realise(morphology, servo_base_length=physics.servo_base_length)
         penetration, joints = PenetrationProbe(realisation), JointProbe()
 
         def probes(robot: Robot, k: int) -> None:

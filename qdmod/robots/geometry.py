@@ -49,13 +49,13 @@ from qdmod.robots.modules import (
     RECT_BOX,
     RECT_SIZE,
     SERVO,
-    SERVO_BASE_BOX,
     SERVO_JOINT_POSITION,
     SERVO_MOVING_BOX,
     Box,
     face_frame,
     free_face_names,
     rotation_about_x,
+    servo_base_box,
 )
 from qdmod.robots.morphology import MAX_DEPTH, MAX_MODULES, Module, Morphology
 from qdmod.robots.small_linalg import dot3, matmul3, matvec3, rmatvec3
@@ -323,17 +323,22 @@ def _place_box(frame: Frame, box: Box, module: int, part: str) -> PlacedBox:
     return PlacedBox(centre, np.asarray(box.half_extents, dtype=float), box.mass, module, part)
 
 
-def module_boxes(kind: str, frame: Frame, index: int = -1) -> tuple[tuple[PlacedBox, ...],
-                                                                     Frame | None]:
+def module_boxes(kind: str, frame: Frame, index: int = -1,
+                 servo_base_length: float | None = None
+                 ) -> tuple[tuple[PlacedBox, ...], Frame | None]:
     """The boxes of a module of type ``kind`` at ``frame``, and its joint frame.
 
-    Returns ``((box, ...), joint_frame)``; the joint frame is None for a Rect.
+    Returns ``((box, ...), joint_frame)``; the joint frame is None for a Rect. A servo's
+    base is ``servo_base_length`` (m) long, its joint at the base's far face (None: the
+    benchmark's 0.055 m, :func:`~qdmod.robots.modules.servo_base_box`).
     """
     if kind == RECT:
         return (_place_box(frame, RECT_BOX, index, "rect"),), None
     if kind == SERVO:
-        joint = frame.compose(Frame.translation(SERVO_JOINT_POSITION))
-        return (_place_box(frame, SERVO_BASE_BOX, index, "servo_base"),
+        joint_position = (SERVO_JOINT_POSITION if servo_base_length is None
+                          else (servo_base_length, 0.0, 0.0))
+        joint = frame.compose(Frame.translation(joint_position))
+        return (_place_box(frame, servo_base_box(servo_base_length), index, "servo_base"),
                 _place_box(joint, SERVO_MOVING_BOX, index, "servo_moving")), joint
     raise ValueError(f"unknown module type {kind!r}")
 
@@ -476,7 +481,8 @@ def merge_boxes(boxes: Sequence[tuple[Frame, np.ndarray, float]]
 
 def realise(morphology: Morphology, max_modules: int = MAX_MODULES,
             max_depth: int = MAX_DEPTH,
-            tolerance: float = OVERLAP_TOLERANCE) -> Realisation:
+            tolerance: float = OVERLAP_TOLERANCE,
+            servo_base_length: float | None = None) -> Realisation:
     """Places a morphology's modules, drops those that do not fit, and groups links.
 
     Parameters
@@ -488,6 +494,9 @@ def realise(morphology: Morphology, max_modules: int = MAX_MODULES,
         ``max_depth``, are not realised.
     tolerance : float
         See :data:`OVERLAP_TOLERANCE`.
+    servo_base_length : float or None
+        Length (m) of every servo's base box (:func:`module_boxes`); None: the
+        benchmark's. A run's :attr:`~qdmod.robots.physics.Physics.servo_base_length`.
 
     Raises
     ------
@@ -520,7 +529,7 @@ def realise(morphology: Morphology, max_modules: int = MAX_MODULES,
                 part_frame, link = pm.frame, pm.link
             frame = child_frame(part_frame, face, pm.kind, module.rotation)
         index = len(placed)
-        boxes, joint_frame = module_boxes(module.kind, frame, index)
+        boxes, joint_frame = module_boxes(module.kind, frame, index, servo_base_length)
         fits = (depth <= max_depth and index < max_modules
                 and not any(below_ground(b, tolerance) for b in boxes)
                 and not all_boxes.overlap(boxes, tolerance)

@@ -87,6 +87,22 @@ ROOT_ONLY_FACES = ("back",)
 #: joint at the base's far face, about the module's local Z axis.
 SERVO_BASE_BOX = Box((_BX / 2, _BY / 2, _BZ / 2), (_BX / 2, 0.0, 0.0), SERVO_PART_MASS)
 SERVO_JOINT_POSITION = (_BX, 0.0, 0.0)
+#: The servo base length (m) that gives the original framework's spacing: a Rect
+#: attached through a servo 0.143 m from its parent Rect's centre (0.0305 + 0.021 + 0.061
+#: + 0.0305), where qdmod's 0.055 m base gives 0.177 m (ablation ``original-spacing``).
+ORIGINAL_SERVO_BASE_LENGTH = 0.021
+
+
+def servo_base_box(length: float | None = None) -> Box:
+    """The servo's base box, ``length`` (m) along the module's X axis.
+
+    None: :data:`SERVO_BASE_BOX` (0.055 m). Another length keeps the base's width,
+    height and mass and moves the joint to its far face (see
+    :data:`ORIGINAL_SERVO_BASE_LENGTH`).
+    """
+    if length is None:
+        return SERVO_BASE_BOX
+    return Box((length / 2, _BY / 2, _BZ / 2), (length / 2, 0.0, 0.0), SERVO_PART_MASS)
 SERVO_JOINT_AXIS = (0.0, 0.0, 1.0)
 #: The moving box in the moving part's frame, whose origin is the joint.
 SERVO_MOVING_BOX = Box((_MX / 2, _MY / 2, _MZ / 2), (_MX / 2, 0.0, 0.0), SERVO_PART_MASS)

@@ -77,6 +77,13 @@ class Physics:
         other link (:data:`~qdmod.robots.modules.FRICTION`). The original framework left it at
         PyBullet's 0.5 (its ablation ``base-friction``, :mod:`qdmod.paper.ablations`).
         Recorded in :meth:`config` only when set, so configs without it mean None.
+    servo_base_length : float or None
+        The body rather than the solver: the length (m) of every servo's base box, the
+        joint at its far face (:func:`~qdmod.robots.modules.servo_base_box`); None:
+        0.055 m, qdmod's boxes end to end, a Rect attached through a servo 0.177 m from
+        its parent Rect's centre. The ablation ``original-spacing`` sets 0.021 m, the
+        original framework's 0.143 m spacing (without its built-in box overlaps).
+        Recorded in :meth:`config` only when set.
     """
 
     timestep: float = TIMESTEP
@@ -92,6 +99,7 @@ class Physics:
     self_collision: str = MODULE_PAIRS
     max_penetration: float | None = 0.02
     base_friction: float | None = None
+    servo_base_length: float | None = None
 
     def __post_init__(self) -> None:
         """Checks every setting and stores the numbers as floats (the iterations as an int)."""
@@ -121,6 +129,11 @@ class Physics:
         if self.base_friction is not None:
             check_non_negative("base_friction", self.base_friction)
             object.__setattr__(self, "base_friction", float(self.base_friction))
+        if self.servo_base_length is not None:
+            if not (is_real(self.servo_base_length) and 0.005 <= self.servo_base_length <= 0.2):
+                raise ValueError(f"servo_base_length must be a length in metres in "
+                                 f"[0.005, 0.2] (or None), got {self.servo_base_length!r}")
+            object.__setattr__(self, "servo_base_length", float(self.servo_base_length))
         if self.self_collision not in SELF_COLLISION_MODES:
             raise ValueError(f"self_collision must be one of {SELF_COLLISION_MODES}, "
                              f"got {self.self_collision!r}")
@@ -188,12 +201,13 @@ class Physics:
     def config(self) -> dict[str, Any]:
         """Plain JSON-able settings (what ``config.json`` records).
 
-        ``base_friction`` is left out while it is None (the configs recorded before it
-        existed stay the configs of the same physics).
+        ``base_friction`` and ``servo_base_length`` are left out while they are None (the
+        configs recorded before they existed stay the configs of the same physics).
         """
         config = asdict(self)
-        if config["base_friction"] is None:
-            del config["base_friction"]
+        for name in ("base_friction", "servo_base_length"):
+            if config[name] is None:
+                del config[name]
         return config
 
     @classmethod
@@ -237,7 +251,9 @@ class Physics:
                 + (f"root friction {self.base_friction:g}, "
                    if self.base_friction is not None else "")
                 + f"servo gain {gain}, "
-                f"self-collision {self.self_collision}")
+                + (f"servo base {self.servo_base_length:g} m, "
+                   if self.servo_base_length is not None else "")
+                + f"self-collision {self.self_collision}")
 
 
 def physics_of_task(task_config: dict[str, Any]) -> Physics:

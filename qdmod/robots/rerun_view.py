@@ -174,7 +174,8 @@ class RobotView(GenomeView):
         task = self.task
         every = max(1, round(1.0 / (task.timestep * self.replay_fps)))
         result = task.simulate(genome, record_every=every)
-        realisation = realise(genome)
+        realisation = realise(genome, servo_base_length=getattr(
+            task.physics, "servo_base_length", None))  # a MuJoCo task's physics has none
         recording.log("robot/links", rr.Clear(recursive=True))
         for i, boxes in enumerate(link_boxes(realisation)):
             recording.log(f"robot/links/{i}/boxes", rr.Boxes3D(

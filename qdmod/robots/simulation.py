@@ -167,7 +167,9 @@ class World:
         Parameters
         ----------
         robot : Morphology or Realisation
-            A genome (realised here) or an existing realisation.
+            A genome (realised here, with the physics'
+            :attr:`~qdmod.robots.physics.Physics.servo_base_length`) or an existing
+            realisation.
         visuals : bool
             Give the robot coloured visual shapes, for rendering.
         start : Start
@@ -175,7 +177,8 @@ class World:
             horizontal offset and a heading, for robust evaluations and re-evaluations.
         """
         self._check_open()
-        realisation = robot if isinstance(robot, Realisation) else realise(robot)
+        realisation = (robot if isinstance(robot, Realisation) else
+                       realise(robot, servo_base_length=self.physics.servo_base_length))
         if not self.robots and self._added >= self.rebuild_every:
             self.rebuild()
         spawn = self.terrain.spawn_offset() + np.array([start.dx, start.dy, 0.0])
