@@ -262,7 +262,8 @@ def build_parser() -> argparse.ArgumentParser:
         "audit", help="check that a robot run's best robots walk, not exploit the simulator",
         description="Replays a robot run's best robots under the physics the run used, from "
                     "starts 1 mm apart and along finer numerics, and prints one verdict per "
-                    "robot: walks, chaotic, lucky start, numerics-sensitive or exploit; "
+                    "robot: walks, chaotic, lucky start, numerics-sensitive or exploit "
+                    "(with --engine, engine-specific too); "
                     "exit status 0 if every robot walks, 1 if one does not, 2 on an error.")
     audit.add_argument("run_dir", type=_path, help="a run directory of the robot task")
     audit.add_argument("--top", type=_positive_int, default=10,
@@ -271,8 +272,13 @@ def build_parser() -> argparse.ArgumentParser:
                        dest="ids", help="audit this individual instead (repeatable)")
     audit.add_argument("--workers", type=_positive_int, default=1,
                        help="robots audited at once, one process each")
+    audit.add_argument("--engine", choices=(*ENGINES, "other"), default=None,
+                       help="also audit every robot in this engine (other: the one the run "
+                            "did not use), with its default settings: a robot that walks "
+                            "in the run's engine and not there is engine-specific")
     audit.add_argument("--out", type=_path, default=None,
-                       help="write the table as CSV (default: RUN_DIR/audit.csv)")
+                       help="write the table as CSV (default: RUN_DIR/audit.csv, "
+                            "RUN_DIR/audit-ENGINE.csv with --engine)")
     reevaluate = commands.add_parser(
         "reevaluate", help="re-simulate a robot run's elites from fresh starts: the "
                            "corrected archive",
@@ -499,6 +505,9 @@ AUDIT_COLUMNS = (("id", "id", "{:d}"), ("recorded m", "recorded", "{:.4f}"),
                  ("still mm", "still_fitness", "{:.1f}"),
                  ("overlap mm", "penetration_mm", "{:.1f}"),
                  ("limit+ rad", "joint_excess_rad", "{:.3f}"), ("verdict", "verdict", "{}"))
+#: The columns a cross-engine audit adds before the verdict.
+CROSS_ENGINE_COLUMNS = (("other m", "other_median_fitness", "{:.4f}"),
+                        ("ratio", "engine_ratio", "{:.2f}"))
 
 
 def _audit_cell(row: dict[str, Any], key: str, fmt: str) -> str:
@@ -533,11 +542,13 @@ def _audit(args: argparse.Namespace) -> int:
     run.close()
     if physics is None:
         raise ValueError(f"{args.run_dir} is not a run of the robot task 'locomotion'")
-    from qdmod.robots.physics import Physics
+    from qdmod.robots.engines import default_settings, engine_of_settings, other_engine
 
-    if not isinstance(physics, Physics):
-        raise ValueError(f"{args.run_dir} ran on the MuJoCo engine; auditing MuJoCo runs is "
-                         "not supported yet (only PyBullet runs)")
+    own = engine_of_settings(physics)
+    other = None
+    if args.engine is not None:
+        other = other_engine(own) if args.engine == "other" else args.engine
+        other = None if other == own else other
     tolerance = f"{100 * FITNESS_TOLERANCE:.0f} % or {100 * FITNESS_FLOOR:.0f} cm"
     print(f"{args.run_dir}: physics {physics.describe()}")
     print(f"checks: still < {1e3 * STILL_TOLERANCE:.0f} mm in {STILL_SECONDS:.0f} s with "
@@ -547,16 +558,27 @@ def _audit(args: argparse.Namespace) -> int:
           f"start if the recorded fitness is not within {tolerance} of it; numerics-"
           f"sensitive if the median moves by more than that along "
           f"{', '.join(label for label, _ in ladder(physics))}; only 'walks' is trusted")
-    widths = [max(len(h), 10) for h, _, _ in AUDIT_COLUMNS]
-    print("  ".join(h.rjust(w) for (h, _, _), w in zip(AUDIT_COLUMNS, widths, strict=True)))
+    columns: tuple[tuple[str, str, str], ...] = AUDIT_COLUMNS
+    if other is not None:
+        from qdmod.robots.cross_engine import ENGINE_RATIO_BAND
+
+        low, high = ENGINE_RATIO_BAND
+        print(f"cross-engine: each robot audited again in {other} "
+              f"({default_settings(other).describe()}); a robot that walks here is "
+              f"engine-specific unless it walks there too, with a median {low:g} to "
+              f"{high:g} times this one's")
+        columns = (*AUDIT_COLUMNS[:-1], *CROSS_ENGINE_COLUMNS, AUDIT_COLUMNS[-1])
+    widths = [max(len(h), 10) for h, _, _ in columns]
+    print("  ".join(h.rjust(w) for (h, _, _), w in zip(columns, widths, strict=True)))
 
     def show(row: dict[str, Any]) -> None:
-        cells = [_audit_cell(row, key, fmt) for _, key, fmt in AUDIT_COLUMNS]
+        cells = [_audit_cell(row, key, fmt) for _, key, fmt in columns]
         print("  ".join(c.rjust(w) for c, w in zip(cells, widths, strict=True)), flush=True)
 
     table = audit_run(args.run_dir, top=args.top, ids=args.ids, on_robot=show,
-                      workers=args.workers)
-    out = args.out or args.run_dir / "audit.csv"
+                      workers=args.workers, engine=other)
+    out = args.out or args.run_dir / ("audit.csv" if other is None else
+                                      f"audit-{other}.csv")
     table.to_csv(out, index=False)
     counts = table["verdict"].value_counts()
     walks = int(counts.get("walks", 0))

@@ -48,14 +48,13 @@ import numpy as np
 import pandas as pd
 
 from qdmod.checks import check_int
-from qdmod.robots.geometry import Realisation, realise
+from qdmod.robots.engines import EngineSettings, make_world, realise_for, simulate_in
+from qdmod.robots.geometry import Realisation
 from qdmod.robots.modules import JOINT_LIMIT
 from qdmod.robots.morphology import Module, Morphology
-from qdmod.robots.physics import Physics
 from qdmod.robots.separation import separation
-from qdmod.robots.simulation import STATUS_OK, Robot, SimulationResult, World, simulate
+from qdmod.robots.simulation import STATUS_OK, Robot, SimulationResult
 from qdmod.robots.starts import NOMINAL, Start, jittered_starts
-from qdmod.robots.terrains import make_terrain
 
 #: Largest root displacement (m) of a robot with all amplitudes 0 over
 #: :data:`STILL_SECONDS` once it has settled.
@@ -92,17 +91,19 @@ VERDICTS = ("exploit", "chaotic", "lucky start", "numerics-sensitive", "walks")
 CHECKS = ("still", "interpenetration", "joint_limits")
 
 
-def ladder(physics: Physics) -> tuple[tuple[str, Physics], ...]:
+def ladder(physics: EngineSettings) -> tuple[tuple[str, EngineSettings], ...]:
     """The finer numerics a fitness is checked along, coarsest first: (label, physics).
 
     A step 1.5 and 2 times finer with the same solver, then
     :meth:`~qdmod.robots.physics.Physics.strict` (a step 2 times finer with twice the
     iterations and a hundredth of the residual); error reductions per second kept.
+    The same for MuJoCo's settings (:meth:`~qdmod.robots.mujoco_physics.MujocoPhysics.strict`).
     """
-    def label(settings: Physics) -> str:
+    def label(settings: EngineSettings) -> str:
         return f"1/{1 / settings.timestep:.0f} s, {settings.solver_iterations} it"
 
-    rungs = (physics.refined(1.5), physics.refined(2), physics.strict())
+    rungs: tuple[EngineSettings, ...] = (physics.refined(1.5), physics.refined(2),
+                                         physics.strict())
     return tuple((label(r), r) for r in rungs)
 
 
@@ -214,8 +215,9 @@ class JointProbe:
 
     def __call__(self, robot: Robot, k: int) -> None:
         """An ``on_step`` hook: reads every joint's state before step ``k``."""
-        if robot.joints:
-            q, v = robot.joint_positions(), robot.joint_velocities()
+        q = robot.joint_positions()
+        if q.size:  # either engine's robot handle
+            v = robot.joint_velocities()
             self.excess = max(self.excess, float(np.max(np.abs(q))) - JOINT_LIMIT)
             self.speed = max(self.speed, float(np.max(np.abs(v))))
 
@@ -378,10 +380,10 @@ def converged(fitness: float, reference: float) -> bool:
     return abs(fitness - reference) <= max(FITNESS_TOLERANCE * abs(reference), FITNESS_FLOOR)
 
 
-def from_starts(world: World, morphology: Morphology | Realisation, sim_seconds: float,
+def from_starts(world: Any, morphology: Morphology | Realisation, sim_seconds: float,
                 warmup_seconds: float, starts: Sequence[Start]) -> list[SimulationResult]:
-    """One evaluation per start."""
-    return [simulate(world, morphology, sim_seconds, warmup_seconds, start=start)
+    """One evaluation per start, in a world of either engine."""
+    return [simulate_in(world, morphology, sim_seconds, warmup_seconds, start=start)
             for start in starts]
 
 
@@ -391,10 +393,10 @@ def median_fitness(results: Sequence[SimulationResult]) -> float:
     return float(np.median(fitness)) if np.isfinite(fitness).all() else math.nan
 
 
-def audit_robot(morphology: Morphology, physics: Physics, terrain: str = "flat",
+def audit_robot(morphology: Morphology, physics: EngineSettings, terrain: str = "flat",
                 sim_seconds: float = 20.0, warmup_seconds: float = 2.0,
                 terrain_params: dict[str, float] | None = None,
-                worlds: dict[Physics, World] | None = None,
+                worlds: dict[Any, Any] | None = None,
                 recorded: float = math.nan) -> RobotAudit:
     """Replays one robot every way the verdicts need and returns them.
 
@@ -406,8 +408,9 @@ def audit_robot(morphology: Morphology, physics: Physics, terrain: str = "flat",
     ----------
     morphology : Morphology
         The robot.
-    physics : Physics
-        The settings to audit (a run's own).
+    physics : Physics or MujocoPhysics
+        The settings to audit (a run's own, or the other engine's): the engine is
+        theirs (:mod:`qdmod.robots.engines`).
     terrain, sim_seconds, warmup_seconds, terrain_params
         The evaluation, as in :class:`~qdmod.robots.locomotion.Locomotion`.
     worlds : dict, optional
@@ -422,25 +425,24 @@ def audit_robot(morphology: Morphology, physics: Physics, terrain: str = "flat",
     own = worlds is None
     worlds = {} if worlds is None else worlds
 
-    def world(settings: Physics) -> World:
+    def world(settings: EngineSettings) -> Any:
         if settings not in worlds:
-            worlds[settings] = World(make_terrain(terrain, **(terrain_params or {})),
-                                     physics=settings)
+            worlds[settings] = make_world(settings, terrain, terrain_params)
         return worlds[settings]
 
     starts = audit_starts(morphology)
     try:
-        realisation = realise(morphology, servo_base_length=physics.servo_base_length)
+        realisation = realise_for(morphology, physics)
         penetration, joints = PenetrationProbe(realisation), JointProbe()
 
         def probes(robot: Robot, k: int) -> None:
             penetration(robot, k)
             joints(robot, k)
 
-        plain = simulate(world(physics), realisation, sim_seconds, warmup_seconds,
-                         on_step=probes, start=NOMINAL)
-        quiet = simulate(world(physics), still(morphology), STILL_SECONDS,
-                         STILL_SETTLE_SECONDS)
+        plain = simulate_in(world(physics), realisation, sim_seconds, warmup_seconds,
+                            on_step=probes, start=NOMINAL)
+        quiet = simulate_in(world(physics), realise_for(still(morphology), physics),
+                            STILL_SECONDS, STILL_SETTLE_SECONDS)
         moved = from_starts(world(physics), realisation, sim_seconds, warmup_seconds, starts)
         rungs = {label: from_starts(world(settings), realisation, sim_seconds,
                                     warmup_seconds, starts)
@@ -544,37 +546,54 @@ def run_robots(run_dir: str | Path, top: int = 10, ids: Sequence[int] | None = N
         run.close()
 
 
-#: Worlds of an audit worker process, by terrain and physics (kept between robots).
-_WORKER_WORLDS: dict[tuple[str, str], dict[Physics, World]] = {}
+#: Worlds of an audit worker process, by terrain and settings (kept between robots).
+_WORKER_WORLDS: dict[tuple[str, str], dict[Any, Any]] = {}
 
 
-def _audit_in_worker(genome: str, physics: Physics, task: dict[str, Any],
-                     recorded: float) -> dict[str, Any]:
-    """Audits one robot (its JSON) in a worker process; the row of :func:`audit_run`."""
+def _audit_in_worker(genome: str, physics: EngineSettings, task: dict[str, Any],
+                     recorded: float, other: EngineSettings | None = None
+                     ) -> dict[str, Any]:
+    """Audits one robot (its JSON) in a worker process; the row of :func:`audit_run`.
+
+    With ``other`` settings (of the other engine) the robot is audited there too and
+    the rows are joined (:func:`~qdmod.robots.cross_engine.cross_engine_row`).
+    """
     import json
 
     from qdmod.robots.encoding import from_json
 
     terrain = task.get("terrain", "flat")
     params = task.get("terrain_params") or None
-    key = (json.dumps([terrain, params], sort_keys=True), repr(physics))
-    worlds = _WORKER_WORLDS.setdefault(key, {})
-    audit = audit_robot(from_json(genome), physics, terrain, task.get("sim_seconds", 20.0),
-                        task.get("warmup_seconds", 2.0), params, worlds=worlds,
-                        recorded=recorded)
-    return audit.row()
+    morphology = from_json(genome)
+
+    def audit(settings: EngineSettings, fitness: float) -> dict[str, Any]:
+        key = (json.dumps([terrain, params], sort_keys=True), repr(settings))
+        worlds = _WORKER_WORLDS.setdefault(key, {})
+        return audit_robot(morphology, settings, terrain, task.get("sim_seconds", 20.0),
+                           task.get("warmup_seconds", 2.0), params, worlds=worlds,
+                           recorded=fitness).row()
+
+    row = audit(physics, recorded)
+    if other is None:
+        return row
+    from qdmod.robots.cross_engine import cross_engine_row
+    from qdmod.robots.engines import engine_of_settings
+
+    # the other engine has no recorded fitness: its nominal replay is its reference
+    return cross_engine_row(row, audit(other, math.nan), engine_of_settings(other))
 
 
 def audit_run(run_dir: str | Path, top: int = 10, ids: Sequence[int] | None = None,
               on_robot: Callable[[dict[str, Any]], None] | None = None,
-              workers: int = 1) -> pd.DataFrame:
+              workers: int = 1, engine: str | None = None) -> pd.DataFrame:
     """Audits a robot run's best robots under the physics settings the run used.
 
     Parameters
     ----------
     run_dir : str or Path
-        A run directory of the locomotion task (any qdmod version: a config without
-        physics settings means :data:`~qdmod.robots.physics.LEGACY_PHYSICS`).
+        A run directory of the locomotion task, of either engine (any qdmod version: a
+        config without physics settings means
+        :data:`~qdmod.robots.physics.LEGACY_PHYSICS`).
     top : int
         How many of the final population's best robots.
     ids : sequence of int, optional
@@ -583,17 +602,35 @@ def audit_run(run_dir: str | Path, top: int = 10, ids: Sequence[int] | None = No
         Called with each row as soon as it is done, in table order.
     workers : int
         Robots audited at once, each in a process of its own (1: in this process).
+    engine : str, optional
+        None or the run's engine: audit there. ``"other"`` or the other engine's name:
+        the cross-engine audit, each robot audited in the run's engine and in the other
+        with that engine's default settings (:mod:`qdmod.robots.cross_engine`).
 
     Returns
     -------
     pandas.DataFrame
-        One row per robot: ``id``, ``recorded`` fitness, then :meth:`RobotAudit.row`.
+        One row per robot: ``id``, ``recorded`` fitness, then :meth:`RobotAudit.row`
+        (and the cross-engine columns of
+        :func:`~qdmod.robots.cross_engine.cross_engine_row`).
     """
-    from qdmod.robots.physics import physics_of_task
+    from qdmod.robots.engines import (
+        check_engine,
+        default_settings,
+        engine_of_settings,
+        other_engine,
+        settings_of_task,
+    )
 
     workers = check_int("workers", workers, 1)
     task, table = run_robots(run_dir, top, ids)
-    physics = physics_of_task(task)
+    physics = settings_of_task(task)
+    own = engine_of_settings(physics)
+    other = None
+    if engine is not None:
+        name = other_engine(own) if engine == "other" else check_engine(engine)
+        if name != own:
+            other = default_settings(name)
     jobs = [(int(i), float(r), str(g))
             for i, r, g in table[["id", "fitness", "genome"]].itertuples(index=False)]
     rows = []
@@ -607,7 +644,8 @@ def audit_run(run_dir: str | Path, top: int = 10, ids: Sequence[int] | None = No
     if workers == 1 or len(jobs) <= 1:
         try:
             for ident, recorded, genome in jobs:
-                done(ident, recorded, _audit_in_worker(genome, physics, task, recorded))
+                done(ident, recorded,
+                     _audit_in_worker(genome, physics, task, recorded, other))
         finally:
             for worlds in _WORKER_WORLDS.values():
                 for world in worlds.values():
@@ -616,7 +654,7 @@ def audit_run(run_dir: str | Path, top: int = 10, ids: Sequence[int] | None = No
     else:
         with ProcessPoolExecutor(min(workers, len(jobs), os.cpu_count() or 1),
                                  mp_context=get_context("spawn")) as pool:
-            futures = [pool.submit(_audit_in_worker, g, physics, task, r)
+            futures = [pool.submit(_audit_in_worker, g, physics, task, r, other)
                        for _, r, g in jobs]
             for (ident, recorded, _), future in zip(jobs, futures, strict=True):
                 done(ident, recorded, future.result())

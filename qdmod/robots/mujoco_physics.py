@@ -15,7 +15,7 @@ defaults is not yet studied.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, fields, replace
 from types import ModuleType
 from typing import Any
 
@@ -178,6 +178,39 @@ class MujocoPhysics:
         object.__setattr__(self, "iterations", int(self.iterations))
         object.__setattr__(self, "ls_iterations", int(self.ls_iterations))
         object.__setattr__(self, "condim", int(self.condim))
+
+    @property
+    def solver_iterations(self) -> int:
+        """The most solver iterations per step: :attr:`iterations`, as Physics names it."""
+        return self.iterations
+
+    def refined(self, factor: float, iterations: int | None = None,
+                tolerance: float | None = None) -> MujocoPhysics:
+        """The same model with a step ``factor`` times smaller (the audit's ladder).
+
+        MuJoCo's contact ``solref`` and the servo gains are per second already, so only
+        the step (and the solver settings, if given) change.
+
+        Parameters
+        ----------
+        factor : float
+            How many times finer the step is (> 0; 2 halves it).
+        iterations, tolerance : optional
+            New solver settings.
+        """
+        if not (is_real(factor) and factor > 0):
+            raise ValueError(f"factor must be a number > 0, got {factor!r}")
+        return replace(self, timestep=self.timestep / factor,
+                       iterations=self.iterations if iterations is None else iterations,
+                       tolerance=self.tolerance if tolerance is None else tolerance)
+
+    def strict(self) -> MujocoPhysics:
+        """The finest rung of the audit's ladder.
+
+        Half the step, twice the iterations and a tolerance a hundred times smaller, as
+        :meth:`qdmod.robots.physics.Physics.strict`.
+        """
+        return self.refined(2, 2 * self.iterations, self.tolerance / 100)
 
     @property
     def servo_kp(self) -> float:

@@ -272,8 +272,8 @@ def physics_of_task(task_config: dict[str, Any]) -> Physics:
     engine = task_config.get("engine", "pybullet")
     if engine != "pybullet":
         raise ValueError(f"the task ran on the {engine!r} engine, not PyBullet: its "
-                         f"physics is not a qdmod.robots.Physics (replaying and auditing "
-                         f"{engine!r} runs is not supported yet)")
+                         f"physics is not a qdmod.robots.Physics (the settings of either "
+                         f"engine: qdmod.robots.engines.settings_of_task)")
     if "physics" in task_config:
         return Physics.from_config(task_config["physics"])
     return Physics.from_config(None, task_config.get("timestep"))

@@ -18,6 +18,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 
 import qdmod
@@ -311,9 +312,14 @@ def test_a_mujoco_run_from_the_command_line_records_its_engine(
     task = json.loads((out / "config.json").read_text())["task"]
     assert task["engine"] == "mujoco" and task["mujoco_version"] == mujoco.__version__
     assert MujocoPhysics.from_config(task["physics"]) == DEFAULT_MUJOCO_PHYSICS
-    # never pooled with a PyBullet run, nor audited in PyBullet as if it were one
+    # never pooled with a PyBullet run; audited in MuJoCo, under its own settings
     with pytest.raises(ValueError, match="cannot be pooled"):
         check_same_physics([load_run(out), load_run(bullet)])
     capsys.readouterr()
-    assert main(["audit", str(out)]) == 2
-    assert "MuJoCo engine" in capsys.readouterr().err
+    assert main(["audit", str(out), "--top", "1"]) in (0, 1)
+    printed = capsys.readouterr().out.splitlines()
+    assert DEFAULT_MUJOCO_PHYSICS.describe() in printed[0]
+    assert "1/360 s, 100 it, 1/480 s, 100 it, 1/480 s, 200 it" in printed[1]
+    table = pd.read_csv(out / "audit.csv")
+    # the nominal replay is the recorded evaluation, bit for bit
+    assert table["fitness"].tolist() == table["recorded"].tolist()

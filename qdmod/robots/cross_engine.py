@@ -1,0 +1,90 @@
+"""The cross-engine check: a robot trusted in one engine must walk in the other too.
+
+A robot evolved in one simulator may walk only through that simulator's artefacts. The
+cross-engine audit (``qdmod audit RUN --engine other``) audits each robot in the run's
+own engine and again in the other one, with that engine's default settings
+(:func:`~qdmod.robots.engines.default_settings`), and compares:
+
+* the robot's own verdict stays whatever it is unless it is *walks*;
+* a robot that walks in its own engine is **engine-specific** (never trusted) if its
+  audit in the other engine is not *walks*, or if the ratio of the two medians over the
+  audit's starts (other / own) lies outside :data:`ENGINE_RATIO_BAND` (unless both
+  medians are within :data:`~qdmod.robots.audit.FITNESS_FLOOR`: a robot that stays put
+  in both).
+
+The two engines model contacts and servos differently, so the same gait covers a
+different distance in each: the band is the spread of that ratio measured on robots
+that walk in both (``benchmarks/results/cross-engine/``), not 1 ± a tolerance.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from qdmod.robots.audit import FITNESS_FLOOR, VERDICTS
+
+#: The verdict of a robot that walks in its own engine and not in the other.
+ENGINE_SPECIFIC = "engine-specific"
+#: The verdicts of a cross-engine audit, in the order they are tried.
+CROSS_ENGINE_VERDICTS = (*VERDICTS[:-1], ENGINE_SPECIFIC, VERDICTS[-1])
+#: Other-engine over own-engine median fitness of a robot that walks in both: a robot
+#: outside these bounds walks otherwise in the other engine than robots do in general.
+ENGINE_RATIO_BAND = (0.25, 4.0)
+#: Columns of the other engine's audit kept in the cross-engine row.
+OTHER_COLUMNS = ("median_fitness", "spread", "verdict", "why")
+
+
+def engine_ratio(own_median: float, other_median: float) -> float:
+    """Other-engine over own-engine median fitness.
+
+    NaN unless both are finite and the own one is positive.
+    """
+    if not (math.isfinite(own_median) and math.isfinite(other_median)) or own_median <= 0:
+        return math.nan
+    return other_median / own_median
+
+
+def cross_engine_row(own: dict[str, Any], other: dict[str, Any], other_engine: str,
+                     band: tuple[float, float] = ENGINE_RATIO_BAND) -> dict[str, Any]:
+    """One robot's audit row with the other engine's audit joined, and its verdict.
+
+    Parameters
+    ----------
+    own, other : dict
+        :meth:`~qdmod.robots.audit.RobotAudit.row` in the run's engine and in the other.
+    other_engine : str
+        The other engine's name.
+    band : tuple of float
+        :data:`ENGINE_RATIO_BAND`.
+
+    Returns
+    -------
+    dict
+        ``own`` with ``other_engine``, ``other_<column>`` for :data:`OTHER_COLUMNS`,
+        ``engine_ratio``, ``engine_specific``, and ``verdict`` / ``trusted`` / ``why``
+        updated.
+    """
+    row = dict(own)
+    row["other_engine"] = other_engine
+    for column in OTHER_COLUMNS:
+        row[f"other_{column}"] = other.get(column)
+    ratio = engine_ratio(float(own["median_fitness"]), float(other["median_fitness"]))
+    row["engine_ratio"] = ratio
+    low, high = band
+    reasons = []
+    if other["verdict"] != VERDICTS[-1]:
+        reasons.append(f"{other['verdict']} in {other_engine}"
+                       + (f" ({other['why']})" if other.get("why") else ""))
+    medians = (float(own["median_fitness"]), float(other["median_fitness"]))
+    still_in_both = all(math.isfinite(m) and abs(m) <= FITNESS_FLOOR for m in medians)
+    if not still_in_both and not (math.isfinite(ratio) and low <= ratio <= high):
+        reasons.append(f"{other_engine} median {float(other['median_fitness']):.3f} m is "
+                       f"{ratio:.2f}x the own engine's (band {low:g} to {high:g})")
+    specific = own["verdict"] == VERDICTS[-1] and bool(reasons)
+    row["engine_specific"] = specific
+    if specific:
+        row["verdict"] = ENGINE_SPECIFIC
+        row["trusted"] = False
+        row["why"] = "; ".join(reasons)
+    return row
