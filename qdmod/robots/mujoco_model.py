@@ -183,7 +183,8 @@ def robot_mjcf(realisation: Realisation, offset: np.ndarray, physics: MujocoPhys
         '  <flag filterparent="disable"/>',
         "</option>",
         "<default>",
-        f'  <geom condim="{p.condim}" friction="{_num(p.friction)} 0.005 0.0001" '
+        f'  <geom condim="{p.condim}" '
+        f'friction="{_num(p.friction, p.torsional_friction, p.rolling_friction)}" '
         f'solref="{_num(*p.solref)}" solimp="{_num(*p.solimp)}" margin="0" gap="0" '
         f'contype="1" conaffinity="1"/>',
         f'  <joint armature="{_num(p.armature)}" damping="0" frictionloss="0" '

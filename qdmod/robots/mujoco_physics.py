@@ -80,6 +80,10 @@ class MujocoPhysics:
     condim : int
         Contact dimensionality: 3 (sliding friction only; PyBullet's rolling friction
         of 0.001 m is not modelled), 4 (plus torsional) or 6 (plus rolling).
+    torsional_friction, rolling_friction : float
+        The geoms' torsional and rolling friction coefficients (m), used with
+        ``condim`` 4 and 6 (MuJoCo's defaults 0.005 and 0.0001). PyBullet's robots have
+        a rolling friction of 0.001 m (:attr:`qdmod.robots.physics.Physics.rolling_friction`).
     solref : tuple of float
         Contact ``solref`` (time constant s, damping ratio): MuJoCo's default
         :data:`DEFAULT_SOLREF`.
@@ -126,6 +130,8 @@ class MujocoPhysics:
     cone: str = "pyramidal"
     friction: float = round(FRICTION * FRICTION, 12)
     condim: int = 3
+    torsional_friction: float = 0.005
+    rolling_friction: float = 0.0001
     solref: tuple[float, float] = DEFAULT_SOLREF
     solimp: tuple[float, float, float, float, float] = DEFAULT_SOLIMP
     armature: float = 0.005
@@ -148,7 +154,8 @@ class MujocoPhysics:
         check_int("ls_iterations", self.ls_iterations, 1)
         if self.condim not in (3, 4, 6) or isinstance(self.condim, bool):
             raise ValueError(f"condim must be 3, 4 or 6, got {self.condim!r}")
-        for name in ("tolerance", "friction", "armature"):
+        for name in ("tolerance", "friction", "armature", "torsional_friction",
+                     "rolling_friction"):
             check_non_negative(name, getattr(self, name))
             object.__setattr__(self, name, float(getattr(self, name)))
         for name in ("servo_gain", "servo_kv", "max_torque"):
@@ -248,7 +255,10 @@ class MujocoPhysics:
                else f"speed cap {self.velocity_cap:g} rad/s")
         return (f"MuJoCo, step {step}, {self.integrator}, {self.solver} "
                 f"({self.iterations} iterations), {self.cone} friction "
-                f"{self.friction:g} (condim {self.condim}), contact solref "
+                f"{self.friction:g} (condim {self.condim}"
+                + (f", torsional {self.torsional_friction:g}" if self.condim >= 4 else "")
+                + (f", rolling {self.rolling_friction:g}" if self.condim == 6 else "")
+                + "), contact solref "
                 f"{' '.join(f'{v:g}' for v in self.solref)} solimp "
                 f"{' '.join(f'{v:g}' for v in self.solimp)}, servo kp {self.servo_kp:g} "
                 f"kv {self.servo_kv:g} N m, {self.max_torque:g} N m, {cap}, armature "

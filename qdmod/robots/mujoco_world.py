@@ -251,6 +251,19 @@ class MujocoRobot:
         g1, g2 = self.data.contact.geom[k]
         return float(max(depth[k], 0.0)), bool(self._robot_geom[g1] and self._robot_geom[g2])
 
+    def terrain_penetration(self) -> float:
+        """The deepest contact of the robot with the terrain (m, 0 without one)."""
+        n = self.data.ncon
+        if not n:
+            return 0.0
+        geoms = np.asarray(self.data.contact.geom[:n])
+        robot = self._robot_geom[geoms]
+        with_terrain = robot[:, 0] != robot[:, 1]
+        if not with_terrain.any():
+            return 0.0
+        depth = -np.asarray(self.data.contact.dist[:n])[with_terrain]
+        return float(max(depth.max(), 0.0))
+
     def warning(self) -> str | None:
         """MuJoCo's message for the first instability warning raised so far, or None."""
         mj = self.world.mujoco
