@@ -35,7 +35,8 @@ from collections.abc import Callable, Sequence
 
 import pandas as pd
 
-from benchmarks.random_robots import case_robots
+from benchmarks.measurement import Measurement, at_least
+from benchmarks.random_robots import CASES, case_robots
 from qdmod.robots.morphology import Morphology
 from qdmod.robots.mujoco_model import compile_model
 from qdmod.robots.mujoco_world import MujocoWorld
@@ -103,6 +104,36 @@ def engine_rows(robots: dict[str, list[Morphology]], sim_seconds: float = 5.0,
                          "fitness_pb": fitness[0][0], "fitness_mj": fitness[0][1],
                          "unstable": unstable})
     return pd.DataFrame(rows)
+
+
+#: The robot size the speed target is judged at, and the target (PyBullet / MuJoCo).
+TARGET_CASE = "10/5"
+SPEEDUP_TARGET = 5.0
+
+
+def engine_measurements(table: pd.DataFrame, sim_seconds: float) -> list[Measurement]:
+    """The performance-table rows of :func:`engine_rows`: three per robot size.
+
+    Per case, each engine's µs per 1/240 s step (whole evaluation wall time, model build
+    included) and their ratio, judged at :data:`TARGET_CASE` against
+    :data:`SPEEDUP_TARGET`. Both engines run their default settings: PyBullet's
+    :data:`~qdmod.robots.physics.DEFAULT_PHYSICS`, MuJoCo's
+    :data:`~qdmod.robots.mujoco_physics.DEFAULT_MUJOCO_PHYSICS` (the settings the
+    MuJoCo study, ``benchmarks/results/mujoco-study``, chose).
+    """
+    out = []
+    for row in table.to_dict("records"):
+        what = (f"{row['case']}, flat, {row['robots']} robots, "
+                f"{sim_seconds:g}+2 s, the same robots in both engines, interleaved")
+        out.append(Measurement("engines", f"PyBullet physics step: {what}",
+                               row["pybullet_us"], "µs/step"))
+        out.append(Measurement("engines", f"MuJoCo physics step: {what}",
+                               row["mujoco_us"], "µs/step"))
+        judged = row["case"] == CASES[TARGET_CASE][0]
+        target = at_least(SPEEDUP_TARGET) if judged else None
+        out.append(Measurement("engines", f"PyBullet / MuJoCo time per evaluation: {what}",
+                               row["ratio"], "x", target))
+    return out
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -67,6 +67,15 @@ def _robot(s: Sizes) -> list[Measurement]:
         s["terrains"], s["cases"], s["robots"], s["sim_seconds"], s["repeats"], s["seed"])))
 
 
+def _engines(s: Sizes) -> list[Measurement]:
+    from benchmarks.engines import engine_measurements, engine_rows
+    from benchmarks.random_robots import case_robots
+
+    robots = case_robots(s["cases"], s["robots"], s["seed"])
+    return engine_measurements(engine_rows(robots, s["sim_seconds"], 2.0, s["repeats"]),
+                               s["sim_seconds"])
+
+
 def _sphere(s: Sizes) -> list[Measurement]:
     from benchmarks.sphere_overhead import (
         sphere_overhead_measurements,
@@ -134,6 +143,11 @@ PARTS: dict[str, Part] = {part.name: part for part in (
          {"terrains": ["flat", "wall", "ripple"], "cases": ["2/1", "5/2", "10/5", "20/10"],
           "robots": 10, "sim_seconds": 20.0, "repeats": 2, "seed": 0},
          {"terrains": ["flat"], "cases": ["10/5"], "repeats": 1}),
+    Part("engines", "PyBullet and MuJoCo on the same robots, 2 to 20 modules: µs per step "
+         "and their ratio", _engines,
+         {"cases": ["2/1", "5/2", "10/5", "20/10"], "robots": 5, "sim_seconds": 20.0,
+          "repeats": 1, "seed": 0},
+         {"cases": ["10/5"], "robots": 2, "sim_seconds": 5.0}),
     Part("physics", "exploit checks (still robots, interpenetration, joint limits) and "
          "audit verdicts of random robots and evolved elites, the elites reproduced by "
          "fresh starts, robots held still", _physics,

@@ -176,3 +176,22 @@ def test_qdmod_bench_perf_runs_the_checkouts_suite_and_says_so_without_one(
     assert main(["bench", "perf", "--quick"]) == 2
     err = capsys.readouterr().err
     assert "the performance suite lives in benchmarks/ of a qdmod source checkout" in err
+
+
+def test_the_engines_part_times_both_engines_on_the_same_robots(tmp_path: Path) -> None:
+    pytest.importorskip("mujoco")
+    path = tmp_path / "engines.csv"
+    status, _, _ = run(["bench", "perf", "--quick", "--only", "engines", "--cases", "2/1",
+                        "--robots", "1", "--sim-seconds", "0.5", "--repeats", "1",
+                        "--out", str(path)])
+    assert status == 0
+    table = pd.read_csv(path, comment="#")
+    assert list(table["part"]) == ["engines"] * 3
+    names = [m.split(":")[0] for m in table["measurement"]]
+    assert names == ["PyBullet physics step", "MuJoCo physics step",
+                     "PyBullet / MuJoCo time per evaluation"]
+    assert table["measurement"].str.contains(
+        r"^[^:]+: 2 modules, 1 servo \(realised\), flat, 1 robots, 0.5\+2 s").all()
+    pybullet, mujoco, ratio = table["value"]
+    assert ratio == pytest.approx(pybullet / mujoco)  # one robot: the ratio of the two
+    assert table["target"].isna().all()  # judged at 10/5 only
