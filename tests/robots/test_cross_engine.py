@@ -11,18 +11,18 @@ import pytest
 
 pytest.importorskip("mujoco")
 
-import qdmod  # noqa: E402
-from qdmod.cli import main  # noqa: E402
-from qdmod.robots.audit import VERDICTS, audit_starts, ladder  # noqa: E402
-from qdmod.robots.cross_engine import (  # noqa: E402
+import qdmod
+from qdmod.cli import main
+from qdmod.robots.audit import VERDICTS, audit_starts, ladder
+from qdmod.robots.cross_engine import (
     CROSS_ENGINE_VERDICTS,
     ENGINE_RATIO_BAND,
     ENGINE_SPECIFIC,
     cross_engine_row,
     engine_ratio,
 )
-from qdmod.robots.encoding import from_json  # noqa: E402
-from qdmod.robots.engines import (  # noqa: E402
+from qdmod.robots.encoding import from_json
+from qdmod.robots.engines import (
     MUJOCO,
     PYBULLET,
     default_settings,
@@ -30,10 +30,10 @@ from qdmod.robots.engines import (  # noqa: E402
     other_engine,
     settings_of_task,
 )
-from qdmod.robots.locomotion import Locomotion  # noqa: E402
-from qdmod.robots.mujoco_physics import DEFAULT_MUJOCO_PHYSICS  # noqa: E402
-from qdmod.robots.mujoco_world import MujocoWorld, simulate  # noqa: E402
-from qdmod.robots.physics import DEFAULT_PHYSICS  # noqa: E402
+from qdmod.robots.locomotion import Locomotion
+from qdmod.robots.mujoco_physics import DEFAULT_MUJOCO_PHYSICS
+from qdmod.robots.mujoco_world import MujocoWorld, simulate
+from qdmod.robots.physics import DEFAULT_PHYSICS
 
 
 def row(verdict: str, median: float, why: str = "") -> dict:

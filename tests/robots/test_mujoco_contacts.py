@@ -9,10 +9,10 @@ import pytest
 
 pytest.importorskip("mujoco")
 
-from qdmod.robots.audit import still  # noqa: E402
-from qdmod.robots.examples import two_servo_walker  # noqa: E402
-from qdmod.robots.mujoco_physics import DEFAULT_MUJOCO_PHYSICS, MujocoPhysics  # noqa: E402
-from qdmod.robots.mujoco_world import MujocoRobot, MujocoWorld, simulate  # noqa: E402
+from qdmod.robots.audit import still
+from qdmod.robots.examples import two_servo_walker
+from qdmod.robots.mujoco_physics import DEFAULT_MUJOCO_PHYSICS, MujocoPhysics
+from qdmod.robots.mujoco_world import MujocoRobot, MujocoWorld, simulate
 
 
 def test_torsional_and_rolling_friction_reach_every_geom() -> None:
