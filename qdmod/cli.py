@@ -560,13 +560,13 @@ def _audit(args: argparse.Namespace) -> int:
           f"{', '.join(label for label, _ in ladder(physics))}; only 'walks' is trusted")
     columns: tuple[tuple[str, str, str], ...] = AUDIT_COLUMNS
     if other is not None:
-        from qdmod.robots.cross_engine import ENGINE_RATIO_BAND
+        from qdmod.robots.cross_engine import ratio_band
 
-        low, high = ENGINE_RATIO_BAND
+        low, high = ratio_band(other)
         print(f"cross-engine: each robot audited again in {other} "
               f"({default_settings(other).describe()}); a robot that walks here is "
-              f"engine-specific unless it walks there too, with a median {low:g} to "
-              f"{high:g} times this one's")
+              f"engine-specific unless it walks there too, with a median {low:.3g} to "
+              f"{high:.3g} times this one's")
         columns = (*AUDIT_COLUMNS[:-1], *CROSS_ENGINE_COLUMNS, AUDIT_COLUMNS[-1])
     widths = [max(len(h), 10) for h, _, _ in columns]
     print("  ".join(h.rjust(w) for (h, _, _), w in zip(columns, widths, strict=True)))

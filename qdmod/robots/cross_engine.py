@@ -8,9 +8,9 @@ own engine and again in the other one, with that engine's default settings
 * the robot's own verdict stays whatever it is unless it is *walks*;
 * a robot that walks in its own engine is **engine-specific** (never trusted) if its
   audit in the other engine is not *walks*, or if the ratio of the two medians over the
-  audit's starts (other / own) lies outside :data:`ENGINE_RATIO_BAND` (unless both
-  medians are within :data:`~qdmod.robots.audit.FITNESS_FLOOR`: a robot that stays put
-  in both).
+  audit's starts lies outside :data:`MUJOCO_OVER_PYBULLET` (MuJoCo's median over
+  PyBullet's, whichever engine the run used; unless both medians are within
+  :data:`~qdmod.robots.audit.FITNESS_FLOOR`: a robot that stays put in both).
 
 The two engines model contacts and servos differently, so the same gait covers a
 different distance in each: the band is the spread of that ratio measured on robots
@@ -28,9 +28,9 @@ from qdmod.robots.audit import FITNESS_FLOOR, VERDICTS
 ENGINE_SPECIFIC = "engine-specific"
 #: The verdicts of a cross-engine audit, in the order they are tried.
 CROSS_ENGINE_VERDICTS = (*VERDICTS[:-1], ENGINE_SPECIFIC, VERDICTS[-1])
-#: Other-engine over own-engine median fitness of a robot that walks in both: a robot
-#: outside these bounds walks otherwise in the other engine than robots do in general.
-ENGINE_RATIO_BAND = (0.25, 4.0)
+#: MuJoCo's median fitness over PyBullet's of a robot that walks in both engines: a
+#: robot outside these bounds walks otherwise in the other engine than robots do.
+MUJOCO_OVER_PYBULLET = (0.25, 4.0)
 #: Columns of the other engine's audit kept in the cross-engine row.
 OTHER_COLUMNS = ("median_fitness", "spread", "verdict", "why")
 
@@ -45,8 +45,18 @@ def engine_ratio(own_median: float, other_median: float) -> float:
     return other_median / own_median
 
 
+def ratio_band(other_engine: str,
+               band: tuple[float, float] = MUJOCO_OVER_PYBULLET) -> tuple[float, float]:
+    """The bounds of other / own median fitness for a run audited in ``other_engine``.
+
+    ``band`` is MuJoCo over PyBullet; a MuJoCo run audited in PyBullet gets its inverse.
+    """
+    low, high = band
+    return (low, high) if other_engine == "mujoco" else (1.0 / high, 1.0 / low)
+
+
 def cross_engine_row(own: dict[str, Any], other: dict[str, Any], other_engine: str,
-                     band: tuple[float, float] = ENGINE_RATIO_BAND) -> dict[str, Any]:
+                     band: tuple[float, float] = MUJOCO_OVER_PYBULLET) -> dict[str, Any]:
     """One robot's audit row with the other engine's audit joined, and its verdict.
 
     Parameters
@@ -56,7 +66,7 @@ def cross_engine_row(own: dict[str, Any], other: dict[str, Any], other_engine: s
     other_engine : str
         The other engine's name.
     band : tuple of float
-        :data:`ENGINE_RATIO_BAND`.
+        MuJoCo over PyBullet (:data:`MUJOCO_OVER_PYBULLET`).
 
     Returns
     -------
@@ -71,7 +81,7 @@ def cross_engine_row(own: dict[str, Any], other: dict[str, Any], other_engine: s
         row[f"other_{column}"] = other.get(column)
     ratio = engine_ratio(float(own["median_fitness"]), float(other["median_fitness"]))
     row["engine_ratio"] = ratio
-    low, high = band
+    low, high = ratio_band(other_engine, band)
     reasons = []
     if other["verdict"] != VERDICTS[-1]:
         reasons.append(f"{other['verdict']} in {other_engine}"

@@ -16,10 +16,11 @@ from qdmod.cli import main
 from qdmod.robots.audit import VERDICTS, audit_starts, ladder
 from qdmod.robots.cross_engine import (
     CROSS_ENGINE_VERDICTS,
-    ENGINE_RATIO_BAND,
     ENGINE_SPECIFIC,
+    MUJOCO_OVER_PYBULLET,
     cross_engine_row,
     engine_ratio,
+    ratio_band,
 )
 from qdmod.robots.encoding import from_json
 from qdmod.robots.engines import (
@@ -50,8 +51,8 @@ def test_a_robot_that_walks_in_both_within_the_band_walks() -> None:
 
 @pytest.mark.parametrize(("other", "why"), [
     (row("chaotic", 0.6, "spread 0.3 m"), "chaotic in mujoco (spread 0.3 m)"),
-    (row("walks", 0.5 * ENGINE_RATIO_BAND[0] / 2), "x the own engine's"),
-    (row("walks", 0.5 * ENGINE_RATIO_BAND[1] * 2), "x the own engine's"),
+    (row("walks", 0.5 * MUJOCO_OVER_PYBULLET[0] / 2), "x the own engine's"),
+    (row("walks", 0.5 * MUJOCO_OVER_PYBULLET[1] * 2), "x the own engine's"),
     (row("exploit", math.nan, "still failed"), "exploit in mujoco"),
 ])
 def test_a_robot_that_walks_only_in_its_own_engine_is_engine_specific(
@@ -59,6 +60,22 @@ def test_a_robot_that_walks_only_in_its_own_engine_is_engine_specific(
     joined = cross_engine_row(row("walks", 0.5), other, MUJOCO)
     assert joined["verdict"] == ENGINE_SPECIFIC and not joined["trusted"]
     assert joined["engine_specific"] and why in joined["why"]
+
+
+def test_the_band_is_mujoco_over_pybullet_in_both_directions() -> None:
+    low, high = MUJOCO_OVER_PYBULLET
+    assert ratio_band(MUJOCO) == (low, high)
+    assert ratio_band(PYBULLET) == pytest.approx((1 / high, 1 / low))
+    # a robot whose MuJoCo median is just inside the band's upper end: inside, seen
+    # from either engine's run
+    pybullet = 0.4
+    mujoco = pybullet * high * 0.99
+    assert cross_engine_row(row("walks", mujoco), row("walks", pybullet),
+                            PYBULLET)["verdict"] == "walks"
+    assert cross_engine_row(row("walks", pybullet), row("walks", mujoco),
+                            MUJOCO)["verdict"] == "walks"
+    assert cross_engine_row(row("walks", pybullet), row("walks", mujoco / 0.9),
+                            MUJOCO)["verdict"] == ENGINE_SPECIFIC
 
 
 def test_an_untrusted_robot_keeps_its_own_verdict() -> None:
