@@ -71,11 +71,13 @@ def cross_engine_row(own: dict[str, Any], other: dict[str, Any], other_engine: s
     Returns
     -------
     dict
-        ``own`` with ``other_engine``, ``other_<column>`` for :data:`OTHER_COLUMNS`,
+        ``own`` with ``own_verdict`` (its verdict in its own engine), ``other_engine``,
+        ``other_<column>`` for :data:`OTHER_COLUMNS`,
         ``engine_ratio``, ``engine_specific``, and ``verdict`` / ``trusted`` / ``why``
         updated.
     """
     row = dict(own)
+    row["own_verdict"] = own["verdict"]
     row["other_engine"] = other_engine
     for column in OTHER_COLUMNS:
         row[f"other_{column}"] = other.get(column)

@@ -47,6 +47,7 @@ def test_a_robot_that_walks_in_both_within_the_band_walks() -> None:
     assert joined["verdict"] == "walks" and joined["trusted"]
     assert joined["engine_ratio"] == pytest.approx(1.6)
     assert not joined["engine_specific"] and joined["other_verdict"] == "walks"
+    assert joined["own_verdict"] == "walks"
 
 
 @pytest.mark.parametrize(("other", "why"), [
@@ -60,6 +61,7 @@ def test_a_robot_that_walks_only_in_its_own_engine_is_engine_specific(
     joined = cross_engine_row(row("walks", 0.5), other, MUJOCO)
     assert joined["verdict"] == ENGINE_SPECIFIC and not joined["trusted"]
     assert joined["engine_specific"] and why in joined["why"]
+    assert joined["own_verdict"] == "walks"
 
 
 def test_the_band_is_mujoco_over_pybullet_in_both_directions() -> None:
