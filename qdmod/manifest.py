@@ -9,8 +9,10 @@ extended or deleted after the run wrote it is a one-line
 :class:`~qdmod.run_files.RunFolderError` naming it and what to do, never a different
 result: ``qdmod resume`` checks ``config.json`` (:meth:`qdmod.Optimizer.resume`);
 ``qdmod analyse``, ``qdmod replay`` and ``qdmod audit`` check the tables they read
-(:func:`qdmod.analysis.load_run`). A folder without a manifest (written by qdmod before
-0.2) is read without the check.
+(:func:`qdmod.analysis.load_run`). A folder without a manifest is read without the check
+only if it was written by qdmod before 0.2, which wrote none: when its ``config.json``
+records qdmod 0.2 or later (``versions``), the missing manifest is itself the error
+(it was deleted, and with it every check of the files it listed).
 
 What the manifest does not hash, and why
 ----------------------------------------
@@ -60,8 +62,9 @@ from typing import Any
 
 from qdmod.run_files import RunFolderError, read_json, temporary_path, write_failed
 
-__all__ = ["FORMAT", "MANIFEST_NAME", "OWN_CHECKSUMS", "VERSION", "FileEntry", "Manifest",
-           "file_entry", "read_manifest", "save_files", "verify", "write_manifest"]
+__all__ = ["FIRST_WRITER", "FORMAT", "MANIFEST_NAME", "OWN_CHECKSUMS", "VERSION", "FileEntry",
+           "Manifest", "file_entry", "manifest_writer", "read_manifest", "save_files",
+           "verify", "write_manifest"]
 
 #: The manifest's file name inside a run folder.
 MANIFEST_NAME = "manifest.json"
@@ -70,7 +73,14 @@ FORMAT = "qdmod.manifest"
 #: The manifest version written (and the newest one read).
 VERSION = 1
 
+#: The first qdmod version (major, minor) that writes a manifest into every run folder:
+#: 0.2 (from its development versions on, ``0.2.0.dev0``).
+FIRST_WRITER = (0, 2)
+#: The file that records which qdmod wrote a run (its ``versions``).
+_CONFIG_NAME = "config.json"
+
 _HEX = re.compile(r"[0-9a-f]{64}")
+_RELEASE = re.compile(r"(\d+)\.(\d+)")
 #: What to do about a file that does not match: the end of every mismatch message.
 _ADVICE = "restore it from a copy, or re-run the run"
 
@@ -238,6 +248,27 @@ def read_manifest(run_dir: str | Path) -> Manifest | None:
         raise RunFolderError(f"{path} is not a usable manifest: {exc}") from None
 
 
+def manifest_writer(run_dir: str | Path) -> str | None:
+    """The qdmod version that wrote ``run_dir``, if that version writes manifests.
+
+    It is the ``versions`` entry of the folder's ``config.json`` (recorded by qdmod
+    0.2 and later). None for a folder written by an older qdmod (no ``versions``, or a
+    version before :data:`FIRST_WRITER`), and for one whose ``config.json`` is missing
+    or unreadable: its reader then reports that itself.
+    """
+    path = Path(run_dir) / _CONFIG_NAME
+    try:
+        config = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, ValueError, RecursionError):
+        return None
+    versions = config.get("versions") if isinstance(config, dict) else None
+    version = versions.get("qdmod") if isinstance(versions, dict) else None
+    match = _RELEASE.match(version) if isinstance(version, str) else None
+    if match is None or (int(match[1]), int(match[2])) < FIRST_WRITER:
+        return None
+    return str(version)
+
+
 def write_manifest(run_dir: str | Path, manifest: Manifest) -> Path:
     """Writes ``manifest`` to ``run_dir/manifest.json`` atomically (temporary file, rename).
 
@@ -377,21 +408,28 @@ def verify(run_dir: str | Path, names: Iterable[str]) -> bool:
     Returns
     -------
     bool
-        Whether the files were checked: False for a folder without a manifest (written
-        by qdmod before 0.2), which is read without the check.
+        Whether the files were checked: False for a folder without a manifest written
+        by qdmod before 0.2 (:func:`manifest_writer`), which is read without the check.
 
     Raises
     ------
     RunFolderError
         One line naming the first file that differs from what the run wrote (changed,
         truncated or extended, missing, or not written by the run) and what to do; or
-        naming the manifest if it is damaged.
+        naming the manifest if it is damaged, or missing from a folder whose
+        ``config.json`` says a qdmod that writes one wrote it.
     """
     run_dir = Path(run_dir)
     manifest = read_manifest(run_dir)
-    if manifest is None:
-        return False
     where = run_dir / MANIFEST_NAME
+    if manifest is None:
+        writer = manifest_writer(run_dir)
+        if writer is not None:
+            raise RunFolderError(
+                f"{where} is missing, but {run_dir / _CONFIG_NAME} says qdmod {writer} "
+                f"wrote the run, which writes one: it was deleted or moved after the run "
+                f"wrote it, so no file of the run can be checked; {_ADVICE}")
+        return False
     for name in names:
         path = run_dir / name
         exists = path.exists() or path.is_symlink()

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 from collections.abc import Iterator
+from pathlib import Path
 
 import numpy as np
 
@@ -149,3 +151,18 @@ class InfoSphere(qdmod.tasks.Sphere):
         status = np.where(genomes[:, 1] > 1.0, "unstable", "ok").astype(object)
         return qdmod.Evaluations(result.fitness, result.descriptors, status=status,
                                  info=info_of(genomes))
+
+
+def as_before_manifests(folder: Path) -> Path:
+    """Makes the run folder ``folder`` look written by qdmod 0.1, which wrote no manifest.
+
+    Removes ``manifest.json`` and the ``versions`` entry of ``config.json`` (qdmod 0.1
+    recorded none): the folder is then read without the manifest's check, so a test can
+    reach the readers' own errors. Without the second step the missing manifest is
+    itself the error (:func:`qdmod.manifest.verify`).
+    """
+    (folder / "manifest.json").unlink()
+    config = json.loads((folder / "config.json").read_text())
+    config.pop("versions", None)
+    (folder / "config.json").write_text(json.dumps(config, indent=2) + "\n")
+    return folder

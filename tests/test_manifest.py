@@ -2,7 +2,9 @@
 
 A saved run lists its files; a changed, truncated, deleted or unlisted file, or a
 damaged manifest, is a one-line RunFolderError naming it (and ``qdmod analyse`` exits 2
-with it); a folder without a manifest is read without the check; and a process killed
+with it); a folder without a manifest is read without the check if qdmod before 0.2
+wrote it, and is an error naming the manifest if a qdmod that writes one did; and a
+process killed
 at each rename of a save (a real SIGKILL, at the exact moment, through an audit hook in
 a forked child) leaves a folder whose every file verifies.
 """
@@ -11,6 +13,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import shutil
 import signal
 import subprocess
@@ -23,7 +26,7 @@ import pytest
 import qdmod
 from qdmod.analysis import load_run
 from qdmod.cli import main
-from qdmod.manifest import MANIFEST_NAME, read_manifest, verify
+from qdmod.manifest import MANIFEST_NAME, manifest_writer, read_manifest, verify
 from qdmod.run_files import RunFolderError
 
 PARAMS = {"init_size": 20, "batch_size": 20}
@@ -40,6 +43,11 @@ def finished(tmp_path_factory: pytest.TempPathFactory) -> Path:
                          checkpoint_every=2, strategy_params=PARAMS) as opt:
         opt.run(100).save(out)
     return out
+
+
+def cli_env() -> dict[str, str]:
+    """The environment of a ``python -m qdmod.cli`` child: this checkout's qdmod."""
+    return {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
 
 
 def sha256(path: Path) -> str:
@@ -135,13 +143,69 @@ def test_a_damaged_manifest_is_reported_as_such(finished: Path, tmp_path: Path, 
         verify(copy, ["metrics.csv"])
 
 
-def test_a_folder_without_a_manifest_is_read_without_the_check(finished: Path,
-                                                              tmp_path: Path) -> None:
+def as_written_by(folder: Path, version: str | None) -> None:
+    """Makes ``folder``'s config.json record qdmod ``version`` (None: no versions at all)."""
+    config = json.loads((folder / "config.json").read_text())
+    if version is None:
+        del config["versions"]  # qdmod 0.1 recorded none
+    else:
+        config["versions"]["qdmod"] = version
+    (folder / "config.json").write_text(json.dumps(config))
+
+
+@pytest.mark.parametrize("version", [None, "0.1.0", "0.1.3.dev0"])
+def test_a_folder_of_a_qdmod_before_0_2_without_a_manifest_is_read_without_the_check(
+        finished: Path, tmp_path: Path, version) -> None:
     copy = shutil.copytree(finished, tmp_path / "copy")
     (copy / MANIFEST_NAME).unlink()
+    as_written_by(copy, version)
     (copy / "archive.csv").write_text("index,objective\n0,1.0\n")  # as qdmod 0.1 would
     assert verify(copy, SAVED) is False
     assert len(load_run(copy).archive) == 1
+
+
+@pytest.mark.parametrize("version", ["0.2.0.dev0", "0.2.0", "0.10.1", "1.0"])
+def test_every_qdmod_from_0_2_on_is_taken_for_a_manifest_writer(finished: Path,
+                                                                tmp_path: Path,
+                                                                version) -> None:
+    copy = shutil.copytree(finished, tmp_path / "copy")
+    as_written_by(copy, version)
+    assert manifest_writer(copy) == version
+    (copy / "config.json").write_text("{")  # unreadable: load_run says so itself
+    assert manifest_writer(copy) is None
+
+
+def test_a_deleted_manifest_is_an_error_naming_it_not_an_unchecked_run(
+        finished: Path, tmp_path: Path, capsys) -> None:
+    """After ``rm manifest.json`` an edited metrics.csv is not analysed as if it were the run's."""
+    copy = shutil.copytree(finished, tmp_path / "copy")
+    (copy / MANIFEST_NAME).unlink()
+    metrics = copy / "metrics.csv"
+    lines = metrics.read_text().splitlines()
+    header = lines[0].split(",")
+    last = lines[-1].split(",")
+    last[header.index("best_fitness")] = "1000.0"  # a better run than the one that ran
+    metrics.write_text("\n".join([*lines[:-1], ",".join(last)]) + "\n")
+    config = json.loads((copy / "config.json").read_text())
+    message = (f"{copy / MANIFEST_NAME} is missing, but {copy / 'config.json'} says qdmod "
+               f"{config['versions']['qdmod']} wrote the run, which writes one: it was "
+               "deleted or moved after the run wrote it, so no file of the run can be "
+               "checked; restore it from a copy, or re-run the run")
+    with pytest.raises(RunFolderError) as raised:
+        load_run(copy)
+    assert str(raised.value) == message
+    with pytest.raises(RunFolderError, match=r"manifest\.json is missing"):
+        verify(copy, ["config.json"])
+    done = subprocess.run(
+        [sys.executable, "-m", "qdmod.cli", "analyse", str(copy), "--out",
+         str(tmp_path / "report"), "--no-figures"],
+        capture_output=True, text=True, timeout=300, env=cli_env())
+    assert done.returncode != 0, done.stdout
+    assert done.stderr == f"qdmod: error: {message}\n", done.stderr
+    assert not (tmp_path / "report" / "report.md").exists()
+    capsys.readouterr()
+    assert main(["resume", str(copy), "--evaluations", "200", "--no-progress"]) != 0
+    assert capsys.readouterr().err == f"qdmod: error: {message}\n"
 
 
 #: Saves a second, longer result over a first one in copies of a folder, each in a forked

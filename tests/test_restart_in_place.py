@@ -26,6 +26,8 @@ from qdmod.cli import main
 from qdmod.lineage import LineageStore
 from qdmod.manifest import MANIFEST_NAME
 
+from helpers import as_before_manifests
+
 RUN = ["run", "--strategy", "ga", "--task", "arm", "--dim", "4", "--batch-size", "20",
        "--init-size", "20", "--seed", "3", "--checkpoint-every", "100000", "--no-progress"]
 BUDGET = "400"
@@ -132,7 +134,7 @@ def test_a_config_that_cannot_start_the_run_again_is_an_error_naming_it(
     # A config.json of an older qdmod (and no manifest) does not say how to start again.
     (copy / MANIFEST_NAME).unlink()
     older = json.loads(config.read_text())
-    del older["checkpoint_every"], older["lineage"]
+    del older["checkpoint_every"], older["lineage"], older["versions"]
     config.write_text(json.dumps(older))
     assert main(["resume", str(copy), "--evaluations", BUDGET, "--no-progress"]) == 2
     err = capsys.readouterr().err
@@ -190,7 +192,7 @@ def test_a_config_whose_strategy_cannot_be_made_is_an_error_naming_it(killed: Pa
     from qdmod.run_lock import check_unlocked
 
     copy = shutil.copytree(killed, tmp_path / "copy")
-    (copy / MANIFEST_NAME).unlink()  # edited by hand
+    as_before_manifests(copy)  # a folder of qdmod 0.1: config.json is not checked
     config = json.loads((copy / "config.json").read_text())
     config["strategy_params"]["elitism"] = -1
     (copy / "config.json").write_text(json.dumps(config))

@@ -1,8 +1,8 @@
 """A run folder's files that cannot be read give one-line errors naming the file.
 
-The copies damaged here have no manifest (as a folder of qdmod before 0.2, or one edited
-by hand with its manifest removed): the readers' own errors are tested, which the
-manifest check (tests/test_manifest.py) would otherwise report first.
+The copies damaged here look written by qdmod 0.1 (no manifest, no qdmod version in
+``config.json``): the readers' own errors are tested, which the manifest check
+(tests/test_manifest.py) would otherwise report first.
 """
 
 from __future__ import annotations
@@ -17,6 +17,8 @@ from qdmod.analysis import load_run, load_runs
 from qdmod.cli import main
 from qdmod.run_files import RunFolderError, read_csv, read_json
 
+from helpers import as_before_manifests
+
 
 @pytest.fixture(scope="module")
 def finished(tmp_path_factory: pytest.TempPathFactory) -> Path:
@@ -27,10 +29,8 @@ def finished(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def unchecked_copy(finished: Path, target: Path) -> Path:
-    """A copy of the run folder ``finished`` without its manifest."""
-    copy = shutil.copytree(finished, target)
-    (copy / "manifest.json").unlink()
-    return copy
+    """A copy of the run folder ``finished`` as qdmod 0.1 wrote it: no manifest."""
+    return as_before_manifests(shutil.copytree(finished, target))
 
 
 @pytest.mark.parametrize("text, message", [

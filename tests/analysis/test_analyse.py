@@ -30,7 +30,7 @@ from qdmod.analysis.statistics import FITNESS_MODELS
 from qdmod.lineage import LineageStore
 from qdmod.representations import GaussianVector
 
-from helpers import registered_task
+from helpers import as_before_manifests, registered_task
 
 # A 4 x 4 grid over [0, 4]^2 with a QD offset of -1: cell (i, j) holds [i, i+1) x [j, j+1).
 SPACE = qdmod.DescriptorSpace(("x", "y"), (0.0, 0.0), (4.0, 4.0), (4, 4), qd_offset=-1.0)
@@ -333,10 +333,10 @@ def test_analyse_command_on_a_single_run(run_dirs, tmp_path, capsys) -> None:
 def test_runs_of_an_unregistered_task_need_a_space_or_a_factory(run_dirs, tmp_path) -> None:
     copy = tmp_path / "maze-run"
     shutil.copytree(run_dirs[2], copy)
+    as_before_manifests(copy)  # a folder of qdmod 0.1: config.json is not checked
     config = json.loads((copy / "config.json").read_text())
     config["task"] = {"name": "maze", "dof": 4}
     (copy / "config.json").write_text(json.dumps(config))
-    (copy / "manifest.json").unlink()  # edited by hand: read without the manifest's check
     run = load_run(copy)
     with pytest.raises(KeyError, match="register_task"):
         descriptor_space(run)

@@ -15,6 +15,8 @@ from qdmod.robots.audit import VERDICTS, audit_run
 from qdmod.robots.locomotion import Locomotion
 from qdmod.robots.physics import DEFAULT_PHYSICS, LEGACY_PHYSICS, Physics
 
+from helpers import as_before_manifests
+
 
 def qdmod_cmd(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "qdmod.cli", *args], capture_output=True,
@@ -68,11 +70,11 @@ def test_audit_prints_a_verdict_per_robot_and_writes_a_table(default_run: Path) 
 
 def test_audit_of_a_qdmod_0_1_run_uses_the_physics_it_ran_under(tmp_path: Path) -> None:
     run = robot_run(tmp_path / "old", LEGACY_PHYSICS, seed=4, evaluations=20)
+    as_before_manifests(run)                      # qdmod 0.1 wrote no manifest
     config = json.loads((run / "config.json").read_text())
     del config["task"]["physics"]                 # what qdmod 0.1 wrote: only the step
     config["task"]["timestep"] = 1 / 240
     (run / "config.json").write_text(json.dumps(config))
-    (run / "manifest.json").unlink()              # nor a manifest
     seen = []
     table = audit_run(run, top=2, on_robot=seen.append)
     assert len(seen) == 2 and list(table["id"]) == [row["id"] for row in seen]
