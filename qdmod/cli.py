@@ -1,4 +1,12 @@
-"""The ``qdmod`` command."""
+"""The ``qdmod`` command.
+
+Exit status: 0 on success; 2 for a usage error (an argument the parser refuses: an
+unknown option, a value of the wrong type, a missing required option); 1 for an error
+while the command runs (a ``QdmodError``, ``ValueError``, ``OSError``: a run folder that
+does not verify, a locked or non-empty ``--out``, a missing optional dependency); 130
+after Ctrl-C. ``qdmod audit`` keeps its own statuses: 0 if every robot walks, 1 if one
+does not, 2 on any error (as ``grep``: found, not found, trouble).
+"""
 
 from __future__ import annotations
 
@@ -25,6 +33,13 @@ from qdmod.tasks import available_tasks, task_spec
 
 if TYPE_CHECKING:  # imported only when --rerun asks for it (rerun-sdk is optional)
     from qdmod.viewer import RerunLogger
+
+#: The exit status of a usage error (argparse's).
+USAGE_ERROR = 2
+#: The exit status of an error raised while a command runs.
+RUNTIME_ERROR = 1
+#: The exit status of ``qdmod audit`` for an error (its 1 means a robot does not walk).
+AUDIT_ERROR = 2
 
 #: ``qdmod run`` options that set task parameters: option (its ``dest``) -> the
 #: parameter names it may set; it sets the first one the task takes (``--dim`` is the
@@ -333,7 +348,7 @@ def _run(args: argparse.Namespace) -> int:
         print(f"qdmod run: error: {_one_line(f'--out {args.out} is not empty')} (give "
               f"--overwrite to replace what is in it, or continue a run there with "
               f"'qdmod resume {_one_line(str(args.out))}')", file=sys.stderr)
-        return 2
+        return RUNTIME_ERROR
     task = task_from_args(args)
     logger = _rerun_logger(args)
     client = connect_scheduler(args.scheduler)
@@ -653,7 +668,7 @@ def _command(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
             return open_viewer(args.run_dir, web=args.web, bind=args.bind)
     except (ValueError, TypeError, OSError, QdmodError) as exc:
         print(f"qdmod: error: {_one_line(str(exc))}", file=sys.stderr)
-        return 2
+        return AUDIT_ERROR if args.command == "audit" else RUNTIME_ERROR
     except KeyboardInterrupt:
         folder = getattr(args, "out", None) if args.command == "run" else \
             getattr(args, "run_dir", None) if args.command == "resume" else None
@@ -662,7 +677,7 @@ def _command(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         sys.unraisablehook = ignore_foreign_teardown
         return 130
     parser.error(f"unknown command {args.command!r}")
-    return 2
+    return USAGE_ERROR
 
 
 if __name__ == "__main__":

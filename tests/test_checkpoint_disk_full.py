@@ -194,7 +194,7 @@ def test_qdmod_run_on_a_full_disk_exits_2_naming_the_checkpoint_and_resume_finis
     out = root / "cli"
     sizes = report["sizes"]
     assert sizes == sorted(sizes) and sizes[2] > sizes[1]  # checkpoints grow
-    assert report["cli"]["code"] == 2
+    assert report["cli"]["code"] == 1
     assert report["cli"]["stderr"] == (
         f"qdmod: error: could not write checkpoint {out / CHECKPOINT_NAME}: "
         "[Errno 27] File too large; the previous checkpoint is intact\n")

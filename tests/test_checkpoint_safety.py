@@ -49,7 +49,7 @@ def test_a_crafted_pickle_checkpoint_is_not_loaded_without_trust(tmp_path, capsy
     for name in (CHECKPOINT_NAME, PREVIOUS_NAME):
         (run_dir / name).unlink()
     (run_dir / LEGACY_NAME).write_bytes(pickle.dumps({"format": _Touch(marker)}))
-    assert main(["resume", str(run_dir), "--no-progress"]) == 2
+    assert main(["resume", str(run_dir), "--no-progress"]) == 1
     line = capsys.readouterr().err.strip()
     assert "checkpoint.pkl is a pickle" in line and "--trust-checkpoint" in line
     assert "\n" not in line and not marker.exists()

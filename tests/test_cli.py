@@ -36,19 +36,52 @@ def test_run_writes_archive_population_metrics_and_config(tmp_path) -> None:
 def test_bad_arguments_get_one_line(tmp_path, capsys) -> None:
     from qdmod.cli import main
 
-    for args, expected in (
-        (("run", "--strategy", "cmaes", "--out", str(tmp_path)), "unknown strategy 'cmaes'"),
-        (("run", "--evaluations", "-5", "--out", str(tmp_path)), "positive integer"),
-        (("run", "--task", "maze", "--out", str(tmp_path)), "invalid choice"),
-        (("run", "--task", "sphere", "--dim", "1", "--out", str(tmp_path)), "dim must be"),
+    for args, expected, status in (
+        (("run", "--strategy", "cmaes", "--out", str(tmp_path)), "unknown strategy 'cmaes'", 2),
+        (("run", "--evaluations", "-5", "--out", str(tmp_path)), "positive integer", 2),
+        (("run", "--task", "maze", "--out", str(tmp_path)), "invalid choice", 2),
+        # the parser takes --dim 1; the sphere refuses it as the run starts
+        (("run", "--task", "sphere", "--dim", "1", "--out", str(tmp_path)), "dim must be", 1),
     ):
         try:
             code = main(list(args))
         except SystemExit as exit_:
             code = exit_.code
-        assert code == 2
+        assert code == status, (args, code)
         lines = capsys.readouterr().err.strip().splitlines()
         assert len(lines) == 1 and expected in lines[0], lines
+
+
+def test_usage_errors_exit_2_and_errors_while_running_exit_1(tmp_path) -> None:
+    """What a script sees: 2 when the command line is wrong, 1 when the command failed."""
+    out = tmp_path / "run"
+    tiny = ["run", "--task", "sphere", "--dim", "2", "--evaluations", "8", "--batch-size", "4",
+            "--init-size", "4", "--seed", "1", "--no-progress"]
+    usage = [
+        ("run", "--task", "sphere", "--evaluations", "ten", "--out", str(out)),
+        ("run", "--task", "sphere", "--no-such-option", "--out", str(out)),
+        ("resume",),
+        ("frobnicate",),
+    ]
+    for argv in usage:
+        proc = qdmod_cmd(*argv)
+        assert proc.returncode == 2, (argv, proc.returncode, proc.stderr)
+        assert proc.stderr.count("error: ") == 1, proc.stderr
+    assert not out.exists()
+    assert qdmod_cmd(*tiny, "--out", str(out)).returncode == 0
+    (out / "metrics.csv").write_text("evaluations\n1\n")  # changed after the run wrote it
+    runtime = [
+        (("resume", str(tmp_path / "no-such-run")), "no checkpoint at"),
+        ((*tiny, "--out", str(out)), "is not empty"),  # a finished run is there
+        (("analyse", str(out), "--out", str(tmp_path / "report"), "--no-figures"),
+         "metrics.csv has"),
+        (("replay", str(tmp_path / "missing.json")), "no run folder or morphology file"),
+    ]
+    for argv, message in runtime:
+        proc = qdmod_cmd(*argv)
+        assert proc.returncode == 1, (argv, proc.returncode, proc.stderr)
+        lines = proc.stderr.strip().splitlines()
+        assert len(lines) == 1 and message in lines[0], (argv, proc.stderr)
 
 
 def test_run_saves_a_rerun_recording_that_rerun_verifies(tmp_path) -> None:
@@ -68,7 +101,7 @@ def test_run_saves_a_rerun_recording_that_rerun_verifies(tmp_path) -> None:
 def test_view_of_a_directory_without_a_recording_is_one_line(tmp_path, capsys) -> None:
     from qdmod.cli import main
 
-    assert main(["view", str(tmp_path)]) == 2
+    assert main(["view", str(tmp_path)]) == 1
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 1 and "recording" in lines[0]
 
@@ -84,7 +117,7 @@ def test_a_budget_below_the_default_initial_population_is_a_one_line_warning(tmp
     assert pd.read_csv(out / "metrics.csv")["evaluations"].tolist() == [150]
     proc = qdmod_cmd("run", "--task", "sphere", "--dim", "2", "--evaluations", "150",
                      "--init-size", "400", "--no-progress", "--out", str(tmp_path / "r2"))
-    assert proc.returncode == 2
+    assert proc.returncode == 1
     assert proc.stderr.strip().splitlines()[-1] == (
         "qdmod: error: evaluations=150 is smaller than map-elites's initial population "
         "(init_size=400): give at least 400 evaluations or a smaller init_size")

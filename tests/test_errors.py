@@ -114,6 +114,6 @@ def test_the_command_line_reports_qdmod_errors_in_one_line(
     from qdmod.cli import main
 
     (tmp_path / CHECKPOINT_NAME).write_bytes(b"garbage")
-    assert main(["resume", str(tmp_path)]) == 2
+    assert main(["resume", str(tmp_path)]) == 1
     err = capsys.readouterr().err
     assert err.startswith("qdmod: error: ") and "corrupt" in err and err.count("\n") == 1

@@ -1,9 +1,11 @@
-"""Fuzzing the ``qdmod`` command's arguments: bad input is exit status 2 and one line.
+"""Fuzzing the ``qdmod`` command's arguments: bad input is one error line, exit 2 or 1.
 
 For ``run``, ``resume``, ``analyse`` and ``replay``, wrong types, negative numbers,
-NaN, unknown names, missing and non-run directories must end with exit status 2 and
-a single ``qdmod: error: ...`` (or ``qdmod COMMAND: error: ...``) line on stderr, never a
-Python traceback, and must not start a run. Only arguments that fail validation are
+NaN, unknown names, missing and non-run directories must end with a single
+``qdmod: error: ...`` (or ``qdmod COMMAND: error: ...``) line on stderr, never a Python
+traceback, and must not start a run. The exit status is 2 for what the parser refuses
+(a usage error) and 1 for what fails once the command runs (a directory that holds no
+run, a value the task refuses). Only arguments that fail validation are
 fuzzed (valid ones are filtered out), so no example can start a long run.
 """
 
@@ -31,15 +33,20 @@ FUZZ = settings(max_examples=100, deadline=None,
 ONE_LINE_ERROR = re.compile(r"^qdmod( [a-z]+)?: error: \S.*$")
 
 
-def fails_cleanly(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
-    """Runs ``qdmod argv``; asserts exit status 2 and one error line; returns the line."""
+#: The exit status of a usage error (the parser's) and of an error while running.
+USAGE, RUNTIME = 2, 1
+
+
+def fails_cleanly(argv: list[str], capsys: pytest.CaptureFixture[str],
+                  status: int = USAGE) -> str:
+    """Runs ``qdmod argv``; asserts exit ``status`` and one error line; returns the line."""
     capsys.readouterr()
     try:
         code = main(argv)
     except SystemExit as exit_:  # argparse's own errors
         code = exit_.code
     captured = capsys.readouterr()
-    assert code == 2, (argv, code, captured.err)
+    assert code == status, (argv, code, captured.err)
     assert "Traceback" not in captured.err and "Traceback" not in captured.out
     lines = captured.err.strip("\n").split("\n")
     assert len(lines) == 1 and ONE_LINE_ERROR.match(lines[0]), (argv, captured.err)
@@ -127,19 +134,19 @@ def test_run_with_one_bad_argument_exits_2_with_one_error_line(
         assert not out.exists(), "a rejected run wrote its output directory"
 
 
-@pytest.mark.parametrize("extra, message", [
-    (["--dim", "1"], r"dim must be an integer >= 2, got 1"),
-    (["--strategy", "ga"], r"elitism must be an integer between 0 and init_size=2"),
-    (["--task", "arm", "--dim", "0"], r"--dim: expected a positive integer, got 0"),
-    (["--out", ""], r"--out: expected a path"),
-    (["--no-such-option"], r"unrecognized arguments"),
-    (["--evaluations"], r"--evaluations: expected one argument"),
-    (["--rerun-save", ""], r"--rerun-save: expected a path"),
+@pytest.mark.parametrize("extra, message, status", [
+    (["--dim", "1"], r"dim must be an integer >= 2, got 1", RUNTIME),  # the sphere's check
+    (["--strategy", "ga"], r"elitism must be an integer between 0 and init_size=2", RUNTIME),
+    (["--task", "arm", "--dim", "0"], r"--dim: expected a positive integer, got 0", USAGE),
+    (["--out", ""], r"--out: expected a path", USAGE),
+    (["--no-such-option"], r"unrecognized arguments", USAGE),
+    (["--evaluations"], r"--evaluations: expected one argument", USAGE),
+    (["--rerun-save", ""], r"--rerun-save: expected a path", USAGE),
 ])
-def test_run_arguments_that_fail_in_parsing_or_validation_exit_2(
-        extra: list[str], message: str, tmp_path: Path,
+def test_run_arguments_that_fail_in_parsing_exit_2_in_validation_1(
+        extra: list[str], message: str, status: int, tmp_path: Path,
         capsys: pytest.CaptureFixture[str]) -> None:
-    line = fails_cleanly([*tiny_run(tmp_path / "out"), *extra], capsys)
+    line = fails_cleanly([*tiny_run(tmp_path / "out"), *extra], capsys, status)
     assert re.search(message, line), line
     assert not (tmp_path / "out").exists()
 
@@ -209,14 +216,18 @@ NOT_REPLAYABLE = ["missing", "empty", "garbage", "wrong-pickle", "morphology",
        options=st.lists(st.sampled_from(["--evaluations", "--workers"]), max_size=2,
                         unique=True),
        data=st.data())
-def test_resume_of_a_non_resumable_directory_exits_2(
+def test_resume_of_a_non_resumable_directory_exits_1_or_2_for_a_bad_option(
         place: str, options: list[str], data: st.DataObject, places: dict[str, Path],
         capsys: pytest.CaptureFixture[str]) -> None:
     argv = ["resume", str(places[place]), "--no-progress"]
+    status = RUNTIME
     for option in options:  # valid values, or not
-        argv.append(f"{option}={data.draw(st.sampled_from(['5', '1']) | bad_int(1))}")
+        value = data.draw(st.sampled_from(['5', '1']) | bad_int(1))
+        argv.append(f"{option}={value}")
+        if not _is_int_at_least(value, 1):
+            status = USAGE
     before = snapshot(places["empty"].parent)
-    fails_cleanly(argv, capsys)
+    fails_cleanly(argv, capsys, status)
     assert snapshot(places["empty"].parent) == before
 
 
@@ -231,13 +242,14 @@ def test_resume_of_a_non_resumable_directory_exits_2(
 def test_resume_errors_name_the_checkpoint(place: str, message: str,
                                            places: dict[str, Path],
                                            capsys: pytest.CaptureFixture[str]) -> None:
-    line = fails_cleanly(["resume", str(places[place])], capsys)
+    line = fails_cleanly(["resume", str(places[place])], capsys, RUNTIME)
     assert line.startswith("qdmod: error: ") and re.search(message, line), line
 
 
 def test_a_trusted_pickle_is_read_and_its_content_checked(
         places: dict[str, Path], capsys: pytest.CaptureFixture[str]) -> None:
-    line = fails_cleanly(["resume", str(places["wrong-pickle"]), "--trust-checkpoint"], capsys)
+    line = fails_cleanly(["resume", str(places["wrong-pickle"]), "--trust-checkpoint"], capsys,
+                         RUNTIME)
     assert re.search(r"checkpoint\.pkl is not a usable qdmod checkpoint: it has no "
                      r"'strategy'", line), line
 
@@ -245,30 +257,38 @@ def test_a_trusted_pickle_is_read_and_its_content_checked(
 @FUZZ
 @given(bad=st.lists(st.sampled_from(NOT_ANALYSABLE), min_size=1, max_size=3),
        good=st.sampled_from(["sphere-run", None]))
-def test_analyse_of_non_run_directories_exits_2(
+def test_analyse_of_non_run_directories_exits_2_or_1_for_a_broken_run(
         bad: list[str], good: str | None, places: dict[str, Path],
         capsys: pytest.CaptureFixture[str]) -> None:
+    # The parser refuses a folder without metrics.csv; "garbage" has one (empty), which
+    # only reading it finds out.
+    status = RUNTIME if set(bad) == {"garbage"} else USAGE
     with tempfile.TemporaryDirectory() as tmp:
         runs = [str(places[p]) for p in bad] + ([str(places[good])] if good else [])
-        fails_cleanly(["analyse", *runs, "--out", str(Path(tmp) / "report")], capsys)
+        fails_cleanly(["analyse", *runs, "--out", str(Path(tmp) / "report")], capsys, status)
 
 
 @FUZZ
 @given(place=st.sampled_from(NOT_REPLAYABLE), data=st.data())
-def test_replay_of_a_non_replayable_source_exits_2(
+def test_replay_of_a_non_replayable_source_exits_1_or_2_for_a_bad_option(
         place: str, data: st.DataObject, places: dict[str, Path],
         capsys: pytest.CaptureFixture[str]) -> None:
     argv = ["replay", str(places[place])]
+    status = RUNTIME
     option = data.draw(st.sampled_from([None, "--id", "--fps", "--width", "--height",
                                         "--terrain"]))
     if option == "--terrain":
-        argv.append(f"--terrain={data.draw(st.sampled_from(['flat', 'moon', '']))}")
+        terrain = data.draw(st.sampled_from(['flat', 'moon', '']))
+        argv.append(f"--terrain={terrain}")
+        status = RUNTIME if terrain == "flat" else USAGE
     elif option is not None:
         minimum = 0 if option == "--id" else 1
-        argv.append(f"{option}={data.draw(st.sampled_from(['3']) | bad_int(minimum))}")
+        value = data.draw(st.sampled_from(['3']) | bad_int(minimum))
+        argv.append(f"{option}={value}")
+        status = RUNTIME if _is_int_at_least(value, minimum) else USAGE
     with tempfile.TemporaryDirectory() as tmp:
         argv += ["--out", str(Path(tmp) / "replay.gif")]
-        fails_cleanly(argv, capsys)
+        fails_cleanly(argv, capsys, status)
         assert not (Path(tmp) / "replay.gif").exists()
 
 
@@ -281,7 +301,9 @@ def test_replay_of_an_unknown_individual_or_bad_option_exits_2(
     argv = ["replay", str(places["robot-run"]), f"--id={ident}"]
     if option is not None:
         argv.append(f"{option}=0")
-    line = fails_cleanly([*argv, "--out", str(tmp_path / "replay.gif")], capsys)
+    unknown = option is None and _is_int_at_least(ident, 0)  # parsed; not in the lineage
+    line = fails_cleanly([*argv, "--out", str(tmp_path / "replay.gif")], capsys,
+                         RUNTIME if unknown else USAGE)
     if option is None and _is_int_at_least(ident, 0):
         assert f"--id {int(ident)}: no such individual" in line, line
 

@@ -1,7 +1,7 @@
 """A run folder's manifest: the SHA-256 and size of every file the run wrote, checked.
 
 A saved run lists its files; a changed, truncated, deleted or unlisted file, or a
-damaged manifest, is a one-line RunFolderError naming it (and ``qdmod analyse`` exits 2
+damaged manifest, is a one-line RunFolderError naming it (and ``qdmod analyse`` exits 1
 with it); a folder without a manifest is read without the check if qdmod before 0.2
 wrote it, and is an error naming the manifest if a qdmod that writes one did; and a
 process killed
@@ -113,7 +113,9 @@ def test_a_damaged_file_is_a_one_line_error_naming_it_and_what_to_do(
     except SystemExit as exit_:  # argparse: a missing metrics.csv is no run directory
         code = exit_.code
     err = capsys.readouterr().err
-    assert code == 2 and len(err.splitlines()) == 1 and "metrics.csv" in err, err
+    # 2: argparse takes a folder without metrics.csv for no run folder; 1: the check's error
+    assert code == (2 if damage is Path.unlink else 1), (code, err)
+    assert len(err.splitlines()) == 1 and "metrics.csv" in err, err
     assert "Traceback" not in err and not (tmp_path / "report" / "report.md").exists()
 
 
@@ -200,11 +202,11 @@ def test_a_deleted_manifest_is_an_error_naming_it_not_an_unchecked_run(
         [sys.executable, "-m", "qdmod.cli", "analyse", str(copy), "--out",
          str(tmp_path / "report"), "--no-figures"],
         capture_output=True, text=True, timeout=300, env=cli_env())
-    assert done.returncode != 0, done.stdout
+    assert done.returncode == 1, done.stdout
     assert done.stderr == f"qdmod: error: {message}\n", done.stderr
     assert not (tmp_path / "report" / "report.md").exists()
     capsys.readouterr()
-    assert main(["resume", str(copy), "--evaluations", "200", "--no-progress"]) != 0
+    assert main(["resume", str(copy), "--evaluations", "200", "--no-progress"]) == 1
     assert capsys.readouterr().err == f"qdmod: error: {message}\n"
 
 

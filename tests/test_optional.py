@@ -72,7 +72,7 @@ def test_the_core_imports_and_runs_without_any_optional_package(tmp_path: Path) 
     assert out["evaluations"] == 60
     assert out["status"] == 0 and (tmp_path / "run" / "metrics.csv").is_file()
     # The command that needs an extra says which, in one line.
-    assert out["analyse"] == 2
+    assert out["analyse"] == 1
     assert out["stderr"].strip().splitlines()[-1] == (
         "qdmod: error: qdmod.analysis (figures and reports) needs matplotlib: "
         "pip install 'qdmod[analysis]'")

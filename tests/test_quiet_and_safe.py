@@ -111,7 +111,7 @@ def test_resume_with_more_workers_than_cores_warns_once_and_a_missing_run_only_e
         f"process can use: the extra worker processes only compete for them and slow the "
         f"run down; use workers={cores} or fewer"]
     done = qdmod_cmd("resume", str(tmp_path / "missing"), "--workers", str(cores + 1))
-    assert done.returncode == 2
+    assert done.returncode == 1
     assert len(done.stderr.splitlines()) == 1 and "no such run folder" in done.stderr
 
 
@@ -140,7 +140,7 @@ def test_view_without_a_display_says_to_use_web(tmp_path: Path) -> None:
     recording.parent.mkdir()
     recording.write_bytes(b"")
     done = qdmod_cmd("view", str(recording.parent), env=without_display(), timeout=60)
-    assert done.returncode == 2
+    assert done.returncode == 1
     assert done.stderr.splitlines() == [
         "qdmod: error: cannot open the native Rerun viewer: no display (neither DISPLAY nor "
         f"WAYLAND_DISPLAY is set); use 'qdmod view {recording.parent} --web' and open the "
@@ -152,7 +152,7 @@ def test_run_with_rerun_without_a_display_fails_before_writing_anything(tmp_path
     out = tmp_path / "run"
     done = qdmod_cmd("run", "--task", "sphere", "--evaluations", "10", "--rerun",
                      "--out", str(out), env=without_display(), timeout=60)
-    assert done.returncode == 2
+    assert done.returncode == 1
     assert len(done.stderr.splitlines()) == 1
     assert "--rerun needs a display" in done.stderr and "--web" in done.stderr
     assert not out.exists()

@@ -114,7 +114,7 @@ def test_run_overwrite_reruns_a_run_killed_before_its_first_checkpoint(
         killed: Path, reference: Path, tmp_path: Path, capsys) -> None:
     copy = shutil.copytree(killed, tmp_path / "copy")
     capsys.readouterr()
-    assert main([*RUN, "--evaluations", BUDGET, "--out", str(copy)]) == 2
+    assert main([*RUN, "--evaluations", BUDGET, "--out", str(copy)]) == 1
     assert "is not empty" in capsys.readouterr().err
     assert main([*RUN, "--evaluations", BUDGET, "--out", str(copy), "--overwrite"]) == 0
     assert_same_run(copy, reference)
@@ -126,7 +126,7 @@ def test_a_config_that_cannot_start_the_run_again_is_an_error_naming_it(
     config = copy / "config.json"
     config.write_text(config.read_text().replace('"seed": 3', '"seed": 4'))
     capsys.readouterr()
-    assert main(["resume", str(copy), "--evaluations", BUDGET, "--no-progress"]) == 2
+    assert main(["resume", str(copy), "--evaluations", BUDGET, "--no-progress"]) == 1
     err = capsys.readouterr().err
     assert err.endswith(f"qdmod: error: {config} does not match its SHA-256 in "
                         f"{copy / MANIFEST_NAME}: it was changed after the run wrote it; "
@@ -136,7 +136,7 @@ def test_a_config_that_cannot_start_the_run_again_is_an_error_naming_it(
     older = json.loads(config.read_text())
     del older["checkpoint_every"], older["lineage"], older["versions"]
     config.write_text(json.dumps(older))
-    assert main(["resume", str(copy), "--evaluations", BUDGET, "--no-progress"]) == 2
+    assert main(["resume", str(copy), "--evaluations", BUDGET, "--no-progress"]) == 1
     err = capsys.readouterr().err
     assert err.endswith(f"qdmod: error: {config} does not describe a run that can start "
                         f"again (no 'checkpoint_every': written by an older qdmod), and {copy} "

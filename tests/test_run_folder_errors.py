@@ -4,7 +4,7 @@ A full disk during ``qdmod resume`` is simulated as in tests/test_checkpoint_dis
 a real subprocess whose ``RLIMIT_FSIZE`` is lowered (``SIGXFSZ`` ignored), so a write
 past the limit fails with ``EFBIG`` as on a full disk. At every limit tried (from "no
 file may grow at all", which stops the lock file, through the lineage store opened,
-truncated and written, to the checkpoint of a run without lineage), the resume exits 2
+truncated and written, to the checkpoint of a run without lineage), the resume exits 1
 with one line naming the file it could not write; with room again, it ends exactly as
 the run that was never stopped.
 """
@@ -88,7 +88,7 @@ def test_a_full_disk_during_resume_is_one_line_naming_the_file(full_disk) -> Non
     named = set()
     assert len(full_disk) == len(CASES)
     for limit, outcome in full_disk.items():
-        assert outcome["code"] == 2, (limit, outcome)
+        assert outcome["code"] == 1, (limit, outcome)
         lines = outcome["stderr"].splitlines()
         errors = [line for line in lines if not line.startswith("qdmod: warning: ")]
         assert len(errors) == 1 and errors[0].startswith("qdmod: error: "), (limit, lines)
@@ -127,7 +127,7 @@ def fails_in_one_line(argv: list[str], capsys) -> str:
     except SystemExit as exit_:
         code = exit_.code
     err = capsys.readouterr().err
-    assert code == 2 and err.count("\n") == 1 and "Traceback" not in err, (argv, err)
+    assert code == 1 and err.count("\n") == 1 and "Traceback" not in err, (argv, err)
     return err.strip()
 
 

@@ -85,7 +85,7 @@ def test_a_second_run_and_a_resume_fail_while_the_first_runs(tmp_path, reference
         for args in ([*RUN, "--out", str(out)], [*RUN, "--out", str(out), "--overwrite"],
                      ["resume", str(out), "--no-progress"]):
             contender = qdmod_command(args, cwd=tmp_path)
-            assert contender.returncode == 2, (args, contender.stderr)
+            assert contender.returncode == 1, (args, contender.stderr)
             err = contender.stderr
             assert err.startswith("qdmod: error: ") and err.count("\n") == 1, err
             assert holder in err and str(out) in err and "in use by" in err, err
@@ -128,7 +128,7 @@ def test_out_naming_a_non_empty_folder_needs_overwrite(tmp_path, reference) -> N
     (out / "old" / "x.csv").write_text("1,2\n")
     before = files(out)
     refused = qdmod_command([*RUN, "--out", str(out)], cwd=tmp_path)
-    assert refused.returncode == 2
+    assert refused.returncode == 1
     assert refused.stderr.startswith(f"qdmod run: error: --out {out} is not empty")
     assert "--overwrite" in refused.stderr and refused.stderr.count("\n") == 1
     assert files(out) == before  # byte for byte
@@ -140,7 +140,7 @@ def test_out_naming_a_non_empty_folder_needs_overwrite(tmp_path, reference) -> N
     finished = files(out)
 
     again = qdmod_command([*RUN, "--out", str(out)], cwd=tmp_path)  # a finished run
-    assert again.returncode == 2 and "is not empty" in again.stderr
+    assert again.returncode == 1 and "is not empty" in again.stderr
     assert files(out) == finished
 
 

@@ -73,5 +73,5 @@ def run_bench(args: argparse.Namespace) -> int:
         print(f"qdmod bench perf: the performance suite lives in benchmarks/ of a qdmod "
               f"source checkout, and this qdmod ({SOURCE_ROOT / 'qdmod'}) has none; clone "
               f"the repository and run `make bench` there", file=sys.stderr)
-        return 2
+        return 1
     return int(suite.run_perf(args))

@@ -170,10 +170,10 @@ def test_qdmod_bench_perf_runs_the_checkouts_suite_and_says_so_without_one(
     assert suite is not None
     assert Path(suite.__file__).resolve() == \
         Path(__file__).resolve().parents[2] / "benchmarks" / "suite.py"
-    # An installed qdmod without a checkout beside it: a one-line error, exit status 2.
+    # An installed qdmod without a checkout beside it: a one-line error, exit status 1.
     monkeypatch.setattr(bench_command, "SOURCE_ROOT", tmp_path)
     assert bench_command.performance_suite() is None
-    assert main(["bench", "perf", "--quick"]) == 2
+    assert main(["bench", "perf", "--quick"]) == 1
     err = capsys.readouterr().err
     assert "the performance suite lives in benchmarks/ of a qdmod source checkout" in err
 

@@ -67,7 +67,7 @@ def test_a_killed_scheduler_stops_the_run_in_bounded_time_and_it_resumes(tmp_pat
             if proc.poll() is None:
                 proc.kill()
             proc.wait(timeout=30)
-    assert run.returncode == 2, stderr
+    assert run.returncode == 1, stderr
     last = stderr.strip().splitlines()[-1]
     assert last.startswith("qdmod: error: lost the Dask scheduler at " + address), stderr
     assert "qdmod resume" in last

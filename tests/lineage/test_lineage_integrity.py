@@ -209,7 +209,7 @@ def test_resume_refuses_a_store_that_is_not_the_checkpoints(stopped, tmp_path, r
     with pytest.raises(LineageError, match=message):
         qdmod.Optimizer.resume(run_dir)
     capsys.readouterr()
-    assert main(["resume", str(run_dir), "--no-progress"]) == 2
+    assert main(["resume", str(run_dir), "--no-progress"]) == 1
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "lineage.sqlite" in err and "Traceback" not in err, err
     assert files(run_dir) == before  # left as it was

@@ -57,7 +57,7 @@ def test_compare_refuses_what_it_cannot_compare(tmp_path: Path,
         compare([read_suite(small), read_suite(a)])
     (tmp_path / "empty").mkdir()
     assert main(["bench", "compare", str(tmp_path / "empty"), str(a),
-                 "--out", str(tmp_path / "x.md")]) == 2
+                 "--out", str(tmp_path / "x.md")]) == 1
     assert "suite.json is missing" in capsys.readouterr().err
     assert not (tmp_path / "x.md").exists()
 

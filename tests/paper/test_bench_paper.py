@@ -232,7 +232,7 @@ def test_bad_arguments_are_one_line_errors(tmp_path: Path,
     assert "unknown experiment(s) 'nonsense'" in capsys.readouterr().err
     (tmp_path / "suite.json").write_text(json.dumps({"scale": "small"}))
     assert main(["bench", "paper", "--scale", "smoke", "--out", str(tmp_path),
-                 "--report-only"]) == 2
+                 "--report-only"]) == 1
     assert "scale 'small'" in capsys.readouterr().err
     shutil.rmtree(tmp_path)
 
@@ -268,7 +268,7 @@ def test_the_surrogate_suite_runs_without_transfer_and_says_so(
         assert panel.surrogate and panel.image is not None, panel.note
         assert panel.caption == f"{panel.run}: surrogate fitness {panel.fitness:.3f}"
     # One task per output directory, and no transfer on a task that ignores the terrain.
-    assert main(["bench", "paper", "--scale", "smoke", "--out", str(out)]) == 2
+    assert main(["bench", "paper", "--scale", "smoke", "--out", str(out)]) == 1
     assert "task 'surrogate-locomotion'" in capsys.readouterr().err
     with pytest.raises(ValueError, match="no transfer"):
         plan(SMOKE, ("transfer",), "surrogate-locomotion")
@@ -307,9 +307,9 @@ def test_an_ablated_suite_switches_the_defect_on_says_so_and_keeps_to_itself(
     assert "Runs complete: 3 of 3; 450 evaluations; 2 of them linked from the suite" in report
     # one set of ablations per output directory; bad names and counts are one-line errors
     assert main(["bench", "paper", "--scale", "smoke", "--task", "surrogate",
-                 "--experiments", "performance", "--out", str(out)]) == 2
+                 "--experiments", "performance", "--out", str(out)]) == 1
     assert "ablations stale-diversity; use another --out" in capsys.readouterr().err
-    assert main([*common, "--runs-from", str(base), "--out", str(tmp_path / "y")]) == 2
+    assert main([*common, "--runs-from", str(base), "--out", str(tmp_path / "y")]) == 1
     assert "give --ablation" in capsys.readouterr().err
     for bad in (["--ablation", "glide"], ["--repetitions", "0"]):
         with pytest.raises(SystemExit):

@@ -96,7 +96,7 @@ def test_audit_errors_are_one_line(tmp_path: Path) -> None:
     for target, expected in ((sphere, "not a run of the robot task"),
                              (tmp_path / "missing", "no run directory")):
         proc = qdmod_cmd("audit", str(target))
-        assert proc.returncode == 2
+        assert proc.returncode == 2  # audit's own: 1 means a robot does not walk
         lines = [line for line in proc.stderr.splitlines()
                  if not line.startswith("pybullet build time")]   # PyBullet's import banner
         assert len(lines) == 1 and lines[0].startswith("qdmod: error: "), proc.stderr
@@ -107,7 +107,7 @@ def test_analyse_refuses_to_pool_runs_of_different_physics(default_run: Path,
                                                            tmp_path: Path) -> None:
     other = robot_run(tmp_path / "other", Physics(solver_iterations=50), evaluations=20)
     proc = qdmod_cmd("analyse", str(default_run), str(other), "--out", str(tmp_path / "r"))
-    assert proc.returncode == 2
+    assert proc.returncode == 1
     message = proc.stderr.strip()
     assert "different physics settings" in message and "50 solver iterations" in message
     assert str(default_run) in message and str(other) in message
@@ -119,5 +119,5 @@ def test_bench_paper_refuses_to_add_runs_to_a_suite_of_other_physics(tmp_path: P
     (suite / "suite.json").write_text(json.dumps({"scale": "smoke", "commands": [],
                                                   "wall_seconds": 0.0}))   # qdmod 0.1
     proc = qdmod_cmd("bench", "paper", "--scale", "smoke", "--out", str(suite))
-    assert proc.returncode == 2
+    assert proc.returncode == 1
     assert "other physics settings" in proc.stderr and "legacy-links" in proc.stderr

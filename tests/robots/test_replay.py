@@ -45,7 +45,7 @@ def test_replay_command_renders_the_best_robot_of_a_run(tmp_path, capsys) -> Non
     assert main(["replay", str(morphology_file), "--fps", "1", "--out", str(tmp_path / "w")]) == 0
     assert len(list((tmp_path / "w").glob("*.png"))) == 22
     assert "frames" in capsys.readouterr().out
-    assert main(["replay", str(tmp_path / "missing.json")]) == 2
+    assert main(["replay", str(tmp_path / "missing.json")]) == 1
 
 
 def test_replay_of_a_run_without_population_csv_asks_for_an_id(tmp_path, capsys) -> None:
@@ -55,7 +55,7 @@ def test_replay_of_a_run_without_population_csv_asks_for_an_id(tmp_path, capsys)
     (run / "metrics.csv").write_text("batch,evaluations\n0,6\n")
     (run / "config.json").write_text('{"strategy": "map-elites", "task": {"name": "locomotion"}}')
     LineageStore(run / "lineage.sqlite", ["rect_modules", "servo_modules"]).close()
-    assert main(["replay", str(run)]) == 2
+    assert main(["replay", str(run)]) == 1
     assert "no population.csv" in capsys.readouterr().err
 
 

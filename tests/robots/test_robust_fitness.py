@@ -139,6 +139,6 @@ def test_samples_for_a_task_without_them_is_a_clear_error(tmp_path, capsys) -> N
     from qdmod.cli import main
 
     assert main(["run", "--task", "sphere", "--dim", "2", "--evaluations", "10",
-                 "--samples", "3", "--no-progress", "--out", str(tmp_path / "s")]) == 2
+                 "--samples", "3", "--no-progress", "--out", str(tmp_path / "s")]) == 1
     assert "--samples: task 'sphere' takes no samples" in capsys.readouterr().err
     assert not (tmp_path / "s").exists()         # refused before anything was written
