@@ -59,6 +59,12 @@ def _task_names() -> list[str]:
     return sorted({n for name, aliases in available_tasks().items() for n in (name, *aliases)})
 
 
+def _registered_tasks() -> str:
+    """The registered tasks, as ``qdmod run`` lists them when ``--task`` is missing."""
+    return ", ".join(name + (f" (alias {', '.join(aliases)})" if aliases else "")
+                     for name, aliases in sorted(available_tasks().items()))
+
+
 def task_from_args(args: argparse.Namespace) -> Task:
     """The task of ``qdmod run``, made by :func:`qdmod.tasks.make`.
 
@@ -142,11 +148,28 @@ def _one_line(text: str) -> str:
     return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
 
 
+#: argparse's message for missing required options (then their names, comma-separated).
+_REQUIRED = "the following arguments are required: "
+
+
 class _Parser(argparse.ArgumentParser):
-    """An argument parser whose errors are one line, not a usage block."""
+    """An argument parser whose errors are one line, not a usage block.
+
+    ``required_hints`` maps a required option to a function saying what it may be; a
+    missing one is named with it (``--task`` with the registered tasks).
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.required_hints: dict[str, Callable[[], str]] = {}
 
     def error(self, message: str) -> NoReturn:
-        self.exit(2, f"{self.prog}: error: {_one_line(message)} (see '{self.prog} --help')\n")
+        if message.startswith(_REQUIRED):
+            for name in message[len(_REQUIRED):].split(", "):
+                if name in self.required_hints:
+                    message += f"; {name} is {self.required_hints[name]()}"
+        self.exit(USAGE_ERROR,
+                  f"{self.prog}: error: {_one_line(message)} (see '{self.prog} --help')\n")
 
     def _get_values(self, action: argparse.Action, arg_strings: list[str]) -> Any:
         # argparse drops a lone "--" given as a value ("--dim=--") and hands the
@@ -191,10 +214,13 @@ def build_parser() -> argparse.ArgumentParser:
     run = commands.add_parser("run", help="run a strategy on a task and save the results")
     run.add_argument("--strategy", type=_strategy_name, default="map-elites",
                      help="map-elites (qdsa), nsga2 (mofd), ga (sofo) or a plugin")
-    run.add_argument("--task", choices=_task_names(), default="sphere",
+    run.add_argument("--task", choices=_task_names(), required=True,
                      help="a registered task (qdmod.tasks.register_task or the "
                           "qdmod.tasks entry points); locomotion and surrogate get the "
                           "paper's parameters for the strategy")
+    if isinstance(run, _Parser):
+        run.required_hints["--task"] = \
+            lambda: f"one of the registered tasks: {_registered_tasks()}"
     run.add_argument("--dim", type=_positive_int, default=None,
                      help="sphere dimension (default 100) or arm degrees of freedom (20)")
     run.add_argument("--terrain", choices=("flat", "wall", "ripple"), default="flat",

@@ -7,6 +7,7 @@ import subprocess
 import sys
 
 import pandas as pd
+import pytest
 
 import qdmod
 
@@ -82,6 +83,29 @@ def test_usage_errors_exit_2_and_errors_while_running_exit_1(tmp_path) -> None:
         assert proc.returncode == 1, (argv, proc.returncode, proc.stderr)
         lines = proc.stderr.strip().splitlines()
         assert len(lines) == 1 and message in lines[0], (argv, proc.stderr)
+
+
+def test_run_needs_a_task_and_lists_the_registered_ones(tmp_path, capsys) -> None:
+    """No silent default (it was MAP-Elites on the 100-D sphere): a usage error naming the
+    registered tasks, plugins included, and nothing written."""
+    out = tmp_path / "run"
+    proc = qdmod_cmd("run", "--out", str(out))
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr == (
+        "qdmod run: error: the following arguments are required: --task; --task is one of "
+        "the registered tasks: arm, locomotion, sphere, surrogate-locomotion (alias "
+        "surrogate) (see 'qdmod run --help')\n")
+    assert not out.exists()
+    from qdmod.cli import main
+
+    from helpers import LineTask, registered_task
+
+    with registered_task("line", LineTask), pytest.raises(SystemExit) as exit_:
+        main(["run", "--evaluations", "10", "--out", str(out)])
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err
+    assert "registered tasks: arm, line, locomotion, sphere," in err, err
+    assert not out.exists()
 
 
 def test_run_saves_a_rerun_recording_that_rerun_verifies(tmp_path) -> None:
