@@ -148,6 +148,26 @@ def _one_line(text: str) -> str:
     return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
 
 
+class _HelpFormatter(argparse.HelpFormatter):
+    """Help that ends each option's line with its default, ``(default: 20000)``.
+
+    Not for an option without one (None: chosen at run time, such as a strategy's own
+    batch size, which the help then says; a flag's False; an empty list), nor when the
+    help already says what the default is.
+    """
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = action.help or ""
+        default = action.default
+        if "default" in text or default is None or default is False \
+                or default is argparse.SUPPRESS or (not action.option_strings and
+                                                    action.nargs not in ("?", "*")):
+            return text
+        if isinstance(default, list | tuple | set | dict | str) and not default:
+            return text
+        return f"{text} (default: %(default)s)"
+
+
 #: argparse's message for missing required options (then their names, comma-separated).
 _REQUIRED = "the following arguments are required: "
 
@@ -160,6 +180,7 @@ class _Parser(argparse.ArgumentParser):
     """
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("formatter_class", _HelpFormatter)  # sub-commands' too
         super().__init__(*args, **kwargs)
         self.required_hints: dict[str, Callable[[], str]] = {}
 
@@ -237,10 +258,18 @@ def build_parser() -> argparse.ArgumentParser:
                      help="locomotion: simulate each robot from K starts (the nominal one "
                           "and K-1 moved by 1 mm, turned by up to 1 mrad) and record the "
                           "median (default 1, the paper's protocol)")
-    run.add_argument("--evaluations", type=_positive_int, default=20_000)
-    run.add_argument("--batch-size", type=_positive_int, default=None)
-    run.add_argument("--init-size", type=_positive_int, default=None)
-    run.add_argument("--seed", type=_non_negative_int, default=None)
+    run.add_argument("--evaluations", type=_positive_int, default=20_000,
+                     help="the budget: evaluations in total (the last batch may go past "
+                          "it)")
+    run.add_argument("--batch-size", type=_positive_int, default=None,
+                     help="individuals evaluated per batch (default: the strategy's, 200 "
+                          "for the built-in ones)")
+    run.add_argument("--init-size", type=_positive_int, default=None,
+                     help="size of the random initial population (default: the "
+                          "strategy's: 1000 for map-elites, 200 for nsga2 and ga)")
+    run.add_argument("--seed", type=_non_negative_int, default=None,
+                     help="random seed; the same seed repeats the run exactly (default: "
+                          "a fresh one, recorded in OUT/config.json)")
     run.add_argument("--workers", type=_positive_int, default=1,
                      help="local worker processes (with --scheduler: chunks per batch hint)")
     run.add_argument("--scheduler", default=None, metavar="ADDRESS",
@@ -274,7 +303,9 @@ def build_parser() -> argparse.ArgumentParser:
     resume.add_argument("run_dir", type=_path, help="the run's --out directory")
     resume.add_argument("--evaluations", type=_positive_int, default=None,
                         help="new total budget (default: the run's own)")
-    resume.add_argument("--workers", type=_positive_int, default=1)
+    resume.add_argument("--workers", type=_positive_int, default=1,
+                        help="local worker processes (with --scheduler: chunks per batch "
+                             "hint); the results do not depend on it")
     resume.add_argument("--scheduler", default=None, metavar="ADDRESS",
                         help="continue on the Dask cluster at ADDRESS (tcp://HOST:PORT)")
     resume.add_argument("--no-progress", action="store_true", help="hide the progress bar")
@@ -296,9 +327,12 @@ def build_parser() -> argparse.ArgumentParser:
                              "(default: SOURCE/replay-ID.gif)")
     replay.add_argument("--terrain", choices=("flat", "wall", "ripple"), default=None,
                         help="override the run's terrain")
-    replay.add_argument("--fps", type=_positive_int, default=15)
-    replay.add_argument("--width", type=_positive_int, default=480)
-    replay.add_argument("--height", type=_positive_int, default=360)
+    replay.add_argument("--fps", type=_positive_int, default=15,
+                        help="frames per second of simulated time")
+    replay.add_argument("--width", type=_positive_int, default=480,
+                        help="frame width in pixels")
+    replay.add_argument("--height", type=_positive_int, default=360,
+                        help="frame height in pixels")
     audit = commands.add_parser(
         "audit", help="check that a robot run's best robots walk, not exploit the simulator",
         description="Replays a robot run's best robots under the physics the run used, from "
@@ -335,7 +369,8 @@ def build_parser() -> argparse.ArgumentParser:
                             help="only the K best recorded elites (default: all)")
     reevaluate.add_argument("--seed", type=_non_negative_int, default=0,
                             help="which fresh starts (default 0)")
-    reevaluate.add_argument("--workers", type=_positive_int, default=1)
+    reevaluate.add_argument("--workers", type=_positive_int, default=1,
+                            help="elites simulated at once, one process each")
     view = commands.add_parser("view", help="open a run's Rerun recording in the viewer")
     view.add_argument("run_dir", type=_path,
                       help="a run directory (its recording.rrd) or an .rrd file")

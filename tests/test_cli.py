@@ -108,6 +108,45 @@ def test_run_needs_a_task_and_lists_the_registered_ones(tmp_path, capsys) -> Non
     assert not out.exists()
 
 
+def _commands(parser, path=("qdmod",)):
+    """Every (command path, parser) of the qdmod parser, sub-commands of sub-commands too."""
+    import argparse
+
+    yield path, parser
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for name, sub in action.choices.items():
+                yield from _commands(sub, (*path, name))
+
+
+def test_every_option_has_help_and_help_shows_its_default() -> None:
+    import argparse
+
+    from qdmod.cli import build_parser
+
+    checked = 0
+    for path, parser in _commands(build_parser()):
+        shown = " ".join(parser.format_help().split())  # unwrapped
+        for action in parser._actions:
+            if isinstance(action, argparse._HelpAction | argparse._VersionAction |
+                          argparse._SubParsersAction) or action.help == argparse.SUPPRESS:
+                continue
+            name = "/".join(action.option_strings) or action.dest
+            assert action.help and action.help.strip(), f"{' '.join(path)} {name}: no help"
+            default = action.default
+            if action.option_strings and default not in (None, False, (), []) \
+                    and "default" not in action.help:
+                assert f"(default: {default})" in shown, (path, name, default)
+                checked += 1
+    assert checked >= 15, checked
+    proc = qdmod_cmd("run", "--help")
+    assert proc.returncode == 0, proc.stderr
+    shown = " ".join(proc.stdout.split())
+    for text in ("--evaluations EVALUATIONS the budget", "(default: 20000)",
+                 "(default: map-elites)", "(default: 10)", "(default: the strategy's"):
+        assert text in shown, text
+
+
 def test_run_saves_a_rerun_recording_that_rerun_verifies(tmp_path) -> None:
     from pathlib import Path
 
