@@ -280,7 +280,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--overwrite", action="store_true",
                      help="empty a non-empty --out first (a finished or abandoned run): "
                           "without it, a non-empty --out is an error")
-    run.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    run.add_argument("--no-progress", action="store_true",
+                     help="hide the progress bar (it is drawn only when stderr is a "
+                          "terminal)")
     run.add_argument("--no-lineage", action="store_true",
                      help="do not record the lineage (OUT/lineage.sqlite)")
     run.add_argument("--checkpoint-every", type=_positive_int, default=10, metavar="K",
@@ -308,7 +310,9 @@ def build_parser() -> argparse.ArgumentParser:
                              "hint); the results do not depend on it")
     resume.add_argument("--scheduler", default=None, metavar="ADDRESS",
                         help="continue on the Dask cluster at ADDRESS (tcp://HOST:PORT)")
-    resume.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    resume.add_argument("--no-progress", action="store_true",
+                        help="hide the progress bar (it is drawn only when stderr is a "
+                             "terminal)")
     resume.add_argument("--trust-checkpoint", action="store_true",
                         help="load a checkpoint that holds a pickle (qdmod 0.1's "
                              "checkpoint.pkl, or a strategy that opted in to "
@@ -398,6 +402,21 @@ def _rerun_logger(args: argparse.Namespace) -> RerunLogger | None:
                        bind=args.rerun_bind)
 
 
+def _show_progress(args: argparse.Namespace) -> bool:
+    """Whether ``qdmod run`` / ``resume`` draw the progress bar.
+
+    Only on a terminal: the bar is redrawn in place (carriage returns) on stderr, which in a
+    pipe or a log file is one more line of noise per redraw. ``--no-progress`` hides it
+    on a terminal too.
+    """
+    if args.no_progress:
+        return False
+    try:
+        return sys.stderr.isatty()
+    except (AttributeError, ValueError):  # replaced by an object without one, or closed
+        return False
+
+
 def _holds_files(directory: Path) -> bool:
     """Whether ``directory`` exists and holds anything but a lock file."""
     return directory.is_dir() and any(e.name != LOCK_NAME for e in directory.iterdir())
@@ -443,7 +462,7 @@ def _optimise(args: argparse.Namespace, task: Task, logger: RerunLogger | None,
         if args.overwrite:  # holding the folder's lock, before the run writes to it
             empty_run_dir(args.out)
         try:
-            result = opt.run(args.evaluations, progress=not args.no_progress)
+            result = opt.run(args.evaluations, progress=_show_progress(args))
         finally:
             if logger is not None:
                 logger.close()
@@ -477,7 +496,7 @@ def _resume(args: argparse.Namespace) -> int:
             if budget is None:
                 raise ValueError(f"{args.run_dir}: give --evaluations, the checkpoint "
                                  "records no budget")
-            result = opt.run(budget, progress=not args.no_progress)
+            result = opt.run(budget, progress=_show_progress(args))
             out = result.save(args.run_dir)
             task = opt.task
     finally:

@@ -23,8 +23,9 @@ def test_run_writes_archive_population_metrics_and_config(tmp_path) -> None:
     proc = qdmod_cmd("run", "--strategy", "qdsa", "--task", "arm", "--dim", "6",
                      "--evaluations", "2000", "--seed", "3", "--out", str(out))
     assert proc.returncode == 0, proc.stderr
-    assert "eval/s" in proc.stderr  # the progress bar
-    assert "best=" in proc.stderr and "coverage=" in proc.stderr
+    # stderr is a pipe: no progress bar, no \r redraws (see the terminal test below)
+    assert "eval/s" not in proc.stderr and "\r" not in proc.stderr, proc.stderr
+    assert "\r" not in proc.stdout
     metrics = pd.read_csv(out / "metrics.csv")
     assert metrics["evaluations"].iloc[-1] == 2000
     assert len(pd.read_csv(out / "archive.csv")) == metrics["num_elites"].iloc[-1]
@@ -32,6 +33,45 @@ def test_run_writes_archive_population_metrics_and_config(tmp_path) -> None:
     config = json.loads((out / "config.json").read_text())
     assert config["strategy"] == "map-elites" and config["seed"] == 3
     assert config["task"]["dof"] == 6
+
+
+def test_the_progress_bar_is_drawn_on_a_terminal_only(tmp_path) -> None:
+    import fcntl
+    import os
+    import pty
+    import struct
+    import termios
+
+    argv = ["run", "--task", "arm", "--dim", "4", "--evaluations", "400", "--batch-size", "100",
+            "--init-size", "100", "--seed", "1", "--no-lineage"]
+    # stderr a terminal (a pseudo-terminal's end), stdout a pipe
+    master, slave = pty.openpty()
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 120, 0, 0))  # not 0 x 0
+    proc = subprocess.Popen([sys.executable, "-m", "qdmod.cli", *argv, "--out",
+                             str(tmp_path / "tty")], stdout=subprocess.PIPE, stderr=slave)
+    os.close(slave)
+    drawn = b""
+    while True:
+        try:
+            chunk = os.read(master, 4096)
+        except OSError:  # EIO: the child closed its end
+            break
+        if not chunk:
+            break
+        drawn += chunk
+    os.close(master)
+    stdout = proc.stdout.read().decode()
+    assert proc.wait(timeout=300) == 0, drawn
+    text = drawn.decode(errors="replace")
+    assert "eval/s" in text and "best=" in text and "coverage=" in text and "\r" in text
+    assert "\r" not in stdout and stdout.startswith("map-elites ran on arm")
+    # the same run with --no-progress, or into a file: not a line of it
+    with open(tmp_path / "log", "w") as log:
+        done = subprocess.run([sys.executable, "-m", "qdmod.cli", *argv, "--out",
+                               str(tmp_path / "file")], stdout=log, stderr=log, timeout=300)
+    assert done.returncode == 0
+    logged = (tmp_path / "log").read_text()
+    assert "eval/s" not in logged and "\r" not in logged and "map-elites ran on arm" in logged
 
 
 def test_bad_arguments_get_one_line(tmp_path, capsys) -> None:
