@@ -709,15 +709,61 @@ def _one_line_warning(message: Warning | str, category: type[Warning], filename:
     print(f"qdmod: warning: {_one_line(str(message))}", file=sys.stderr)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``qdmod`` command; returns the exit status."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    shown, warnings.showwarning = warnings.showwarning, _one_line_warning
+def _output_closed() -> bool:
+    """Whether the reader of stdout or stderr has gone away (``qdmod ... | head``).
+
+    A pipe's write end polls as an error once its read end is closed; a
+    ``BrokenPipeError`` of anything else (a worker's connection) is then told apart.
+    """
+    import select
+
     try:
-        return _command(parser, args)
-    finally:
-        warnings.showwarning = shown
+        poller = select.poll()
+        for stream in (sys.stdout, sys.stderr):
+            poller.register(stream.fileno(), select.POLLOUT)
+        return any(events & (select.POLLERR | select.POLLHUP) for _, events in poller.poll(0))
+    except (AttributeError, OSError, ValueError):  # no real file descriptors (captured)
+        return False
+
+
+def _discard_stdout() -> None:
+    """Points stdout at the null device, so that what is left in its buffer is dropped.
+
+    The interpreter flushes stdout as it exits; into the closed pipe, that would print
+    an ``Exception ignored ... BrokenPipeError`` after the quiet exit.
+    """
+    import os
+
+    try:
+        null = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(null, sys.stdout.fileno())
+        os.close(null)
+    except (AttributeError, OSError, ValueError):
+        pass
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``qdmod`` command; returns the exit status.
+
+    A reader of the output that goes away (``qdmod ... | head``) ends the command
+    quietly: no error line, no traceback, exit status 1 (2 for ``qdmod audit``).
+    """
+    command = None
+    try:
+        try:
+            parser = build_parser()
+            args = parser.parse_args(argv)  # --help writes to stdout
+            command = args.command
+            shown, warnings.showwarning = warnings.showwarning, _one_line_warning
+            try:
+                return _command(parser, args)
+            finally:
+                warnings.showwarning = shown
+        finally:
+            sys.stdout.flush()  # into a closed pipe it fails here, not as Python exits
+    except BrokenPipeError:
+        _discard_stdout()
+        return AUDIT_ERROR if command == "audit" else RUNTIME_ERROR
 
 
 def _command(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
@@ -747,6 +793,8 @@ def _command(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
 
             return open_viewer(args.run_dir, web=args.web, bind=args.bind)
     except (ValueError, TypeError, OSError, QdmodError) as exc:
+        if isinstance(exc, BrokenPipeError) and _output_closed():
+            raise  # the reader went away: main ends quietly
         print(f"qdmod: error: {_one_line(str(exc))}", file=sys.stderr)
         return AUDIT_ERROR if args.command == "audit" else RUNTIME_ERROR
     except KeyboardInterrupt:

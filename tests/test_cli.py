@@ -74,6 +74,42 @@ def test_the_progress_bar_is_drawn_on_a_terminal_only(tmp_path) -> None:
     assert "eval/s" not in logged and "\r" not in logged and "map-elites ran on arm" in logged
 
 
+def _into_a_closed_pipe(*argv: str) -> tuple[int, str]:
+    """``qdmod argv`` with its stdout a pipe whose reader has gone (``| head`` that ended)."""
+    proc = subprocess.Popen([sys.executable, "-m", "qdmod.cli", *argv], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    proc.stdout.close()  # before the child (still importing) writes a byte
+    err = proc.stderr.read()
+    return proc.wait(timeout=300), err
+
+
+def test_a_reader_that_goes_away_ends_the_command_quietly(tmp_path, capsys) -> None:
+    out = tmp_path / "run"
+    code, err = _into_a_closed_pipe("run", "--task", "sphere", "--dim", "2", "--evaluations",
+                                    "8", "--batch-size", "4", "--init-size", "4", "--seed", "1",
+                                    "--out", str(out))
+    # no "qdmod: error: [Errno 32] Broken pipe", no "Exception ignored ... BrokenPipeError"
+    assert (code, err) == (1, ""), err
+    assert (out / "manifest.json").is_file()  # the run itself was saved before it printed
+    code, err = _into_a_closed_pipe("analyse", str(out), "--out", str(tmp_path / "report"),
+                                    "--no-figures")
+    assert (code, err) == (1, ""), err
+    assert (tmp_path / "report" / "report.md").is_file()
+    assert _into_a_closed_pipe("run", "--help") == (0, "")  # argparse drops it itself
+    # A broken pipe that is not the output's (a worker's connection) is still an error.
+    from qdmod.cli import main
+
+    from helpers import registered_task
+
+    def lost_worker(**params):
+        raise BrokenPipeError(32, "Broken pipe (the connection to a worker)")
+
+    with registered_task("lost-worker", lost_worker):
+        assert main(["run", "--task", "lost-worker", "--out", str(tmp_path / "lost")]) == 1
+    assert capsys.readouterr().err == \
+        "qdmod: error: [Errno 32] Broken pipe (the connection to a worker)\n"
+
+
 def test_bad_arguments_get_one_line(tmp_path, capsys) -> None:
     from qdmod.cli import main
 
