@@ -1,10 +1,10 @@
 """What ``qdmod run`` and ``qdmod resume`` tell the user when a run ends.
 
-Three lines: what was run and how it did (with the fitness unit, the best individual's
-id, fitness and descriptors), where its files are, and the commands that look at it
-next (``qdmod replay`` and ``qdmod audit`` for robot runs, ``qdmod view``,
-``qdmod analyse``). And, when a run is
-interrupted, the command that continues it.
+What was run and how it did (with the fitness unit, the best individual's id, fitness
+and descriptors), where its files are, and after a ``next:`` line the commands that
+look at it next, one per line, to copy (``qdmod replay`` and ``qdmod audit`` for robot
+runs, ``qdmod view``, ``qdmod analyse``). And, when a run is interrupted, the command
+that continues it.
 """
 
 from __future__ import annotations
@@ -54,6 +54,9 @@ def finish_lines(result: Result, task: Task, out: str | Path, verb: str = "ran",
                  best_note: str = "") -> list[str]:
     """The lines that end a ``qdmod run`` (``verb`` "ran") or ``qdmod resume`` ("resumed").
 
+    The summary, the files, ``next:``, then each next command on a line of its own,
+    indented by two spaces.
+
     Parameters
     ----------
     result : qdmod.Result
@@ -97,7 +100,8 @@ def finish_lines(result: Result, task: Task, out: str | Path, verb: str = "ran",
     if any(out.glob("*.rrd")):
         nexts.append(f"qdmod view {folder}")
     nexts.append(f"qdmod analyse {folder} --out {shlex.quote(str(out / 'analysis'))}")
-    lines.append("next: " + "   ".join(nexts))
+    lines.append("next:")
+    lines.extend(f"  {command}" for command in nexts)
     return lines
 
 

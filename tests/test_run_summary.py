@@ -28,7 +28,7 @@ def test_a_run_ends_with_its_best_individual_its_files_and_the_next_commands(
         tmp_path, capsys) -> None:
     out = tmp_path / "run"
     assert main([*SPHERE_RUN, "--out", str(out)]) == 0
-    head, files, nexts = capsys.readouterr().out.strip().splitlines()[-3:]
+    head, files, nexts, *commands = capsys.readouterr().out.strip().splitlines()[-4:]
     population = pd.read_csv(out / "population.csv")
     best = population.iloc[population["fitness"].to_numpy().argmax()]
     assert head.startswith("map-elites ran on sphere: 60 evaluations in ")
@@ -37,10 +37,11 @@ def test_a_run_ends_with_its_best_individual_its_files_and_the_next_commands(
     assert re.search(r"coverage [0-9.]+ of the grid \([0-9.]+ of reachable cells\)", head)
     listed = files.removeprefix(f"files in {out}: ").split(", ")
     assert listed == sorted(p.name for p in out.iterdir() if p.is_file())
-    assert nexts == f"next: qdmod analyse {out} --out {out / 'analysis'}"  # no replay: a sphere
+    assert nexts == "next:"  # then one command per line; no replay: a sphere
+    assert commands == [f"  qdmod analyse {out} --out {out / 'analysis'}"]
 
     assert main(["resume", str(out), "--evaluations", "100", "--no-progress"]) == 0
-    head = capsys.readouterr().out.strip().splitlines()[-3]
+    head = capsys.readouterr().out.strip().splitlines()[-4]
     assert head.startswith("map-elites resumed on sphere: 100 evaluations in ")
 
 
@@ -68,12 +69,14 @@ def test_a_robot_run_names_its_unit_and_how_to_replay_its_best(tmp_path) -> None
                          strategy_params={"init_size": 4, "batch_size": 4}) as opt:
         result = opt.run(8)
         result.save(tmp_path)
-        head, _, nexts = finish_lines(result, task, tmp_path)
+        head, _, nexts, *commands = finish_lines(result, task, tmp_path)
     best = result.population.loc[result.population["fitness"].idxmax()]
     assert f"best fitness {best.fitness:.4g} m (distance walked), individual {int(best.id)} " \
         f"(rect_modules {best.rect_modules:.4g}, servo_modules {best.servo_modules:.4g})" in head
-    assert nexts.startswith(f"next: qdmod replay {tmp_path} --id {int(best.id)}   "
-                            f"qdmod audit {tmp_path} --top 10   ")
+    assert nexts == "next:"
+    assert commands == [f"  qdmod replay {tmp_path} --id {int(best.id)}",
+                        f"  qdmod audit {tmp_path} --top 10",
+                        f"  qdmod analyse {tmp_path} --out {tmp_path / 'analysis'}"]
 
 
 def test_the_progress_bar_shows_the_batch_just_told(tmp_path) -> None:
