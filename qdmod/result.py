@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 import functools
 import json
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -57,6 +58,24 @@ class Result:
     config: dict[str, Any] = field(default_factory=dict)
     lineage: LineageStore | None = None
     representation: Representation | None = None
+
+    def __repr__(self) -> str:
+        """One short line: strategy, task, evaluations, best fitness and coverage.
+
+        Not the dataclass's, which printed every field: the archive, the metrics and the
+        population, hundreds of lines.
+        """
+        task = self.config.get("task")
+        name = task.get("name") if isinstance(task, dict) else task
+        evaluations, best, coverage = 0, math.nan, math.nan
+        if len(self.metrics):
+            last = self.metrics.iloc[-1]
+            evaluations = int(last.get("evaluations", 0))
+            best = float(last.get("best_fitness", math.nan))
+            coverage = float(last.get("coverage", math.nan))
+        return (f"Result(strategy={self.config.get('strategy')!r}, task={name!r}, "
+                f"evaluations={evaluations}, best_fitness={best:.6g}, "
+                f"coverage={coverage:.4g})")
 
     def save(self, directory: str | Path) -> Path:
         """Writes ``archive.csv``, ``population.csv``, ``metrics.csv`` and ``config.json``.

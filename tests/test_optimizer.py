@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import random
 
 import numpy as np
@@ -66,6 +67,22 @@ def test_result_has_a_real_archive_metrics_and_population() -> None:
     assert {"id", "parent_0", "parent_1", "operator", "birth", "measure_0", "curiosity",
             "genome"} <= set(result.population)
     assert set(result.population["operator"]) <= {"init", "mutation", "crossover"}
+
+
+@pytest.mark.parametrize("strategy", ["map-elites", "ga"])
+def test_the_repr_of_a_result_is_one_short_line(strategy: str) -> None:
+    with qdmod.Optimizer(strategy, qdmod.tasks.Arm(dof=4), seed=3,
+                         strategy_params={"init_size": 20, "batch_size": 20}) as opt:
+        result = opt.run(100)
+    last = result.metrics.iloc[-1]
+    assert repr(result) == (
+        f"Result(strategy={strategy!r}, task='arm', evaluations=100, "
+        f"best_fitness={last.best_fitness:.6g}, coverage={last.coverage:.4g})")
+    assert "\n" not in repr(result) and len(repr(result)) < 120
+    assert str(result) == repr(result)
+    empty = dataclasses.replace(result, metrics=result.metrics.iloc[:0], config={})
+    assert repr(empty) == ("Result(strategy=None, task=None, evaluations=0, "
+                           "best_fitness=nan, coverage=nan)")
 
 
 def test_map_elites_improves_qd_score_and_best_fitness() -> None:
