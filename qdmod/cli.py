@@ -1,4 +1,12 @@
-"""The ``qdmod`` command."""
+"""The ``qdmod`` command.
+
+Exit status: 0 on success; 2 for a usage error (an argument the parser refuses: an
+unknown option, a value of the wrong type, a missing required option); 1 for an error
+while the command runs (a ``QdmodError``, ``ValueError``, ``OSError``: a run folder that
+does not verify, a locked or non-empty ``--out``, a missing optional dependency); 130
+after Ctrl-C. ``qdmod audit`` keeps its own statuses: 0 if every robot walks, 1 if one
+does not, 2 on any error (as ``grep``: found, not found, trouble).
+"""
 
 from __future__ import annotations
 
@@ -26,6 +34,13 @@ from qdmod.tasks import available_tasks, task_spec
 if TYPE_CHECKING:  # imported only when --rerun asks for it (rerun-sdk is optional)
     from qdmod.viewer import RerunLogger
 
+#: The exit status of a usage error (argparse's).
+USAGE_ERROR = 2
+#: The exit status of an error raised while a command runs.
+RUNTIME_ERROR = 1
+#: The exit status of ``qdmod audit`` for an error (its 1 means a robot does not walk).
+AUDIT_ERROR = 2
+
 #: ``qdmod run`` options that set task parameters: option (its ``dest``) -> the
 #: parameter names it may set; it sets the first one the task takes (``--dim`` is the
 #: sphere's ``dim`` and the arm's ``dof``), and an option left unset sets none.
@@ -42,6 +57,12 @@ TASK_OPTIONS: dict[str, tuple[str, ...]] = {
 def _task_names() -> list[str]:
     """The ``--task`` choices: every registered task name and alias."""
     return sorted({n for name, aliases in available_tasks().items() for n in (name, *aliases)})
+
+
+def _registered_tasks() -> str:
+    """The registered tasks, as ``qdmod run`` lists them when ``--task`` is missing."""
+    return ", ".join(name + (f" (alias {', '.join(aliases)})" if aliases else "")
+                     for name, aliases in sorted(available_tasks().items()))
 
 
 def task_from_args(args: argparse.Namespace) -> Task:
@@ -127,11 +148,49 @@ def _one_line(text: str) -> str:
     return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
 
 
+class _HelpFormatter(argparse.HelpFormatter):
+    """Help that ends each option's line with its default, ``(default: 20000)``.
+
+    Not for an option without one (None: chosen at run time, such as a strategy's own
+    batch size, which the help then says; a flag's False; an empty list), nor when the
+    help already says what the default is.
+    """
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = action.help or ""
+        default = action.default
+        if "default" in text or default is None or default is False \
+                or default is argparse.SUPPRESS or (not action.option_strings and
+                                                    action.nargs not in ("?", "*")):
+            return text
+        if isinstance(default, list | tuple | set | dict | str) and not default:
+            return text
+        return f"{text} (default: %(default)s)"
+
+
+#: argparse's message for missing required options (then their names, comma-separated).
+_REQUIRED = "the following arguments are required: "
+
+
 class _Parser(argparse.ArgumentParser):
-    """An argument parser whose errors are one line, not a usage block."""
+    """An argument parser whose errors are one line, not a usage block.
+
+    ``required_hints`` maps a required option to a function saying what it may be; a
+    missing one is named with it (``--task`` with the registered tasks).
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("formatter_class", _HelpFormatter)  # sub-commands' too
+        super().__init__(*args, **kwargs)
+        self.required_hints: dict[str, Callable[[], str]] = {}
 
     def error(self, message: str) -> NoReturn:
-        self.exit(2, f"{self.prog}: error: {_one_line(message)} (see '{self.prog} --help')\n")
+        if message.startswith(_REQUIRED):
+            for name in message[len(_REQUIRED):].split(", "):
+                if name in self.required_hints:
+                    message += f"; {name} is {self.required_hints[name]()}"
+        self.exit(USAGE_ERROR,
+                  f"{self.prog}: error: {_one_line(message)} (see '{self.prog} --help')\n")
 
     def _get_values(self, action: argparse.Action, arg_strings: list[str]) -> Any:
         # argparse drops a lone "--" given as a value ("--dim=--") and hands the
@@ -176,10 +235,13 @@ def build_parser() -> argparse.ArgumentParser:
     run = commands.add_parser("run", help="run a strategy on a task and save the results")
     run.add_argument("--strategy", type=_strategy_name, default="map-elites",
                      help="map-elites (qdsa), nsga2 (mofd), ga (sofo) or a plugin")
-    run.add_argument("--task", choices=_task_names(), default="sphere",
+    run.add_argument("--task", choices=_task_names(), required=True,
                      help="a registered task (qdmod.tasks.register_task or the "
                           "qdmod.tasks entry points); locomotion and surrogate get the "
                           "paper's parameters for the strategy")
+    if isinstance(run, _Parser):
+        run.required_hints["--task"] = \
+            lambda: f"one of the registered tasks: {_registered_tasks()}"
     run.add_argument("--dim", type=_positive_int, default=None,
                      help="sphere dimension (default 100) or arm degrees of freedom (20)")
     run.add_argument("--terrain", choices=("flat", "wall", "ripple"), default="flat",
@@ -196,10 +258,18 @@ def build_parser() -> argparse.ArgumentParser:
                      help="locomotion: simulate each robot from K starts (the nominal one "
                           "and K-1 moved by 1 mm, turned by up to 1 mrad) and record the "
                           "median (default 1, the paper's protocol)")
-    run.add_argument("--evaluations", type=_positive_int, default=20_000)
-    run.add_argument("--batch-size", type=_positive_int, default=None)
-    run.add_argument("--init-size", type=_positive_int, default=None)
-    run.add_argument("--seed", type=_non_negative_int, default=None)
+    run.add_argument("--evaluations", type=_positive_int, default=20_000,
+                     help="the budget: evaluations in total (the last batch may go past "
+                          "it)")
+    run.add_argument("--batch-size", type=_positive_int, default=None,
+                     help="individuals evaluated per batch (default: the strategy's, 200 "
+                          "for the built-in ones)")
+    run.add_argument("--init-size", type=_positive_int, default=None,
+                     help="size of the random initial population (default: the "
+                          "strategy's: 1000 for map-elites, 200 for nsga2 and ga)")
+    run.add_argument("--seed", type=_non_negative_int, default=None,
+                     help="random seed; the same seed repeats the run exactly (default: "
+                          "a fresh one, recorded in OUT/config.json)")
     run.add_argument("--workers", type=_positive_int, default=1,
                      help="local worker processes (with --scheduler: chunks per batch hint)")
     run.add_argument("--scheduler", default=None, metavar="ADDRESS",
@@ -210,7 +280,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--overwrite", action="store_true",
                      help="empty a non-empty --out first (a finished or abandoned run): "
                           "without it, a non-empty --out is an error")
-    run.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    run.add_argument("--no-progress", action="store_true",
+                     help="hide the progress bar (it is drawn only when stderr is a "
+                          "terminal)")
     run.add_argument("--no-lineage", action="store_true",
                      help="do not record the lineage (OUT/lineage.sqlite)")
     run.add_argument("--checkpoint-every", type=_positive_int, default=10, metavar="K",
@@ -233,10 +305,14 @@ def build_parser() -> argparse.ArgumentParser:
     resume.add_argument("run_dir", type=_path, help="the run's --out directory")
     resume.add_argument("--evaluations", type=_positive_int, default=None,
                         help="new total budget (default: the run's own)")
-    resume.add_argument("--workers", type=_positive_int, default=1)
+    resume.add_argument("--workers", type=_positive_int, default=1,
+                        help="local worker processes (with --scheduler: chunks per batch "
+                             "hint); the results do not depend on it")
     resume.add_argument("--scheduler", default=None, metavar="ADDRESS",
                         help="continue on the Dask cluster at ADDRESS (tcp://HOST:PORT)")
-    resume.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    resume.add_argument("--no-progress", action="store_true",
+                        help="hide the progress bar (it is drawn only when stderr is a "
+                             "terminal)")
     resume.add_argument("--trust-checkpoint", action="store_true",
                         help="load a checkpoint that holds a pickle (qdmod 0.1's "
                              "checkpoint.pkl, or a strategy that opted in to "
@@ -255,9 +331,12 @@ def build_parser() -> argparse.ArgumentParser:
                              "(default: SOURCE/replay-ID.gif)")
     replay.add_argument("--terrain", choices=("flat", "wall", "ripple"), default=None,
                         help="override the run's terrain")
-    replay.add_argument("--fps", type=_positive_int, default=15)
-    replay.add_argument("--width", type=_positive_int, default=480)
-    replay.add_argument("--height", type=_positive_int, default=360)
+    replay.add_argument("--fps", type=_positive_int, default=15,
+                        help="frames per second of simulated time")
+    replay.add_argument("--width", type=_positive_int, default=480,
+                        help="frame width in pixels")
+    replay.add_argument("--height", type=_positive_int, default=360,
+                        help="frame height in pixels")
     audit = commands.add_parser(
         "audit", help="check that a robot run's best robots walk, not exploit the simulator",
         description="Replays a robot run's best robots under the physics the run used, from "
@@ -294,7 +373,8 @@ def build_parser() -> argparse.ArgumentParser:
                             help="only the K best recorded elites (default: all)")
     reevaluate.add_argument("--seed", type=_non_negative_int, default=0,
                             help="which fresh starts (default 0)")
-    reevaluate.add_argument("--workers", type=_positive_int, default=1)
+    reevaluate.add_argument("--workers", type=_positive_int, default=1,
+                            help="elites simulated at once, one process each")
     view = commands.add_parser("view", help="open a run's Rerun recording in the viewer")
     view.add_argument("run_dir", type=_path,
                       help="a run directory (its recording.rrd) or an .rrd file")
@@ -322,6 +402,21 @@ def _rerun_logger(args: argparse.Namespace) -> RerunLogger | None:
                        bind=args.rerun_bind)
 
 
+def _show_progress(args: argparse.Namespace) -> bool:
+    """Whether ``qdmod run`` / ``resume`` draw the progress bar.
+
+    Only on a terminal: the bar is redrawn in place (carriage returns) on stderr, which in a
+    pipe or a log file is one more line of noise per redraw. ``--no-progress`` hides it
+    on a terminal too.
+    """
+    if args.no_progress:
+        return False
+    try:
+        return sys.stderr.isatty()
+    except (AttributeError, ValueError):  # replaced by an object without one, or closed
+        return False
+
+
 def _holds_files(directory: Path) -> bool:
     """Whether ``directory`` exists and holds anything but a lock file."""
     return directory.is_dir() and any(e.name != LOCK_NAME for e in directory.iterdir())
@@ -333,7 +428,7 @@ def _run(args: argparse.Namespace) -> int:
         print(f"qdmod run: error: {_one_line(f'--out {args.out} is not empty')} (give "
               f"--overwrite to replace what is in it, or continue a run there with "
               f"'qdmod resume {_one_line(str(args.out))}')", file=sys.stderr)
-        return 2
+        return RUNTIME_ERROR
     task = task_from_args(args)
     logger = _rerun_logger(args)
     client = connect_scheduler(args.scheduler)
@@ -367,7 +462,7 @@ def _optimise(args: argparse.Namespace, task: Task, logger: RerunLogger | None,
         if args.overwrite:  # holding the folder's lock, before the run writes to it
             empty_run_dir(args.out)
         try:
-            result = opt.run(args.evaluations, progress=not args.no_progress)
+            result = opt.run(args.evaluations, progress=_show_progress(args))
         finally:
             if logger is not None:
                 logger.close()
@@ -401,7 +496,7 @@ def _resume(args: argparse.Namespace) -> int:
             if budget is None:
                 raise ValueError(f"{args.run_dir}: give --evaluations, the checkpoint "
                                  "records no budget")
-            result = opt.run(budget, progress=not args.no_progress)
+            result = opt.run(budget, progress=_show_progress(args))
             out = result.save(args.run_dir)
             task = opt.task
     finally:
@@ -614,15 +709,61 @@ def _one_line_warning(message: Warning | str, category: type[Warning], filename:
     print(f"qdmod: warning: {_one_line(str(message))}", file=sys.stderr)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``qdmod`` command; returns the exit status."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    shown, warnings.showwarning = warnings.showwarning, _one_line_warning
+def _output_closed() -> bool:
+    """Whether the reader of stdout or stderr has gone away (``qdmod ... | head``).
+
+    A pipe's write end polls as an error once its read end is closed; a
+    ``BrokenPipeError`` of anything else (a worker's connection) is then told apart.
+    """
+    import select
+
     try:
-        return _command(parser, args)
-    finally:
-        warnings.showwarning = shown
+        poller = select.poll()
+        for stream in (sys.stdout, sys.stderr):
+            poller.register(stream.fileno(), select.POLLOUT)
+        return any(events & (select.POLLERR | select.POLLHUP) for _, events in poller.poll(0))
+    except (AttributeError, OSError, ValueError):  # no real file descriptors (captured)
+        return False
+
+
+def _discard_stdout() -> None:
+    """Points stdout at the null device, so that what is left in its buffer is dropped.
+
+    The interpreter flushes stdout as it exits; into the closed pipe, that would print
+    an ``Exception ignored ... BrokenPipeError`` after the quiet exit.
+    """
+    import os
+
+    try:
+        null = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(null, sys.stdout.fileno())
+        os.close(null)
+    except (AttributeError, OSError, ValueError):
+        pass
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``qdmod`` command; returns the exit status.
+
+    A reader of the output that goes away (``qdmod ... | head``) ends the command
+    quietly: no error line, no traceback, exit status 1 (2 for ``qdmod audit``).
+    """
+    command = None
+    try:
+        try:
+            parser = build_parser()
+            args = parser.parse_args(argv)  # --help writes to stdout
+            command = args.command
+            shown, warnings.showwarning = warnings.showwarning, _one_line_warning
+            try:
+                return _command(parser, args)
+            finally:
+                warnings.showwarning = shown
+        finally:
+            sys.stdout.flush()  # into a closed pipe it fails here, not as Python exits
+    except BrokenPipeError:
+        _discard_stdout()
+        return AUDIT_ERROR if command == "audit" else RUNTIME_ERROR
 
 
 def _command(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
@@ -652,8 +793,10 @@ def _command(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
 
             return open_viewer(args.run_dir, web=args.web, bind=args.bind)
     except (ValueError, TypeError, OSError, QdmodError) as exc:
+        if isinstance(exc, BrokenPipeError) and _output_closed():
+            raise  # the reader went away: main ends quietly
         print(f"qdmod: error: {_one_line(str(exc))}", file=sys.stderr)
-        return 2
+        return AUDIT_ERROR if args.command == "audit" else RUNTIME_ERROR
     except KeyboardInterrupt:
         folder = getattr(args, "out", None) if args.command == "run" else \
             getattr(args, "run_dir", None) if args.command == "resume" else None
@@ -662,7 +805,7 @@ def _command(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         sys.unraisablehook = ignore_foreign_teardown
         return 130
     parser.error(f"unknown command {args.command!r}")
-    return 2
+    return USAGE_ERROR
 
 
 if __name__ == "__main__":

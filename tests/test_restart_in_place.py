@@ -26,6 +26,8 @@ from qdmod.cli import main
 from qdmod.lineage import LineageStore
 from qdmod.manifest import MANIFEST_NAME
 
+from helpers import as_before_manifests
+
 RUN = ["run", "--strategy", "ga", "--task", "arm", "--dim", "4", "--batch-size", "20",
        "--init-size", "20", "--seed", "3", "--checkpoint-every", "100000", "--no-progress"]
 BUDGET = "400"
@@ -112,7 +114,7 @@ def test_run_overwrite_reruns_a_run_killed_before_its_first_checkpoint(
         killed: Path, reference: Path, tmp_path: Path, capsys) -> None:
     copy = shutil.copytree(killed, tmp_path / "copy")
     capsys.readouterr()
-    assert main([*RUN, "--evaluations", BUDGET, "--out", str(copy)]) == 2
+    assert main([*RUN, "--evaluations", BUDGET, "--out", str(copy)]) == 1
     assert "is not empty" in capsys.readouterr().err
     assert main([*RUN, "--evaluations", BUDGET, "--out", str(copy), "--overwrite"]) == 0
     assert_same_run(copy, reference)
@@ -124,7 +126,7 @@ def test_a_config_that_cannot_start_the_run_again_is_an_error_naming_it(
     config = copy / "config.json"
     config.write_text(config.read_text().replace('"seed": 3', '"seed": 4'))
     capsys.readouterr()
-    assert main(["resume", str(copy), "--evaluations", BUDGET, "--no-progress"]) == 2
+    assert main(["resume", str(copy), "--evaluations", BUDGET, "--no-progress"]) == 1
     err = capsys.readouterr().err
     assert err.endswith(f"qdmod: error: {config} does not match its SHA-256 in "
                         f"{copy / MANIFEST_NAME}: it was changed after the run wrote it; "
@@ -132,9 +134,9 @@ def test_a_config_that_cannot_start_the_run_again_is_an_error_naming_it(
     # A config.json of an older qdmod (and no manifest) does not say how to start again.
     (copy / MANIFEST_NAME).unlink()
     older = json.loads(config.read_text())
-    del older["checkpoint_every"], older["lineage"]
+    del older["checkpoint_every"], older["lineage"], older["versions"]
     config.write_text(json.dumps(older))
-    assert main(["resume", str(copy), "--evaluations", BUDGET, "--no-progress"]) == 2
+    assert main(["resume", str(copy), "--evaluations", BUDGET, "--no-progress"]) == 1
     err = capsys.readouterr().err
     assert err.endswith(f"qdmod: error: {config} does not describe a run that can start "
                         f"again (no 'checkpoint_every': written by an older qdmod), and {copy} "
@@ -190,7 +192,7 @@ def test_a_config_whose_strategy_cannot_be_made_is_an_error_naming_it(killed: Pa
     from qdmod.run_lock import check_unlocked
 
     copy = shutil.copytree(killed, tmp_path / "copy")
-    (copy / MANIFEST_NAME).unlink()  # edited by hand
+    as_before_manifests(copy)  # a folder of qdmod 0.1: config.json is not checked
     config = json.loads((copy / "config.json").read_text())
     config["strategy_params"]["elitism"] = -1
     (copy / "config.json").write_text(json.dumps(config))
