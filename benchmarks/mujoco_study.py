@@ -49,7 +49,12 @@ from qdmod.robots.audit import (
     still,
 )
 from qdmod.robots.encoding import from_json
-from qdmod.robots.mujoco_physics import DEFAULT_MUJOCO_PHYSICS, MujocoPhysics
+from qdmod.robots.mujoco_physics import (
+    DEFAULT_MUJOCO_PHYSICS,
+    MUJOCO_SOLIMP,
+    MUJOCO_SOLREF,
+    MujocoPhysics,
+)
 from qdmod.robots.mujoco_world import MujocoRobot, MujocoWorld
 from qdmod.robots.mujoco_world import simulate as simulate_mujoco
 from qdmod.robots.physics import DEFAULT_PHYSICS
@@ -57,13 +62,14 @@ from qdmod.robots.simulation import World
 from qdmod.robots.simulation import simulate as simulate_pybullet
 
 #: Stiffer contacts than MuJoCo's defaults: a 0.01 s time constant (at least twice the
-#: step, as MuJoCo requires) and an impedance of 0.95 to 0.99.
+#: step, as MuJoCo requires) and an impedance of 0.95 to 0.99 (the study's choice).
 _STIFF = replace(DEFAULT_MUJOCO_PHYSICS, solref=(0.01, 1.0),
                  solimp=(0.95, 0.99, 0.001, 0.5, 2.0))
 
 #: The candidates, by label.
 CANDIDATES: dict[str, MujocoPhysics] = {
-    "probe: MuJoCo's contacts, kv 2": DEFAULT_MUJOCO_PHYSICS,
+    "probe: MuJoCo's contacts, kv 2": replace(DEFAULT_MUJOCO_PHYSICS,
+                                              solref=MUJOCO_SOLREF, solimp=MUJOCO_SOLIMP),
     "stiff contacts": _STIFF,
     "stiff contacts, rolling friction 0.001 (condim 6)": replace(
         _STIFF, condim=6, rolling_friction=0.001),
@@ -192,9 +198,9 @@ def study_markdown(study: pd.DataFrame) -> str:
     lines = [
         "| candidate | µs/step MuJoCo | µs/step PyBullet | speed-up per evaluation | "
         "elites: still, overlap, limits | elites within 10 % at half the step | "
-        "deepest ground contact, still / walking (mm) | elite verdicts: walks, chaotic, "
-        "lucky, numerics, exploit | Spearman with PyBullet (elites) | PyBullet / MuJoCo "
-        "fitness (elites, median) | best elite median (m) |",
+        "deepest ground contact, still / walking (mm) | elite verdicts: exploit, chaotic, "
+        "lucky start, numerics-sensitive, walks | Spearman with PyBullet (elites) | "
+        "PyBullet / MuJoCo fitness (elites, median) | best elite median (m) |",
         "|" + "---|" * 11,
     ]
     for r in study.to_dict("records"):

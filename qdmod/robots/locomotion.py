@@ -107,7 +107,8 @@ class Locomotion(Task):
         The physics engine (:mod:`qdmod.robots.engines`). PyBullet is the default and
         the paper's; MuJoCo (``pip install 'qdmod[mujoco]'``,
         :mod:`qdmod.robots.mujoco_world`) builds the same robots on the same terrains,
-        with a fidelity not yet studied (``docs/robot-benchmark.md``). A MuJoCo task's
+        with settings chosen by a study on evolved elites (``docs/robot-benchmark.md``,
+        "A second engine: MuJoCo"); its fitness is not PyBullet's. A MuJoCo task's
         config records ``engine``, the MuJoCo version and every MuJoCo setting; a
         PyBullet task's config is what it was before the engine existed.
     """

@@ -8,9 +8,10 @@ the servo model (gains, force cap, armature, speed cap) and the instability limi
 run on the MuJoCo engine records it in its ``config.json`` (``task.mujoco``) with the
 MuJoCo version, so results of different engines or settings are never pooled.
 
-:data:`DEFAULT_MUJOCO_PHYSICS` are the starting settings of issue 28's probe
-(``docs/robot-benchmark.md``, "A second engine: MuJoCo"); their fidelity to the PyBullet
-defaults is not yet studied.
+:data:`DEFAULT_MUJOCO_PHYSICS` are the settings the MuJoCo study chose
+(``benchmarks/results/mujoco-study``, ``docs/robot-benchmark.md``, "A second engine:
+MuJoCo"): stiffer contacts than MuJoCo's own defaults, on which evolved elites pass the
+audit's checks.
 """
 
 from __future__ import annotations
@@ -31,9 +32,14 @@ SOLVERS = ("Newton", "CG", "PGS")
 #: Friction cones, by MJCF name.
 CONES = ("pyramidal", "elliptic")
 #: MuJoCo's default contact ``solref`` (time constant s, damping ratio).
-DEFAULT_SOLREF = (0.02, 1.0)
+MUJOCO_SOLREF = (0.02, 1.0)
 #: MuJoCo's default contact ``solimp`` (dmin, dmax, width m, midpoint, power).
-DEFAULT_SOLIMP = (0.9, 0.95, 0.001, 0.5, 2.0)
+MUJOCO_SOLIMP = (0.9, 0.95, 0.001, 0.5, 2.0)
+#: qdmod's contact ``solref``: a 0.01 s time constant (at least twice the 1/240 s step,
+#: as MuJoCo requires), critically damped.
+DEFAULT_SOLREF = (0.01, 1.0)
+#: qdmod's contact ``solimp``: an impedance of 0.95 rising to 0.99 over 1 mm.
+DEFAULT_SOLIMP = (0.95, 0.99, 0.001, 0.5, 2.0)
 
 
 def require_mujoco() -> ModuleType:
@@ -85,12 +91,13 @@ class MujocoPhysics:
         ``condim`` 4 and 6 (MuJoCo's defaults 0.005 and 0.0001). PyBullet's robots have
         a rolling friction of 0.001 m (:attr:`qdmod.robots.physics.Physics.rolling_friction`).
     solref : tuple of float
-        Contact ``solref`` (time constant s, damping ratio): MuJoCo's default
-        :data:`DEFAULT_SOLREF`.
+        Contact ``solref`` (time constant s, damping ratio): :data:`DEFAULT_SOLREF`,
+        twice as stiff as MuJoCo's own :data:`MUJOCO_SOLREF`.
     solimp : tuple of float
-        Contact ``solimp`` (dmin, dmax, width m, midpoint, power): MuJoCo's default
-        :data:`DEFAULT_SOLIMP`. Soft: a robot at rest sinks a few millimetres into the
-        ground (PyBullet's ERP contacts: under one).
+        Contact ``solimp`` (dmin, dmax, width m, midpoint, power): :data:`DEFAULT_SOLIMP`
+        (MuJoCo's own is :data:`MUJOCO_SOLIMP`). With MuJoCo's own contacts, elites
+        evolved in MuJoCo press modules 10 mm into each other and feet 9 mm into the
+        ground; with these, at most 4.2 and 1.7 mm (``benchmarks/results/mujoco-study``).
     armature : float
         Rotor inertia added to every servo joint (kg m^2). A Dynamixel AX-18's motor
         seen through its 1:254 gear has about this much; PyBullet models none.
@@ -265,5 +272,5 @@ class MujocoPhysics:
                 f"{self.armature:g} kg m^2")
 
 
-#: qdmod's MuJoCo settings: the probe of issue 28, not yet a studied choice.
+#: qdmod's MuJoCo settings, chosen by the MuJoCo study (``benchmarks/results/mujoco-study``).
 DEFAULT_MUJOCO_PHYSICS = MujocoPhysics()
