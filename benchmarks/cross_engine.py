@@ -65,7 +65,9 @@ def pybullet_elites(out: Path) -> pd.DataFrame:
     for folder in sorted(PYBULLET_RUNS.glob("*-k1")):
         elites = pd.read_csv(folder / "elites.csv")
         for elite in elites.to_dict("records"):
-            own = {"median_fitness": elite["audit_median_fitness"],
+            # the study's first runs named the column audit_median
+            median = elite.get("audit_median_fitness", elite.get("audit_median"))
+            own = {"median_fitness": median,
                    "verdict": elite["verdict"], "why": elite["why"],
                    "trusted": elite["verdict"] == "walks"}
             other = audit_in(elite["genome"], DEFAULT_MUJOCO_PHYSICS)
