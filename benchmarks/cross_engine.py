@@ -146,6 +146,27 @@ def random_robots(out: Path, robots: int = RANDOM, workers: int = 2) -> pd.DataF
     return pd.read_csv(part)
 
 
+def rejudge(table: pd.DataFrame) -> pd.DataFrame:
+    """``table`` with ``engine_specific`` and ``verdict`` recomputed under today's band.
+
+    The rows keep both engines' medians and verdicts, so a table written under another
+    band (:data:`~qdmod.robots.cross_engine.MUJOCO_OVER_PYBULLET`) is judged again.
+    """
+    from qdmod.robots.cross_engine import cross_engine_row
+
+    rows = []
+    for row in table.to_dict("records"):
+        own = {"median_fitness": row["median_fitness"], "verdict": row["own_verdict"],
+               "why": row.get("why"), "trusted": row["own_verdict"] == "walks"}
+        other = {"median_fitness": row["other_median_fitness"],
+                 "verdict": row["other_verdict"], "why": row.get("other_why"),
+                 "spread": row.get("other_spread")}
+        joined = cross_engine_row(own, other, row["other_engine"])
+        rows.append({**row, "engine_specific": joined["engine_specific"],
+                     "verdict": joined["verdict"]})
+    return pd.DataFrame(rows)
+
+
 def walks_in_other(table: pd.DataFrame) -> str:
     """How many of the robots that walk in their own engine walk in the other."""
     own = table["own_verdict"] == "walks"
@@ -155,10 +176,14 @@ def walks_in_other(table: pd.DataFrame) -> str:
 
 def readme(out: Path) -> str:
     """``OUT/README.md`` from the parts there."""
+    from qdmod.robots.cross_engine import MUJOCO_OVER_PYBULLET
+
+    low, high = MUJOCO_OVER_PYBULLET
     lines = ["# Robots of one engine in the other", "",
              "`python -m benchmarks.cross_engine --out benchmarks/results/cross-engine` "
              "(issue 28, item 4). Both engines at their default settings; audits as "
-             "`qdmod audit --engine other`.", ""]
+             "`qdmod audit --engine other`. Engine-specific counts are judged with "
+             f"today's band, MuJoCo / PyBullet {low:g} to {high:g}.", ""]
     ratios = []
     for name, label in (("pybullet-elites", "PyBullet runs' elites in MuJoCo"),
                         ("mujoco-elites", "MuJoCo runs' elites in PyBullet")):
@@ -166,7 +191,7 @@ def readme(out: Path) -> str:
         if not path.is_file():
             lines += [f"- {label}: not run yet", ""]
             continue
-        table = pd.read_csv(path)
+        table = rejudge(pd.read_csv(path))
         walking = table[(table["own_verdict"] == "walks")
                         & (table["other_verdict"] == "walks")]
         ratios.append(walking["mujoco_over_pybullet"])
@@ -195,6 +220,12 @@ def readme(out: Path) -> str:
             q = pooled.quantile([0.05, 0.95])
             lines += [f"Elites that walk in both engines, pooled ({len(pooled)}): MuJoCo / "
                       f"PyBullet from {q[0.05]:.2f} (5 %) to {q[0.95]:.2f} (95 %).", ""]
+    lines += ["The band of `qdmod.robots.cross_engine.MUJOCO_OVER_PYBULLET` is a factor of two "
+              "around the typical ratio (0.9) of robots that walk in both engines: the "
+              "elites above that walk in both, and the 17 elites of the MuJoCo study "
+              "(`benchmarks/results/mujoco-study/audit-stiff-contacts.csv`) that walk in "
+              "MuJoCo and move over 2 cm in PyBullet: 27 robots, ratios 0.33 to 1.51, "
+              "26 inside.", ""]
     text = "\n".join(lines)
     (out / "README.md").write_text(text)
     return text

@@ -28,9 +28,11 @@ from qdmod.robots.audit import FITNESS_FLOOR, VERDICTS
 ENGINE_SPECIFIC = "engine-specific"
 #: The verdicts of a cross-engine audit, in the order they are tried.
 CROSS_ENGINE_VERDICTS = (*VERDICTS[:-1], ENGINE_SPECIFIC, VERDICTS[-1])
-#: MuJoCo's median fitness over PyBullet's of a robot that walks in both engines: a
-#: robot outside these bounds walks otherwise in the other engine than robots do.
-MUJOCO_OVER_PYBULLET = (0.25, 4.0)
+#: MuJoCo's median fitness over PyBullet's that a robot trusted in both engines may
+#: have: within a factor of two of the typical ratio, 0.9. Measured on the 27 robots that
+#: walk in both (``benchmarks/results/cross-engine``: 10 elites of PyBullet runs, 17 of
+#: MuJoCo runs): 0.33 to 1.51, median 0.90, 26 of them inside.
+MUJOCO_OVER_PYBULLET = (0.45, 1.8)
 #: Columns of the other engine's audit kept in the cross-engine row.
 OTHER_COLUMNS = ("median_fitness", "spread", "verdict", "why")
 
