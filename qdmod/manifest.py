@@ -74,7 +74,7 @@ FORMAT = "qdmod.manifest"
 VERSION = 1
 
 #: The first qdmod version (major, minor) that writes a manifest into every run folder:
-#: 0.2 (from its development versions on, ``0.2.0.dev0``).
+#: 0.2 (from its first development version on).
 FIRST_WRITER = (0, 2)
 #: The file that records which qdmod wrote a run (its ``versions``).
 _CONFIG_NAME = "config.json"
