@@ -154,12 +154,15 @@ def rejudge(table: pd.DataFrame) -> pd.DataFrame:
     """
     from qdmod.robots.cross_engine import cross_engine_row
 
+    def text(value: object) -> str:  # an empty CSV cell reads back as NaN
+        return value if isinstance(value, str) else ""
+
     rows = []
     for row in table.to_dict("records"):
         own = {"median_fitness": row["median_fitness"], "verdict": row["own_verdict"],
-               "why": row.get("why"), "trusted": row["own_verdict"] == "walks"}
+               "why": text(row.get("why")), "trusted": row["own_verdict"] == "walks"}
         other = {"median_fitness": row["other_median_fitness"],
-                 "verdict": row["other_verdict"], "why": row.get("other_why"),
+                 "verdict": row["other_verdict"], "why": text(row.get("other_why")),
                  "spread": row.get("other_spread")}
         joined = cross_engine_row(own, other, row["other_engine"])
         rows.append({**row, "engine_specific": joined["engine_specific"],
