@@ -44,6 +44,8 @@ ELITE_EVALUATIONS = 3000
 CHUNK = 100
 #: Bands of realised modules (inclusive bounds) for the within-band correlations.
 BANDS = ((1, 4), (5, 8), (9, 12), (13, 20))
+#: The top fraction :func:`selection` takes, as a selection on the surrogate would.
+TOP = 0.1
 #: The seed of the random robots (elite runs use their own seeds).
 SEED = 2027
 
@@ -112,12 +114,43 @@ def spearman(frame: pd.DataFrame) -> dict[str, Any]:
     return {"n": len(frame), "rho": float(result.statistic), "p": float(result.pvalue)}
 
 
+def selection(frame: pd.DataFrame, top: float = TOP) -> dict[str, Any]:
+    """What selecting on the surrogate picks, judged by the physics.
+
+    ``pairs_same_order`` is the share of pairs of robots the two fitnesses order alike
+    ((1 + Kendall's tau) / 2); ``top_overlap`` the share of the surrogate's top ``top``
+    fraction that is also in the physics' top ``top`` fraction (``top`` by chance);
+    ``top_physics_median`` and ``physics_median`` the physics fitness (m) of that top
+    and of every robot.
+    """
+    from scipy.stats import kendalltau
+
+    if len(frame) < 3:
+        return {"n": len(frame)}
+    surrogate, physics = frame["surrogate"], frame["physics"]
+    picked = physics[surrogate >= surrogate.quantile(1.0 - top)]
+    return {
+        "n": len(frame), "top": top,
+        "pairs_same_order": float((1.0 + kendalltau(surrogate, physics).statistic) / 2),
+        "top_overlap": float((picked >= physics.quantile(1.0 - top)).mean()),
+        "top_physics_median": float(picked.median()),
+        "physics_median": float(physics.median()),
+    }
+
+
 def summarise(robots: pd.DataFrame) -> dict[str, Any]:
-    """The correlations: overall, per source, per band of realised modules, per both."""
+    """The correlations and what selection on the surrogate picks.
+
+    Spearman overall, per source, per band of realised modules and per both;
+    :func:`selection` overall and per source.
+    """
     ok = robots[np.isfinite(robots["physics"]) & np.isfinite(robots["surrogate"])]
     modules = ok["rect_modules"] + ok["servo_modules"]  # the root counts as a Rect
     out: dict[str, Any] = {"robots": len(robots), "scored": len(ok),
-                           "overall": spearman(ok), "by_source": {}, "by_band": {}}
+                           "overall": spearman(ok), "by_source": {}, "by_band": {},
+                           "selection": {"all": selection(ok), **{
+                               source: selection(part)
+                               for source, part in ok.groupby("source")}}}
     for source, part in ok.groupby("source"):
         out["by_source"][source] = spearman(part)
     for low, high in BANDS:
@@ -151,9 +184,55 @@ def _rho(entry: dict[str, Any]) -> str:
     return f"{entry['rho']:.2f} (n = {entry['n']})" if entry["n"] >= 3 else "n < 3"
 
 
+def conclusion(summary: dict[str, Any]) -> list[str]:
+    """What the correlations allow one to conclude, worded from the numbers.
+
+    Rank agreement across the whole sample is not the question a search asks: selection
+    compares robots of one size band, and among elites. So the wording rests on the
+    weakest of the overall, within-band and among-elite correlations, and on how much of
+    the physics' top the surrogate's top holds.
+    """
+    overall = summary["overall"]["rho"]
+    bands = [entry["all"]["rho"] for entry in summary["by_band"].values()
+             if entry["all"]["n"] >= 30]
+    weakest = min([overall, *bands, summary["by_source"].get(
+        "elite", {"rho": overall})["rho"]])
+    chosen = summary.get("selection", {})
+    who = "surrogate-evolved elites" if "elite" in chosen else "robots"
+    pick = chosen.get("elite") or chosen.get("all")
+    lines = [f"Rank correlation {overall:.2f} over all robots, "
+             f"{min(bands, default=overall):.2f} to {max(bands, default=overall):.2f} "
+             "within a band of module count (the robots that compete for the same "
+             "cells)."]
+    if pick and "top_overlap" in pick:
+        lines[0] += (
+            f" Among the {pick['n']} {who}, the two fitnesses order "
+            f"{pick['pairs_same_order']:.0%} of pairs alike; the surrogate's top "
+            f"{pick['top']:.0%} walk {pick['top_physics_median']:.2f} m in median "
+            f"under physics (every robot: {pick['physics_median']:.2f} m), and "
+            f"{pick['top_overlap']:.0%} of them are in the physics' own top "
+            f"{pick['top']:.0%} ({pick['top']:.0%} by chance).")
+    lines += ["", "What it allows one to conclude: " + (
+        "the surrogate ranks robots much as the physics does even within a size band "
+        "and among elites, so a search that does well on it is likely to find robots "
+        "that walk; its absolute values still mean nothing in metres."
+        if weakest >= 0.8 else
+        "selection on the surrogate points the way selection under physics does (its "
+        "best robots walk further than most), but within a size band it only partly "
+        "picks the robots the physics would pick. Findings on the surrogate are about "
+        "the search algorithms and the genealogy on a landscape correlated with the "
+        "robot task's (same descriptors, operators and reachable cells), not about "
+        "which robots walk best: which strategy evolves the best *walking* robots, "
+        "and by how much, can only be answered under physics."
+        if weakest >= 0.4 else
+        "the surrogate ranks robots only loosely as the physics does. Findings on the "
+        "surrogate are about the search algorithms on a landscape of this shape, not "
+        "about walking robots."), ""]
+    return lines
+
+
 def readme(summary: dict[str, Any], command: str) -> str:
     """``OUT/README.md``: the correlations and what they allow one to conclude."""
-    overall = summary["overall"]["rho"]
     lines = [
         "# The surrogate against the physics: Spearman rank correlation", "",
         f"Written by `{command}` (`benchmarks/surrogate_physics.py`). {summary['scored']} "
@@ -171,18 +250,17 @@ def readme(summary: dict[str, Any], command: str) -> str:
     for band, entry in summary["by_band"].items():
         lines.append(f"| {band} | " + " | ".join(
             _rho(entry.get(k, {"n": 0})) for k in ("all", "random", "elite")) + " |")
-    strong = overall >= 0.7
-    lines += ["", "![scatter](scatter.png)", "", "What it allows one to conclude: " + (
-        f"the surrogate ranks robots much as the physics does (rho {overall:.2f}), so a "
-        "search that does well on it is likely to find robots that walk; its absolute "
-        "values still mean nothing in metres."
-        if strong else
-        f"the surrogate ranks robots only loosely as the physics does (rho "
-        f"{overall:.2f}; within a size band and among elites, see above). Findings on the "
-        "surrogate are about the search algorithms and the genealogy on a landscape of "
-        "this shape (its descriptors, operators and reachable cells are the robot "
-        "task's), not about which robots walk: which strategy evolves the best *walking* "
-        "robots can only be answered under physics."), ""]
+    picks = {k: v for k, v in summary.get("selection", {}).items() if "top_overlap" in v}
+    if picks:
+        lines += ["", "What selecting the surrogate's top picks, judged by the physics:",
+                  "", "| robots | pairs ordered alike | surrogate's top in physics' top "
+                  "| physics median of that top (m) | physics median of all (m) |",
+                  "|---|---|---|---|---|"]
+        lines += [f"| {k} (n = {v['n']}) | {v['pairs_same_order']:.0%} | "
+                  f"{v['top_overlap']:.0%} (chance {v['top']:.0%}) | "
+                  f"{v['top_physics_median']:.3f} | {v['physics_median']:.3f} |"
+                  for k, v in picks.items()]
+    lines += ["", "![scatter](scatter.png)", "", *conclusion(summary)]
     return "\n".join(lines)
 
 
@@ -199,7 +277,9 @@ def main(argv: list[str] | None = None) -> int:
                         help="summarise the robots scored so far, score nothing")
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
-    command = "python -m benchmarks.surrogate_physics " + " ".join(argv or sys.argv[1:])
+    # --summary-only writes what the scoring command would: it names that command
+    command = "python -m benchmarks.surrogate_physics " + " ".join(
+        a for a in (argv if argv is not None else sys.argv[1:]) if a != "--summary-only")
     plan_file = args.out / "candidates.csv"
     if plan_file.is_file():
         plan = pd.read_csv(plan_file, keep_default_na=False)
