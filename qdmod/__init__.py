@@ -22,7 +22,7 @@ from qdmod.task import Evaluations, GenomeView, Task
 #: qdmod's version, the one place it is written (pyproject.toml reads it from here).
 __version__ = "0.2.0.dev0"
 
-_register_env()  # gymnasium.make("qdmod/ModularRobot-v0") works after `import qdmod`
+_register_env()  # gymnasium.make("qdmod/ModularRobot-v1") works after `import qdmod`
 
 def __getattr__(name: str) -> object:
     if name == "RerunLogger":  # imports rerun only when asked for

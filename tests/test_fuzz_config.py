@@ -393,15 +393,15 @@ INTEGER_PARAMETERS: list[tuple[str, str, Callable[[Any], Any], int, int | None]]
     ("RippleTerrain.rings", "rings", lambda v: _ripple(rings=v), 1, None),
     ("World.rebuild_every", "rebuild_every", lambda v: _world(rebuild_every=v), 1, None),
     ("ModularRobotEnv.frame_skip", "frame_skip", lambda v: _env(frame_skip=v), 1, None),
-    ("ModularRobotEnv.max_joints", "max_joints", lambda v: _env(max_joints=v), 0, None),
+    ("ModularRobotEnv.max_joints", "max_joints", lambda v: _env(max_joints=v), 1, None),
     ("ModularRobotEnv.width", "width", lambda v: _env(width=v), 1, None),
     ("ModularRobotEnv.height", "height", lambda v: _env(height=v), 1, None),
     ("render_frames.fps", "fps", lambda v: _frames(fps=v), 1, 240),
 ]
 
 
-#: Integer parameters for which None is a valid value (no limit).
-NONE_ALLOWED = {"ProgressBar.total"}
+#: Integer parameters for which None is a valid value (no limit, or a size worked out).
+NONE_ALLOWED = {"ProgressBar.total", "ModularRobotEnv.max_joints"}
 EACH = settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 

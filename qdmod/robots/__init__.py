@@ -4,7 +4,7 @@
 its cheap stand-in for studying the search); ``qdmod.robots.evaluate`` simulates
 one robot; ``qdmod.robots.Physics`` holds the simulator settings
 (``qdmod.robots.MujocoPhysics`` those of the second engine, MuJoCo);
-``gymnasium.make("qdmod/ModularRobot-v0")`` gives the environment. The simulator
+``gymnasium.make("qdmod/ModularRobot-v1")`` gives the environment. The simulator
 (PyBullet) is imported only when one of these is first used.
 """
 

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import sys
+import warnings
 from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
@@ -16,20 +18,73 @@ with optional_import("pybullet", extra="robots", purpose="the modular-robot benc
     import pybullet as p
 
 from qdmod.robots.encoding import MorphologyError, from_json
-from qdmod.robots.engines import MUJOCO, PYBULLET, check_engine
+from qdmod.robots.engines import MUJOCO, PYBULLET, check_engine, realise_for
 from qdmod.robots.examples import two_servo_walker
 from qdmod.robots.modules import JOINT_LIMIT
 from qdmod.robots.morphology import MAX_MODULES, Morphology
 from qdmod.robots.mujoco_physics import MujocoPhysics
-from qdmod.robots.physics import Physics
-from qdmod.robots.registration import ENV_ID
-from qdmod.robots.simulation import Robot, World, instability
-from qdmod.robots.terrains import make_terrain
+from qdmod.robots.physics import DEFAULT_PHYSICS, Physics
+from qdmod.robots.registration import ENV_ID, ENV_ID_V0
+from qdmod.robots.simulation import MAX_ROOT_SPEED, Robot, World, instability
+from qdmod.robots.terrains import FALL_MARGIN, FLY_MARGIN, Terrain, make_terrain
 
 if TYPE_CHECKING:
     from qdmod.robots.mujoco_world import MujocoRobot, MujocoWorld
 
-__all__ = ["ENV_ID", "ModularRobotEnv"]
+__all__ = [
+    "ENV_ID",
+    "ENV_ID_V0",
+    "JOINT_SPEED_BOUND",
+    "MAX_JOINTS",
+    "ROOT_ANGULAR_SPEED_BOUND",
+    "ModularRobotEnv",
+    "ModularRobotEnvV0",
+    "action_to_targets",
+    "targets_to_action",
+]
+
+#: The most servos a robot can have: every module but the Rect root
+#: (``max_joints=MAX_JOINTS`` fits any robot, for morphologies swapped at reset).
+MAX_JOINTS = MAX_MODULES - 1
+#: Bound (rad/s) of the observed joint velocities. The servos are capped at 6.2 rad/s,
+#: but contacts push them past it: random actions on 30 random robots reached 10.8 rad/s.
+#: Faster values are clipped to the bound.
+JOINT_SPEED_BOUND = 50.0
+#: Bound (rad/s) of the observed root angular velocity, per axis; the same random
+#: actions reached 9.0 rad/s. Faster values are clipped to the bound.
+ROOT_ANGULAR_SPEED_BOUND = 50.0
+
+
+def action_to_targets(action: np.ndarray) -> np.ndarray:
+    """The servo position targets (rad) of ``qdmod/ModularRobot-v1`` actions.
+
+    Actions in ``[-1, 1]`` scale linearly to the joint range ``[-1.57, 1.57]`` rad
+    (:data:`~qdmod.robots.modules.JOINT_LIMIT`); values outside ``[-1, 1]`` are clipped.
+    """
+    return np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0) * JOINT_LIMIT
+
+
+def targets_to_action(targets: np.ndarray) -> np.ndarray:
+    """The ``qdmod/ModularRobot-v1`` action of servo position targets (rad).
+
+    The inverse of :func:`action_to_targets` up to float32 rounding:
+    ``targets / 1.57`` as float32, clipped to ``[-1, 1]``. A ``qdmod/ModularRobot-v0``
+    action (targets in rad) converts with it.
+    """
+    scaled = np.asarray(targets, dtype=np.float64) / JOINT_LIMIT
+    return np.clip(scaled, -1.0, 1.0).astype(np.float32)
+
+
+def _outside_caller() -> int:
+    """The ``stacklevel`` of the first caller of the caller outside qdmod and gymnasium.
+
+    A warning of ``ModularRobotEnvV0()`` then names the user's ``gymnasium.make`` line.
+    """
+    frame, level = sys._getframe(1), 1
+    while frame.f_back is not None and frame.f_globals.get("__name__", "").partition(".")[0] \
+            in ("qdmod", "gymnasium"):
+        frame, level = frame.f_back, level + 1
+    return level
 
 
 def _morphology(value: Morphology | str | bytes | dict) -> Morphology:
@@ -45,20 +100,36 @@ def _morphology(value: Morphology | str | bytes | dict) -> Morphology:
 class ModularRobotEnv(gym.Env):
     """A modular robot on a terrain; the agent sets the servos' position targets.
 
-    The robot is built by the same code as the locomotion task's evaluations (one
+    The environment of ``qdmod/ModularRobot-v1`` (:data:`ENV_ID`). The robot is built
+    by the same code as the locomotion task's evaluations (one
     :class:`~qdmod.robots.simulation.World` per environment, with its own PyBullet
     client, or with ``engine="mujoco"`` one
-    :class:`~qdmod.robots.mujoco_world.MujocoWorld`). Spaces have a fixed size for any
-    morphology of up to ``max_joints`` servos: unused action entries are ignored, and
-    the observation's ``joint_mask`` says which joint entries are real.
+    :class:`~qdmod.robots.mujoco_world.MujocoWorld`). By default the joint spaces have
+    the robot's own number of servos; with ``max_joints=N`` they have ``N`` entries for
+    any morphology of up to ``N`` servos (a reset may then swap morphologies): unused
+    action entries are ignored, and the observation's ``joint_mask`` says which joint
+    entries are real.
 
-    Observations (a ``Dict``): ``joint_positions`` and ``joint_velocities``
-    ``(max_joints,)``, ``joint_mask`` ``(max_joints,)`` (1 for a real joint),
-    ``root_position`` ``(3,)``, ``root_orientation`` ``(4,)`` quaternion (x, y, z, w),
-    ``root_linear_velocity`` and ``root_angular_velocity`` ``(3,)``.
+    Every space is float32 (``joint_mask`` int8) with finite bounds, so gymnasium's
+    and Stable-Baselines3's checkers pass without a warning.
 
-    Actions: joint position targets in ``[-1.57, 1.57]`` rad, ``(max_joints,)``; each
-    step holds them for ``frame_skip`` physics steps of 1/240 s.
+    Observations (a ``Dict``; ``gymnasium.wrappers.FlattenObservation`` makes one
+    vector of it): ``joint_positions`` ``(max_joints,)`` in ``[-pi, pi]`` rad,
+    ``joint_velocities`` ``(max_joints,)`` in ``[-50, 50]`` rad/s
+    (:data:`JOINT_SPEED_BOUND`), ``joint_mask`` ``(max_joints,)`` (1 for a real
+    joint), ``root_position`` ``(3,)`` within the terrain area (leaving it ends the
+    episode), ``root_orientation`` ``(4,)`` quaternion (x, y, z, w),
+    ``root_linear_velocity`` ``(3,)`` in ``[-20, 20]`` m/s
+    (:data:`~qdmod.robots.simulation.MAX_ROOT_SPEED`; faster ends the episode) and
+    ``root_angular_velocity`` ``(3,)`` in ``[-50, 50]`` rad/s
+    (:data:`ROOT_ANGULAR_SPEED_BOUND`). Other values beyond a bound are clipped to it.
+
+    Actions: ``(max_joints,)`` in ``[-1, 1]``, scaled linearly to the joint range: the
+    servo's position target is ``1.57 * action`` rad (:func:`action_to_targets`;
+    :func:`targets_to_action` goes back), values outside ``[-1, 1]`` are clipped. Each
+    step holds the targets for ``frame_skip`` physics steps of 1/240 s. An action
+    ``a`` here moves the robot bit for bit as the target ``1.57 * a`` rad in
+    ``qdmod/ModularRobot-v0`` (:class:`ModularRobotEnvV0`).
 
     Reward: forward progress, the increase of the root's horizontal distance from
     where it started, so an episode's return is the final distance (the benchmark's
@@ -74,8 +145,12 @@ class ModularRobotEnv(gym.Env):
     terrain : {"flat", "wall", "ripple"}
     frame_skip : int
         Physics steps per environment step (8: 30 steps per simulated second).
-    max_joints : int
-        Size of the joint spaces (default: the most servos a 20-module robot can have).
+    max_joints : int, optional
+        Size of the joint spaces, at least 1. None (the default): the number of servos
+        the robot given here has once built (modules that would overlap are not
+        built; one ignored entry for a robot without servos, as gymnasium has no empty
+        ``MultiBinary``). :data:`MAX_JOINTS` (19) fits every robot, for resets to other
+        morphologies.
     render_mode : {"rgb_array"}, optional
         Renders through PyBullet's software renderer.
     width, height : int
@@ -100,7 +175,7 @@ class ModularRobotEnv(gym.Env):
         morphology: Morphology | str | dict | None = None,
         terrain: str = "flat",
         frame_skip: int = 8,
-        max_joints: int = MAX_MODULES - 1,
+        max_joints: int | None = None,
         render_mode: str | None = None,
         width: int = 320,
         height: int = 240,
@@ -116,7 +191,8 @@ class ModularRobotEnv(gym.Env):
             raise ValueError("render_mode: rendering needs engine='pybullet' (the MuJoCo "
                              "engine does not render yet)")
         self.frame_skip = check_int("frame_skip", frame_skip, 1)
-        self.max_joints = check_int("max_joints", max_joints, 0)
+        if max_joints is not None:  # gymnasium has no empty MultiBinary space
+            check_int("max_joints", max_joints, 1)
         self.width, self.height = check_int("width", width, 1), check_int("height", height, 1)
         self.morphology = two_servo_walker() if morphology is None else _morphology(morphology)
         self.render_mode = render_mode
@@ -136,22 +212,62 @@ class ModularRobotEnv(gym.Env):
             self.world = World(ground, physics=physics)
         self.metadata = {**self.metadata,
                          "render_fps": round(1.0 / (self.world.timestep * frame_skip))}
-        n = self.max_joints
-        inf = np.inf
-        self.action_space = spaces.Box(-JOINT_LIMIT, JOINT_LIMIT, (n,), dtype=np.float64)
-        self.observation_space = spaces.Dict({
-            "joint_positions": spaces.Box(-np.pi, np.pi, (n,), dtype=np.float64),
-            "joint_velocities": spaces.Box(-inf, inf, (n,), dtype=np.float64),
-            "joint_mask": spaces.MultiBinary(n),
-            "root_position": spaces.Box(-inf, inf, (3,), dtype=np.float64),
-            "root_orientation": spaces.Box(-1.0, 1.0, (4,), dtype=np.float64),
-            "root_linear_velocity": spaces.Box(-inf, inf, (3,), dtype=np.float64),
-            "root_angular_velocity": spaces.Box(-inf, inf, (3,), dtype=np.float64),
-        })
+        #: Size of the joint spaces.
+        self.max_joints = (max(1, self._own_joints()) if max_joints is None
+                           else int(max_joints))
+        self.action_space, observation = self._spaces(self.max_joints, ground)
+        self.observation_space = observation
+        #: The observation's Box spaces, which observations are clipped to and cast to.
+        self._boxes = {key: space for key, space in observation.spaces.items()
+                       if isinstance(space, spaces.Box)}
         self.robot: Robot | MujocoRobot | None = None
         self._start = np.zeros(2)
         self._distance = 0.0
         self._steps = 0
+
+    def _own_joints(self) -> int:
+        """How many servos the robot has once built (the engine's realisation)."""
+        return self.robot_joints(self.morphology, self.world.physics)
+
+    @staticmethod
+    def robot_joints(morphology: Morphology | str | dict,
+                     physics: Physics | MujocoPhysics = DEFAULT_PHYSICS) -> int:
+        """The number of servos of ``morphology`` once built under ``physics``.
+
+        The size of the joint spaces of an environment made without ``max_joints``
+        (PyBullet's default physics unless told); servos that would overlap another
+        module or the ground are not built, so this may be less than the genome's
+        servo modules.
+        """
+        return realise_for(_morphology(morphology), physics).counts[1]
+
+    def _spaces(self, n: int, terrain: Terrain) -> tuple[spaces.Box, spaces.Dict]:
+        """The action and observation spaces for ``n`` joints on ``terrain``."""
+        f32 = np.float32
+        low_z = terrain.floor - FALL_MARGIN
+        high_z = terrain.top + FLY_MARGIN
+        extent = terrain.extent
+        action = spaces.Box(-1.0, 1.0, (n,), dtype=f32)
+        observation = spaces.Dict({
+            "joint_positions": spaces.Box(-np.pi, np.pi, (n,), dtype=f32),
+            "joint_velocities": spaces.Box(-JOINT_SPEED_BOUND, JOINT_SPEED_BOUND, (n,),
+                                           dtype=f32),
+            "joint_mask": spaces.MultiBinary(n),
+            "root_position": spaces.Box(np.array([-extent, -extent, low_z], dtype=f32),
+                                        np.array([extent, extent, high_z], dtype=f32),
+                                        dtype=f32),
+            "root_orientation": spaces.Box(-1.0, 1.0, (4,), dtype=f32),
+            "root_linear_velocity": spaces.Box(-MAX_ROOT_SPEED, MAX_ROOT_SPEED, (3,),
+                                               dtype=f32),
+            "root_angular_velocity": spaces.Box(-ROOT_ANGULAR_SPEED_BOUND,
+                                                ROOT_ANGULAR_SPEED_BOUND, (3,), dtype=f32),
+        })
+        return action, observation
+
+    def _targets(self, action: np.ndarray) -> np.ndarray:
+        """Position targets (rad) of the robot's joints from a checked action."""
+        assert self.robot is not None
+        return action_to_targets(action[: self.robot.n_joints])
 
     # -- gymnasium API ---------------------------------------------------------------
 
@@ -178,7 +294,8 @@ class ModularRobotEnv(gym.Env):
             self.robot.remove()
             self.robot = None
             raise ValueError(f"the morphology has {n} servos, more than max_joints="
-                             f"{self.max_joints}")
+                             f"{self.max_joints} (make the environment with max_joints="
+                             f"{MAX_JOINTS} to reset to any robot)")
         self._start = self.robot.root_pose()[0][:2].copy()
         self._distance = 0.0
         self._steps = 0
@@ -195,7 +312,7 @@ class ModularRobotEnv(gym.Env):
             raise ValueError(f"action must have shape ({self.max_joints},), got {action.shape}")
         if not np.isfinite(action).all():
             raise ValueError("action contains NaN or infinite targets")
-        targets = np.clip(action[: self.robot.n_joints], -JOINT_LIMIT, JOINT_LIMIT)
+        targets = self._targets(action)
         robot = self.robot
         if isinstance(robot, Robot):
             robot.set_targets(targets.tolist())
@@ -264,17 +381,21 @@ class ModularRobotEnv(gym.Env):
         position, orientation = robot.root_pose()
         linear, angular = robot.root_velocity()
         obs = {
-            "joint_positions": np.clip(positions, -np.pi, np.pi),
+            "joint_positions": positions,
             "joint_velocities": velocities,
-            "joint_mask": mask,
             "root_position": position,
-            "root_orientation": np.clip(orientation, -1.0, 1.0),
+            "root_orientation": orientation,
             "root_linear_velocity": linear,
             "root_angular_velocity": angular,
         }
-        if safe:  # an exploded state may hold NaN: report zeros instead
-            obs = {key: np.nan_to_num(v, nan=0.0, posinf=0.0, neginf=0.0)
-                   for key, v in obs.items()}
+        for key, value in obs.items():  # every Box: within its bounds, of its dtype
+            box = self._boxes[key]
+            value = np.clip(value, box.low, box.high)
+            if safe:  # an exploded state may hold NaN: report zeros instead
+                value = np.clip(np.nan_to_num(value, nan=0.0, posinf=0.0, neginf=0.0),
+                                box.low, box.high)
+            obs[key] = value.astype(box.dtype, copy=False)
+        obs["joint_mask"] = mask
         return obs
 
     def _info(self, status: str, error: str | None = None) -> dict[str, Any]:
@@ -291,3 +412,46 @@ class ModularRobotEnv(gym.Env):
         if error is not None:
             info["error"] = error
         return info
+
+
+class ModularRobotEnvV0(ModularRobotEnv):
+    """Deprecated: the environment of ``qdmod/ModularRobot-v0`` (:data:`ENV_ID_V0`).
+
+    Kept, unchanged, for code written against it: actions are the position targets in
+    rad, in ``[-1.57, 1.57]`` (clipped there), spaces are float64 with infinite bounds
+    on velocities and the root position, and ``max_joints`` defaults to
+    :data:`MAX_JOINTS` (19) whatever the robot. The same robot, terrain and actions
+    give bit for bit the episodes the environment gave before ``qdmod/ModularRobot-v1``
+    (:class:`ModularRobotEnv`), which it differs from only in these spaces: a v0 action
+    ``t`` moves the robot exactly as the v1 action ``t / 1.57``
+    (:func:`targets_to_action`). Making it warns once per call site (a
+    ``FutureWarning``), besides gymnasium's own note that the id is out of date.
+    """
+
+    def __init__(self, morphology: Morphology | str | dict | None = None,
+                 terrain: str = "flat", frame_skip: int = 8,
+                 max_joints: int | None = MAX_JOINTS, **kwargs: Any) -> None:
+        warnings.warn(f"{ENV_ID_V0} is deprecated: use {ENV_ID}, whose actions are in "
+                      f"[-1, 1] (target / {JOINT_LIMIT} rad), whose spaces are float32 "
+                      f"and whose joint spaces have the robot's own size (max_joints="
+                      f"{MAX_JOINTS} for v0's size); see qdmod.robots.env",
+                      FutureWarning, stacklevel=_outside_caller())
+        super().__init__(morphology, terrain, frame_skip, max_joints, **kwargs)
+
+    def _spaces(self, n: int, terrain: Terrain) -> tuple[spaces.Box, spaces.Dict]:
+        inf, f64 = np.inf, np.float64
+        action = spaces.Box(-JOINT_LIMIT, JOINT_LIMIT, (n,), dtype=f64)
+        observation = spaces.Dict({
+            "joint_positions": spaces.Box(-np.pi, np.pi, (n,), dtype=f64),
+            "joint_velocities": spaces.Box(-inf, inf, (n,), dtype=f64),
+            "joint_mask": spaces.MultiBinary(n),
+            "root_position": spaces.Box(-inf, inf, (3,), dtype=f64),
+            "root_orientation": spaces.Box(-1.0, 1.0, (4,), dtype=f64),
+            "root_linear_velocity": spaces.Box(-inf, inf, (3,), dtype=f64),
+            "root_angular_velocity": spaces.Box(-inf, inf, (3,), dtype=f64),
+        })
+        return action, observation
+
+    def _targets(self, action: np.ndarray) -> np.ndarray:
+        assert self.robot is not None
+        return np.clip(action[: self.robot.n_joints], -JOINT_LIMIT, JOINT_LIMIT)
