@@ -353,16 +353,17 @@ class BatchRows:
         n = len(self.ids)
         inserts: list[tuple[str, list[tuple[str, Any]], int]] = []
         if n:
-            names, values, bound = [], [], []
-            for name, kind, column, constant in self._columns():
-                names.append(name)
+            values, bound = [], []
+            for _, kind, column, constant in self._columns():
                 if constant is _VARIES:
                     values.append("?")
                     bound.append((kind, column))
                 else:
                     values.append(_sql_literal(constant))
-            inserts.append((f"INSERT INTO individuals ({', '.join(names)}) "
-                            f"VALUES ({', '.join(values)})", bound, n))
+            # By position, in table order: the descriptor columns take the task's names
+            # (schema 4), which this module, and the writer process, need not know.
+            inserts.append((f"INSERT INTO individuals VALUES ({', '.join(values)})",
+                            bound, n))
         if self.genomes is not None:
             kept = [i for i, g in enumerate(self.genomes) if g is not None]
             inserts.append(("INSERT INTO genomes VALUES (?, ?)",
@@ -411,7 +412,7 @@ class BatchRows:
                    ("parent_1", *ints(self.parents[:, 1], "parent")),
                    ("operator", *texts(self.operators)), ("birth", *ints(self.births)),
                    ("batch", "int", None, self.batch), ("fitness", *floats(self.fitness))]
-        columns += [(f"descriptor_{j}", *floats(column))
+        columns += [(f"descriptor {j}", *floats(column))  # the table's names: the task's
                     for j, column in enumerate(self.descriptors.T)]
         return [*columns, ("status", *texts(self.status)), ("error", *texts(self.errors))]
 

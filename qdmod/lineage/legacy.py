@@ -1,4 +1,4 @@
-"""Stores of schema versions 1 and 2 (qdmod 0.1 and 0.2.dev): read, and migrated to 3.
+"""Stores of schema versions 1 and 2 (qdmod 0.1 and 0.2.dev): read, and migrated.
 
 Those stores held one row per *batch* in ``batches``, its columns packed into blobs
 (int64/float64 arrays as little-endian bytes, status as int8 codes, operators as JSON
@@ -6,8 +6,10 @@ Those stores held one row per *batch* in ``batches``, its columns packed into bl
 list), and filled ``individuals``/``events`` only when asked to. Version 2 chained a
 checksum to every batch (:func:`legacy_row_checksum`).
 
-:func:`migrate` rewrites such a store as schema 3 in one transaction: every batch is
-checked against its old checksum, unpacked into rows, and given a checksum of schema 3;
+:func:`migrate` rewrites such a store as the current schema
+(:data:`~qdmod.lineage.schema.SCHEMA_VERSION`) in one transaction: every batch is
+checked against its old checksum, unpacked into rows, and given a checksum of schema 3
+(which schema 4 keeps: it only renamed the descriptor columns);
 the old checksum is kept in ``batches.legacy_checksum``, so that a checkpoint written
 before the migration still knows its store.
 """
@@ -132,10 +134,11 @@ def legacy_batches(db: sqlite3.Connection, d: int,
 
 
 def migrate(db: sqlite3.Connection, descriptor_names: list[str], membership: str) -> int:
-    """Rewrites an old store as schema 3; returns the number of batches moved.
+    """Rewrites an old store as the current schema; returns the number of batches moved.
 
     Runs inside a transaction it begins and leaves open: the caller seals ``meta``
-    anew (``materialized_batches`` is gone, ``schema_version`` is 3) and commits, or
+    anew (``materialized_batches`` is gone, ``schema_version`` is the current one) and
+    commits, or
     rolls back.
 
     Raises
@@ -151,7 +154,7 @@ def migrate(db: sqlite3.Connection, descriptor_names: list[str], membership: str
         db.execute("ALTER TABLE batches RENAME TO legacy_batches")
         for table in ("individuals", "events", "genomes"):
             db.execute(f"DROP TABLE IF EXISTS {table}")  # the old materialised copies
-        create_tables(db, d)
+        create_tables(db, descriptor_names)
         writer = db.cursor()
         moved = 0
         for rows, legacy in legacy_batches(db, d, table="legacy_batches"):

@@ -174,17 +174,28 @@ class LineageRecorder(Callback):
         return None if optimizer.run_dir is None else optimizer.run_dir / LINEAGE_NAME
 
     def on_start(self, optimizer: Optimizer) -> None:
-        """Refuses, before the run writes anything, a new store where one already is.
+        """Creates the store, its tables and its ``meta``, before the first evaluation.
+
+        So that a reader of a running run (``sqlite3 lineage.sqlite``) finds the schema
+        from the start, not a missing file (which ``sqlite3`` would create, empty). A
+        resumed recorder has its store open already.
 
         Raises
         ------
         FileExistsError
             If the store's path holds a lineage store (of another run) and this recorder
             has not opened it (a resumed recorder has).
+        qdmod.lineage.LineageError
+            If the store cannot be created.
+        ValueError
+            If the task's descriptor names cannot name its columns
+            (:func:`qdmod.lineage.schema.check_descriptor_names`).
         """
         path = self.target(optimizer)
         if self.store is None and path is not None:
             _refuse_existing(path)
+        if self.store is None:
+            self.store = self._open(optimizer)
 
     def _open(self, optimizer: Optimizer) -> LineageStore:
         if self.path is None:

@@ -1,4 +1,4 @@
-"""The tables of a lineage store, schema version 3: one row per individual and per event.
+"""The tables of a lineage store, schema version 4: one row per individual and per event.
 
 ``meta(key TEXT PRIMARY KEY, value TEXT)``
     JSON values: ``schema_version``, ``descriptor_names``, ``strategy``, ``membership``
@@ -10,8 +10,12 @@
     (so a lookup by id, and so :meth:`~qdmod.lineage.LineageStore.ancestry`'s recursive
     query, is an index search), ``parent_0``, ``parent_1`` (ids, NULL for none),
     ``operator``, ``birth``, ``batch``, ``fitness`` (NULL when the evaluation failed),
-    ``descriptor_0`` ... (one per descriptor, named in ``meta.descriptor_names``),
-    ``status`` ("ok", "failed" or "unstable") and ``error`` (NULL unless failed).
+    one ``REAL`` column per descriptor under the task's own name
+    (``rect_modules``, ``servo_modules``; the names of ``meta.descriptor_names``, as
+    the run's DataFrames and CSV files name them), ``status`` ("ok", "failed" or
+    "unstable") and ``error`` (NULL unless failed). Schema 3 named the descriptor
+    columns ``descriptor_0`` ...: such a store is read as it is and migrated when
+    opened for writing (:func:`rename_descriptor_columns`).
 ``genomes``
     ``(id INTEGER PRIMARY KEY, genome BLOB)``: the genome of each individual whose
     genome is stored, its text (as the task's representation serialises it)
@@ -49,9 +53,18 @@ from __future__ import annotations
 
 import json
 import sqlite3
+from collections.abc import Sequence
 
-#: 3: a row per individual and per event (2: packed batches with checksums; 1: without).
-SCHEMA_VERSION = 3
+#: 4: descriptor columns named by the task's descriptor names (3: ``descriptor_0`` ...,
+#: a row per individual and per event; 2: packed batches with checksums; 1: without).
+SCHEMA_VERSION = 4
+#: The last schema whose descriptor columns are ``descriptor_0`` ...
+NUMBERED_DESCRIPTORS_SCHEMA = 3
+#: The fixed columns of ``individuals`` and the columns the store's DataFrames add
+#: (``genome``, ``entered``, ``depth``, ``info``): no descriptor may take one of these
+#: names (compared case-insensitively, as SQLite compares column names).
+RESERVED_NAMES = ("id", "parent_0", "parent_1", "operator", "birth", "batch", "fitness",
+                  "status", "error", "genome", "entered", "depth", "info")
 #: Creates the optional ``evaluation_info`` table (if missing), with the first batch
 #: that has info.
 CREATE_EVALUATION_INFO = ("CREATE TABLE IF NOT EXISTS evaluation_info "
@@ -62,27 +75,73 @@ EVENTS = {"archive": ("inserted", "replaced"), "population": ("survived", "remov
 STATUS_CODES = ("ok", "failed", "unstable")
 
 
-def descriptor_columns(count: int) -> list[str]:
-    """The ``individuals`` columns of ``count`` descriptors: ``descriptor_0`` ..."""
+def check_descriptor_names(names: Sequence[str]) -> list[str]:
+    """``names`` as a list, checked to be usable as column names of every table.
+
+    Raises
+    ------
+    ValueError
+        Naming the descriptor that is empty, not a str, holds a NUL character, repeats
+        another (case-insensitively) or takes the name of a fixed column
+        (:data:`RESERVED_NAMES`).
+    """
+    checked: list[str] = []
+    seen: set[str] = set()
+    for j, name in enumerate(names):
+        if not isinstance(name, str) or not name or "\0" in name:
+            raise ValueError(f"descriptor name {j} must be a non-empty str without NUL "
+                             f"characters, got {name!r}")
+        if name.lower() in RESERVED_NAMES:
+            raise ValueError(f"descriptor name {name!r} is taken by a column of every "
+                             f"qdmod table ({', '.join(RESERVED_NAMES)}): rename the "
+                             f"descriptor")
+        if name.lower() in seen:
+            raise ValueError(f"descriptor name {name!r} is given twice (names are compared "
+                             f"case-insensitively, as SQL does)")
+        seen.add(name.lower())
+        checked.append(name)
+    return checked
+
+
+def quoted(name: str) -> str:
+    """``name`` as an SQL identifier: in double quotes, any double quote doubled."""
+    return '"' + name.replace('"', '""') + '"'
+
+
+def numbered_columns(count: int) -> list[str]:
+    """The descriptor columns of a schema-3 store: ``descriptor_0`` ..."""
     return [f"descriptor_{j}" for j in range(count)]
 
 
-def individual_columns(count: int) -> list[str]:
-    """Every ``individuals`` column, in table order, for ``count`` descriptors."""
+def individual_columns(descriptor_columns: Sequence[str]) -> list[str]:
+    """Every ``individuals`` column, in table order, given its descriptor columns."""
     return ["id", "parent_0", "parent_1", "operator", "birth", "batch", "fitness",
-            *descriptor_columns(count), "status", "error"]
+            *descriptor_columns, "status", "error"]
 
 
-def create_tables(db: sqlite3.Connection, descriptor_count: int) -> None:
+def rename_descriptor_columns(db: sqlite3.Connection, names: Sequence[str]) -> None:
+    """Renames a schema-3 store's ``descriptor_0`` ... columns to ``names`` (schema 4).
+
+    Inside the caller's transaction; the values, their order and so every batch's
+    checksum are unchanged (a checksum covers values, not column names), and the
+    caller records the new ``schema_version`` in ``meta``.
+    """
+    for old, new in zip(numbered_columns(len(names)), names, strict=True):
+        if old != new:
+            db.execute(f"ALTER TABLE individuals RENAME COLUMN {quoted(old)} TO {quoted(new)}")
+
+
+def create_tables(db: sqlite3.Connection, descriptor_names: Sequence[str]) -> None:
     """Creates the ``batches``, ``individuals``, ``genomes`` and ``events`` tables.
 
-    Not ``meta`` (:func:`create_meta`).
+    Not ``meta`` (:func:`create_meta`). The descriptor columns take
+    ``descriptor_names`` (checked by :func:`check_descriptor_names`).
 
     Inside the caller's transaction. No index beyond the primary keys: every extra
     index costs each written row an insertion, and the queries the store makes are
     served by the primary keys (``ancestry``) or by one scan (``population_at``).
     """
-    d_cols = "".join(f", {c} REAL" for c in descriptor_columns(descriptor_count))
+    d_cols = "".join(f", {quoted(c)} REAL" for c in check_descriptor_names(descriptor_names))
     db.execute("CREATE TABLE batches (batch INTEGER PRIMARY KEY, evaluation INTEGER NOT "
                "NULL, size INTEGER NOT NULL, events INTEGER NOT NULL, first_id INTEGER, "
                "last_id INTEGER, genomes_sha256 TEXT, checksum TEXT NOT NULL, "

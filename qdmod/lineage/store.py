@@ -29,7 +29,9 @@ table is sealed the same way (``meta_sha256``).
 
 Older stores. A store of schema 1 or 2 (a row per batch, its columns packed) is
 migrated when opened: in place when opened for writing, in memory when read-only
-(:mod:`qdmod.lineage.legacy`).
+(:mod:`qdmod.lineage.legacy`). A store of schema 3 (descriptor columns ``descriptor_0``
+...) has its descriptor columns renamed to the descriptor names when opened for
+writing, and is read under its old column names, file untouched, when read-only.
 """
 
 from __future__ import annotations
@@ -59,11 +61,15 @@ from qdmod.lineage.genomes import genome_text
 from qdmod.lineage.legacy import _LegacyBatchError, migrate
 from qdmod.lineage.schema import (
     EVENTS,
+    NUMBERED_DESCRIPTORS_SCHEMA,
     SCHEMA_VERSION,
+    check_descriptor_names,
     create_meta,
     create_tables,
-    descriptor_columns,
     individual_columns,
+    numbered_columns,
+    quoted,
+    rename_descriptor_columns,
 )
 from qdmod.lineage.stored_rows import (
     Columns,
@@ -132,7 +138,10 @@ class LineageStore:
     path : str or Path
         The SQLite file. Created (with its schema) if missing.
     descriptor_names : sequence of str, optional
-        Required when creating a new store.
+        Required when creating a new store: the names of its descriptor columns (in
+        SQL and in the DataFrames read from it), e.g. ``("rect_modules",
+        "servo_modules")``; ``ValueError`` if one is empty, repeated or the name of a
+        fixed column (:func:`qdmod.lineage.schema.check_descriptor_names`).
     readonly : bool
         Open an existing store for queries only.
     writer : {"auto", "thread", "process"}
@@ -163,9 +172,14 @@ class LineageStore:
         self._writer: BackgroundWriter | ProcessWriter | None = None
         self._arrivals: deque[float] = deque(maxlen=FAST_BATCHES + 1)  # "auto": when
         self._lock = threading.RLock()
+        #: The ``individuals`` table's descriptor columns as the file names them: the
+        #: descriptor names (schema 4), ``descriptor_0`` ... (a schema-3 store read-only).
+        self._descriptor_columns: list[str] = []
         exists = self.path.exists() and self.path.stat().st_size > 0
         if readonly and not exists:
             raise LineageError(f"no lineage store at {self.path}")
+        if not exists and descriptor_names is not None:  # before the file is made
+            descriptor_names = check_descriptor_names(descriptor_names)
         try:
             if exists:
                 self._db = self._open_existing()
@@ -173,10 +187,11 @@ class LineageStore:
                 if descriptor_names is None:
                     raise ValueError("descriptor_names are needed to create a lineage store")
                 self.descriptor_names = list(descriptor_names)
+                self._descriptor_columns = list(self.descriptor_names)
                 self._db = self._connect()
                 with self._transaction():
                     create_meta(self._db, self.descriptor_names)
-                    create_tables(self._db, len(self.descriptor_names))
+                    create_tables(self._db, self.descriptor_names)
                     self._seal_meta()
         except sqlite3.DatabaseError as exc:
             self._close_quietly()
@@ -193,7 +208,6 @@ class LineageStore:
         except LineageError:
             self._close_quietly()
             raise
-        self._descriptor_columns = descriptor_columns(len(self.descriptor_names))
 
     # -- connections -------------------------------------------------------------------
 
@@ -225,7 +239,13 @@ class LineageStore:
         if not isinstance(version, int) or version > SCHEMA_VERSION:
             raise LineageError(f"{self.path} has lineage schema version {version!r}; this "
                                f"qdmod reads versions up to {SCHEMA_VERSION}: upgrade qdmod")
-        if version < SCHEMA_VERSION:
+        self._descriptor_columns = list(self.descriptor_names)
+        if version == NUMBERED_DESCRIPTORS_SCHEMA:
+            if self._readonly:  # read under the old column names, the file left as it is
+                self._descriptor_columns = numbered_columns(len(self.descriptor_names))
+            else:
+                self._rename_descriptor_columns()
+        elif version < SCHEMA_VERSION:
             if self._readonly:  # read a migrated copy, leave the file as it is
                 memory = sqlite3.connect(":memory:", isolation_level=None,
                                          check_same_thread=False)
@@ -245,6 +265,23 @@ class LineageStore:
                                f"{_ADVICE}") from None
         self._seal_meta()
         self._db.execute("COMMIT")
+
+    def _rename_descriptor_columns(self) -> None:
+        """Makes a schema-3 store one of schema 4: its descriptor columns renamed.
+
+        One transaction; the rows and their checksums are unchanged, so a checkpoint
+        written before still knows its store.
+        """
+        try:
+            names = check_descriptor_names(self.descriptor_names)
+        except ValueError as exc:
+            raise LineageError(f"lineage store {self.path} cannot be migrated to schema "
+                               f"{SCHEMA_VERSION}: {exc}") from None
+        with self._writing("migrate"), self._transaction() as db:
+            rename_descriptor_columns(db, names)
+            db.execute("INSERT OR REPLACE INTO meta VALUES ('schema_version', ?)",
+                       (json.dumps(SCHEMA_VERSION),))
+            self._seal_meta()
 
     def _close_quietly(self) -> None:
         """Closes the connection of a store that failed to open (if it got one)."""
@@ -612,7 +649,8 @@ class LineageStore:
         """:meth:`_checked`'s reading; raises :class:`_Damaged`."""
         d = len(self.descriptor_names)
         columns = ("i.id, IFNULL(i.parent_0, -1), IFNULL(i.parent_1, -1), i.birth, i.batch, "
-                   "i.fitness, " + "".join(f"i.{c}, " for c in self._descriptor_columns)
+                   "i.fitness, " + "".join(f"i.{quoted(c)}, "
+                                           for c in self._descriptor_columns)
                    + "i.status, i.operator, i.error" + (", g.genome" if genomes else ""))
         join = " LEFT JOIN genomes g ON g.id = i.id" if genomes else ""
         limit = "" if upto is None else f" AND batch < {int(upto)}"
@@ -851,9 +889,9 @@ class LineageStore:
         ones, and whose ``{genomes}`` placeholder (after the ``FROM`` clause that
         joins ``i``) becomes the join of the genomes, when they are asked for.
         """
-        names = [*individual_columns(len(self.descriptor_names)),
+        names = [*individual_columns(self._descriptor_columns),
                  *(["genome"] if genomes else [])]
-        selected = ", ".join(f"{'g' if c == 'genome' else 'i'}.{c}" for c in names)
+        selected = ", ".join(f"{'g' if c == 'genome' else 'i'}.{quoted(c)}" for c in names)
         join = "LEFT JOIN genomes g ON g.id = i.id" if genomes else ""
         with self._reading() as db:
             rows = db.execute(sql.format(columns=selected, genomes=join),

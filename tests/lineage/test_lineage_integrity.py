@@ -22,6 +22,7 @@ import qdmod
 from qdmod.cli import main
 from qdmod.lineage import LineageError, LineageStore
 from qdmod.lineage.batch_rows import BatchRows
+from qdmod.lineage.schema import SCHEMA_VERSION
 
 PARAMS = {"init_size": 20, "batch_size": 20}
 TOTAL = 200  # ten batches
@@ -78,7 +79,7 @@ def assert_same(a: qdmod.Result, b: qdmod.Result) -> None:
 def rows_of(db: sqlite3.Connection, batch: int, evaluation: int) -> BatchRows:
     """Batch ``batch`` rebuilt from the file with plain SQL (Arm: two descriptors)."""
     people = db.execute(
-        "SELECT id, parent_0, parent_1, birth, fitness, descriptor_0, descriptor_1, status, "
+        "SELECT id, parent_0, parent_1, birth, fitness, x, y, status, "
         "operator, error FROM individuals WHERE batch = ? ORDER BY id", (batch,)).fetchall()
     events = db.execute("SELECT id, event FROM events WHERE batch = ?", (batch,)).fetchall()
     column = list(zip(*people, strict=True))
@@ -97,7 +98,7 @@ def test_every_batch_carries_a_checksum_chained_to_the_one_before(stopped: Path)
     path = stopped / "lineage.sqlite"
     store = LineageStore(path, readonly=True)
     assert store.verify() == store.batches == 5
-    assert store.meta["schema_version"] == 3
+    assert store.meta["schema_version"] == SCHEMA_VERSION == 4
     db = sqlite3.connect(path)
     heads = db.execute("SELECT batch, evaluation, checksum FROM batches ORDER BY batch")
     previous = None

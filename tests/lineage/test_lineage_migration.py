@@ -17,6 +17,7 @@ import pytest
 
 import qdmod
 from qdmod.lineage import LineageError, LineageStore
+from qdmod.lineage.schema import SCHEMA_VERSION
 from qdmod.lineage.store import META_CHECKSUM
 
 DATA = Path(__file__).parent / "data" / "schema-2"
@@ -58,7 +59,7 @@ def test_a_schema_2_store_is_read_as_written_and_left_as_it_was(old_run: Path) -
     path = old_run / "lineage.sqlite"
     before = path.read_bytes()
     store = LineageStore(path, readonly=True)
-    assert store.meta["schema_version"] == 3  # the migrated copy in memory
+    assert store.meta["schema_version"] == SCHEMA_VERSION  # the migrated copy in memory
     assert store.verify() == store.batches == 5
     assert_reads_as_written(store)
     assert set(store.ancestry(int(store.individuals()["id"].max()))["id"]) > {99}
@@ -79,7 +80,7 @@ def test_a_schema_2_run_resumes_after_migrating_its_store_in_place(old_run: Path
                                   whole.lineage.individuals(genomes=True))
     pd.testing.assert_frame_equal(resumed.lineage.events(), whole.lineage.events())
     store = LineageStore(old_run / "lineage.sqlite", readonly=True)
-    assert store.meta["schema_version"] == 3 and store.verify() == 10
+    assert store.meta["schema_version"] == SCHEMA_VERSION and store.verify() == 10
     db = sqlite3.connect(old_run / "lineage.sqlite")
     legacy = [row[0] is not None for row in db.execute(
         "SELECT legacy_checksum FROM batches ORDER BY batch")]
@@ -103,7 +104,7 @@ def test_a_schema_1_store_is_read_and_migrated_when_opened_for_writing(old_run) 
     with LineageStore(path, readonly=True) as store:
         assert_reads_as_written(store)
     with LineageStore(path) as store:  # in place
-        assert store.meta["schema_version"] == 3
+        assert store.meta["schema_version"] == SCHEMA_VERSION
     db = sqlite3.connect(path)
     tables = {row[0] for row in db.execute("SELECT name FROM sqlite_master WHERE type = "
                                            "'table'")}
