@@ -701,13 +701,17 @@ class Optimizer:
             self.lineage.flush()
         config = self.config
         config["evaluations"] = self.evaluations
+        archive = copy_archive(self.strategy.archive)
+        all_time = getattr(self.strategy, "all_time_archive", None)  # population strategies
         return Result(
-            archive=copy_archive(self.strategy.archive),
+            archive=archive,
+            all_time_archive=archive if all_time is None else copy_archive(all_time),
             metrics=self.metrics,
             population=self.population(),
             config=config,
             lineage=self.lineage_store,
             representation=self.task.representation,
+            descriptor_names=tuple(self.task.descriptor_space.names),
         )
 
     def close(self) -> None:

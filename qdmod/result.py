@@ -18,6 +18,7 @@ from ribs.archives import GridArchive
 from qdmod.lineage.store import LineageStore
 from qdmod.manifest import save_files
 from qdmod.representation import Representation
+from qdmod.run_files import archive_frame, nullable_parents
 
 #: File name of a run's configuration inside its run directory.
 CONFIG_NAME = "config.json"
@@ -36,8 +37,9 @@ class Result:
     ----------
     archive : ribs.archives.GridArchive
         Elites over the task's descriptor grid (for population-based strategies: the
-        final population projected into it), as they were when the result was made: a
-        copy (see :func:`copy_archive`), which a run that goes on leaves unchanged.
+        final population projected into it, what the metrics measure; the same as
+        :attr:`population_archive`), as they were when the result was made: a copy
+        (see :func:`copy_archive`), which a run that goes on leaves unchanged.
     metrics : pandas.DataFrame
         One row per batch; see :data:`qdmod.metrics.METRIC_COLUMNS`.
     population : pandas.DataFrame
@@ -50,6 +52,14 @@ class Result:
         Every individual of the run and its membership events (None with lineage off).
     representation : Representation or None
         The task's representation, used to write non-array genomes as text.
+    all_time_archive : ribs.archives.GridArchive or None
+        The best of every individual evaluated in the run, per cell: for MAP-Elites
+        :attr:`archive` itself, for the GA and NSGA-II an archive fed every evaluated
+        batch (so, unlike :attr:`archive`, it never loses a cell). A copy.
+    descriptor_names : tuple of str
+        The task's descriptor names (:attr:`qdmod.DescriptorSpace.names`), which name
+        the descriptor columns of ``archive.csv`` as they name those of the population,
+        the lineage's tables and SQL. Empty: the lineage's names, else ``measure_0`` ...
     """
 
     archive: GridArchive
@@ -58,6 +68,16 @@ class Result:
     config: dict[str, Any] = field(default_factory=dict)
     lineage: LineageStore | None = None
     representation: Representation | None = None
+    all_time_archive: GridArchive | None = None
+    descriptor_names: tuple[str, ...] = ()
+
+    @property
+    def population_archive(self) -> GridArchive:
+        """The final population on the grid: :attr:`archive` (for MAP-Elites, its elites).
+
+        Named apart from :attr:`all_time_archive`, the best of every evaluation.
+        """
+        return self.archive
 
     def __repr__(self) -> str:
         """One short line: strategy, task, evaluations, best fitness and coverage.
@@ -81,9 +101,13 @@ class Result:
         """Writes ``archive.csv``, ``population.csv``, ``metrics.csv`` and ``config.json``.
 
         ``archive.csv`` and ``population.csv`` are sorted best first (by objective and
-        fitness; failed rows last). ``archive.csv`` holds an object genome (a robot
-        morphology) as its representation's text form (the morphology JSON), real-vector
-        genomes as columns ``solution_0``, ...
+        fitness; failed rows last). Both name each descriptor column by the task's
+        descriptor name (:attr:`descriptor_names`; ``archive.csv`` does not keep pyribs'
+        ``measures_0`` ...), and both have ``parent_0`` and ``parent_1``, an empty cell
+        where there is no parent (``qdmod.run_files.read_run_table`` reads them back,
+        and the ``-1`` of earlier versions, as <NA>). ``archive.csv`` holds an object
+        genome (a robot morphology) as its representation's text form (the morphology
+        JSON), real-vector genomes as columns ``solution_0``, ...
 
         Real-vector genomes are also written as ``population_genomes.npy`` (row ``i`` is
         the genome of population row ``i``), other genomes as ``population_genomes.jsonl``
@@ -106,7 +130,9 @@ class Result:
             target = out / LINEAGE_FILE
             if not target.exists() or not target.samefile(self.lineage.path):
                 writers[LINEAGE_FILE] = self.lineage.copy_to
-        archive = _by_fitness(self.archive.data(return_type="pandas"), "objective")
+        names = self.descriptor_names or (
+            tuple(self.lineage.descriptor_names) if self.lineage is not None else ())
+        archive = _by_fitness(archive_frame(self.archive, names), "objective")
         if "solution" in archive.columns and self.representation is not None:
             # object genomes (robot morphologies) as their JSON, not their Python repr
             archive["solution"] = [self.representation.serialize(g).replace("\n", " ")
@@ -114,7 +140,7 @@ class Result:
         writers["archive.csv"] = lambda p: archive.to_csv(p, index=False)
         writers[METRICS_NAME] = lambda p: self.metrics.to_csv(p, index=False)
         ordered = _by_fitness(self.population, "fitness")  # genomes row for row with it
-        population = ordered.drop(columns=["genome"], errors="ignore")
+        population = nullable_parents(ordered.drop(columns=["genome"], errors="ignore"))
         writers["population.csv"] = lambda p: population.to_csv(p, index=False)
         if "genome" in ordered and len(ordered):
             genomes = ordered["genome"].to_list()

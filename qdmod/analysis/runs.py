@@ -16,14 +16,15 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+from ribs.archives import GridArchive
 
 from qdmod.analysis.ancestry import ancestry_over_time, cell_index
 from qdmod.descriptor_space import DescriptorSpace
-from qdmod.individuals import NO_PARENT
+from qdmod.individuals import NO_PARENT, object_array
 from qdmod.lineage.store import LineageStore
 from qdmod.manifest import verify
 from qdmod.representation import Representation
-from qdmod.run_files import read_csv, read_json
+from qdmod.run_files import RunFolderError, read_csv, read_json, read_run_table
 from qdmod.task import Task
 from qdmod.tasks import available_tasks, from_config, task_spec
 
@@ -43,9 +44,14 @@ class Run:
     metrics : pandas.DataFrame
         ``metrics.csv``: one row per batch.
     archive : pandas.DataFrame or None
-        ``archive.csv`` (the final archive, or population projected into the grid).
+        ``archive.csv`` (the final archive, or population projected into the grid), in
+        today's names whatever qdmod wrote it (:func:`qdmod.run_files.read_run_table`:
+        descriptor columns under the task's names where the lineage gives them,
+        ``parent_0``/``parent_1`` nullable, <NA> for none). :meth:`grid_archive`
+        rebuilds it as a pyribs ``GridArchive``.
     population : pandas.DataFrame or None
-        ``population.csv``.
+        ``population.csv``, its parent columns nullable (<NA> for none; the ``-1`` of
+        files of earlier versions read as <NA>).
     lineage : LineageStore or None
         ``lineage.sqlite`` opened read-only, if present.
     name : str
@@ -95,6 +101,72 @@ class Run:
             self._task = from_config(params)
         return self._task
 
+    def grid_archive(self, space: DescriptorSpace | None = None) -> GridArchive:
+        """``archive.csv`` rebuilt as the pyribs ``GridArchive`` the run returned.
+
+        The archive of :meth:`qdmod.DescriptorSpace.make_archive` over the run's grid,
+        holding every elite of ``archive.csv`` with its solution (real-vector genomes
+        from ``solution_0`` ...; object genomes, a robot's morphology, read back by the
+        task's representation), objective, descriptors and the ``id``, ``parents``
+        and ``birth`` fields (-1 for no parent, as in ``Result.archive``). Files of
+        earlier qdmod versions (``measures_0`` ..., ``parents_0``, ``-1`` for none)
+        load alike. A new archive on each call.
+
+        Parameters
+        ----------
+        space : DescriptorSpace, optional
+            The run's descriptor space; default: rebuilt from its config (the task
+            must be registered).
+
+        Raises
+        ------
+        FileNotFoundError
+            The run has no ``archive.csv``.
+        KeyError
+            The run's task cannot be rebuilt and no ``space`` is given (or its object
+            genomes need the task's representation).
+        RunFolderError
+            ``archive.csv`` lacks a column the archive needs, or holds elites that
+            do not fit the grid (two in one cell); the message names the file.
+        """
+        if self.archive is None:
+            raise FileNotFoundError(f"{self.path} has no archive.csv to rebuild an archive "
+                                    f"from")
+        where = self.path / "archive.csv"
+        space = descriptor_space(self, space)
+        frame = self.archive
+        measures = frame[archive_descriptor_columns(frame, space, self)].to_numpy(np.float64)
+        if "objective" not in frame:
+            raise RunFolderError(f"{where} lacks the column objective")
+        objective = frame["objective"].to_numpy(np.float64)
+        vector = sorted((c for c in frame.columns if str(c).startswith("solution_")),
+                        key=lambda c: int(str(c).rsplit("_", 1)[1]))
+        if "solution" in frame:  # an object genome as its representation's text
+            rep = self.task().representation
+            solutions = object_array([rep.deserialize(str(text)) for text in frame["solution"]])
+            archive = space.make_archive(rep.solution_dim, rep.solution_dtype)
+        elif vector:
+            solutions = frame[vector].to_numpy(np.float64)
+            archive = space.make_archive(len(vector), np.float64)
+        else:
+            raise RunFolderError(f"{where} has no solution column(s)")
+        n = len(frame)
+
+        def ids(column: str, default: int) -> np.ndarray:
+            if column not in frame:
+                return np.full(n, default, dtype=np.int64)
+            return frame[column].astype("Int64").fillna(NO_PARENT).to_numpy(np.int64)
+
+        parents = np.stack([ids("parent_0", NO_PARENT), ids("parent_1", NO_PARENT)], axis=1)
+        if n:
+            archive.add(solutions, objective, measures, id=ids("id", -1), parents=parents,
+                        birth=ids("birth", 0))
+        if len(archive) != n:
+            raise RunFolderError(f"{where} holds {n} elites, of which {len(archive)} fit "
+                                 f"the grid one per cell: the file does not match the "
+                                 f"run's descriptor space")
+        return archive
+
     def close(self) -> None:
         """Closes the lineage store."""
         if self.lineage is not None:
@@ -113,6 +185,24 @@ METRICS_READ = ("evaluations", "best_fitness", "coverage", "qd_score")
 def _read_csv(path: Path, required: tuple[str, ...] = ()) -> pd.DataFrame | None:
     """The table in ``path`` if the file exists, else None (see :func:`read_csv`)."""
     return read_csv(path, required) if path.is_file() else None
+
+
+def _read_table(path: Path, descriptor_names: Sequence[str] | None) -> pd.DataFrame | None:
+    """``archive.csv`` or ``population.csv`` in today's names (None: no such file).
+
+    Raises
+    ------
+    RunFolderError
+        Naming the file, if a parent column holds something other than ids.
+    """
+    frame = _read_csv(path)
+    if frame is None:
+        return None
+    try:
+        return read_run_table(frame, descriptor_names)
+    except (ValueError, TypeError) as exc:
+        raise RunFolderError(f"{path} has a parent column that does not hold ids: "
+                             f"{exc}") from None
 
 
 def load_run(directory: str | Path, required_metrics: Sequence[str] = ("evaluations",)
@@ -161,10 +251,11 @@ def load_run(directory: str | Path, required_metrics: Sequence[str] = ("evaluati
         strategy = lineage.meta.get("strategy")
     if not config and lineage is not None:
         config = dict(lineage.meta.get("config") or {})
+    names = None if lineage is None else lineage.descriptor_names
     return Run(
         path=path, config=config, strategy=str(strategy or "unknown"), metrics=metrics,
-        archive=_read_csv(path / "archive.csv"),
-        population=_read_csv(path / "population.csv"), lineage=lineage,
+        archive=_read_table(path / "archive.csv", names),
+        population=_read_table(path / "population.csv", names), lineage=lineage,
         name=path.resolve().name,
     )
 
@@ -309,7 +400,8 @@ def archive_table(
             continue
         grid = descriptor_space(run, space)
         archive = run.archive
-        measures = archive[[f"measures_{j}" for j in range(grid.dim)]].to_numpy(np.float64)
+        measures = archive[archive_descriptor_columns(archive, grid, run)].to_numpy(
+            np.float64)
         cells = (archive["index"].to_numpy(np.int64) if "index" in archive
                  else cell_index(measures, grid))
         frame = pd.DataFrame({"cell": cells, "objective": archive["objective"].to_numpy()})
@@ -318,6 +410,29 @@ def archive_table(
         frames.append(_labelled(frame, strategy, run))
     columns = ["strategy", "run", "seed", "cell", "objective"]
     return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=columns)
+
+
+def archive_descriptor_columns(archive: pd.DataFrame, space: DescriptorSpace,
+                               run: Run | None = None) -> list[str]:
+    """The descriptor columns of an ``archive.csv`` table: the space's names.
+
+    Or pyribs' ``measures_0`` ..., which earlier qdmod versions wrote to
+    ``archive.csv`` (and which it keeps, read by :func:`load_run`, when no lineage
+    gave the names).
+
+    Raises
+    ------
+    RunFolderError
+        Naming the file (of ``run``) if it has neither.
+    """
+    names = list(space.names)
+    if all(name in archive.columns for name in names):
+        return names
+    numbered = [f"measures_{j}" for j in range(space.dim)]
+    if all(name in archive.columns for name in numbered):
+        return numbered
+    where = "archive.csv" if run is None else str(run.path / "archive.csv")
+    raise RunFolderError(f"{where} lacks the descriptor column(s) {', '.join(names)}")
 
 
 def step_values(evaluations: np.ndarray, values: np.ndarray, grid: np.ndarray) -> np.ndarray:

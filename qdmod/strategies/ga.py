@@ -308,6 +308,7 @@ class GA(PopulationStrategy):
         if not np.array_equal(batch.parents, pending.parents):
             raise ValueError("tell() got a batch whose parents differ from the last ask()")
         self._pending = None
+        self._remember(batch)
         if self._population is None:
             self._set_population(batch)
         else:

@@ -676,6 +676,7 @@ class NSGA2(PopulationStrategy):
             [self._population, batch]
         )
         self._pending = None
+        self._remember(batch)
         self._algorithm.tell(infills=off)
         assert merged.ids is not None  # the population and the batch have ids
         row_of = {int(i): row for row, i in enumerate(merged.ids)}
