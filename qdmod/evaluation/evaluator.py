@@ -25,19 +25,14 @@ and, on Dask, so that a lost scheduler stops the run with a
 :class:`~qdmod.errors.ClusterLostError` after ``cluster_timeout`` seconds
 (:data:`CLUSTER_TIMEOUT`, or the ``QDMOD_CLUSTER_TIMEOUT`` environment variable) instead
 of waiting forever. A local pool's workers exit when the main process dies, even by
-SIGKILL (:func:`_die_with_main_process`).
+SIGKILL, even while they start up (:func:`qdmod.evaluation.pool.new_pool`).
 """
 
 from __future__ import annotations
 
-import ctypes
 import itertools
 import math
-import multiprocessing
 import os
-import signal
-import sys
-import threading
 import time
 import uuid
 from collections import OrderedDict
@@ -46,7 +41,6 @@ from concurrent.futures import (
     BrokenExecutor,
     Executor,
     Future,
-    ProcessPoolExecutor,
     wait,
 )
 from typing import Any
@@ -55,6 +49,7 @@ import numpy as np
 
 from qdmod.checks import check_int
 from qdmod.errors import ClusterLostError
+from qdmod.evaluation.pool import new_pool
 from qdmod.evaluation.safe import evaluate_safely
 from qdmod.evaluation.samples import SampleRows, sample_rows
 from qdmod.evaluation.validate import failed_evaluations, validate_evaluations
@@ -80,10 +75,6 @@ _WAIT_SLICE = 0.25
 #: Seconds of evaluation each chunk carries at least (when the batch has enough): a
 #: Dask task costs a few milliseconds, so this keeps it below 1 % of a chunk.
 MIN_CHUNK_SECONDS = 0.5
-#: Linux's ``PR_SET_PDEATHSIG`` (``<sys/prctl.h>``).
-_PR_SET_PDEATHSIG = 1
-#: Seconds between two checks of a pool worker's watchdog that the main process lives.
-_WATCH_INTERVAL = 1.0
 
 
 def default_cluster_timeout() -> float:
@@ -105,62 +96,6 @@ def default_cluster_timeout() -> float:
         raise ValueError(f"{CLUSTER_TIMEOUT_ENV}={text!r} is not a positive number of "
                          "seconds")
     return value
-
-
-def _die_with_main_process(main_pid: int) -> None:
-    """Pool-worker initializer: the worker exits when the main process dies.
-
-    A SIGKILLed main process runs no clean-up, and its workers (hundreds of MB each
-    with a simulator) would live on. On Linux the kernel kills the worker when its
-    parent dies (``prctl(PR_SET_PDEATHSIG, SIGKILL)``; the pool spawns its workers
-    directly from the main process). Everywhere, and in case ``prctl`` is missing or
-    the worker's parent is not the main process (a forkserver), a daemon thread checks
-    every second that the main process is alive and exits the worker if it is not.
-
-    Parameters
-    ----------
-    main_pid : int
-        The process id of the process that made the pool.
-    """
-    parent = os.getppid()
-    if sys.platform.startswith("linux") and parent == main_pid:
-        try:
-            libc = ctypes.CDLL(None, use_errno=True)
-            libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
-        except (OSError, AttributeError):  # no prctl: the watchdog alone
-            pass
-    if not _alive_process(main_pid, parent):  # it died before prctl took effect
-        os._exit(1)
-    threading.Thread(target=_watch_main_process, args=(main_pid, parent), daemon=True,
-                     name="qdmod-watch-main-process").start()
-
-
-def _alive_process(main_pid: int, parent: int) -> bool:
-    """Whether the main process lives (and this process was not orphaned)."""
-    if os.getppid() != parent:  # reparented: the parent died (a zombie still "exists")
-        return False
-    try:
-        os.kill(main_pid, 0)
-    except ProcessLookupError:
-        return False
-    except OSError:  # exists, but not ours to signal
-        return True
-    return True
-
-
-def _watch_main_process(main_pid: int, parent: int) -> None:
-    """The watchdog thread of :func:`_die_with_main_process`."""
-    while _alive_process(main_pid, parent):
-        time.sleep(_WATCH_INTERVAL)
-    os._exit(1)
-
-
-def _new_pool(workers: int) -> ProcessPoolExecutor:
-    """A local pool of ``workers`` spawned processes that die with this process."""
-    return ProcessPoolExecutor(max_workers=workers,
-                               mp_context=multiprocessing.get_context("spawn"),
-                               initializer=_die_with_main_process,
-                               initargs=(os.getpid(),))
 
 
 def evaluate_chunk(token: str, task: Task, genomes: np.ndarray) -> Evaluations:
@@ -278,7 +213,7 @@ class Evaluator:
             executor = executor.get_executor()
         self._executor = executor
         if executor is None and self.workers > 1:
-            self._owned = _new_pool(self.workers)
+            self._owned = new_pool(self.workers)
             self._executor = self._owned
 
     @property
@@ -418,7 +353,7 @@ class Evaluator:
         """Replaces a process pool broken by a dying worker (user executors are kept)."""
         if self._owned is not None:
             self._owned.shutdown(wait=False, cancel_futures=True)
-            self._owned = _new_pool(self.workers)
+            self._owned = new_pool(self.workers)
             self._executor = self._owned
 
     def _isolate(self, genomes: np.ndarray, task: Task, token: str) -> Evaluations:

@@ -36,11 +36,8 @@ from __future__ import annotations
 
 import itertools
 import math
-import os
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field, replace
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
@@ -48,6 +45,8 @@ import numpy as np
 import pandas as pd
 
 from qdmod.checks import check_int
+from qdmod.cores import usable_cores
+from qdmod.evaluation.pool import new_pool
 from qdmod.robots.engines import EngineSettings, make_world, realise_for, simulate_in
 from qdmod.robots.geometry import Realisation
 from qdmod.robots.modules import JOINT_LIMIT
@@ -652,8 +651,7 @@ def audit_run(run_dir: str | Path, top: int = 10, ids: Sequence[int] | None = No
                     world.close()
             _WORKER_WORLDS.clear()
     else:
-        with ProcessPoolExecutor(min(workers, len(jobs), os.cpu_count() or 1),
-                                 mp_context=get_context("spawn")) as pool:
+        with new_pool(min(workers, len(jobs), usable_cores())) as pool:
             futures = [pool.submit(_audit_in_worker, g, physics, task, r, other)
                        for _, r, g in jobs]
             for (ident, recorded, _), future in zip(jobs, futures, strict=True):

@@ -12,8 +12,6 @@ own pool (``workers=2``).
 
 from __future__ import annotations
 
-import multiprocessing
-import os
 from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any
@@ -23,7 +21,7 @@ import pandas as pd
 import pytest
 
 import qdmod
-from qdmod.evaluation.evaluator import _die_with_main_process
+from qdmod.evaluation.pool import new_pool
 
 from helpers import FlakySphere
 
@@ -61,9 +59,7 @@ def client() -> Iterator[Any]:
 @pytest.fixture(scope="module")
 def pool() -> Iterator[ProcessPoolExecutor]:
     """A pool of 2 spawned processes, as the Optimizer's own (``workers=2``) is made."""
-    with ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn"),
-                             initializer=_die_with_main_process,
-                             initargs=(os.getpid(),)) as processes:
+    with new_pool(2) as processes:
         yield processes
 
 
