@@ -19,8 +19,10 @@ from typing import TYPE_CHECKING, Any, NoReturn
 
 import qdmod
 from qdmod.checks import int_argument, positive_int_argument
+from qdmod.cores import add_workers_option, check_workers_option
 from qdmod.errors import MissingDependencyError, QdmodError
 from qdmod.evaluation.cluster import connect_scheduler
+from qdmod.optimizer_arguments import MAX_EVALUATIONS
 from qdmod.paper.bench_command import add_bench_command, run_bench
 from qdmod.paper.task_params import paper_task_params
 from qdmod.robots.engines import ENGINES
@@ -90,6 +92,16 @@ def task_from_args(args: argparse.Namespace) -> Task:
 
 _positive_int = positive_int_argument
 _non_negative_int = int_argument(0)
+
+
+def _evaluations(text: str) -> int:
+    """An argparse type: a budget, a positive integer up to :data:`MAX_EVALUATIONS`."""
+    value = _positive_int(text)
+    if value > MAX_EVALUATIONS:
+        raise argparse.ArgumentTypeError(
+            f"expected at most {MAX_EVALUATIONS} evaluations (2**53, so that every "
+            f"individual id stays exact), got {value}")
+    return value
 
 
 def _seconds(text: str) -> float:
@@ -258,7 +270,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="locomotion: simulate each robot from K starts (the nominal one "
                           "and K-1 moved by 1 mm, turned by up to 1 mrad) and record the "
                           "median (default 1, the paper's protocol)")
-    run.add_argument("--evaluations", type=_positive_int, default=20_000,
+    run.add_argument("--evaluations", type=_evaluations, default=20_000,
                      help="the budget: evaluations in total (the last batch may go past "
                           "it)")
     run.add_argument("--batch-size", type=_positive_int, default=None,
@@ -270,8 +282,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--seed", type=_non_negative_int, default=None,
                      help="random seed; the same seed repeats the run exactly (default: "
                           "a fresh one, recorded in OUT/config.json)")
-    run.add_argument("--workers", type=_positive_int, default=1,
-                     help="local worker processes (with --scheduler: chunks per batch hint)")
+    add_workers_option(run, "local worker processes", scheduler=True)
     run.add_argument("--scheduler", default=None, metavar="ADDRESS",
                      help="evaluate on an existing Dask cluster, e.g. tcp://127.0.0.1:8786")
     run.add_argument("--out", type=_out_dir, required=True,
@@ -303,11 +314,10 @@ def build_parser() -> argparse.ArgumentParser:
         "resume", help="continue a run from its checkpoint (a run stopped before its "
                        "first checkpoint starts again from its config.json)")
     resume.add_argument("run_dir", type=_path, help="the run's --out directory")
-    resume.add_argument("--evaluations", type=_positive_int, default=None,
+    resume.add_argument("--evaluations", type=_evaluations, default=None,
                         help="new total budget (default: the run's own)")
-    resume.add_argument("--workers", type=_positive_int, default=1,
-                        help="local worker processes (with --scheduler: chunks per batch "
-                             "hint); the results do not depend on it")
+    add_workers_option(resume, "local worker processes (the results do not depend on "
+                               "them)", scheduler=True)
     resume.add_argument("--scheduler", default=None, metavar="ADDRESS",
                         help="continue on the Dask cluster at ADDRESS (tcp://HOST:PORT)")
     resume.add_argument("--no-progress", action="store_true",
@@ -349,8 +359,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="audit the best TOP robots of the final population (default 10)")
     audit.add_argument("--id", type=_non_negative_int, action="append", default=None,
                        dest="ids", help="audit this individual instead (repeatable)")
-    audit.add_argument("--workers", type=_positive_int, default=1,
-                       help="robots audited at once, one process each")
+    add_workers_option(audit, "robots audited at once, one process each")
     audit.add_argument("--engine", choices=(*ENGINES, "other"), default=None,
                        help="also audit every robot in this engine (other: the one the run "
                             "did not use), with its default settings: a robot that walks "
@@ -373,8 +382,7 @@ def build_parser() -> argparse.ArgumentParser:
                             help="only the K best recorded elites (default: all)")
     reevaluate.add_argument("--seed", type=_non_negative_int, default=0,
                             help="which fresh starts (default 0)")
-    reevaluate.add_argument("--workers", type=_positive_int, default=1,
-                            help="elites simulated at once, one process each")
+    add_workers_option(reevaluate, "elites simulated at once, one process each")
     view = commands.add_parser("view", help="open a run's Rerun recording in the viewer")
     view.add_argument("run_dir", type=_path,
                       help="a run directory (its recording.rrd) or an .rrd file")
@@ -753,6 +761,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         try:
             parser = build_parser()
             args = parser.parse_args(argv)  # --help writes to stdout
+            check_workers_option(args)
             command = args.command
             shown, warnings.showwarning = warnings.showwarning, _one_line_warning
             try:

@@ -124,9 +124,21 @@ def check_run_dir(run_dir: Any, optional: bool = False) -> None:
         raise TypeError(f"run_dir must be {kind}, got {run_dir!r}")
 
 
-def check_evaluations(evaluations: Any) -> int:
-    """``evaluations`` as an int if it is a positive integer.
+#: The largest budget (``evaluations``) a run takes: 2**53. A run's individual ids
+#: count its evaluations (up to the budget plus one batch); below 2**53 they stay exact
+#: in the lineage's int64 ids and in a CSV column that pandas reads as float64 (an id
+#: column with an empty cell). At a million evaluations a second, 2**53 is 285 years.
+MAX_EVALUATIONS = 2**53
 
-    A bool or a float is a ``TypeError``, an integer below 1 a ``ValueError``.
+
+def check_evaluations(evaluations: Any) -> int:
+    """``evaluations`` as an int if it is a positive integer up to :data:`MAX_EVALUATIONS`.
+
+    A bool or a float is a ``TypeError``, an integer below 1 or above
+    :data:`MAX_EVALUATIONS` a ``ValueError``.
     """
-    return check_int("evaluations", evaluations, 1)
+    value = check_int("evaluations", evaluations, 1)
+    if value > MAX_EVALUATIONS:
+        raise ValueError(f"evaluations must be at most {MAX_EVALUATIONS} (2**53, so that "
+                         f"every individual id stays exact), got {value}")
+    return value

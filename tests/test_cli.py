@@ -286,3 +286,102 @@ def test_run_makes_its_task_by_name_with_the_papers_parameters_on_the_robot_task
     assert surrogate.representation.p_morph == PAPER_TASK_PARAMS["ga"]["p_morph"]
     assert task("--strategy", "mofd", "--task", "surrogate-locomotion").config() == \
         qdmod.paper.paper_task("nsga2", "surrogate").config()
+
+
+def _status(argv: list[str]) -> int:
+    """``qdmod ARGV``'s exit status, run in this process (a usage error raises SystemExit)."""
+    from qdmod.cli import main
+
+    try:
+        return main(argv)
+    except SystemExit as exit_:
+        return int(exit_.code or 0)
+
+
+def test_workers_above_the_usable_cores_are_a_usage_error_naming_both(tmp_path,
+                                                                       capsys) -> None:
+    """Issue 29: ``--workers 10000`` only warned, and started about 90 processes."""
+    from qdmod.cores import usable_cores
+
+    cores = usable_cores()
+    out = tmp_path / "run"
+    for argv in (
+        ["run", "--task", "sphere", "--out", str(out)],
+        ["resume", str(out)],
+        ["audit", str(out)],
+        ["reevaluate", str(out)],
+        ["bench", "paper", "--out", str(out)],
+    ):
+        for workers in (cores + 1, 10_000):
+            assert _status([*argv, "--workers", str(workers)]) == 2, argv
+            err = capsys.readouterr().err.strip().splitlines()
+            assert err == [
+                f"qdmod {argv[0]}{' paper' if argv[0] == 'bench' else ''}: error: argument "
+                f"--workers: {workers} local worker processes are more than the {cores} CPU "
+                f"core(s) this process can use; give --workers {cores} or fewer, or "
+                f"--workers auto (see 'qdmod {argv[0]}"
+                f"{' paper' if argv[0] == 'bench' else ''} --help')"], err
+        for bad in ("0", "-3", "two", ""):
+            assert _status([*argv, "--workers", bad]) == 2, (argv, bad)
+            err = capsys.readouterr().err.strip().splitlines()
+            assert len(err) == 1 and "expected a positive integer or 'auto'" in err[0] \
+                and repr(bad) in err[0], err
+    assert not out.exists()
+
+
+def test_workers_auto_is_the_usable_cores_and_a_scheduler_lifts_the_bound() -> None:
+    from qdmod.cli import build_parser
+    from qdmod.cores import check_workers_option, usable_cores
+
+    parser = build_parser()
+    for argv in (["run", "--task", "sphere", "--out", "x"], ["resume", "x"],
+                 ["audit", "x"], ["reevaluate", "x"], ["bench", "paper", "--out", "x"]):
+        args = parser.parse_args([*argv, "--workers", "auto"])
+        assert args.workers == usable_cores()
+        check_workers_option(args)  # as many as the cores: fine
+    for argv in (["run", "--task", "sphere", "--out", "x"], ["resume", "x"],
+                 ["bench", "paper", "--out", "x"]):
+        # On a Dask cluster --workers is a hint of the chunks per batch, not this
+        # machine's processes: docs/scaling.md runs --workers 64 on a batch host.
+        args = parser.parse_args([*argv, "--workers", "64", "--scheduler", "tcp://h:8786"])
+        check_workers_option(args)
+        assert args.workers == 64
+
+
+def test_a_run_with_workers_auto_uses_every_usable_core(tmp_path) -> None:
+    from qdmod.cores import usable_cores
+
+    out = tmp_path / "run"
+    proc = qdmod_cmd("run", "--task", "sphere", "--dim", "2", "--evaluations", "20",
+                     "--init-size", "10", "--batch-size", "10", "--workers", "auto",
+                     "--no-lineage", "--out", str(out))
+    assert proc.returncode == 0, proc.stderr
+    assert "warning" not in proc.stderr, proc.stderr
+    assert json.loads((out / "config.json").read_text())["workers"] == usable_cores()
+
+
+def test_a_budget_beyond_2_53_evaluations_is_refused_naming_the_limit(tmp_path,
+                                                                      capsys) -> None:
+    """Issue 29: ``--evaluations 99999999999999999999999`` was accepted."""
+    from qdmod.optimizer_arguments import MAX_EVALUATIONS
+
+    assert MAX_EVALUATIONS == 2**53
+    out = tmp_path / "run"
+    for argv in (["run", "--task", "sphere", "--out", str(out)], ["resume", str(out)]):
+        for budget in ("99999999999999999999999", str(2**53 + 1)):
+            assert _status([*argv, "--evaluations", budget]) == 2, argv
+            err = capsys.readouterr().err.strip().splitlines()
+            assert len(err) == 1 and f"argument --evaluations: expected at most " \
+                f"{2**53} evaluations (2**53, so that every individual id stays exact), " \
+                f"got {budget}" in err[0], err
+    assert not out.exists()
+    from qdmod.cli import build_parser
+
+    args = build_parser().parse_args(["run", "--task", "sphere", "--out", "x",
+                                      "--evaluations", str(2**53)])
+    assert args.evaluations == 2**53  # the limit itself is a budget
+    opt = qdmod.Optimizer("map-elites", qdmod.tasks.Sphere(dim=2), seed=1)
+    with pytest.raises(ValueError, match=r"evaluations must be at most 9007199254740992 "
+                                         r"\(2\*\*53, .*got 99999999999999999999999"):
+        opt.run(99999999999999999999999)
+    assert opt.evaluations == 0

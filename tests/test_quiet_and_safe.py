@@ -81,22 +81,23 @@ def test_output_inside_the_pybullet_import_block_other_than_the_banner_is_kept()
     assert done.stderr == "to stderr\n"
 
 
-def test_more_workers_than_cores_is_one_warning_on_the_command_line(tmp_path: Path) -> None:
+def test_more_workers_than_cores_is_one_usage_error_on_the_command_line(tmp_path) -> None:
+    # Issue 29: the command line refuses them (it warned, and started the processes);
+    # the library still only warns (the test below).
     cores = usable_cores()
-    assert cores == len(os.sched_getaffinity(0))
     done = qdmod_cmd("run", "--task", "sphere", "--dim", "2", "--evaluations", "20",
                      "--init-size", "10", "--batch-size", "10", "--workers", str(cores + 1),
                      "--no-progress", "--no-lineage", "--out", str(tmp_path / "run"))
-    assert done.returncode == 0, done.stderr  # a warning, not a refusal
-    warned = [line for line in done.stderr.splitlines() if "core" in line]
-    assert warned == [f"qdmod: warning: workers={cores + 1} is more than the {cores} CPU "
-                      f"core(s) this process can use: the extra worker processes only "
-                      f"compete for them and slow the run down; use workers={cores} or "
-                      f"fewer"]
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.splitlines() == [
+        f"qdmod run: error: argument --workers: {cores + 1} local worker processes are "
+        f"more than the {cores} CPU core(s) this process can use; give --workers {cores} or "
+        f"fewer, or --workers auto (see 'qdmod run --help')"]
+    assert not (tmp_path / "run").exists()
 
 
-def test_resume_with_more_workers_than_cores_warns_once_and_a_missing_run_only_errs(
-        tmp_path: Path) -> None:
+def test_resume_with_more_workers_than_cores_is_refused_and_auto_continues(
+        tmp_path) -> None:
     cores = usable_cores()
     out = tmp_path / "run"
     done = qdmod_cmd("run", "--task", "sphere", "--dim", "2", "--evaluations", "20",
@@ -105,12 +106,14 @@ def test_resume_with_more_workers_than_cores_warns_once_and_a_missing_run_only_e
     assert done.returncode == 0, done.stderr
     done = qdmod_cmd("resume", str(out), "--evaluations", "40", "--workers", str(cores + 1),
                      "--no-progress")
+    assert done.returncode == 2
+    assert len(done.stderr.splitlines()) == 1 and f"{cores + 1} local worker processes " \
+        f"are more than the {cores} CPU core(s)" in done.stderr, done.stderr
+    done = qdmod_cmd("resume", str(out), "--evaluations", "40", "--workers", "auto",
+                     "--no-progress")
     assert done.returncode == 0, done.stderr
-    assert [line for line in done.stderr.splitlines() if "core" in line] == [
-        f"qdmod: warning: workers={cores + 1} is more than the {cores} CPU core(s) this "
-        f"process can use: the extra worker processes only compete for them and slow the "
-        f"run down; use workers={cores} or fewer"]
-    done = qdmod_cmd("resume", str(tmp_path / "missing"), "--workers", str(cores + 1))
+    assert not [line for line in done.stderr.splitlines() if "core" in line], done.stderr
+    done = qdmod_cmd("resume", str(tmp_path / "missing"), "--workers", "auto")
     assert done.returncode == 1
     assert len(done.stderr.splitlines()) == 1 and "no such run folder" in done.stderr
 

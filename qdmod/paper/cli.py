@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from qdmod.checks import positive_int_argument
+from qdmod.cores import add_workers_option
 from qdmod.evaluation.cluster import connect_scheduler
 from qdmod.paper.ablations import ABLATIONS, get_ablations
 from qdmod.paper.plan import EXPERIMENTS, ROBOT_TASK, SURROGATE_TASK, plan
@@ -71,8 +72,8 @@ def add_paper_arguments(parser: argparse.ArgumentParser) -> None:
                         help="with --ablation: link the finished runs of the unablated "
                              "suite at BASE that the ablations leave unchanged instead of "
                              "running them again")
-    parser.add_argument("--workers", type=int, default=1,
-                        help="local worker processes evaluating each run's batches")
+    add_workers_option(parser, "local worker processes evaluating each run's batches",
+                       scheduler=True)
     parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
                         help="evaluate on the Dask cluster at ADDRESS (tcp://HOST:PORT)")
     parser.add_argument("--report-only", action="store_true",
