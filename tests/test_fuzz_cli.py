@@ -222,9 +222,11 @@ def test_resume_of_a_non_resumable_directory_exits_1_or_2_for_a_bad_option(
     argv = ["resume", str(places[place]), "--no-progress"]
     status = RUNTIME
     for option in options:  # valid values, or not
-        value = data.draw(st.sampled_from(['5', '1']) | bad_int(1))
+        # --workers: at most the usable cores, or auto (issue 29)
+        valid = ["5", "1"] if option == "--evaluations" else ["1", "auto"]
+        value = data.draw(st.sampled_from(valid) | bad_int(1))
         argv.append(f"{option}={value}")
-        if not _is_int_at_least(value, 1):
+        if value not in valid and not _is_int_at_least(value, 1):
             status = USAGE
     before = snapshot(places["empty"].parent)
     fails_cleanly(argv, capsys, status)
