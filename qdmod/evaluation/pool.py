@@ -8,21 +8,22 @@ qdmod, NumPy, PyBullet; seconds, many under load), then starts the worker as
 ``multiprocessing`` would. A worker whose parent is SIGKILLed while it starts up exits
 at once instead of when its imports are done.
 
-Only the command line of a spawned worker differs from ``multiprocessing``'s; the
-pickled process, its pipes and the resource tracker are ``multiprocessing``'s own. Where
+Only the command line of a spawned worker differs from ``multiprocessing``'s (its own
+``_launch`` runs, with ``spawn.get_command_line`` wrapped); the pickled process, its
+pipes and the resource tracker are ``multiprocessing``'s own. Where
 the command line cannot be changed (not POSIX, a frozen executable), the pool is a
 plain spawned one whose initializer installs the guard, after the imports.
 """
 
 from __future__ import annotations
 
-import io
 import multiprocessing
 import multiprocessing.context
 import os
 import sys
+import threading
 from concurrent.futures import ProcessPoolExecutor
-from multiprocessing import reduction, spawn, util
+from multiprocessing import spawn
 from pathlib import Path
 from typing import Any
 
@@ -31,8 +32,8 @@ from qdmod.evaluation.worker_start import die_with_parent
 __all__ = ["WORKER_START", "guarded_start", "new_pool", "worker_context",
            "worker_start_program"]
 
-#: ``multiprocessing.util``, untyped: its stubs lack or mistype what ``_launch`` uses.
-_UTIL: Any = util
+#: Held while a guarded worker is launched (``spawn.get_command_line`` is swapped).
+_GUARD_LOCK = threading.Lock()
 #: The file every pool worker runs first (loaded by path: no package import before it).
 WORKER_START = Path(__file__).resolve().with_name("worker_start.py")
 
@@ -75,48 +76,26 @@ if os.name == "posix":
     class _GuardedPopen(popen_spawn_posix.Popen):
         """``multiprocessing``'s spawning ``Popen``, with the guarded command line.
 
-        ``_launch`` is the standard library's (Python 3.11's), but for the line marked;
-        the tests of :mod:`qdmod.evaluation.pool` start real workers with it.
+        Its ``_launch`` is the standard library's own; while it runs,
+        ``multiprocessing.spawn.get_command_line`` (which it calls for the worker's
+        command line) returns the line with :func:`worker_start_program`. A process
+        another thread spawns meanwhile gets the guard too, which only makes it die
+        with its parent as well.
         """
 
-        _fds: list[Any]
-
         def _launch(self, process_obj: Any) -> None:
-            from multiprocessing import resource_tracker
+            with _GUARD_LOCK:
+                original = spawn.get_command_line
 
-            tracker_fd = resource_tracker.getfd()
-            self._fds.append(tracker_fd)
-            prep_data = spawn.get_preparation_data(process_obj._name)
-            fp = io.BytesIO()
-            multiprocessing.context.set_spawning_popen(self)
-            try:
-                reduction.dump(prep_data, fp)
-                reduction.dump(process_obj, fp)
-            finally:
-                multiprocessing.context.set_spawning_popen(None)
+                def guarded(**spawn_arguments: Any) -> list[str]:
+                    return _guarded(original(**spawn_arguments), os.getpid(),
+                                    **spawn_arguments)
 
-            parent_r = child_w = child_r = parent_w = None
-            try:
-                parent_r, child_w = os.pipe()
-                child_r, parent_w = os.pipe()
-                cmd = spawn.get_command_line(tracker_fd=tracker_fd, pipe_handle=child_r)
-                # qdmod: the worker's first code is the parent-death guard.
-                cmd = _guarded(cmd, os.getpid(), tracker_fd=tracker_fd, pipe_handle=child_r)
-                self._fds.extend([child_r, child_w])
-                self.pid = _UTIL.spawnv_passfds(spawn.get_executable(), cmd, self._fds)
-                self.sentinel = parent_r
-                with open(parent_w, "wb", closefd=False) as f:
-                    f.write(fp.getbuffer())
-            finally:
-                fds_to_close = []
-                for fd in (parent_r, parent_w):
-                    if fd is not None:
-                        fds_to_close.append(fd)
-                self.finalizer = util.Finalize(self, _UTIL.close_fds, fds_to_close)
-
-                for fd in (child_r, child_w):
-                    if fd is not None:
-                        os.close(fd)
+                spawn.get_command_line = guarded
+                try:
+                    super()._launch(process_obj)  # type: ignore[misc]
+                finally:
+                    spawn.get_command_line = original
 
     class _GuardedProcess(multiprocessing.context.SpawnProcess):
         """A spawned process started by :class:`_GuardedPopen`."""
