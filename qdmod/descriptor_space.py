@@ -4,15 +4,17 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import DTypeLike
-from ribs.archives import GridArchive
-from ribs.typing import FieldDesc
 
 from qdmod.checks import check_int
 from qdmod.individuals import Individuals
+
+if TYPE_CHECKING:  # pyribs is imported when an archive is made, not with qdmod
+    from ribs.archives import GridArchive
+    from ribs.typing import FieldDesc
 
 #: Extra per-elite fields every qdmod archive stores beside the solution. An elite's
 #: operator is not one: it follows from its parents
@@ -127,6 +129,8 @@ class DescriptorSpace:
         Every archive stores the fields of :data:`ARCHIVE_FIELDS` beside the solution,
         so the elites keep their ids, parents and births.
         """
+        from ribs.archives import GridArchive
+
         return GridArchive(
             solution_dim=solution_dim,
             solution_dtype=solution_dtype,

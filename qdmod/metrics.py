@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from ribs.archives import GridArchive
+from typing import TYPE_CHECKING
 
 from qdmod.descriptor_space import DescriptorSpace
 
@@ -21,6 +21,9 @@ METRIC_COLUMNS = (
     "batch_best_fitness",
     "elapsed_s",
 )
+
+if TYPE_CHECKING:  # pyribs is imported on first use, not with qdmod
+    from ribs.archives import GridArchive
 
 
 def archive_metrics(archive: GridArchive, space: DescriptorSpace) -> dict[str, float | int]:

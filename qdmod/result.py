@@ -9,15 +9,17 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
-from ribs.archives import GridArchive
 
 from qdmod.lineage.store import LineageStore
 from qdmod.manifest import save_files
 from qdmod.representation import Representation
+
+if TYPE_CHECKING:  # pyribs is imported on first use, not with qdmod
+    from ribs.archives import GridArchive
 
 #: File name of a run's configuration inside its run directory.
 CONFIG_NAME = "config.json"

@@ -3,14 +3,16 @@
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
-from ribs.archives import GridArchive
 
 from qdmod.checks import check_int
 from qdmod.individuals import Individuals
 from qdmod.task import Task
+
+if TYPE_CHECKING:  # pyribs is imported on first use, not with qdmod
+    from ribs.archives import GridArchive
 
 
 class Strategy(ABC):

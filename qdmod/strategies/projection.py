@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
-from ribs.archives import GridArchive
+from typing import TYPE_CHECKING
 
 from qdmod.descriptor_space import DescriptorSpace, archive_fields
 from qdmod.individuals import Individuals
 from qdmod.representation import Representation
+
+if TYPE_CHECKING:  # pyribs is imported when an archive is made, not with qdmod
+    from ribs.archives import GridArchive
 
 
 def project_population(

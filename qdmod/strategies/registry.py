@@ -14,17 +14,29 @@ or, from another package, with an entry point in its ``pyproject.toml``::
     my-strategy = "my_package.my_module:MyStrategy"
 
 Entry points are loaded the first time a name is looked up that is not yet known.
+qdmod's own strategies (:data:`BUILTIN`) are imported when one of their names is first
+looked up, so that importing qdmod loads neither pyribs, pymoo nor DEAP.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from importlib import import_module
 from importlib.metadata import entry_points
 from typing import Any, TypeVar
 
 from qdmod.strategies.base import Strategy
 
 ENTRY_POINT_GROUP = "qdmod.strategies"
+
+#: qdmod's own strategies: name -> (module that registers it on import, aliases).
+BUILTIN: dict[str, tuple[str, tuple[str, ...]]] = {
+    "map-elites": ("qdmod.strategies.map_elites", ("qdsa", "mapelites", "me")),
+    "nsga2": ("qdmod.strategies.nsga2", ("mofd",)),
+    "ga": ("qdmod.strategies.ga", ("sofo",)),
+}
+_BUILTIN_ALIASES = {alias: name for name, (_, aliases) in BUILTIN.items()
+                    for alias in (name, *aliases)}
 
 _CLASSES: dict[str, type[Strategy]] = {}
 _ALIASES: dict[str, str] = {}
@@ -67,12 +79,21 @@ def _load_entry_points() -> None:
             register_strategy(ep.name)(cls)
 
 
+def _load_builtin(key: str) -> None:
+    """Imports the module of qdmod's own strategy named ``key`` (an alias too), if any."""
+    name = _BUILTIN_ALIASES.get(key)
+    if name is not None and name not in _CLASSES:
+        import_module(BUILTIN[name][0])  # its @register_strategy registers it
+
+
 def available_strategies() -> dict[str, list[str]]:
-    """Registered names, each with its aliases."""
+    """Registered names, each with its aliases (qdmod's own ones without importing them)."""
     _load_entry_points()
-    out: dict[str, list[str]] = {name: [] for name in _CLASSES}
+    out: dict[str, list[str]] = {name: list(aliases) for name, (_, aliases) in BUILTIN.items()}
+    for name in _CLASSES:
+        out.setdefault(name, [])
     for alias, name in _ALIASES.items():
-        if alias != name:
+        if alias != name and alias not in out[name]:
             out[name].append(alias)
     return out
 
@@ -80,6 +101,8 @@ def available_strategies() -> dict[str, list[str]]:
 def strategy_class(name: str) -> type[Strategy]:
     """The class registered under ``name`` or one of its aliases."""
     key = _normalise(name)
+    if key not in _ALIASES:
+        _load_builtin(key)
     if key not in _ALIASES:
         _load_entry_points()
     if key not in _ALIASES:
