@@ -137,6 +137,19 @@ def _store(s: Sizes) -> list[Measurement]:
         s["individuals"], s["cells"], s["seed"]))
 
 
+def _emitter(s: Sizes) -> list[Measurement]:
+    from benchmarks.emitter_overhead import emitter_overhead_measurements, emitter_overhead_runs
+
+    return emitter_overhead_measurements(emitter_overhead_runs(
+        s["evaluations"], s["repeats"], s["seed"]))
+
+
+def _import(s: Sizes) -> list[Measurement]:
+    from benchmarks.import_time import import_time_figures, import_time_measurements
+
+    return import_time_measurements(import_time_figures(s["repeats"]))
+
+
 #: The parts, in the order they run.
 PARTS: dict[str, Part] = {part.name: part for part in (
     Part("robot", "robot evaluation cost per robot size and terrain", _robot,
@@ -177,6 +190,12 @@ PARTS: dict[str, Part] = {part.name: part for part in (
          "individuals, its size, writing cost and queries", _store,
          {"individuals": 1_000_000, "cells": 1000, "seed": 1},
          {"individuals": 20_000, "cells": 200}),
+    Part("emitter", "CuriosityEmitter against pyribs' GaussianEmitter per ask/tell in a "
+         "pyribs Scheduler", _emitter,
+         {"evaluations": 20_000, "repeats": 5, "seed": 1},
+         {"evaluations": 5_000, "repeats": 1}),
+    Part("import", "import qdmod in fresh interpreters, and the heavy packages it loads",
+         _import, {"repeats": 7}, {"repeats": 3}),
 )}
 
 def parse_parts(text: str) -> list[str]:

@@ -43,7 +43,8 @@ SIZE_OPTIONS: dict[str, tuple[str, dict[str, Any]]] = {
     "evaluations": ("--evaluations", {
         "type": positive_int_argument,
         "help": "lineage, rerun: robots per run; physics: evaluations of the MAP-Elites "
-                "run; ancestry: evaluations of the arm run"}),
+                "run; ancestry: evaluations of the arm run; emitter: evaluations per "
+                "emitter run"}),
     "still_robots": ("--still-robots", {
         "type": int,
         "help": "physics: seeded random robots held still for 40 s after settling "
