@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
+
+from ribs.archives import GridArchive
 
 from qdmod.individuals import Individuals
 from qdmod.safe_state import (
@@ -15,9 +17,6 @@ from qdmod.safe_state import (
 from qdmod.strategies.base import Strategy
 from qdmod.strategies.projection import project_population
 from qdmod.task import Task
-
-if TYPE_CHECKING:  # pyribs is imported on first use, not with qdmod
-    from ribs.archives import GridArchive
 
 __all__ = ["PopulationStrategy"]
 
