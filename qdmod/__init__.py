@@ -2,21 +2,39 @@
 
 from qdmod import evaluation, representations, robots, strategies, tasks
 from qdmod.callbacks import Callback, ProgressBar
-from qdmod.checkpoint import CheckpointError, UntrustedCheckpointError
 from qdmod.checkpointer import Checkpointer
 from qdmod.descriptor_space import DescriptorSpace
-from qdmod.errors import ClusterLostError, MissingDependencyError, QdmodError
+from qdmod.errors import (
+    CallOrderError,
+    CheckpointError,
+    ClusterLostError,
+    ClusterUnreachableError,
+    LineageError,
+    LineageExistsError,
+    MissingDependencyError,
+    MissingRunFolderError,
+    MorphologyError,
+    NoDisplayError,
+    QdmodError,
+    RunFolderError,
+    RunLockedError,
+    SimulatorError,
+    StateError,
+    StrategyError,
+    UnknownIndividualError,
+    UnknownTaskError,
+    UntrustedCheckpointError,
+    UntrustedStateError,
+    ViewerError,
+    WorkerStartError,
+)
 from qdmod.individuals import Individuals
-from qdmod.lineage import LineageError, LineageRecorder
+from qdmod.lineage import LineageRecorder
 from qdmod.optimizer import Optimizer
 from qdmod.representation import ObjectRepresentation, Representation
 from qdmod.result import Result
-from qdmod.robots.encoding import MorphologyError
 from qdmod.robots.registration import register_env as _register_env
-from qdmod.run_files import RunFolderError
-from qdmod.run_lock import RunLockedError
 from qdmod.run_state import RunState
-from qdmod.safe_state import StateError, UntrustedStateError
 from qdmod.task import Evaluations, GenomeView, Task
 
 #: qdmod's version, the one place it is written (pyproject.toml reads it from here).
@@ -29,25 +47,25 @@ def __getattr__(name: str) -> object:
         from qdmod.viewer import RerunLogger
 
         return RerunLogger
-    if name == "NoDisplayError":  # the viewer's, imported with it
-        from qdmod.viewer.view import NoDisplayError
-
-        return NoDisplayError
     raise AttributeError(f"module 'qdmod' has no attribute {name!r}")
 
 
 __all__ = [
+    "CallOrderError",
     "Callback",
     "CheckpointError",
     "Checkpointer",
     "ClusterLostError",
+    "ClusterUnreachableError",
     "DescriptorSpace",
     "Evaluations",
     "GenomeView",
     "Individuals",
     "LineageError",
+    "LineageExistsError",
     "LineageRecorder",
     "MissingDependencyError",
+    "MissingRunFolderError",
     "MorphologyError",
     "NoDisplayError",
     "ObjectRepresentation",
@@ -60,10 +78,16 @@ __all__ = [
     "RunFolderError",
     "RunLockedError",
     "RunState",
+    "SimulatorError",
     "StateError",
+    "StrategyError",
     "Task",
+    "UnknownIndividualError",
+    "UnknownTaskError",
     "UntrustedCheckpointError",
     "UntrustedStateError",
+    "ViewerError",
+    "WorkerStartError",
     "__version__",
     "evaluation",
     "representations",

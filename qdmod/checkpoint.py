@@ -39,7 +39,7 @@ from pathlib import Path
 from typing import Any
 
 from qdmod.checks import shown
-from qdmod.errors import QdmodError
+from qdmod.errors import CheckpointError, UntrustedCheckpointError
 from qdmod.safe_state import StateError, UntrustedStateError, read_state_file, write_state_file
 
 #: File name of a run's checkpoint inside its run directory.
@@ -68,20 +68,6 @@ _TEMPORARY = re.compile(re.escape(TEMPORARY_PREFIX) + r"(?:(\d+)-)?")
 #: When this process loaded qdmod's checkpoints (about when it started): a temporary file
 #: without a process id and older than this is a leftover.
 _LOADED = time.time()
-
-
-class CheckpointError(QdmodError, RuntimeError):
-    """A checkpoint that is missing, unreadable or not a qdmod checkpoint.
-
-    A :class:`~qdmod.errors.QdmodError` and, as before, a ``RuntimeError``.
-    """
-
-
-class UntrustedCheckpointError(CheckpointError):
-    """A checkpoint that holds a pickle, read without ``trust=True``.
-
-    Reading it could run code; the message says how to load it if you wrote it.
-    """
 
 
 def _previous(path: Path) -> Path:

@@ -11,6 +11,8 @@ from qdmod.individuals import Individuals
 if TYPE_CHECKING:
     from qdmod.optimizer import Optimizer
     from qdmod.result import Result
+    from qdmod.strategies.base import Strategy
+    from qdmod.task import Task
 
 
 class Checkpointer(Callback):
@@ -20,8 +22,9 @@ class Checkpointer(Callback):
     batches and when :meth:`~qdmod.Optimizer.run` ends; :meth:`Optimizer.resume
     <qdmod.Optimizer.resume>` continues from the latest.
 
-    The Optimizer makes one from ``checkpoint_every=`` and places it after the lineage
-    recorder and before the user's callbacks. It needs the Optimizer's ``run_dir``.
+    The Optimizer makes one from ``checkpoint_every=``; its :attr:`order` places it
+    after the lineage recorder (a checkpoint counts the batch just recorded) and before
+    the user's callbacks. It needs the Optimizer's ``run_dir``.
 
     Parameters
     ----------
@@ -31,6 +34,7 @@ class Checkpointer(Callback):
 
     #: The key of this callback's state in a checkpoint's ``callbacks``.
     state_key = "checkpointer"
+    order = 10
 
     def __init__(self, every: int) -> None:
         self.every = check_int("checkpoint every", every, 1)
@@ -58,6 +62,18 @@ class Checkpointer(Callback):
         every: Any = state.get("every")
         if not is_integer(every) or every < 1:
             raise ValueError(f"its 'checkpoint_every' must be >= 1, got {every!r}")
+
+    def check_run(self, strategy: Strategy, task: Task) -> None:
+        """Raises ``ValueError`` if the run's state cannot be saved in a checkpoint."""
+        from qdmod.run_state import checkpoint_problem
+
+        problem = checkpoint_problem(strategy, task)
+        if problem is not None:
+            raise ValueError(f"this run cannot be checkpointed: {problem}")
+
+    def config(self, optimizer: Optimizer) -> dict[str, Any]:
+        """``checkpoint_every`` in the run's config."""
+        return {"checkpoint_every": self.every}
 
     def on_batch(self, optimizer: Optimizer, batch: Individuals, metrics: dict[str, Any]) -> None:
         """Checkpoints after every ``every``-th batch of the run."""

@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Any, NoReturn
 
 import qdmod
 from qdmod.checks import int_argument, positive_int_argument
-from qdmod.errors import MissingDependencyError, QdmodError
+from qdmod.errors import MissingDependencyError, MissingRunFolderError, QdmodError
 from qdmod.evaluation.cluster import connect_scheduler
 from qdmod.paper.bench_command import add_bench_command, run_bench
 from qdmod.paper.task_params import paper_task_params
@@ -539,7 +539,7 @@ def _replay(args: argparse.Namespace) -> int:
         where = f"the genome of individual {ident} in {run.lineage.path}"
     else:
         if not args.source.exists():
-            raise FileNotFoundError(f"no run folder or morphology file {args.source}")
+            raise MissingRunFolderError(f"no run folder or morphology file {args.source}")
         try:
             genome_text = args.source.read_text()
         except (OSError, UnicodeDecodeError) as exc:
@@ -766,6 +766,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         return AUDIT_ERROR if command == "audit" else RUNTIME_ERROR
 
 
+def reported_as_error(exc: BaseException) -> bool:
+    """Whether ``qdmod`` reports ``exc`` as one ``qdmod: error:`` line (exit 1).
+
+    Every :class:`~qdmod.errors.QdmodError` (what qdmod says about its inputs, files,
+    installation and call order); an argument error (``ValueError``, ``TypeError``:
+    :mod:`qdmod.checks` and the libraries' own checks of what they are given); and an
+    operating-system error (a file that cannot be read or written, a full disk, a lost
+    connection to a worker: the machine's problem, not the program's). Anything else
+    (``RuntimeError``, ``KeyError``, ``AttributeError``, ...) is a bug and keeps its
+    traceback: qdmod raises no such built-in error for a problem it can name.
+    """
+    return isinstance(exc, (QdmodError, ValueError, TypeError, OSError))
+
+
 def _command(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     """Runs the parsed command; the exit status."""
     try:
@@ -792,9 +806,11 @@ def _command(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
             from qdmod.viewer import open_viewer
 
             return open_viewer(args.run_dir, web=args.web, bind=args.bind)
-    except (ValueError, TypeError, OSError, QdmodError) as exc:
+    except (QdmodError, ValueError, TypeError, OSError) as exc:
         if isinstance(exc, BrokenPipeError) and _output_closed():
             raise  # the reader went away: main ends quietly
+        if not reported_as_error(exc):
+            raise  # a bug, not a problem with what the command was given: the traceback
         print(f"qdmod: error: {_one_line(str(exc))}", file=sys.stderr)
         return AUDIT_ERROR if args.command == "audit" else RUNTIME_ERROR
     except KeyboardInterrupt:

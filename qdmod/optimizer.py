@@ -3,77 +3,36 @@
 from __future__ import annotations
 
 import time
-import warnings
 from collections.abc import Iterable, Sequence
 from concurrent.futures import Executor
 from pathlib import Path
-from typing import Any, cast
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 import pandas as pd
 
 from qdmod.callbacks import Callback, ProgressBar
-from qdmod.checkpoint import (
-    CHECKPOINT_NAME,
-    PICKLED_VERSIONS,
-    CheckpointError,
-    read_checkpoint,
-    write_checkpoint,
-)
-from qdmod.checkpointer import Checkpointer
-from qdmod.checks import is_integer
-from qdmod.errors import one_line
+from qdmod.checkpoint import CHECKPOINT_NAME, write_checkpoint
+from qdmod.errors import CallOrderError
 from qdmod.evaluation.evaluator import Evaluator
 from qdmod.evaluation.validate import validate_evaluations
 from qdmod.individuals import OK, Individuals
-from qdmod.lineage import LineageRecorder, LineageStore
-from qdmod.lineage.recorder import LINEAGE_NAME
-from qdmod.manifest import save_files, verify
+from qdmod.manifest import save_files
 from qdmod.metrics import METRIC_COLUMNS, archive_metrics
 from qdmod.optimizer_arguments import (
-    check_arguments,
-    check_callbacks,
     check_evaluations,
-    check_genomes,
-    check_run_dir,
-    check_workers,
 )
-from qdmod.result import CONFIG_NAME, METRICS_NAME, Result, copy_archive, write_config
-from qdmod.run_files import RunFolderError, read_json
+from qdmod.result import CONFIG_NAME, Result, copy_archive, write_config
+from qdmod.run.new_run import fit_initial_population, fresh_copy, new_run
+from qdmod.run.own_callbacks import ABSENT
 from qdmod.run_lock import RunLock
-from qdmod.run_restart import has_checkpoint, restart_settings
-from qdmod.run_state import RunState, checkpoint_problem
+from qdmod.run_state import RunState
 from qdmod.strategies.base import Strategy
-from qdmod.strategies.registry import make_strategy
 from qdmod.task import Evaluations, Task
 from qdmod.versions import package_versions
 
-#: The run's own callbacks that a checkpoint saves and resume rebuilds, by state key.
-RESUMABLE_CALLBACKS: dict[str, type[LineageRecorder] | type[Checkpointer]] = {
-    LineageRecorder.state_key: LineageRecorder,
-    Checkpointer.state_key: Checkpointer,
-}
-
-
-def _fresh_copy(seed: np.random.SeedSequence) -> np.random.SeedSequence:
-    """``seed`` as it was before anything spawned from it (a strategy's setup spawns).
-
-    Setting a strategy up again then gives the same streams.
-    """
-    return np.random.SeedSequence(seed.entropy, spawn_key=seed.spawn_key,
-                                  pool_size=seed.pool_size)
-
-
-def _ordered(callbacks: list[Callback]) -> list[Callback]:
-    """The lineage recorder first, the checkpointer next, then every other callback in order.
-
-    The checkpointer follows the recorder so that a checkpoint counts the batch just
-    recorded; the other callbacks keep the order they were given in.
-    """
-    def rank(callback: Callback) -> int:
-        return 0 if isinstance(callback, LineageRecorder) else \
-            1 if isinstance(callback, Checkpointer) else 2
-    return sorted(callbacks, key=rank)  # sorted is stable
+if TYPE_CHECKING:
+    from qdmod.lineage import LineageRecorder, LineageStore
 
 
 class Optimizer:
@@ -154,104 +113,48 @@ class Optimizer:
         checkpoint_every: int | None = None,
         initial_genomes: Sequence[Any] | np.ndarray | None = None,
     ) -> None:
-        self._setup(strategy, task, seed=seed, workers=workers, executor=executor,
-                    strategy_params=strategy_params, callbacks=callbacks, run_dir=run_dir,
-                    lineage=lineage, lineage_genomes=lineage_genomes,
-                    checkpoint_every=checkpoint_every, initial_genomes=initial_genomes)
+        self._assemble(**new_run(
+            strategy, task, seed=seed, workers=workers, executor=executor,
+            strategy_params=strategy_params, callbacks=callbacks, run_dir=run_dir,
+            lineage=lineage, lineage_genomes=lineage_genomes,
+            checkpoint_every=checkpoint_every, initial_genomes=initial_genomes))
 
-    def _setup(
-        self,
-        strategy: str | Strategy,
-        task: Task | None,
-        *,
-        seed: int | None,
-        workers: int,
-        executor: Executor | Any | None,
-        strategy_params: dict[str, Any] | None,
-        callbacks: Iterable[Callback],
-        run_dir: str | Path | None,
-        lineage: bool | str | Path,
-        lineage_genomes: bool | None,
-        checkpoint_every: int | None,
-        initial_genomes: Sequence[Any] | np.ndarray | None,
-        run_lock: RunLock | None = None,
-    ) -> None:
-        """What ``__init__`` does; ``run_lock``: the run folder's lock, already held."""
-        # Every argument is checked before anything is built (a process pool, a
-        # temporary lineage directory), so a bad one leaves nothing behind.
-        check_arguments(task, seed, workers, strategy_params, run_dir, lineage,
-                        lineage_genomes, checkpoint_every, executor)
-        assert isinstance(task, Task)
-        callbacks = self._own_callbacks(check_callbacks(callbacks), run_dir, lineage,
-                                        lineage_genomes, checkpoint_every)
-        seeds = None if initial_genomes is None else check_genomes(task, initial_genomes)
-        made = make_strategy(strategy, **(strategy_params or {}))
-        if any(isinstance(c, Checkpointer) for c in callbacks):
-            problem = checkpoint_problem(made, task)
-            if problem is not None:
-                raise ValueError(f"this run cannot be checkpointed: {problem}")
-        # A name without an init_size means the strategy's default initial population,
-        # which run() may shrink to a smaller budget; any other is the user's choice.
-        self._default_init_size = (isinstance(strategy, str)
-                                   and "init_size" not in (strategy_params or {}))
-        if seeds is not None:
-            made.seed_population(seeds)
-        seed_sequence = np.random.SeedSequence(seed)
-        self.state = RunState(
-            strategy=made, task=task,
-            # A SeedSequence made from an int or None has an int entropy.
-            seed=int(cast(int, seed_sequence.entropy)),
-            seed_sequence=seed_sequence,
-            initial_genomes=0 if seeds is None else len(seeds),
-        )
-        self.run_dir = None if run_dir is None else Path(run_dir)
-        self.callbacks = callbacks
-        self._strategy_seed: np.random.SeedSequence | None = seed_sequence.spawn(1)[0]
-        made.setup(task, _fresh_copy(self._strategy_seed))
-        # The folder's lock before anything can write into it; argument checks first.
-        self._run_lock = run_lock if run_lock is not None or self.run_dir is None \
-            else RunLock.acquire(self.run_dir)
-        try:
-            self._evaluator = Evaluator(task, workers=workers, executor=executor)
-        except BaseException:
-            self._release_lock()
-            raise
-        self._pending: Individuals | None = None
-        self._started = 0.0  # wall clock of the first ask()
+    @classmethod
+    def _built(cls, run_lock: RunLock, **arguments: Any) -> Optimizer:
+        """A new Optimizer of ``arguments`` (those of ``__init__``), folder lock held.
 
-    @staticmethod
-    def _own_callbacks(
-        callbacks: list[Callback],
-        run_dir: str | Path | None,
-        lineage: bool | str | Path,
-        lineage_genomes: bool | None,
-        checkpoint_every: int | None,
-    ) -> list[Callback]:
-        """The user's callbacks with the lineage recorder and checkpointer, in order.
-
-        The recorder and checkpointer are those ``lineage=`` and ``checkpoint_every=`` ask
-        for; the order is that of :func:`_ordered`.
+        ``run_lock`` is the run folder's lock, taken already (a run started again in
+        place keeps the lock its resume took).
         """
-        recorders = [c for c in callbacks if isinstance(c, LineageRecorder)]
-        checkpointers = [c for c in callbacks if isinstance(c, Checkpointer)]
-        if len(recorders) > 1 or len(checkpointers) > 1:
-            raise ValueError("callbacks may hold at most one LineageRecorder and one "
-                             "Checkpointer")
-        if recorders and lineage is not True:
-            raise ValueError(f"callbacks hold a LineageRecorder but lineage={lineage!r}: "
-                             "give one or the other")
-        if checkpointers and checkpoint_every is not None:
-            raise ValueError("callbacks hold a Checkpointer and checkpoint_every is given: "
-                             "give one or the other")
-        if checkpointers and run_dir is None:
-            raise ValueError("a Checkpointer needs a run_dir to write checkpoints to")
-        own: list[Callback] = []
-        if lineage is not False and not recorders:
-            path = None if lineage is True else Path(lineage)
-            own.append(LineageRecorder(path, genomes=lineage_genomes))
-        if checkpoint_every is not None:
-            own.append(Checkpointer(checkpoint_every))
-        return _ordered(own + callbacks)
+        return cls._assembled(**new_run(**arguments, run_lock=run_lock))
+
+    @classmethod
+    def _assembled(cls, **parts: Any) -> Optimizer:
+        """An Optimizer of a run's state and parts (see :meth:`_assemble`)."""
+        opt = cls.__new__(cls)
+        opt._assemble(**parts)
+        return opt
+
+    def _assemble(self, state: RunState, *, run_dir: Path | None,
+                  callbacks: list[Callback], evaluator: Evaluator,
+                  run_lock: RunLock | None, started: float = 0.0,
+                  strategy_seed: np.random.SeedSequence | None = None,
+                  default_init_size: bool = False) -> None:
+        """Every attribute of an Optimizer, set in this one place.
+
+        ``strategy_seed`` and ``default_init_size`` are those of a new run (its strategy
+        can still be set up again for a smaller first budget); a resumed run has
+        neither. ``started``: the wall clock of the run's first ask (0 before it).
+        """
+        self.state = state
+        self.run_dir = run_dir
+        self.callbacks = callbacks
+        self._evaluator = evaluator
+        self._run_lock = run_lock
+        self._strategy_seed = strategy_seed
+        self._default_init_size = default_init_size
+        self._pending: Individuals | None = None
+        self._started = started
 
     # -- the run's state -----------------------------------------------------------
 
@@ -297,13 +200,20 @@ class Optimizer:
     @property
     def lineage(self) -> LineageRecorder | None:
         """The run's lineage recorder (None with lineage off)."""
-        return next((c for c in self.callbacks if isinstance(c, LineageRecorder)), None)
+        found = next((c for c in self.callbacks if c.state_key == "lineage"), None)
+        return cast("LineageRecorder | None", found)
 
     @property
     def checkpoint_every(self) -> int | None:
         """Batches between two checkpoints (None: no checkpoints)."""
-        checkpointer = next((c for c in self.callbacks if isinstance(c, Checkpointer)), None)
-        return None if checkpointer is None else checkpointer.every
+        return self._callback_config()["checkpoint_every"]
+
+    def _callback_config(self) -> dict[str, Any]:
+        """The config entries the run's own callbacks decide (:data:`ABSENT` filled in)."""
+        entries = dict(ABSENT)
+        for callback in self.callbacks:
+            entries.update(callback.config(self))
+        return entries
 
     @property
     def lineage_store(self) -> LineageStore | None:
@@ -330,28 +240,9 @@ class Optimizer:
             "workers": self._evaluator.workers,
             "backend": self._evaluator.backend,
             "budget": self.budget,
-            "checkpoint_every": self.checkpoint_every,
-            "lineage": self._lineage_config(),
+            **self._callback_config(),
             "versions": package_versions(),
         }
-
-    def _lineage_config(self) -> dict[str, Any] | None:
-        """The ``lineage`` entry of :attr:`config`."""
-        recorder = self.lineage
-        if recorder is None:
-            return None
-        path = None
-        if recorder.path is not None and not recorder.temporary:
-            path = str(recorder.path)
-            if self.run_dir is not None:
-                try:
-                    path = recorder.path.resolve().relative_to(
-                        self.run_dir.resolve()).as_posix()
-                except ValueError:
-                    pass
-        if path == LINEAGE_NAME and self.run_dir is not None:
-            path = None
-        return {"path": path, "genomes": recorder.genomes}
 
     # -- ask, tell, run ------------------------------------------------------------
 
@@ -361,7 +252,7 @@ class Optimizer:
         Raises ``RuntimeError`` if the previous batch has not been told yet.
         """
         if self._pending is not None:
-            raise RuntimeError("ask() called twice: tell() the pending batch first")
+            raise CallOrderError("ask() called twice: tell() the pending batch first")
         state = self.state
         if state.next_id == 0:
             self._started = time.perf_counter()
@@ -389,7 +280,7 @@ class Optimizer:
         ``(n, k)`` each (:attr:`qdmod.task.Evaluations.info`), which the lineage keeps.
         """
         if self._pending is None:
-            raise RuntimeError("tell() called without a pending batch: ask() first")
+            raise CallOrderError("tell() called without a pending batch: ask() first")
         checked = validate_evaluations(
             Evaluations(fitness, descriptors, status, errors, info),
             len(self._pending),
@@ -486,41 +377,24 @@ class Optimizer:
 
         See :meth:`run`.
         """
-        init: Any = getattr(self.strategy, "init_size", None)
-        if self.evaluations or self._pending is not None or not is_integer(init) \
-                or init <= budget or self._strategy_seed is None:
-            return
-        name = self.strategy.name
-        if not self._default_init_size:
-            raise ValueError(f"evaluations={budget} is smaller than {name}'s initial "
-                             f"population (init_size={init}): give at least {init} "
-                             f"evaluations or a smaller init_size")
-        warnings.warn(f"evaluations={budget} is smaller than {name}'s default initial "
-                      f"population of {init}: the initial population is {budget}",
-                      UserWarning, stacklevel=3)
-        self.strategy.init_size = budget
-        strategy: Any = self.strategy  # elitism is an attribute of some strategies only
-        if getattr(strategy, "elitism", 0) > budget:
-            strategy.elitism = budget
-        self.strategy.setup(self.task, _fresh_copy(self._strategy_seed))
+        if not self.evaluations and self._pending is None and self._strategy_seed is not None:
+            fit_initial_population(self.state, budget, fresh_copy(self._strategy_seed),
+                                   default=self._default_init_size)
 
     # -- checkpoints ---------------------------------------------------------------
 
     def checkpoint(self, path: str | Path | None = None) -> Path:
         """Writes a checkpoint (default ``run_dir/checkpoint.npz``) between two batches."""
         if self._pending is not None:
-            raise RuntimeError("cannot checkpoint with a batch asked but not told")
+            raise CallOrderError("cannot checkpoint with a batch asked but not told")
         if path is None:
             if self.run_dir is None:
                 raise ValueError("checkpoint() needs a path or the Optimizer's run_dir")
             path = self.run_dir / CHECKPOINT_NAME
         state = self.state
         state.elapsed = time.perf_counter() - self._started if state.next_id else 0.0
-        state.callbacks = {
-            key: callback.state(self.run_dir) for callback in self.callbacks
-            if isinstance(callback, LineageRecorder | Checkpointer)
-            and (key := callback.state_key) in RESUMABLE_CALLBACKS
-        }
+        state.callbacks = {callback.state_key: callback.state(self.run_dir)
+                           for callback in self.callbacks if callback.state_key is not None}
         return write_checkpoint(path, state.to_data())
 
     @classmethod
@@ -581,100 +455,10 @@ class Optimizer:
         TypeError, ValueError
             For a ``run_dir``, ``workers`` or ``callbacks`` of the wrong type or value.
         """
-        check_run_dir(run_dir)
-        check_workers(workers, executor, warn=False)  # warns once the run is read
-        user_callbacks = check_callbacks(callbacks)
-        if any(isinstance(c, LineageRecorder | Checkpointer) for c in user_callbacks):
-            raise ValueError("resume() rebuilds the run's LineageRecorder and Checkpointer "
-                             "from its checkpoint: do not pass them as callbacks")
-        run_dir = Path(run_dir)
-        if not run_dir.exists():
-            raise CheckpointError(f"no checkpoint at {run_dir}: there is no such run folder")
-        # Not a folder: left to read_checkpoint's error ("no checkpoint at ...").
-        run_lock = RunLock.acquire(run_dir, create=False) if run_dir.is_dir() else None
-        try:
-            if run_dir.is_dir():
-                verify(run_dir, [CONFIG_NAME])
-            if run_lock is not None and not has_checkpoint(run_dir) \
-                    and (run_dir / CONFIG_NAME).is_file():
-                if (run_dir / METRICS_NAME).exists():  # finished, not stopped early
-                    raise CheckpointError(
-                        f"no checkpoint at {run_dir / CHECKPOINT_NAME}: the run in {run_dir} "
-                        "finished without checkpoints (no checkpoint_every), so there is "
-                        "nothing to continue from; run it again with the larger budget")
-                return cls._restart(run_dir, run_lock, workers, executor, user_callbacks)
-            loaded: list[RunState] = []
-            read_checkpoint(run_dir, check=lambda data: loaded.append(
-                _checked_state(data, bool(trust_checkpoint))), trust=bool(trust_checkpoint))
-            state = loaded[-1]
-            own = [RESUMABLE_CALLBACKS[key].from_state(value, state.batches, run_dir)
-                   for key, value in state.callbacks.items()]
-            check_workers(workers, executor)
-            evaluator = Evaluator(state.task, workers=workers, executor=executor)
-        except BaseException:
-            if run_lock is not None:
-                run_lock.release()
-            raise
-        opt = cls.__new__(cls)
-        opt._run_lock = run_lock
-        opt.state = state
-        opt.run_dir = run_dir
-        opt.callbacks = _ordered([*own, *user_callbacks])
-        opt._default_init_size = False    # a resumed run has its initial population
-        opt._strategy_seed = None
-        opt._pending = None
-        opt._started = time.perf_counter() - state.elapsed
-        opt._evaluator = evaluator
-        return opt
+        from qdmod.run.resume import resume
 
-    @classmethod
-    def _restart(cls, run_dir: Path, run_lock: RunLock, workers: int,
-                 executor: Executor | Any | None, callbacks: list[Callback]) -> Optimizer:
-        """The run of ``run_dir/config.json``, from the beginning (see :meth:`resume`).
-
-        ``run_lock`` is the folder's lock, held; the new Optimizer keeps it.
-        """
-        path = run_dir / CONFIG_NAME
-
-        def cannot(exc: BaseException) -> RunFolderError:
-            return RunFolderError(f"{path} does not describe a run that can start again "
-                                  f"({one_line(exc)}), and {run_dir} has no checkpoint: re-run "
-                                  f"it with 'qdmod run ... --out {run_dir} --overwrite'")
-
-        config = read_json(path)
-        try:
-            settings = restart_settings(config)
-            from qdmod.tasks.registry import from_config
-
-            task = from_config(settings.pop("task"))
-        except (TypeError, ValueError, KeyError, ImportError) as exc:
-            raise cannot(exc) from None
-        budget = settings.pop("budget")
-        lineage = settings["lineage"]
-        if isinstance(lineage, str):  # a path of the run's choosing, relative to run_dir
-            settings["lineage"] = lineage = run_dir / lineage
-        partial = run_dir / LINEAGE_NAME if lineage is True else \
-            None if lineage is False else Path(lineage)
-        opt = cls.__new__(cls)
-        try:
-            opt._setup(task=task, workers=workers, executor=executor, callbacks=callbacks,
-                       run_dir=run_dir, initial_genomes=None, run_lock=run_lock, **settings)
-        except (TypeError, ValueError, KeyError) as exc:  # its strategy or parameters
-            raise cannot(exc) from None
-        opt.budget = budget
-        try:
-            warnings.warn(f"{run_dir} has no checkpoint (the run stopped before its first "
-                          f"one): starting it again from the beginning, as {path} describes it"
-                          + ("" if partial is None or not partial.exists() else
-                             f"; its partial lineage store {partial} is replaced"),
-                          RuntimeWarning, stacklevel=3)
-            if partial is not None:  # only now: a run that cannot start again keeps it
-                for name in (partial.name, f"{partial.name}-wal", f"{partial.name}-shm"):
-                    partial.with_name(name).unlink(missing_ok=True)
-        except BaseException:
-            opt.close()
-            raise
-        return opt
+        return resume(cls, run_dir, workers=workers, executor=executor, callbacks=callbacks,
+                      trust_checkpoint=trust_checkpoint)
 
     # -- results -------------------------------------------------------------------
 
@@ -697,8 +481,8 @@ class Optimizer:
         the run goes on, and its lineage store holds every batch so far (the batches
         still queued for writing are written first).
         """
-        if self.lineage is not None:
-            self.lineage.flush()
+        for callback in self.callbacks:
+            callback.on_flush(self)
         config = self.config
         config["evaluations"] = self.evaluations
         return Result(
@@ -719,8 +503,8 @@ class Optimizer:
         """
         try:
             self._evaluator.close()
-            if self.lineage is not None:
-                self.lineage.close()
+            for callback in self.callbacks:
+                callback.on_close(self)
         finally:
             self._release_lock()
 
@@ -746,22 +530,4 @@ class Optimizer:
         )
 
 
-def _checked_state(state: dict[str, Any], trust: bool) -> RunState:
-    """The ``read_checkpoint`` check: the good :class:`RunState` that ``state`` makes.
-
-    A version 3 checkpoint is data (:meth:`RunState.from_data`), an older one a pickled
-    dict. Its callbacks' states must be good too, so that a bad latest checkpoint falls
-    back to the previous.
-    """
-    if state.get("version") in PICKLED_VERSIONS:
-        run_state = RunState.from_dict(state)
-    else:
-        run_state = RunState.from_data(state, trust=trust)
-    for key, value in run_state.callbacks.items():
-        if key not in RESUMABLE_CALLBACKS:
-            raise ValueError(f"it has state for an unknown callback {key!r}")
-        RESUMABLE_CALLBACKS[key].check_state(value)
-    return run_state
-
-
-__all__ = ["OK", "RESUMABLE_CALLBACKS", "Optimizer"]
+__all__ = ["OK", "Optimizer"]

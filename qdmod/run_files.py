@@ -18,14 +18,7 @@ from typing import Any
 
 import pandas as pd
 
-from qdmod.errors import QdmodError, one_line
-
-
-class RunFolderError(QdmodError, ValueError):
-    """A file of a run folder that cannot be read as what it should be.
-
-    The message names the file and the problem, in one line.
-    """
+from qdmod.errors import RunFolderError, one_line
 
 
 def read_json(path: Path) -> dict[str, Any]:

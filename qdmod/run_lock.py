@@ -36,7 +36,7 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
-from qdmod.errors import QdmodError
+from qdmod.errors import MissingRunFolderError, RunLockedError
 
 try:
     import fcntl
@@ -45,34 +45,6 @@ except ImportError:  # pragma: no cover - Windows
 
 #: The lock file's name inside a run folder.
 LOCK_NAME = "run.lock"
-
-
-class RunLockedError(QdmodError, RuntimeError):
-    """A run folder is in use by another writer (another run or resume).
-
-    Parameters
-    ----------
-    message : str
-        The whole message, naming the folder and the holder.
-    path : Path, optional
-        The lock file.
-    holder : dict, optional
-        What the lock file says about the holder (``pid``, ``host``, ``started``,
-        ``command``); empty if it says nothing readable.
-
-    Attributes
-    ----------
-    path : Path or None
-        As given.
-    holder : dict
-        As given (empty if not given).
-    """
-
-    def __init__(self, message: str, *, path: Path | None = None,
-                 holder: dict[str, Any] | None = None) -> None:
-        super().__init__(message)
-        self.path = path
-        self.holder = dict(holder or {})
 
 
 def _holder_record() -> dict[str, Any]:
@@ -240,7 +212,7 @@ class RunLock:
         created_dir = False
         if not run_dir.is_dir():
             if not create:
-                raise FileNotFoundError(f"no run folder {run_dir}")
+                raise MissingRunFolderError(f"no run folder {run_dir}")
             run_dir.mkdir(parents=True, exist_ok=True)
             created_dir = True
         path = run_dir / LOCK_NAME

@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from qdmod.errors import QdmodError
+from qdmod.errors import StateError, UntrustedStateError
 
 __all__ = ["StateError", "UntrustedStateError", "decode", "encode", "generator_from_state",
            "generator_state", "genomes_from_state", "genomes_state", "individuals_from_state",
@@ -49,17 +49,6 @@ _TAG = "__qdmod__"
 DOCUMENT = "state.json"
 #: The member of a state file that holds :func:`state_digest` of the others (hex, ASCII).
 DIGEST = "sha256"
-
-
-class StateError(QdmodError, ValueError):
-    """A run state that cannot be stored as data, or a stored one that does not decode.
-
-    The message says where in the state the problem is (``strategy.archive.solution``).
-    """
-
-
-class UntrustedStateError(StateError):
-    """A run state that holds a pickle (a part that opted in), read without ``trust``."""
 
 
 def encode(tree: Any) -> tuple[Any, dict[str, np.ndarray]]:

@@ -3,8 +3,12 @@ still the built-in type it always was, all exported from ``qdmod`` and ``qdmod.e
 
 from __future__ import annotations
 
+import ast
+import importlib
 import pickle
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -17,34 +21,89 @@ from qdmod.robots.encoding import MorphologyError, from_json
 
 QDMOD_DIR = Path(qdmod.__file__).resolve().parent
 
-#: Every error qdmod defines, with the built-in type it also is and the module it lives in.
+#: Every error qdmod defines, the built-in types it also is, and where it was importable
+#: from before it moved into qdmod.errors (still importable from there).
 ERRORS = [
-    (CheckpointError, RuntimeError, "qdmod.checkpoint"),
-    (LineageError, RuntimeError, "qdmod.lineage.store"),
-    (MorphologyError, ValueError, "qdmod.robots.encoding"),
-    (qdmod.RunLockedError, RuntimeError, "qdmod.run_lock"),
-    (qdmod.MissingDependencyError, ImportError, "qdmod.errors"),
-    (qdmod.ClusterLostError, RuntimeError, "qdmod.errors"),
-    (qdmod.UntrustedCheckpointError, RuntimeError, "qdmod.checkpoint"),
-    (qdmod.StateError, ValueError, "qdmod.safe_state"),
-    (qdmod.UntrustedStateError, ValueError, "qdmod.safe_state"),
+    (qdmod.CheckpointError, (RuntimeError,), "qdmod.checkpoint"),
+    (qdmod.UntrustedCheckpointError, (RuntimeError,), "qdmod.checkpoint"),
+    (qdmod.LineageError, (RuntimeError,), "qdmod.lineage"),
+    (qdmod.LineageExistsError, (RuntimeError, FileExistsError), None),
+    (qdmod.UnknownIndividualError, (KeyError,), None),
+    (qdmod.MorphologyError, (ValueError,), "qdmod.robots.encoding"),
+    (qdmod.RunLockedError, (RuntimeError,), "qdmod.run_lock"),
+    (qdmod.RunFolderError, (ValueError,), "qdmod.run_files"),
+    (qdmod.MissingRunFolderError, (ValueError, FileNotFoundError), None),
+    (qdmod.StateError, (ValueError,), "qdmod.safe_state"),
+    (qdmod.UntrustedStateError, (ValueError,), "qdmod.safe_state"),
+    (qdmod.UnknownTaskError, (KeyError,), None),
+    (qdmod.CallOrderError, (RuntimeError,), None),
+    (qdmod.StrategyError, (RuntimeError,), None),
+    (qdmod.SimulatorError, (RuntimeError,), None),
+    (qdmod.WorkerStartError, (RuntimeError,), None),
+    (qdmod.MissingDependencyError, (ImportError,), None),
+    (qdmod.ClusterLostError, (RuntimeError,), None),
+    (qdmod.ClusterUnreachableError, (ConnectionError,), None),
+    (qdmod.ViewerError, (RuntimeError,), None),
+    (qdmod.NoDisplayError, (RuntimeError,), "qdmod.viewer.view"),
 ]
 
 
-@pytest.mark.parametrize(("error", "builtin", "module"), ERRORS,
+@pytest.mark.parametrize(("error", "builtins", "old_home"), ERRORS,
                          ids=[e.__name__ for e, _, _ in ERRORS])
 def test_each_error_is_a_qdmod_error_and_still_its_builtin_type(
-        error: type[Exception], builtin: type[Exception], module: str) -> None:
-    assert issubclass(error, qdmod.QdmodError) and issubclass(error, builtin)
-    assert error.__module__ == module  # kept where it was defined
+        error: type[Exception], builtins: tuple[type[Exception], ...],
+        old_home: str | None) -> None:
+    assert issubclass(error, qdmod.QdmodError)
+    assert error.__module__ == "qdmod.errors"  # every error on the ground floor
     assert getattr(qdmod, error.__name__) is error
     assert getattr(qdmod.errors, error.__name__) is error
     assert error.__name__ in qdmod.__all__ and error.__name__ in qdmod.errors.__all__
+    if old_home is not None:  # re-exported where it has always been importable
+        assert getattr(importlib.import_module(old_home), error.__name__) is error
     instance = error("something is wrong")
-    with pytest.raises(builtin):  # `except RuntimeError` / `except ValueError` still work
-        raise instance
+    for builtin in builtins:  # `except RuntimeError` / `except KeyError` still work
+        with pytest.raises(builtin):
+            raise instance
+    assert str(instance) == "something is wrong"  # a KeyError's message is not quoted
     copy = pickle.loads(pickle.dumps(instance))  # crosses process boundaries intact
     assert type(copy) is error and str(copy) == "something is wrong"
+
+
+def test_the_errors_module_imports_nothing_from_qdmod() -> None:
+    tree = ast.parse((QDMOD_DIR / "errors.py").read_text())
+    imported = [node.module or "" for node in ast.walk(tree)
+                if isinstance(node, ast.ImportFrom)]
+    imported += [alias.name for node in ast.walk(tree) if isinstance(node, ast.Import)
+                 for alias in node.names]
+    assert imported and not [m for m in imported if m.split(".")[0] == "qdmod"]
+    code = ("import sys, importlib.util; spec = importlib.util.spec_from_file_location("
+            f"'errors_alone', {str(QDMOD_DIR / 'errors.py')!r}); "
+            "m = importlib.util.module_from_spec(spec); spec.loader.exec_module(m); "
+            "print(sorted(k for k in sys.modules if k.split('.')[0] == 'qdmod'))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout
+    assert out.strip() == "[]"
+
+
+#: Built-in raises that stay built-in, each for its reason: an OS error passed on with
+#: its errno (the lock file cannot be made), pyribs' own error for an empty archive.
+BUILTIN_RAISES_KEPT = {("run_lock.py", "OSError"), ("strategies/archive_reads.py",
+                                                     "IndexError")}
+
+
+def test_no_qdmod_module_raises_a_builtin_error_for_a_non_argument_problem() -> None:
+    """Argument checks raise ValueError/TypeError; everything else is a qdmod error."""
+    builtin = {"RuntimeError", "KeyError", "LookupError", "IndexError", "OSError",
+               "FileNotFoundError", "FileExistsError", "NotADirectoryError",
+               "IsADirectoryError", "PermissionError", "ConnectionError", "Exception"}
+    found = set()
+    for path in sorted(QDMOD_DIR.rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Raise) and node.exc is not None:
+                raised = node.exc.func if isinstance(node.exc, ast.Call) else node.exc
+                if isinstance(raised, ast.Name) and raised.id in builtin:
+                    found.add((path.relative_to(QDMOD_DIR).as_posix(), raised.id))
+    assert found <= BUILTIN_RAISES_KEPT, sorted(found - BUILTIN_RAISES_KEPT)
 
 
 def test_qdmod_error_is_exported_and_an_exception() -> None:
@@ -70,6 +129,7 @@ def test_every_error_class_in_qdmod_derives_from_qdmod_error() -> None:
     assert set(found) >= {"QdmodError", "CheckpointError", "LineageError",
                           "MorphologyError", "MissingDependencyError"}
     for name, path in found.items():
+        assert path == QDMOD_DIR / "errors.py", f"{name} is defined in {path}"
         assert issubclass(getattr(qdmod, name), qdmod.QdmodError), f"{name} in {path}"
         assert name in qdmod.__all__, f"{name} ({path}) is not exported from qdmod"
 
@@ -117,3 +177,52 @@ def test_the_command_line_reports_qdmod_errors_in_one_line(
     assert main(["resume", str(tmp_path)]) == 1
     err = capsys.readouterr().err
     assert err.startswith("qdmod: error: ") and "corrupt" in err and err.count("\n") == 1
+
+
+def test_ask_and_tell_out_of_order_are_call_order_errors() -> None:
+    opt = qdmod.Optimizer("map-elites", qdmod.tasks.Sphere(dim=2, resolution=4), seed=1,
+                          lineage=False)
+    with pytest.raises(qdmod.CallOrderError, match="without a pending batch"):
+        opt.tell([0.0], [[0.0, 0.0]])
+    opt.ask()
+    with pytest.raises(qdmod.CallOrderError, match="ask\\(\\) called twice") as info:
+        opt.ask()
+    assert isinstance(info.value, RuntimeError)  # what callers caught before
+    opt.close()
+
+
+def test_a_missing_run_folder_and_an_unknown_individual_are_qdmod_errors(
+        tmp_path: Path) -> None:
+    from qdmod.analysis import load_run
+
+    with pytest.raises(qdmod.MissingRunFolderError, match="no run directory") as missing:
+        load_run(tmp_path / "nowhere")
+    assert isinstance(missing.value, FileNotFoundError)
+    run_dir = tmp_path / "run"
+    opt = qdmod.Optimizer("ga", qdmod.tasks.Sphere(dim=2, resolution=4), seed=1,
+                          run_dir=run_dir, strategy_params={"init_size": 4,
+                                                            "batch_size": 4, "elitism": 1})
+    opt.run(8)
+    opt.close()
+    store = LineageStore(run_dir / "lineage.sqlite", readonly=True)
+    with pytest.raises(qdmod.UnknownIndividualError, match=r"^individual 99 is not in"):
+        store.individual(99)
+    store.close()
+
+
+def test_the_command_line_reports_problems_and_keeps_the_traceback_of_a_bug(
+        tmp_path: Path) -> None:
+    import errno
+
+    from qdmod.cli import reported_as_error
+
+    assert reported_as_error(qdmod.CallOrderError("x"))
+    assert reported_as_error(ValueError("--evaluations must be positive"))
+    assert reported_as_error(FileNotFoundError(errno.ENOENT, "No such file",
+                                               str(tmp_path)))
+    assert reported_as_error(OSError(errno.ENOSPC, "No space left on device"))
+    assert reported_as_error(ConnectionResetError(errno.ECONNRESET, "reset"))
+    assert not reported_as_error(ZeroDivisionError("division by zero"))
+    assert not reported_as_error(AttributeError("'NoneType' object has no attribute"))
+    assert not reported_as_error(RuntimeError("an invariant broke"))  # a bug: traceback
+    assert not reported_as_error(KeyError(3))

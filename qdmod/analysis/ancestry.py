@@ -38,6 +38,7 @@ from scipy import sparse
 
 from qdmod.checks import check_int
 from qdmod.descriptor_space import DescriptorSpace
+from qdmod.errors import UnknownIndividualError
 from qdmod.individuals import NO_PARENT
 from qdmod.lineage.store import LineageStore
 
@@ -122,13 +123,14 @@ class Genealogy:
 
         Raises
         ------
-        KeyError
-            Naming the first id that is not recorded.
+        UnknownIndividualError
+            Naming the first id that is not recorded (also a ``KeyError``).
         """
         wanted = np.asarray(ids, dtype=np.int64).reshape(-1)
         rows = self._rows(wanted)
         if (rows < 0).any():
-            raise KeyError(int(wanted[rows < 0][0]))
+            raise UnknownIndividualError(
+                f"individual {int(wanted[rows < 0][0])} is not in the lineage")
         return rows
 
     def ancestor_rows(self, id_: int) -> np.ndarray:

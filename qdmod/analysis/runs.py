@@ -19,6 +19,7 @@ import pandas as pd
 
 from qdmod.analysis.ancestry import ancestry_over_time, cell_index
 from qdmod.descriptor_space import DescriptorSpace
+from qdmod.errors import MissingRunFolderError, UnknownIndividualError, UnknownTaskError
 from qdmod.individuals import NO_PARENT
 from qdmod.lineage.store import LineageStore
 from qdmod.manifest import verify
@@ -88,7 +89,7 @@ class Run:
                 task_spec(name)
             except (TypeError, ValueError):
                 known = ", ".join(sorted(available_tasks()))
-                raise KeyError(
+                raise UnknownTaskError(
                     f"cannot rebuild task {name!r} of run {self.path} (known: {known}); "
                     "register it with qdmod.tasks.register_task or pass a space"
                 ) from None
@@ -145,11 +146,11 @@ def load_run(directory: str | Path, required_metrics: Sequence[str] = ("evaluati
     """
     path = Path(directory)
     if not path.is_dir():
-        raise FileNotFoundError(f"no run directory {path}")
+        raise MissingRunFolderError(f"no run directory {path}")
     verify(path, RUN_FILES)
     metrics = _read_csv(path / "metrics.csv", tuple(required_metrics))
     if metrics is None:
-        raise FileNotFoundError(f"{path} is not a qdmod run directory (no metrics.csv)")
+        raise MissingRunFolderError(f"{path} is not a qdmod run directory (no metrics.csv)")
     config: dict[str, Any] = {}
     if (path / "config.json").is_file():
         config = read_json(path / "config.json")
@@ -524,7 +525,7 @@ def ancestry_graph(
         individual = int(final.loc[final["fitness"].idxmax(), "id"])  # type: ignore[index, call-overload]
     frame = store.individuals(genomes=True).set_index("id", drop=False)
     if int(individual) not in frame.index:
-        raise KeyError(f"individual {individual} is not in {store.path}")
+        raise UnknownIndividualError(f"individual {individual} is not in {store.path}")
     parents = dict(zip(frame["id"].tolist(),
                        zip(frame["parent_0"].tolist(), frame["parent_1"].tolist(), strict=True),
                        strict=True))

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from qdmod.errors import ClusterUnreachableError
 from qdmod.optional import require
 
 
@@ -26,4 +27,5 @@ def connect_scheduler(address: str | None, timeout: float = 30) -> Any:
     try:
         return Client(address, timeout=timeout)
     except OSError as exc:
-        raise OSError(f"cannot reach the Dask scheduler at {address}: {exc}") from exc
+        raise ClusterUnreachableError(
+            f"cannot reach the Dask scheduler at {address}: {exc}") from exc

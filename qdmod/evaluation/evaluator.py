@@ -54,7 +54,7 @@ from typing import Any
 import numpy as np
 
 from qdmod.checks import check_int
-from qdmod.errors import ClusterLostError
+from qdmod.errors import ClusterLostError, WorkerStartError
 from qdmod.evaluation.safe import evaluate_safely
 from qdmod.evaluation.samples import SampleRows, sample_rows
 from qdmod.evaluation.validate import failed_evaluations, validate_evaluations
@@ -452,7 +452,7 @@ class Evaluator:
             self._owned.submit(_alive).result()
         except BrokenExecutor:
             self.close()
-            raise RuntimeError(
+            raise WorkerStartError(
                 "the local worker processes die as they start, before evaluating "
                 "anything. A script that starts workers (workers > 1) must run its code "
                 "under `if __name__ == \"__main__\":`, because each spawned worker "

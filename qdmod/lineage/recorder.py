@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from qdmod.callbacks import Callback
+from qdmod.errors import LineageExistsError
 from qdmod.individuals import Individuals
 from qdmod.lineage.store import LineageError, LineageStore
 
@@ -29,8 +30,8 @@ class LineageRecorder(Callback):
     :meth:`~qdmod.strategies.Strategy.membership_changes` when it knows them, else from
     comparing the population's ids before and after each batch.
 
-    The :class:`~qdmod.Optimizer` makes one from its ``lineage=`` argument and calls it
-    first among its callbacks, so that a checkpoint taken after a batch (by a
+    The :class:`~qdmod.Optimizer` makes one from its ``lineage=`` argument; its
+    :attr:`order` calls it first among the callbacks, so that a checkpoint taken after a batch (by a
     :class:`~qdmod.Checkpointer` later in the list) counts that batch as recorded.
 
     Parameters
@@ -47,6 +48,7 @@ class LineageRecorder(Callback):
 
     #: The key of this callback's state in a checkpoint's ``callbacks``.
     state_key = "lineage"
+    order = 0
 
     def __init__(self, path: str | Path | None = None, genomes: bool | None = None) -> None:
         self.path = None if path is None else Path(path)
@@ -237,6 +239,33 @@ class LineageRecorder(Callback):
             genomes=genomes,
         )
 
+    def config(self, optimizer: Optimizer) -> dict[str, Any]:
+        """``lineage`` in the run's config: its ``path`` and ``genomes``.
+
+        The path is relative to the run folder when the store is inside it, and None
+        for the default (``run_dir/lineage.sqlite``) or a temporary store.
+        """
+        path = None
+        run_dir = optimizer.run_dir
+        if self.path is not None and not self.temporary:
+            path = str(self.path)
+            if run_dir is not None:
+                try:
+                    path = self.path.resolve().relative_to(run_dir.resolve()).as_posix()
+                except ValueError:
+                    pass
+        if path == LINEAGE_NAME and run_dir is not None:
+            path = None
+        return {"lineage": {"path": path, "genomes": self.genomes}}
+
+    def on_flush(self, optimizer: Optimizer) -> None:
+        """Waits until every batch told so far is in the store (:meth:`flush`)."""
+        self.flush()
+
+    def on_close(self, optimizer: Optimizer) -> None:
+        """Closes the store (:meth:`close`)."""
+        self.close()
+
     @property
     def temporary(self) -> bool:
         """Whether the store is in a temporary directory (removed by :meth:`close`)."""
@@ -266,5 +295,5 @@ class LineageRecorder(Callback):
 def _refuse_existing(path: Path) -> None:
     """Raises ``FileExistsError`` if ``path`` holds a lineage store (a non-empty file)."""
     if path.exists() and path.stat().st_size > 0:
-        raise FileExistsError(f"lineage store {path} already exists; "
+        raise LineageExistsError(f"lineage store {path} already exists; "
                               "choose another run directory or lineage path")

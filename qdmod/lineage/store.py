@@ -51,7 +51,7 @@ import numpy as np
 import pandas as pd
 
 from qdmod.checks import check_int
-from qdmod.errors import QdmodError, one_line
+from qdmod.errors import LineageError, UnknownIndividualError, one_line
 from qdmod.individuals import NO_PARENT, Individuals
 from qdmod.lineage._write_batches import failure
 from qdmod.lineage.batch_rows import BatchRows, batch_columns, write_columns
@@ -88,13 +88,6 @@ FAST_BATCH_SECONDS = 0.05
 #: ... on average over this many batches in a row (those that come while it starts wait
 #: in the pipe to it).
 FAST_BATCHES = 3
-
-
-class LineageError(QdmodError, RuntimeError):
-    """A lineage file that cannot be opened or does not hold a qdmod lineage.
-
-    A :class:`~qdmod.errors.QdmodError` and, as before, a ``RuntimeError``.
-    """
 
 
 def meta_checksum(entries: dict[str, str]) -> str:
@@ -766,14 +759,14 @@ class LineageStore:
         """
         id_ = check_int("id_", id_)
         if not _INT64_MIN <= id_ <= _INT64_MAX:  # no id is; SQLite could not even look
-            raise KeyError(f"individual {id_} is not in {self.path}")
+            raise UnknownIndividualError(f"individual {id_} is not in {self.path}")
         with self._reading() as db:
             found = db.execute("SELECT batch FROM individuals WHERE id = ?", (id_,)).fetchone()
             if found is None:  # in no batch, or its row (or the table's index) was damaged
                 found = db.execute("SELECT batch FROM batches WHERE first_id <= ? AND "
                                    "last_id >= ?", (id_, id_)).fetchone()
                 if found is None:
-                    raise KeyError(f"individual {id_} is not in {self.path}")
+                    raise UnknownIndividualError(f"individual {id_} is not in {self.path}")
         batch = int(found[0]) if isinstance(found[0], int) else -1
         reading = self._checked(genomes=genomes, first=max(batch, 0))
         try:
@@ -789,7 +782,7 @@ class LineageStore:
         checked = found_batches[0]
         rows = np.flatnonzero(checked.ids == id_)
         if not len(rows):  # its batch is intact, and does not hold it
-            raise KeyError(f"individual {id_} is not in {self.path}")
+            raise UnknownIndividualError(f"individual {id_} is not in {self.path}")
         row = int(rows[0])
         series: dict[str, Any] = {
             "id": id_, "parent_0": int(checked.parents[row, 0]),
@@ -919,7 +912,7 @@ class LineageStore:
         """
         id_ = check_int("id_", id_)
         if not _INT64_MIN <= id_ <= _INT64_MAX:
-            raise KeyError(f"individual {id_} is not in {self.path}")
+            raise UnknownIndividualError(f"individual {id_} is not in {self.path}")
         sql = """
             WITH RECURSIVE ancestors AS (
                 SELECT * FROM individuals WHERE id = ?
@@ -930,7 +923,7 @@ class LineageStore:
         """
         frame = self._select(sql, (id_,), genomes)
         if not (frame["id"] == id_).any():
-            raise KeyError(f"individual {id_} is not in {self.path}")
+            raise UnknownIndividualError(f"individual {id_} is not in {self.path}")
         depth = depths(id_, frame["id"].to_numpy(), frame["parent_0"].to_numpy(),
                         frame["parent_1"].to_numpy())
         frame["depth"] = depth

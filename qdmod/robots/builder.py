@@ -47,6 +47,7 @@ from qdmod.optional import optional_import
 with optional_import("pybullet", extra="robots", purpose="the modular-robot benchmark"):
     import pybullet as p
 
+from qdmod.errors import SimulatorError
 from qdmod.robots.collision import MODULE_PAIRS, CollisionPlan, Piece, plan
 from qdmod.robots.geometry import (
     GRID,
@@ -110,7 +111,7 @@ class ShapeCache:
                 physicsClientId=self.client,
             )
             if shape < 0:
-                raise RuntimeError(f"PyBullet could not create a collision shape for {key}")
+                raise SimulatorError(f"PyBullet could not create a collision shape for {key}")
             self._shapes[key] = shape
             self.created += 1
         return shape
@@ -257,7 +258,7 @@ def build(client: int, realisation: Realisation, offset: np.ndarray, cache: Shap
         physicsClientId=client,
     )
     if body < 0:
-        raise RuntimeError("PyBullet could not create the robot's multibody")
+        raise SimulatorError("PyBullet could not create the robot's multibody")
     for i, (_, _, _, moments) in enumerate(inertials):
         friction = FRICTION if i > 0 or base_friction is None else base_friction
         p.changeDynamics(body, i - 1, lateralFriction=friction,

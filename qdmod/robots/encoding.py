@@ -60,7 +60,7 @@ from numbers import Real
 from typing import Any
 
 from qdmod.checks import is_integer, is_real
-from qdmod.errors import QdmodError
+from qdmod.errors import MorphologyError
 from qdmod.robots.controller import BOUNDS, PARAMETERS, WaveController
 from qdmod.robots.modules import MODULE_TYPES, RECT, free_face_names
 from qdmod.robots.morphology import MAX_DEPTH, MAX_MODULES, Module, Morphology
@@ -78,16 +78,6 @@ MAX_DOCUMENT_DEPTH = 100
 _DOCUMENT_KEYS = frozenset({"format", "version", "root"})
 _NODE_KEYS = frozenset({"type", "rotation", "children", "controller"})
 _REQUIRED_NODE_KEYS = ("type", "rotation", "children")
-
-
-class MorphologyError(QdmodError, ValueError):
-    """A morphology, or its JSON document, is malformed or breaks a limit.
-
-    A :class:`~qdmod.errors.QdmodError` and, as before, a ``ValueError``.
-
-    The message names the problem and, where it applies, the path of faces from the
-    root to the module concerned (for example ``"root.front.left: ..."``).
-    """
 
 
 # --------------------------------------------------------------------------- writing

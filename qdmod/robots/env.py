@@ -15,6 +15,7 @@ from qdmod.optional import optional_import
 with optional_import("pybullet", extra="robots", purpose="the modular-robot benchmark"):
     import pybullet as p
 
+from qdmod.errors import CallOrderError
 from qdmod.robots.encoding import MorphologyError, from_json
 from qdmod.robots.engines import MUJOCO, PYBULLET, check_engine
 from qdmod.robots.examples import two_servo_walker
@@ -189,7 +190,7 @@ class ModularRobotEnv(gym.Env):
     ) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
         """Holds the targets for ``frame_skip`` physics steps."""
         if self.robot is None:
-            raise RuntimeError("call reset() before step()")
+            raise CallOrderError("call reset() before step()")
         action = np.asarray(action, dtype=np.float64).reshape(-1)
         if action.shape != (self.max_joints,):
             raise ValueError(f"action must have shape ({self.max_joints},), got {action.shape}")

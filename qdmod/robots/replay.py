@@ -19,6 +19,7 @@ with optional_import("pybullet", extra="robots", purpose="the modular-robot benc
 with optional_import("PIL", extra="robots", purpose="the robot replay (qdmod replay)"):
     from PIL import Image
 
+from qdmod.errors import SimulatorError
 from qdmod.robots.morphology import Morphology
 from qdmod.robots.physics import Physics
 from qdmod.robots.simulation import Robot, SimulationResult, World, simulate
@@ -100,7 +101,7 @@ def robot_picture(morphology: Morphology, terrain: str = "flat", warmup_seconds:
         simulate(world, morphology, 0.0, max(warmup_seconds, world.timestep), on_step=grab,
                  visuals=True)
     if not frames:
-        raise RuntimeError("the robot's warm-up ended before its picture was taken "
+        raise SimulatorError("the robot's warm-up ended before its picture was taken "
                            "(it became unstable)")
     return frames[0]
 

@@ -53,6 +53,7 @@ from qdmod.optional import optional_import
 with optional_import("pybullet", extra="robots", purpose="the modular-robot benchmark"):
     import pybullet as p
 
+from qdmod.errors import CallOrderError, SimulatorError
 from qdmod.robots.builder import BuiltRobot, ShapeCache, build, forget_filters, world_boxes
 from qdmod.robots.controller import targets as wave_targets
 from qdmod.robots.geometry import Realisation, realise
@@ -124,7 +125,7 @@ class World:
         self.physics = physics
         self.client = p.connect(p.DIRECT)
         if self.client < 0:
-            raise RuntimeError("could not connect to a PyBullet DIRECT server")
+            raise SimulatorError("could not connect to a PyBullet DIRECT server")
         self.robots: list[Robot] = []
         self.evaluations = 0
         self.rebuilds = 0
@@ -155,7 +156,7 @@ class World:
         """
         self._check_open()
         if self.robots:
-            raise RuntimeError(f"remove the {len(self.robots)} robot(s) before rebuilding")
+            raise CallOrderError(f"remove the {len(self.robots)} robot(s) before rebuilding")
         p.resetSimulation(physicsClientId=self.client)
         self._setup()
         self.rebuilds += 1
@@ -209,7 +210,7 @@ class World:
 
     def _check_open(self) -> None:
         if self.client < 0:
-            raise RuntimeError("this World is closed")
+            raise CallOrderError("this World is closed")
 
     def __enter__(self) -> World:
         """The World, closed on leaving a ``with`` block."""

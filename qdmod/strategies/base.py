@@ -61,6 +61,17 @@ class Strategy(ABC):
         for name in ("batch_size", "init_size"):
             check_int(name, getattr(self, name), 1)
 
+    def fit_initial_population(self, budget: int) -> None:
+        """Shrinks the initial population to ``budget`` individuals.
+
+        For a first budget smaller than :attr:`init_size`.
+        The :class:`~qdmod.Optimizer` calls it before the first batch when the run's
+        budget is smaller than a *default* initial population, then calls :meth:`setup`
+        again; a strategy whose other parameters depend on the initial population (the
+        GA's ``elitism``) overrides it to keep them consistent.
+        """
+        self.init_size = check_int("budget", budget, 1)
+
     @abstractmethod
     def setup(self, task: Task, seed: np.random.SeedSequence) -> None:
         """Binds the strategy to a task; every random generator derives from ``seed``.

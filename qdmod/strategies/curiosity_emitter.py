@@ -9,6 +9,7 @@ from numpy.typing import ArrayLike
 from ribs.archives import GridArchive
 from ribs.emitters import EmitterBase
 
+from qdmod.errors import CallOrderError
 from qdmod.individuals import NO_PARENT, Individuals, filled
 from qdmod.representation import Representation
 from qdmod.safe_state import (
@@ -172,7 +173,7 @@ class CuriosityEmitter(EmitterBase):
             With a batch asked but not told (its drawn parents are not recorded).
         """
         if self._pending is not None:
-            raise RuntimeError("the emitter's state is taken between batches, not with a "
+            raise CallOrderError("the emitter's state is taken between batches, not with a "
                                "batch asked but not told")
         seeds = self._initial_genomes
         return {
@@ -198,7 +199,7 @@ class CuriosityEmitter(EmitterBase):
             With a batch asked but not told.
         """
         if self._pending is not None:
-            raise RuntimeError("load_state_dict() with a batch asked but not told")
+            raise CallOrderError("load_state_dict() with a batch asked but not told")
         if not isinstance(state, dict):
             raise StateError(f"the emitter's state must be a dict, got {type(state).__name__}")
         missing = [k for k in ("curiosity", "rng", "initialised", "last_inserted",
@@ -363,7 +364,7 @@ class CuriosityEmitter(EmitterBase):
             If the rows do not match the last batch, or ``id`` is missing.
         """
         if self._pending is None:
-            raise RuntimeError("tell() called without a pending ask()")
+            raise CallOrderError("tell() called without a pending ask()")
         status = np.asarray(add_info["status"])
         if len(status) != len(self._pending.cells):
             raise ValueError(f"told {len(status)} children, asked {len(self._pending.cells)}")
@@ -405,7 +406,7 @@ class CuriosityEmitter(EmitterBase):
             If the rows do not match the last batch.
         """
         if self._pending is None:
-            raise RuntimeError("tell() called without a pending ask()")
+            raise CallOrderError("tell() called without a pending ask()")
         draw = self._pending
         if len(inserted) != len(draw.cells):
             raise ValueError(f"told {len(inserted)} children, asked {len(draw.cells)}")

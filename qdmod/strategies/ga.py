@@ -20,6 +20,7 @@ import numpy as np
 from deap import base, tools
 
 from qdmod.checks import check_int
+from qdmod.errors import CallOrderError
 from qdmod.individuals import NO_PARENT, Individuals
 from qdmod.safe_state import StateError, generator_from_state, generator_state
 from qdmod.strategies.population_strategy import PopulationStrategy
@@ -188,6 +189,11 @@ class GA(PopulationStrategy):
         if isinstance(p, bool) or not isinstance(p, Real) or not 0.0 <= p <= 1.0:
             raise ValueError(f"p_crossover must be a probability in [0, 1], got {p!r}")
 
+    def fit_initial_population(self, budget: int) -> None:
+        """Shrinks the initial population to ``budget``, and the elite to at most that."""
+        super().fit_initial_population(budget)
+        self.elitism = min(self.elitism, self.init_size)
+
     def setup(self, task: Task, seed: np.random.SeedSequence) -> None:
         """Validates the parameters, binds ``task`` and seeds every generator from ``seed``.
 
@@ -231,7 +237,7 @@ class GA(PopulationStrategy):
         """
         task = self._require_setup()
         if self._pending is not None:
-            raise RuntimeError(
+            raise CallOrderError(
                 f"ask() called twice: tell() the batch of {len(self._pending)} "
                 "individuals from the previous ask() first"
             )
@@ -292,7 +298,7 @@ class GA(PopulationStrategy):
         self._require_setup()
         pending = self._pending
         if pending is None:
-            raise RuntimeError("tell() called without a pending batch: call ask() first")
+            raise CallOrderError("tell() called without a pending batch: call ask() first")
         if len(batch) != len(pending):
             raise ValueError(
                 f"tell() expects the {len(pending)} individuals of the last ask(), "
@@ -376,5 +382,5 @@ class GA(PopulationStrategy):
         """
         self._require_setup()
         if self._population is None:
-            raise RuntimeError("there is no population before the first tell()")
+            raise CallOrderError("there is no population before the first tell()")
         return self._population

@@ -9,6 +9,7 @@ from ribs.archives import GridArchive
 
 from qdmod.checks import check_int, is_real
 from qdmod.descriptor_space import archive_fields
+from qdmod.errors import CallOrderError
 from qdmod.individuals import NO_PARENT, OK, Individuals, operators_from_parents
 from qdmod.safe_state import StateError, genomes_from_state, genomes_state
 from qdmod.strategies.archive_state import archive_state, load_archive_state
@@ -112,7 +113,7 @@ class MapElites(Strategy):
         """The emitter; raises ``RuntimeError`` before :meth:`setup`."""
         emitter: CuriosityEmitter | None = vars(self).get("_emitter")
         if emitter is None:
-            raise RuntimeError(f"call {type(self).__name__}.setup(task, seed) first")
+            raise CallOrderError(f"call {type(self).__name__}.setup(task, seed) first")
         return emitter
 
     @property

@@ -37,6 +37,7 @@ from pymoo.core.termination import NoTermination
 from pymoo.operators.selection.tournament import TournamentSelection
 from pymoo.operators.survival.rank_and_crowding import RankAndCrowding
 
+from qdmod.errors import CallOrderError, StrategyError
 from qdmod.individuals import NO_PARENT, Individuals, object_array
 from qdmod.representation import Representation
 from qdmod.safe_state import (
@@ -615,16 +616,16 @@ class NSGA2(PopulationStrategy):
         """
         self._require_setup()
         if self._pending is not None:
-            raise RuntimeError(
+            raise CallOrderError(
                 "ask() was called again before the previous batch was passed to tell()"
             )
         if not self._algorithm.has_next():
-            raise RuntimeError("pymoo's termination fired; it must never end a qdmod run")
+            raise StrategyError("pymoo's termination fired; it must never end a qdmod run")
         off = self._algorithm.ask()
         expected = self.init_size if self._population is None else self.batch_size
         if off is None or len(off) != expected:
             n = 0 if off is None else len(off)
-            raise RuntimeError(f"pymoo returned {n} of {expected} individuals")
+            raise StrategyError(f"pymoo returned {n} of {expected} individuals")
         members = [_member(ind) for ind in off]
         self._pending = off
         return Individuals.offspring(
@@ -652,7 +653,7 @@ class NSGA2(PopulationStrategy):
         """
         self._require_setup()
         if self._pending is None:
-            raise RuntimeError("tell() was called without a batch from ask()")
+            raise CallOrderError("tell() was called without a batch from ask()")
         off = self._pending
         if len(batch) != len(off):
             raise ValueError(f"batch has {len(batch)} rows, the last ask() returned {len(off)}")
@@ -743,7 +744,7 @@ class NSGA2(PopulationStrategy):
         n_pop = None if pop is None else len(pop)
         members = _members_state(table, algorithm.problem.n_obj, task.descriptor_space.dim)
         if not np.array_equal(members["ids"][: n_pop or 0], self._population_ids()):
-            raise RuntimeError("pymoo's population is not the strategy's population")
+            raise StrategyError("pymoo's population is not the strategy's population")
         extra = [_member(ind).genome for ind in table[n_pop or 0:]]
         genomes = self._variation.stack(extra) if extra else self._variation.empty()
         termination = algorithm.termination

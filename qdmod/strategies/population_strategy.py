@@ -6,6 +6,7 @@ from typing import Any
 
 from ribs.archives import GridArchive
 
+from qdmod.errors import CallOrderError
 from qdmod.individuals import Individuals
 from qdmod.safe_state import (
     StateError,
@@ -58,7 +59,7 @@ class PopulationStrategy(Strategy):
     def _require_setup(self) -> Task:
         """The bound task; raises ``RuntimeError`` before :meth:`setup`."""
         if self._task is None:
-            raise RuntimeError(f"call {type(self).__name__}.setup(task, seed) first")
+            raise CallOrderError(f"call {type(self).__name__}.setup(task, seed) first")
         return self._task
 
     def _set_population(self, population: Individuals | None) -> None:
@@ -97,7 +98,7 @@ class PopulationStrategy(Strategy):
         """
         task = self._require_setup()
         if getattr(self, "_pending", None) is not None:
-            raise RuntimeError(f"the {self.name} state is taken between batches, not with one "
+            raise CallOrderError(f"the {self.name} state is taken between batches, not with one "
                                "asked")
         return task
 

@@ -10,7 +10,7 @@ import sys
 import time
 from pathlib import Path
 
-from qdmod.errors import QdmodError
+from qdmod.errors import MissingRunFolderError, NoDisplayError, ViewerError
 
 #: File name of a run directory's recording (``qdmod run --out DIR --rerun...``).
 RECORDING_NAME = "recording.rrd"
@@ -20,10 +20,6 @@ DEFAULT_BIND = "127.0.0.1"
 #: Addresses that listen on every interface; a viewer bound to one is reached locally
 #: at 127.0.0.1.
 _EVERY_INTERFACE = ("0.0.0.0", "::", "")
-
-
-class NoDisplayError(QdmodError, RuntimeError):
-    """The native Rerun viewer cannot open a window: there is no display."""
 
 
 def display_problem() -> str | None:
@@ -83,10 +79,10 @@ def spawn_viewer(port: int, bind: str = DEFAULT_BIND, timeout: float = 30.0) -> 
     deadline = time.monotonic() + timeout
     while not _listening(host, port):
         if viewer.poll() is not None:
-            raise RuntimeError(f"the Rerun viewer exited with status {viewer.returncode} "
+            raise ViewerError(f"the Rerun viewer exited with status {viewer.returncode} "
                                f"before listening on {bind}:{port}")
         if time.monotonic() > deadline:
-            raise RuntimeError(f"the Rerun viewer did not listen on {bind}:{port} within "
+            raise ViewerError(f"the Rerun viewer did not listen on {bind}:{port} within "
                                f"{timeout:g} s")
         time.sleep(0.05)
     return url
@@ -107,12 +103,12 @@ def find_recording(path: str | Path) -> Path:
     if path.is_file():
         return path
     if not path.is_dir():
-        raise FileNotFoundError(f"no run directory or recording {path}")
+        raise MissingRunFolderError(f"no run directory or recording {path}")
     if (path / RECORDING_NAME).is_file():
         return path / RECORDING_NAME
     found = sorted(path.glob("*.rrd"), key=lambda p: p.stat().st_mtime)
     if not found:
-        raise FileNotFoundError(
+        raise MissingRunFolderError(
             f"{path} holds no Rerun recording (.rrd); record one with "
             f"'qdmod run --out {path} --rerun-save {path / RECORDING_NAME}'")
     return found[-1]
