@@ -3,7 +3,7 @@
 For real runs (MAP-Elites on the 100-D sphere with a 100 x 100 grid, and each of the
 three strategies on the robot surrogate, whose genomes are morphologies that a data
 checkpoint stores as their JSON), it writes the run's checkpoint as qdmod does
-(``qdmod.checkpoint.write_checkpoint`` of ``RunState.to_data()``) and as a protocol-5
+(``qdmod.run.checkpoint_format.write_checkpoint`` of ``RunState.to_data()``) and as a protocol-5
 pickle of ``RunState.to_dict()`` (the format before), then reads each back: the data
 checkpoint through ``Optimizer.resume``'s path (``read_checkpoint`` and
 ``RunState.from_data``, which rebuilds the task and strategy), the pickle with
@@ -31,8 +31,8 @@ from pathlib import Path
 
 import qdmod
 from benchmarks.environment import environment_line
-from qdmod.checkpoint import read_checkpoint, write_checkpoint
-from qdmod.run_state import RunState
+from qdmod.run.checkpoint_format import read_checkpoint, write_checkpoint
+from qdmod.run.state import RunState
 
 #: Seconds of one batch of 200 robots (20 + 2 s simulated each) on two workers.
 ROBOT_BATCH_SECONDS = 200 * 0.17

@@ -2,7 +2,6 @@
 
 from qdmod import evaluation, representations, robots, strategies, tasks
 from qdmod.callbacks import Callback, ProgressBar
-from qdmod.checkpointer import Checkpointer
 from qdmod.descriptor_space import DescriptorSpace
 from qdmod.errors import (
     CallOrderError,
@@ -32,9 +31,10 @@ from qdmod.individuals import Individuals
 from qdmod.lineage import LineageRecorder
 from qdmod.optimizer import Optimizer
 from qdmod.representation import ObjectRepresentation, Representation
-from qdmod.result import Result
 from qdmod.robots.registration import register_env as _register_env
-from qdmod.run_state import RunState
+from qdmod.run.checkpoint_callback import Checkpointer
+from qdmod.run.result import Result
+from qdmod.run.state import RunState
 from qdmod.task import Evaluations, GenomeView, Task
 
 #: qdmod's version, the one place it is written (pyproject.toml reads it from here).

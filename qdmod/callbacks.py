@@ -11,7 +11,7 @@ from qdmod.individuals import Individuals
 
 if TYPE_CHECKING:
     from qdmod.optimizer import Optimizer
-    from qdmod.result import Result
+    from qdmod.run.result import Result
     from qdmod.strategies.base import Strategy
     from qdmod.task import Task
 

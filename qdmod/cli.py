@@ -24,9 +24,9 @@ from qdmod.evaluation.cluster import connect_scheduler
 from qdmod.paper.bench_command import add_bench_command, run_bench
 from qdmod.paper.task_params import paper_task_params
 from qdmod.robots.engines import ENGINES
-from qdmod.run_files import RunFolderError
-from qdmod.run_lock import LOCK_NAME, check_unlocked, empty_run_dir
-from qdmod.run_summary import finish_lines, ignore_foreign_teardown, interrupted_line
+from qdmod.run.files import RunFolderError
+from qdmod.run.lock import LOCK_NAME, check_unlocked, empty_run_dir
+from qdmod.run.summary import finish_lines, ignore_foreign_teardown, interrupted_line
 from qdmod.strategies.registry import available_strategies
 from qdmod.task import Task
 from qdmod.tasks import available_tasks, task_spec
@@ -474,7 +474,7 @@ def _optimise(args: argparse.Namespace, task: Task, logger: RerunLogger | None,
 
 def _best_note(result: Any, task: Task, workers: int) -> str:
     """The robot task's best robot's median over fresh starts, for the finish line."""
-    from qdmod.run_summary import best_row
+    from qdmod.run.summary import best_row
 
     best = best_row(result.population)
     if task.name != "locomotion" or best is None or "genome" not in best:

@@ -3,7 +3,7 @@
 This module is the package's ground floor: it imports nothing from qdmod, so every
 module can import its errors from here and none has to import another for an error
 class (the model is gymnasium's ``gymnasium/error.py``). The modules that raise an error
-re-export it where it has always been importable (``qdmod.checkpoint.CheckpointError``
+re-export it where it has always been importable (``qdmod.run.checkpoint_format.CheckpointError``
 is this module's class), and ``qdmod`` exports them all.
 
 Each error also subclasses the built-in exception it has always been (or the one a

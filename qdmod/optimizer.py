@@ -12,21 +12,21 @@ import numpy as np
 import pandas as pd
 
 from qdmod.callbacks import Callback, ProgressBar
-from qdmod.checkpoint import CHECKPOINT_NAME, write_checkpoint
 from qdmod.errors import CallOrderError
 from qdmod.evaluation.evaluator import Evaluator
 from qdmod.evaluation.validate import validate_evaluations
 from qdmod.individuals import OK, Individuals
-from qdmod.manifest import save_files
 from qdmod.metrics import METRIC_COLUMNS, archive_metrics
 from qdmod.optimizer_arguments import (
     check_evaluations,
 )
-from qdmod.result import CONFIG_NAME, Result, copy_archive, write_config
+from qdmod.run.checkpoint_format import CHECKPOINT_NAME, write_checkpoint
+from qdmod.run.lock import RunLock
+from qdmod.run.manifest import save_files
 from qdmod.run.new_run import fit_initial_population, fresh_copy, new_run
 from qdmod.run.own_callbacks import ABSENT
-from qdmod.run_lock import RunLock
-from qdmod.run_state import RunState
+from qdmod.run.result import CONFIG_NAME, Result, copy_archive, write_config
+from qdmod.run.state import RunState
 from qdmod.strategies.base import Strategy
 from qdmod.task import Evaluations, Task
 from qdmod.versions import package_versions
@@ -73,7 +73,7 @@ class Optimizer:
         Directory of the run (made if missing, and removed again by :meth:`close` if
         nothing was written to it): the lineage store is
         ``run_dir/lineage.sqlite``. The Optimizer holds the folder's lock
-        (``run_dir/run.lock``, see :mod:`qdmod.run_lock`) from its creation until
+        (``run_dir/run.lock``, see :mod:`qdmod.run.lock`) from its creation until
         :meth:`close`: one writer per run folder.
     lineage : bool or str or Path
         Record every individual and membership event in a
@@ -92,7 +92,7 @@ class Optimizer:
 
     Raises
     ------
-    qdmod.run_lock.RunLockedError
+    qdmod.run.lock.RunLockedError
         If another Optimizer, in this process or another, holds ``run_dir`` (the
         message names it: pid, host, since when).
     """
@@ -426,7 +426,7 @@ class Optimizer:
         The lineage store must hold the batches the checkpoint counts, intact: a store
         that was deleted, replaced or changed is an error naming it (and the batch),
         not a run that silently goes on with part of its lineage. ``config.json`` is
-        checked against the folder's manifest (:mod:`qdmod.manifest`).
+        checked against the folder's manifest (:mod:`qdmod.run.manifest`).
 
         A run stopped before its first checkpoint (``run_dir`` holds its
         ``config.json``, and maybe part of its lineage, but no checkpoint) starts again
@@ -436,12 +436,12 @@ class Optimizer:
 
         Raises
         ------
-        qdmod.run_lock.RunLockedError
+        qdmod.run.lock.RunLockedError
             If another Optimizer (a run still going, another resume) holds ``run_dir``;
             the message names it. Nothing in ``run_dir`` is changed then.
-        qdmod.checkpoint.UntrustedCheckpointError
+        qdmod.run.checkpoint_format.UntrustedCheckpointError
             If the checkpoint holds a pickle and ``trust_checkpoint`` is False.
-        qdmod.checkpoint.CheckpointError
+        qdmod.run.checkpoint_format.CheckpointError
             If there is no checkpoint (nor a ``config.json`` to start again from), or it
             (and the previous one) is corrupt, not a qdmod checkpoint, or lacks an entry
             or has one of the wrong type; the message names the file. Nothing in
@@ -449,7 +449,7 @@ class Optimizer:
         qdmod.lineage.LineageError
             If the lineage store does not hold the checkpoint's batches intact, or
             cannot be opened or written (a full disk); the message names it.
-        qdmod.run_files.RunFolderError
+        qdmod.run.files.RunFolderError
             If ``config.json`` differs from what the run wrote, or (to start again)
             cannot be read or does not describe a run; the message names it.
         TypeError, ValueError

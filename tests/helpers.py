@@ -159,7 +159,7 @@ def as_before_manifests(folder: Path) -> Path:
     Removes ``manifest.json`` and the ``versions`` entry of ``config.json`` (qdmod 0.1
     recorded none): the folder is then read without the manifest's check, so a test can
     reach the readers' own errors. Without the second step the missing manifest is
-    itself the error (:func:`qdmod.manifest.verify`).
+    itself the error (:func:`qdmod.run.manifest.verify`).
     """
     (folder / "manifest.json").unlink()
     config = json.loads((folder / "config.json").read_text())

@@ -10,8 +10,8 @@ import pandas as pd
 import pytest
 
 import qdmod
-from qdmod.checkpoint import CheckpointError, read_checkpoint
 from qdmod.lineage import LineageStore
+from qdmod.run.checkpoint_format import CheckpointError, read_checkpoint
 
 from helpers import kill_when_ready
 
@@ -136,7 +136,7 @@ def test_a_damaged_latest_checkpoint_falls_back_to_the_previous_one(tmp_path) ->
 
 
 def test_a_checkpoint_that_cannot_be_written_is_a_clear_error(tmp_path) -> None:
-    from qdmod.checkpoint import write_checkpoint
+    from qdmod.run.checkpoint_format import write_checkpoint
 
     blocker = tmp_path / "not-a-directory"
     blocker.write_text("a file where the run directory should be")

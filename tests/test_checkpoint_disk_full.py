@@ -24,8 +24,8 @@ import pandas as pd
 import pytest
 
 import qdmod
-from qdmod.checkpoint import CHECKPOINT_NAME, PREVIOUS_NAME, read_checkpoint
 from qdmod.cli import main
+from qdmod.run.checkpoint_format import CHECKPOINT_NAME, PREVIOUS_NAME, read_checkpoint
 
 SEED = 7
 PARAMS = {"init_size": 20, "batch_size": 20}
@@ -35,7 +35,7 @@ SCENARIOS = textwrap.dedent("""
     import contextlib, hashlib, io, json, os, resource, signal, sys
     signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a write past the limit fails: EFBIG
     import qdmod
-    from qdmod.checkpoint import CheckpointError
+    from qdmod.run.checkpoint_format import CheckpointError
     from qdmod.cli import main
     from qdmod.lineage import LineageError
 
@@ -243,7 +243,7 @@ def test_a_first_checkpoint_that_does_not_fit_says_there_is_none_to_resume_from(
         tmp_path: Path) -> None:
     script = textwrap.dedent(f"""
         import resource, signal
-        from qdmod.checkpoint import CheckpointError, write_checkpoint
+        from qdmod.run.checkpoint_format import CheckpointError, write_checkpoint
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a short write fails with EFBIG
         resource.setrlimit(resource.RLIMIT_FSIZE, (4096, resource.RLIM_INFINITY))
         try:

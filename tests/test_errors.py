@@ -15,26 +15,26 @@ import pytest
 
 import qdmod
 import qdmod.errors
-from qdmod.checkpoint import CHECKPOINT_NAME, PREVIOUS_NAME, CheckpointError
 from qdmod.lineage import LineageError, LineageStore
 from qdmod.robots.encoding import MorphologyError, from_json
+from qdmod.run.checkpoint_format import CHECKPOINT_NAME, PREVIOUS_NAME, CheckpointError
 
 QDMOD_DIR = Path(qdmod.__file__).resolve().parent
 
 #: Every error qdmod defines, the built-in types it also is, and where it was importable
 #: from before it moved into qdmod.errors (still importable from there).
 ERRORS = [
-    (qdmod.CheckpointError, (RuntimeError,), "qdmod.checkpoint"),
-    (qdmod.UntrustedCheckpointError, (RuntimeError,), "qdmod.checkpoint"),
+    (qdmod.CheckpointError, (RuntimeError,), "qdmod.run.checkpoint_format"),
+    (qdmod.UntrustedCheckpointError, (RuntimeError,), "qdmod.run.checkpoint_format"),
     (qdmod.LineageError, (RuntimeError,), "qdmod.lineage"),
     (qdmod.LineageExistsError, (RuntimeError, FileExistsError), None),
     (qdmod.UnknownIndividualError, (KeyError,), None),
     (qdmod.MorphologyError, (ValueError,), "qdmod.robots.encoding"),
-    (qdmod.RunLockedError, (RuntimeError,), "qdmod.run_lock"),
-    (qdmod.RunFolderError, (ValueError,), "qdmod.run_files"),
+    (qdmod.RunLockedError, (RuntimeError,), "qdmod.run.lock"),
+    (qdmod.RunFolderError, (ValueError,), "qdmod.run.files"),
     (qdmod.MissingRunFolderError, (ValueError, FileNotFoundError), None),
-    (qdmod.StateError, (ValueError,), "qdmod.safe_state"),
-    (qdmod.UntrustedStateError, (ValueError,), "qdmod.safe_state"),
+    (qdmod.StateError, (ValueError,), "qdmod.run.state_encoding"),
+    (qdmod.UntrustedStateError, (ValueError,), "qdmod.run.state_encoding"),
     (qdmod.UnknownTaskError, (KeyError,), None),
     (qdmod.CallOrderError, (RuntimeError,), None),
     (qdmod.StrategyError, (RuntimeError,), None),

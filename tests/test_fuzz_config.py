@@ -30,8 +30,8 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 import qdmod
-from qdmod.checkpoint import CHECKPOINT_NAME, PREVIOUS_NAME, CheckpointError
-from qdmod.safe_state import encode, read_state_file, write_state_file
+from qdmod.run.checkpoint_format import CHECKPOINT_NAME, PREVIOUS_NAME, CheckpointError
+from qdmod.run.state_encoding import encode, read_state_file, write_state_file
 
 FUZZ = settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 FEW = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow,
@@ -547,7 +547,7 @@ def garbage_checkpoints(draw: st.DrawFn, state: dict[str, Any]) -> tuple[bytes, 
             return good[:len(good) // 2], "corrupt"
         return flipped, "corrupt"
     if kind == "pickle":
-        return pickle.dumps({"format": "qdmod.checkpoint", "version": 2}), "is a pickle"
+        return pickle.dumps({"format": "qdmod.run.checkpoint_format", "version": 2}), "is a pickle"
     if kind == "not a dict":
         return as_file(draw(junk)), "not a qdmod checkpoint"
     changed = dict(state)

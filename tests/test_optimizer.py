@@ -217,7 +217,7 @@ def test_copy_archive_is_independent_and_shares_the_genome_objects() -> None:
                     parents=np.full((n, 2), -1), birth=np.zeros(n, dtype=np.int64))
 
     add(genomes, [1.0, 2.0], [0.5, 5.5], [0, 1])
-    copied = qdmod.result.copy_archive(archive)
+    copied = qdmod.run.result.copy_archive(archive)
     add(qdmod.individuals.object_array([{"g": 3}]), [9.0], [0.5], [2])
     assert type(copied) is type(archive)
     assert sorted(copied.data("id").tolist()) == [0, 1] and len(archive) == 2

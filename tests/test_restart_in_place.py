@@ -24,7 +24,7 @@ import pytest
 import qdmod
 from qdmod.cli import main
 from qdmod.lineage import LineageStore
-from qdmod.manifest import MANIFEST_NAME
+from qdmod.run.manifest import MANIFEST_NAME
 
 from helpers import as_before_manifests
 
@@ -189,7 +189,7 @@ def test_every_strategy_restarts_from_its_config_to_the_uninterrupted_run(
 @pytest.mark.filterwarnings("ignore:.*taking over the stale lock")
 def test_a_config_whose_strategy_cannot_be_made_is_an_error_naming_it(killed: Path,
                                                                       tmp_path: Path) -> None:
-    from qdmod.run_lock import check_unlocked
+    from qdmod.run.lock import check_unlocked
 
     copy = shutil.copytree(killed, tmp_path / "copy")
     as_before_manifests(copy)  # a folder of qdmod 0.1: config.json is not checked

@@ -14,16 +14,16 @@ import pandas as pd
 import pytest
 
 import qdmod
-from qdmod.checkpoint import (
+from qdmod.lineage import LineageRecorder
+from qdmod.run.checkpoint_callback import Checkpointer
+from qdmod.run.checkpoint_format import (
     CHECKPOINT_NAME,
     LEGACY_NAME,
     PREVIOUS_NAME,
     read_checkpoint,
     write_checkpoint,
 )
-from qdmod.checkpointer import Checkpointer
-from qdmod.lineage import LineageRecorder
-from qdmod.run_state import RunState
+from qdmod.run.state import RunState
 
 PARAMS = {"init_size": 20, "batch_size": 20}
 TASK = qdmod.tasks.Arm(dof=4)
@@ -147,7 +147,7 @@ def test_run_state_round_trips_and_reads_the_layout_before_it(tmp_path) -> None:
 
     # The pickled layout of checkpoint version 1 (qdmod 0.1): lineage and period at the
     # top, no counter, in checkpoint.pkl. It is read only when trusted.
-    state = {"format": "qdmod.checkpoint", **again.to_dict()}
+    state = {"format": "qdmod.run.checkpoint_format", **again.to_dict()}
     old = {k: v for k, v in state.items() if k not in ("batches", "callbacks")}
     old.update(version=1, lineage=data["callbacks"]["lineage"], checkpoint_every=2,
                run_dir=str(tmp_path))
@@ -183,7 +183,7 @@ def test_a_checkpoint_with_a_bad_run_state_is_refused_naming_the_entry(tmp_path,
     (tmp_path / PREVIOUS_NAME).unlink()
     write_checkpoint(tmp_path / CHECKPOINT_NAME, state)
     (tmp_path / PREVIOUS_NAME).unlink()
-    with pytest.raises(qdmod.checkpoint.CheckpointError, match=message):
+    with pytest.raises(qdmod.run.checkpoint_format.CheckpointError, match=message):
         qdmod.Optimizer.resume(tmp_path)
 
 

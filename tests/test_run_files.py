@@ -15,7 +15,7 @@ import pytest
 import qdmod
 from qdmod.analysis import load_run, load_runs
 from qdmod.cli import main
-from qdmod.run_files import RunFolderError, read_csv, read_json
+from qdmod.run.files import RunFolderError, read_csv, read_json
 
 from helpers import as_before_manifests
 

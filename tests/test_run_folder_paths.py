@@ -13,8 +13,8 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from qdmod.checkpoint import read_checkpoint
 from qdmod.lineage import LineageStore
+from qdmod.run.checkpoint_format import read_checkpoint
 
 from helpers import kill_when_ready
 

@@ -19,7 +19,7 @@ import pytest
 
 import qdmod
 from qdmod.lineage import LineageStore
-from qdmod.run_lock import LOCK_NAME, RunLock, RunLockedError, check_unlocked
+from qdmod.run.lock import LOCK_NAME, RunLock, RunLockedError, check_unlocked
 
 RUN = ["run", "--task", "arm", "--dim", "6", "--evaluations", "3000", "--batch-size", "20",
        "--init-size", "20", "--seed", "2", "--checkpoint-every", "2", "--no-progress"]

@@ -18,7 +18,7 @@ import pandas as pd
 import qdmod
 from qdmod.cli import main
 from qdmod.robots import Locomotion
-from qdmod.run_summary import finish_lines
+from qdmod.run.summary import finish_lines
 
 SPHERE_RUN = ["run", "--task", "sphere", "--dim", "3", "--evaluations", "60", "--batch-size",
               "20", "--init-size", "20", "--seed", "1", "--no-progress"]
@@ -117,7 +117,7 @@ def test_after_ctrl_c_only_qdmods_own_teardown_errors_are_shown() -> None:
     """Objects whose ``__del__`` fails: another library's error is dropped, qdmod's shown."""
     script = "\n".join([
         "import sys",
-        "from qdmod.run_summary import ignore_foreign_teardown",
+        "from qdmod.run.summary import ignore_foreign_teardown",
         "def foreign_del(self): raise AttributeError('OutputString has no attribute _ptr')",
         "foreign_del.__module__ = 'llvmlite.binding.common'",
         "def own_del(self): raise AttributeError('Store has no attribute _db')",

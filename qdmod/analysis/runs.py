@@ -22,9 +22,9 @@ from qdmod.descriptor_space import DescriptorSpace
 from qdmod.errors import MissingRunFolderError, UnknownIndividualError, UnknownTaskError
 from qdmod.individuals import NO_PARENT
 from qdmod.lineage.store import LineageStore
-from qdmod.manifest import verify
 from qdmod.representation import Representation
-from qdmod.run_files import read_csv, read_json
+from qdmod.run.files import read_csv, read_json
+from qdmod.run.manifest import verify
 from qdmod.task import Task
 from qdmod.tasks import available_tasks, from_config, task_spec
 
@@ -136,11 +136,11 @@ def load_run(directory: str | Path, required_metrics: Sequence[str] = ("evaluati
     ------
     FileNotFoundError
         Not a directory, or no ``metrics.csv`` in it.
-    qdmod.run_files.RunFolderError
+    qdmod.run.files.RunFolderError
         A file of the run that cannot be read: the message names it and the problem
         (``config.json`` that is not valid JSON, ``metrics.csv`` without its columns,
         ...); or one of :data:`RUN_FILES` that differs from what the run wrote, by the
-        folder's manifest (:func:`qdmod.manifest.verify`).
+        folder's manifest (:func:`qdmod.run.manifest.verify`).
     qdmod.lineage.LineageError
         ``lineage.sqlite`` cannot be opened; its batches are checked as they are read.
     """

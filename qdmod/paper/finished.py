@@ -22,15 +22,15 @@ import tarfile
 import tempfile
 from pathlib import Path
 
-from qdmod.checkpoint import (
+from qdmod.paper.plan import RunSpec
+from qdmod.run.checkpoint_format import (
     CHECKPOINT_NAME,
     LEGACY_NAME,
     LEGACY_PREVIOUS_NAME,
     PREVIOUS_NAME,
 )
-from qdmod.paper.plan import RunSpec
-from qdmod.run_files import RunFolderError
-from qdmod.run_lock import LOCK_NAME
+from qdmod.run.files import RunFolderError
+from qdmod.run.lock import LOCK_NAME
 
 #: The folder of a suite's output directory holding the packed finished runs.
 FINISHED_DIR = "finished"

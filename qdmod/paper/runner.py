@@ -7,9 +7,9 @@ result is saved. A robot performance run's best robots are then re-evaluated and
 run is unpacked again (:func:`restore_finished`) instead of being run. Running a spec
 again skips a complete run, resumes one with a checkpoint (bit for bit as if it had
 never stopped) and restarts one that died before its first checkpoint. The Optimizer
-holds the run directory's lock (:mod:`qdmod.run_lock`) while it runs and saves, so two
+holds the run directory's lock (:mod:`qdmod.run.lock`) while it runs and saves, so two
 suites sharing a directory never write to one run at once: the second gets a
-:class:`~qdmod.run_lock.RunLockedError`.
+:class:`~qdmod.run.lock.RunLockedError`.
 """
 
 from __future__ import annotations
@@ -25,13 +25,13 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from qdmod.checkpoint import CHECKPOINT_NAME
 from qdmod.individuals import object_array
 from qdmod.optimizer import Optimizer
 from qdmod.paper.finished import finished_path, pack, unpack
 from qdmod.paper.plan import RunSpec
 from qdmod.paper.task_params import ROBOT_TASK
-from qdmod.run_lock import empty_run_dir
+from qdmod.run.checkpoint_format import CHECKPOINT_NAME
+from qdmod.run.lock import empty_run_dir
 from qdmod.task import Task
 from qdmod.tasks import make
 

@@ -21,9 +21,9 @@ from qdmod.callbacks import Callback
 from qdmod.checks import is_integer
 from qdmod.evaluation.evaluator import Evaluator
 from qdmod.optimizer_arguments import check_arguments, check_callbacks, check_genomes
+from qdmod.run.lock import RunLock
 from qdmod.run.own_callbacks import own_callbacks
-from qdmod.run_lock import RunLock
-from qdmod.run_state import RunState
+from qdmod.run.state import RunState
 from qdmod.strategies.base import Strategy
 from qdmod.strategies.registry import make_strategy
 from qdmod.task import Task

@@ -6,8 +6,8 @@ from pathlib import Path
 from typing import Any
 
 from qdmod.callbacks import Callback, in_order
-from qdmod.checkpointer import Checkpointer
 from qdmod.lineage.recorder import LineageRecorder
+from qdmod.run.checkpoint_callback import Checkpointer
 
 #: The run config's entries that the run's own callbacks decide, as they are when the
 #: run has none (no lineage, no checkpoints); each callback's ``config`` fills them in.

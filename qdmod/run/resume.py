@@ -15,17 +15,22 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from qdmod.callbacks import Callback, in_order, resumable_callback
-from qdmod.checkpoint import CHECKPOINT_NAME, PICKLED_VERSIONS, CheckpointError, read_checkpoint
 from qdmod.errors import RunFolderError, one_line
 from qdmod.evaluation.evaluator import Evaluator
 from qdmod.lineage.recorder import LINEAGE_NAME
-from qdmod.manifest import verify
 from qdmod.optimizer_arguments import check_callbacks, check_run_dir, check_workers
-from qdmod.result import CONFIG_NAME, METRICS_NAME
-from qdmod.run_files import read_json
-from qdmod.run_lock import RunLock
-from qdmod.run_restart import has_checkpoint, restart_settings
-from qdmod.run_state import RunState
+from qdmod.run.checkpoint_format import (
+    CHECKPOINT_NAME,
+    PICKLED_VERSIONS,
+    CheckpointError,
+    read_checkpoint,
+)
+from qdmod.run.files import read_json
+from qdmod.run.lock import RunLock
+from qdmod.run.manifest import verify
+from qdmod.run.restart import has_checkpoint, restart_settings
+from qdmod.run.result import CONFIG_NAME, METRICS_NAME
+from qdmod.run.state import RunState
 
 if TYPE_CHECKING:
     from qdmod.optimizer import Optimizer

@@ -12,7 +12,7 @@ from ribs.emitters import EmitterBase
 from qdmod.errors import CallOrderError
 from qdmod.individuals import NO_PARENT, Individuals, filled
 from qdmod.representation import Representation
-from qdmod.safe_state import (
+from qdmod.run.state_encoding import (
     StateError,
     generator_from_state,
     generator_state,
@@ -159,7 +159,9 @@ class CuriosityEmitter(EmitterBase):
         return None if self._pending is None else self._pending.cells
 
     def state_dict(self) -> dict[str, Any]:
-        """The emitter's own state between two batches, as data (a :mod:`qdmod.safe_state` tree).
+        """The emitter's own state between two batches, as data (a state tree).
+
+        The tree is :mod:`qdmod.run.state_encoding`'s.
 
         That is every cell's curiosity, the generator's state, whether the first batch
         was asked, the inserted mask of the last told batch and any initial genomes not
@@ -193,7 +195,7 @@ class CuriosityEmitter(EmitterBase):
 
         Raises
         ------
-        qdmod.safe_state.StateError
+        qdmod.run.state_encoding.StateError
             A missing or malformed entry, named.
         RuntimeError
             With a batch asked but not told.

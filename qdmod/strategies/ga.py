@@ -22,7 +22,7 @@ from deap import base, tools
 from qdmod.checks import check_int
 from qdmod.errors import CallOrderError
 from qdmod.individuals import NO_PARENT, Individuals
-from qdmod.safe_state import StateError, generator_from_state, generator_state
+from qdmod.run.state_encoding import StateError, generator_from_state, generator_state
 from qdmod.strategies.population_strategy import PopulationStrategy
 from qdmod.strategies.registry import register_strategy
 from qdmod.task import Task
@@ -358,7 +358,7 @@ class GA(PopulationStrategy):
 
         Raises
         ------
-        qdmod.safe_state.StateError
+        qdmod.run.state_encoding.StateError
             A missing or malformed entry.
         """
         self._require_setup()

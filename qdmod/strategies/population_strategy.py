@@ -8,7 +8,7 @@ from ribs.archives import GridArchive
 
 from qdmod.errors import CallOrderError
 from qdmod.individuals import Individuals
-from qdmod.safe_state import (
+from qdmod.run.state_encoding import (
     StateError,
     genomes_from_state,
     genomes_state,

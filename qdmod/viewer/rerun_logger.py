@@ -36,7 +36,7 @@ from qdmod.viewer.view import DEFAULT_BIND, spawn_viewer
 
 if TYPE_CHECKING:
     from qdmod.optimizer import Optimizer
-    from qdmod.result import Result
+    from qdmod.run.result import Result
     from qdmod.task import GenomeView, Task
 
 #: Application id of every qdmod recording.

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from qdmod.checkpoint import read_checkpoint, remove_stale_temporaries, write_checkpoint
+from qdmod.run.checkpoint_format import read_checkpoint, remove_stale_temporaries, write_checkpoint
 
 pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc")
 

@@ -13,8 +13,8 @@ import pandas as pd
 import pytest
 
 import qdmod
-from qdmod.checkpoint import CHECKPOINT_NAME
 from qdmod.lineage import LineageError, LineageStore
+from qdmod.run.checkpoint_format import CHECKPOINT_NAME
 
 from helpers import InfoSphere, info_of
 

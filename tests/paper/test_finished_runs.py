@@ -15,7 +15,6 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from qdmod.checkpoint import CHECKPOINT_NAME
 from qdmod.cli import main
 from qdmod.paper.finished import (
     FINISHED_DIR,
@@ -27,7 +26,8 @@ from qdmod.paper.finished import (
 from qdmod.paper.plan import SURROGATE_TASK, plan
 from qdmod.paper.runner import COMPLETE, run_directory
 from qdmod.paper.scales import SCALES
-from qdmod.run_files import RunFolderError
+from qdmod.run.checkpoint_format import CHECKPOINT_NAME
+from qdmod.run.files import RunFolderError
 
 SMOKE = SCALES["smoke"]
 COMMAND = ["bench", "paper", "--scale", "smoke", "--task", "surrogate", "--experiments",
