@@ -87,7 +87,7 @@ def test_the_errors_module_imports_nothing_from_qdmod() -> None:
 
 #: Built-in raises that stay built-in, each for its reason: an OS error passed on with
 #: its errno (the lock file cannot be made), pyribs' own error for an empty archive.
-BUILTIN_RAISES_KEPT = {("run_lock.py", "OSError"), ("strategies/archive_reads.py",
+BUILTIN_RAISES_KEPT = {("run/lock.py", "OSError"), ("strategies/archive_reads.py",
                                                      "IndexError")}
 
 
