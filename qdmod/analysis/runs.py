@@ -20,11 +20,12 @@ from ribs.archives import GridArchive
 
 from qdmod.analysis.ancestry import ancestry_over_time, cell_index
 from qdmod.descriptor_space import DescriptorSpace
+from qdmod.errors import MissingRunFolderError, UnknownIndividualError, UnknownTaskError
 from qdmod.individuals import NO_PARENT, object_array
 from qdmod.lineage.store import LineageStore
-from qdmod.manifest import verify
 from qdmod.representation import Representation
-from qdmod.run_files import RunFolderError, read_csv, read_json, read_run_table
+from qdmod.run.files import RunFolderError, read_csv, read_json, read_run_table
+from qdmod.run.manifest import verify
 from qdmod.task import Task
 from qdmod.tasks import available_tasks, from_config, task_spec
 
@@ -45,7 +46,7 @@ class Run:
         ``metrics.csv``: one row per batch.
     archive : pandas.DataFrame or None
         ``archive.csv`` (the final archive, or population projected into the grid), in
-        today's names whatever qdmod wrote it (:func:`qdmod.run_files.read_run_table`:
+        today's names whatever qdmod wrote it (:func:`qdmod.run.files.read_run_table`:
         descriptor columns under the task's names where the lineage gives them,
         ``parent_0``/``parent_1`` nullable, <NA> for none). :meth:`grid_archive`
         rebuilds it as a pyribs ``GridArchive``.
@@ -94,7 +95,7 @@ class Run:
                 task_spec(name)
             except (TypeError, ValueError):
                 known = ", ".join(sorted(available_tasks()))
-                raise KeyError(
+                raise UnknownTaskError(
                     f"cannot rebuild task {name!r} of run {self.path} (known: {known}); "
                     "register it with qdmod.tasks.register_task or pass a space"
                 ) from None
@@ -120,7 +121,7 @@ class Run:
 
         Raises
         ------
-        FileNotFoundError
+        MissingRunFolderError
             The run has no ``archive.csv``.
         KeyError
             The run's task cannot be rebuilt and no ``space`` is given (or its object
@@ -130,7 +131,7 @@ class Run:
             do not fit the grid (two in one cell); the message names the file.
         """
         if self.archive is None:
-            raise FileNotFoundError(f"{self.path} has no archive.csv to rebuild an archive "
+            raise MissingRunFolderError(f"{self.path} has no archive.csv to rebuild an archive "
                                     f"from")
         where = self.path / "archive.csv"
         space = descriptor_space(self, space)
@@ -225,21 +226,21 @@ def load_run(directory: str | Path, required_metrics: Sequence[str] = ("evaluati
     ------
     FileNotFoundError
         Not a directory, or no ``metrics.csv`` in it.
-    qdmod.run_files.RunFolderError
+    qdmod.run.files.RunFolderError
         A file of the run that cannot be read: the message names it and the problem
         (``config.json`` that is not valid JSON, ``metrics.csv`` without its columns,
         ...); or one of :data:`RUN_FILES` that differs from what the run wrote, by the
-        folder's manifest (:func:`qdmod.manifest.verify`).
+        folder's manifest (:func:`qdmod.run.manifest.verify`).
     qdmod.lineage.LineageError
         ``lineage.sqlite`` cannot be opened; its batches are checked as they are read.
     """
     path = Path(directory)
     if not path.is_dir():
-        raise FileNotFoundError(f"no run directory {path}")
+        raise MissingRunFolderError(f"no run directory {path}")
     verify(path, RUN_FILES)
     metrics = _read_csv(path / "metrics.csv", tuple(required_metrics))
     if metrics is None:
-        raise FileNotFoundError(f"{path} is not a qdmod run directory (no metrics.csv)")
+        raise MissingRunFolderError(f"{path} is not a qdmod run directory (no metrics.csv)")
     config: dict[str, Any] = {}
     if (path / "config.json").is_file():
         config = read_json(path / "config.json")
@@ -639,7 +640,7 @@ def ancestry_graph(
         individual = int(final.loc[final["fitness"].idxmax(), "id"])  # type: ignore[index, call-overload]
     frame = store.individuals(genomes=True).set_index("id", drop=False)
     if int(individual) not in frame.index:
-        raise KeyError(f"individual {individual} is not in {store.path}")
+        raise UnknownIndividualError(f"individual {individual} is not in {store.path}")
     parents = dict(zip(frame["id"].tolist(),
                        zip(frame["parent_0"].tolist(), frame["parent_1"].tolist(), strict=True),
                        strict=True))

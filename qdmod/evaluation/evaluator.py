@@ -48,7 +48,7 @@ from typing import Any
 import numpy as np
 
 from qdmod.checks import check_int
-from qdmod.errors import ClusterLostError
+from qdmod.errors import ClusterLostError, WorkerStartError
 from qdmod.evaluation.pool import new_pool
 from qdmod.evaluation.safe import evaluate_safely
 from qdmod.evaluation.samples import SampleRows, sample_rows
@@ -387,7 +387,7 @@ class Evaluator:
             self._owned.submit(_alive).result()
         except BrokenExecutor:
             self.close()
-            raise RuntimeError(
+            raise WorkerStartError(
                 "the local worker processes die as they start, before evaluating "
                 "anything. A script that starts workers (workers > 1) must run its code "
                 "under `if __name__ == \"__main__\":`, because each spawned worker "

@@ -63,6 +63,17 @@ class Strategy(ABC):
         for name in ("batch_size", "init_size"):
             check_int(name, getattr(self, name), 1)
 
+    def fit_initial_population(self, budget: int) -> None:
+        """Shrinks the initial population to ``budget`` individuals.
+
+        For a first budget smaller than :attr:`init_size`.
+        The :class:`~qdmod.Optimizer` calls it before the first batch when the run's
+        budget is smaller than a *default* initial population, then calls :meth:`setup`
+        again; a strategy whose other parameters depend on the initial population (the
+        GA's ``elitism``) overrides it to keep them consistent.
+        """
+        self.init_size = check_int("budget", budget, 1)
+
     @abstractmethod
     def setup(self, task: Task, seed: np.random.SeedSequence) -> None:
         """Binds the strategy to a task; every random generator derives from ``seed``.
@@ -129,11 +140,13 @@ class Strategy(ABC):
         return {}
 
     def state_dict(self) -> dict[str, Any]:
-        """The strategy's state between two batches, as data (a :mod:`qdmod.safe_state` tree).
+        """The strategy's state between two batches, as data (a state tree).
+
+        The tree is :mod:`qdmod.run.state_encoding`'s.
 
         Everything :meth:`load_state_dict` needs to continue bit for bit: random
-        generators (:func:`~qdmod.safe_state.generator_state`), the archive or
-        population, and the genomes as their JSON (:func:`~qdmod.safe_state.genomes_state`).
+        generators (:func:`~qdmod.run.state_encoding.generator_state`), the archive or
+        population, and the genomes as their JSON (:func:`~qdmod.run.state_encoding.genomes_state`).
         Checkpoints store it without pickle, so loading one can never run code.
 
         The default raises ``NotImplementedError``: a strategy that does not implement it

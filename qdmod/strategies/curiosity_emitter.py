@@ -11,9 +11,10 @@ from ribs.archives import ArchiveBase
 from ribs.emitters import EmitterBase
 
 from qdmod.checks import check_int, is_real
+from qdmod.errors import CallOrderError
 from qdmod.individuals import NO_PARENT, Individuals, filled
 from qdmod.representation import Representation
-from qdmod.safe_state import (
+from qdmod.run.state_encoding import (
     StateError,
     generator_from_state,
     generator_state,
@@ -265,7 +266,9 @@ class CuriosityEmitter(EmitterBase):
         return None if self._pending is None else self._pending.cells
 
     def state_dict(self) -> dict[str, Any]:
-        """The emitter's own state between two batches, as data (a :mod:`qdmod.safe_state` tree).
+        """The emitter's own state between two batches, as data (a state tree).
+
+        The tree is :mod:`qdmod.run.state_encoding`'s.
 
         That is every cell's curiosity, the generator's state, whether the first batch
         was asked, the inserted mask of the last told batch and any initial genomes not
@@ -279,7 +282,7 @@ class CuriosityEmitter(EmitterBase):
             With a batch asked but not told (its drawn parents are not recorded).
         """
         if self._pending is not None:
-            raise RuntimeError("the emitter's state is taken between batches, not with a "
+            raise CallOrderError("the emitter's state is taken between batches, not with a "
                                "batch asked but not told")
         seeds = self._initial_genomes
         return {
@@ -299,13 +302,13 @@ class CuriosityEmitter(EmitterBase):
 
         Raises
         ------
-        qdmod.safe_state.StateError
+        qdmod.run.state_encoding.StateError
             A missing or malformed entry, named.
         RuntimeError
             With a batch asked but not told.
         """
         if self._pending is not None:
-            raise RuntimeError("load_state_dict() with a batch asked but not told")
+            raise CallOrderError("load_state_dict() with a batch asked but not told")
         if not isinstance(state, dict):
             raise StateError(f"the emitter's state must be a dict, got {type(state).__name__}")
         missing = [k for k in ("curiosity", "rng", "initialised", "last_inserted",
@@ -513,7 +516,7 @@ class CuriosityEmitter(EmitterBase):
             If the rows do not match the last batch, or ``id`` is missing.
         """
         if self._pending is None:
-            raise RuntimeError("tell() called without a pending ask()")
+            raise CallOrderError("tell() called without a pending ask()")
         status = np.asarray(add_info["status"])
         if len(status) != len(self._pending.cells):
             raise ValueError(f"told {len(status)} children, asked {len(self._pending.cells)}")
@@ -603,7 +606,7 @@ class CuriosityEmitter(EmitterBase):
             If the rows do not match the last batch.
         """
         if self._pending is None:
-            raise RuntimeError("tell() called without a pending ask()")
+            raise CallOrderError("tell() called without a pending ask()")
         draw = self._pending
         if len(inserted) != len(draw.cells):
             raise ValueError(f"told {len(inserted)} children, asked {len(draw.cells)}")

@@ -9,8 +9,9 @@ from ribs.archives import GridArchive
 
 from qdmod.checks import check_int, is_real
 from qdmod.descriptor_space import archive_fields
+from qdmod.errors import CallOrderError
 from qdmod.individuals import NO_PARENT, OK, Individuals, operators_from_parents
-from qdmod.safe_state import StateError, genomes_from_state, genomes_state
+from qdmod.run.state_encoding import StateError, genomes_from_state, genomes_state
 from qdmod.strategies.archive_state import archive_state, load_archive_state
 from qdmod.strategies.base import Strategy
 from qdmod.strategies.curiosity_emitter import SELECTIONS, CuriosityEmitter
@@ -112,7 +113,7 @@ class MapElites(Strategy):
         """The emitter; raises ``RuntimeError`` before :meth:`setup`."""
         emitter: CuriosityEmitter | None = vars(self).get("_emitter")
         if emitter is None:
-            raise RuntimeError(f"call {type(self).__name__}.setup(task, seed) first")
+            raise CallOrderError(f"call {type(self).__name__}.setup(task, seed) first")
         return emitter
 
     @property
@@ -211,7 +212,7 @@ class MapElites(Strategy):
 
         Raises
         ------
-        qdmod.safe_state.StateError
+        qdmod.run.state_encoding.StateError
             A missing or malformed entry, or an archive of another shape (named).
         RuntimeError
             Before :meth:`setup`.

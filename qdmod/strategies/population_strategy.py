@@ -12,8 +12,9 @@ import numpy as np
 from ribs.archives import GridArchive
 
 from qdmod.descriptor_space import archive_fields
+from qdmod.errors import CallOrderError
 from qdmod.individuals import Individuals
-from qdmod.safe_state import (
+from qdmod.run.state_encoding import (
     StateError,
     genomes_from_state,
     genomes_state,
@@ -92,7 +93,7 @@ class PopulationStrategy(Strategy):
     def _require_setup(self) -> Task:
         """The bound task; raises ``RuntimeError`` before :meth:`setup`."""
         if self._task is None:
-            raise RuntimeError(f"call {type(self).__name__}.setup(task, seed) first")
+            raise CallOrderError(f"call {type(self).__name__}.setup(task, seed) first")
         return self._task
 
     def _set_population(self, population: Individuals | None) -> None:
@@ -159,7 +160,7 @@ class PopulationStrategy(Strategy):
         """
         task = self._require_setup()
         if getattr(self, "_pending", None) is not None:
-            raise RuntimeError(f"the {self.name} state is taken between batches, not with one "
+            raise CallOrderError(f"the {self.name} state is taken between batches, not with one "
                                "asked")
         return task
 

@@ -14,7 +14,7 @@ from ribs.archives import GridArchive
 
 import qdmod
 from qdmod.analysis import archive_table, load_run, load_runs
-from qdmod.manifest import save_files
+from qdmod.run.manifest import save_files
 
 PARAMS = {"init_size": 10, "batch_size": 10}
 

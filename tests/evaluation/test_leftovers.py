@@ -18,8 +18,8 @@ from pathlib import Path
 
 import pytest
 
-from qdmod.checkpoint import read_checkpoint, remove_stale_temporaries, write_checkpoint
 from qdmod.evaluation.pool import WORKER_START, new_pool
+from qdmod.run.checkpoint_format import read_checkpoint, remove_stale_temporaries, write_checkpoint
 
 #: Issue 29: no worker outlives a SIGKILL of its parent by more than this (seconds).
 OUTLIVES_AT_MOST = 2.0
