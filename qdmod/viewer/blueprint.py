@@ -2,6 +2,10 @@
 
 Left column: the archive heatmap (with the new elites of the batch as white dots; a
 second tab shows the raw fitness tensor, values on hover) above four metric plots.
+Every series has its own name and colour (:data:`qdmod.viewer.colours.SERIES_STYLE`,
+logged with the recording as ``rr.SeriesLines``); the plots have no legend, which
+Rerun can only draw over the data: a plot's title names its series and their colours
+(the legend can be turned back on in the view's properties).
 Right column: the lineage graph of the current best (tabs: a summary of the best and
 a log line per new best) and, for a task that draws its genomes, the view of the best
 genome that its :class:`~qdmod.task.GenomeView` gives (the robot task: the best robot
@@ -17,15 +21,29 @@ with optional_import("rerun", extra="rerun", purpose="the Rerun viewer (qdmod.vi
     import rerun.blueprint as rrb
 
 from qdmod.descriptor_space import DescriptorSpace
+from qdmod.viewer.colours import SERIES_STYLE
 from qdmod.viewer.lineage_graph import HEIGHT, WIDTH
 
 #: The metric plots: (title, metric columns).
 METRIC_PLOTS = (
-    ("fitness", ("best_fitness", "mean_fitness", "batch_best_fitness")),
+    ("fitness", ("best_fitness", "batch_best_fitness", "mean_fitness")),
     ("coverage", ("coverage", "coverage_reachable")),
     ("QD-score", ("qd_score",)),
     ("elites", ("num_elites",)),
 )
+
+
+def plot_title(title: str, columns: tuple[str, ...]) -> str:
+    """A metric plot's title: ``title`` and, for several series, their names and colours.
+
+    ``plot_title("coverage", ("coverage", "coverage_reachable"))`` is
+    ``"coverage: all cells green, reachable yellow"``; short enough (under 45
+    characters) not to be cut in a quarter of a 1600-pixel window.
+    """
+    if len(columns) == 1:
+        return title
+    return f"{title}: " + ", ".join(f"{SERIES_STYLE[c].title_name} {SERIES_STYLE[c].colour_name}"
+                                    for c in columns)
 
 
 def _tensor_view(space: DescriptorSpace) -> rrb.TensorView:
@@ -61,16 +79,19 @@ def default_blueprint(space: DescriptorSpace, genome: rrb.View | None = None
     everything = rr.TimeRange(start=rr.TimeRangeBoundary.infinite(),
                               end=rr.TimeRangeBoundary.infinite())
     plots = rrb.Grid(*[
-        rrb.TimeSeriesView(origin="metrics", name=title,
+        rrb.TimeSeriesView(origin="metrics", name=plot_title(title, columns),
                            contents=[f"$origin/{column}" for column in columns],
-                           axis_x=rrb.TimeAxis(link="Independent", view_range=everything))
+                           axis_x=rrb.TimeAxis(link="Independent", view_range=everything),
+                           plot_legend=rrb.PlotLegend(visible=False))
         for title, columns in METRIC_PLOTS
     ], grid_columns=2)
-    margin = 40.0
+    # The layout's box; twice as tall when the lineage has the column to itself, so
+    # that the layout starts at the top of the view there too.
+    bottom = HEIGHT / 2 if genome is not None else HEIGHT * 1.5
     lineage = rrb.GraphView(
         origin="lineage", name="lineage of the best",
-        visual_bounds=rrb.VisualBounds2D(x_range=(-WIDTH / 2 - margin, WIDTH / 2 + margin),
-                                         y_range=(-HEIGHT / 2 - margin, HEIGHT / 2 + margin)),
+        visual_bounds=rrb.VisualBounds2D(x_range=(-WIDTH / 2, WIDTH / 2),
+                                         y_range=(-HEIGHT / 2, bottom)),
         force_link=rrb.archetypes.ForceLink(enabled=False),
         force_many_body=rrb.archetypes.ForceManyBody(enabled=False),
         force_position=rrb.archetypes.ForcePosition(enabled=False),

@@ -96,3 +96,73 @@ class FitnessRange:
         out = lookup_table()[index]
         out[np.isnan(values)] = empty
         return out
+
+
+@dataclass(frozen=True)
+class SeriesStyle:
+    """How one metric series is drawn: its display name and colour.
+
+    Attributes
+    ----------
+    name : str
+        Name of the series in the viewer (hover, legend, selection panel).
+    colour_name : str
+        The colour in words, used in the plot titles (the plots have no legend).
+    rgb : tuple of int
+        The colour (sRGB, 0-255).
+    short : str
+        The name in a plot title, when shorter than ``name`` (default ``name``).
+    width : float
+        Line width (UI points). Coverage of all cells is drawn wider than coverage of
+        the reachable ones, so that both show where they are equal (every cell
+        reachable).
+    """
+
+    name: str
+    colour_name: str
+    rgb: tuple[int, int, int]
+    width: float = 2.0
+    short: str = ""
+
+    @property
+    def title_name(self) -> str:
+        """The name used in a plot title: ``short`` if given, else ``name``."""
+        return self.short or self.name
+
+
+#: A name and a colour for every metric series (``metrics/<column>``). Colours are from
+#: Okabe and Ito's palette for colour-blind readers, with one neutral grey; the series
+#: that share a plot (:data:`qdmod.viewer.blueprint.METRIC_PLOTS`) differ by more than
+#: 40 in CIE L*a*b* (:func:`lab_distance`) and each stands out from the viewer's dark
+#: background.
+SERIES_STYLE: dict[str, SeriesStyle] = {
+    "best_fitness": SeriesStyle("best", "orange", (230, 159, 0)),
+    "batch_best_fitness": SeriesStyle("batch best", "blue", (86, 180, 233), short="batch"),
+    "mean_fitness": SeriesStyle("mean", "pink", (204, 121, 167)),
+    "coverage": SeriesStyle("all cells", "green", (0, 158, 115), 5.0),
+    "coverage_reachable": SeriesStyle("reachable", "yellow", (240, 228, 66)),
+    "qd_score": SeriesStyle("QD-score", "vermilion", (213, 94, 0)),
+    "num_elites": SeriesStyle("elites", "blue", (86, 180, 233)),
+    "batch_size": SeriesStyle("batch size", "grey", (170, 170, 170)),
+    "batch_failed": SeriesStyle("failed in batch", "vermilion", (213, 94, 0)),
+    "elapsed_s": SeriesStyle("elapsed (s)", "grey", (170, 170, 170)),
+}
+
+
+def lab(rgb: tuple[int, int, int] | np.ndarray) -> np.ndarray:
+    """CIE L*a*b* (D65) of an sRGB colour (0-255): a roughly perceptual space."""
+    c = np.asarray(rgb, dtype=np.float64)[..., :3] / 255.0
+    linear = np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+    xyz = linear @ np.array([[0.4124564, 0.2126729, 0.0193339],
+                             [0.3575761, 0.7151522, 0.1191920],
+                             [0.1804375, 0.0721750, 0.9503041]])
+    xyz = xyz / np.array([0.95047, 1.0, 1.08883])
+    f = np.where(xyz > (6 / 29) ** 3, np.cbrt(xyz), xyz / (3 * (6 / 29) ** 2) + 4 / 29)
+    return np.stack([116 * f[..., 1] - 16, 500 * (f[..., 0] - f[..., 1]),
+                     200 * (f[..., 1] - f[..., 2])], axis=-1)
+
+
+def lab_distance(a: tuple[int, int, int] | np.ndarray,
+                 b: tuple[int, int, int] | np.ndarray) -> float:
+    """CIE76 colour difference (Delta E) of two sRGB colours; about 2.3 is just noticeable."""
+    return float(np.linalg.norm(lab(a) - lab(b)))

@@ -12,11 +12,15 @@ colour and label carry its flags: parent ``p`` -> child ``c`` is drawn as
 and "=" (grey) when not, prefixed by "\u00d7" for a crossover. Node ids are the
 individuals' ids as text; edge nodes are the only ids with a ``>``.
 
-Layout: the root (the individual whose lineage it is) on the right, each generation back
-(``depth``) one column further left, the nodes of a column ordered by the mean height of
-their children to keep edges short; centred on the origin and squeezed, when larger,
-into the :data:`WIDTH` x :data:`HEIGHT` box the default blueprint shows. Labels are
-shown while there is room for them (otherwise on hover only).
+Layout, at a fixed scale so that every label is readable at the view's default zoom
+(the :data:`WIDTH` x :data:`HEIGHT` box that the default blueprint shows, about one
+unit a screen pixel in a 1600 x 1000 window): the root (the individual whose lineage
+it is) at the top right, each generation back (``depth``) one column further left, up
+to :data:`COLUMNS` generations a line; older generations wrap onto further lines below,
+as text does (the newest generations on top, time flowing left to right within a
+line), an edge from one line to the line above entering its child from the left. The
+nodes of a column are ordered by the mean height of their children to keep edges
+short. A lineage taller than the box goes on below it: pan or zoom out to see it.
 """
 
 from __future__ import annotations
@@ -36,15 +40,19 @@ UNCHANGED = (150, 150, 150, 255)
 CHANGED_LABEL = "\u0394"
 UNCHANGED_LABEL = "="
 CROSSOVER = "\u00d7"
-#: Horizontal distance between generations and vertical distance between siblings.
+#: Horizontal distance between generations and vertical distance between siblings,
+#: in view units (about screen pixels at the default zoom): room for a label such as
+#: ``@123456`` and for the edge node between two generations.
 COLUMN = 120.0
-ROW = 50.0
-#: The box every layout fits in (the lineage view's visual bounds).
-WIDTH = 1000.0
-HEIGHT = 460.0
-#: Labels are shown while columns are at least this far apart and rows this far.
-LABEL_COLUMN = 70.0
-LABEL_ROW = 30.0
+ROW = 44.0
+#: The box the default blueprint's lineage view shows (its visual bounds), centred on
+#: the origin.
+WIDTH = 760.0
+HEIGHT = 420.0
+#: Space kept free inside the box, around the layout.
+MARGIN = 40.0
+#: Generations per line: as many columns as fit in the box.
+COLUMNS = int((WIDTH - 2 * MARGIN) // COLUMN) + 1
 
 
 @dataclass(frozen=True)
@@ -65,7 +73,7 @@ class LineageGraph:
     individuals : int
         The first ``individuals`` nodes are individuals, the rest edge nodes.
     show_labels : bool
-        Whether the layout leaves room for the labels.
+        Whether the labels are shown: always, the layout leaves room for them.
     basis : str
         What "changed" means: "structure" or "cell".
     total : int
@@ -84,11 +92,13 @@ class LineageGraph:
     total: int
 
 
-def _layout(nodes: pd.DataFrame, edges: pd.DataFrame) -> dict[int, tuple[float, float]]:
-    """Column by depth, rows ordered by the mean row of each node's children."""
+def _layout(nodes: pd.DataFrame, edges: pd.DataFrame) -> tuple[dict[int, tuple[float, float]],
+                                                          dict[int, int]]:
+    """Positions and line of every individual (see the module docstring)."""
     children: dict[int, list[int]] = {}
     for parent, child in zip(edges["parent"].tolist(), edges["child"].tolist(), strict=True):
         children.setdefault(parent, []).append(child)
+    columns: dict[int, list[int]] = {}
     position: dict[int, tuple[float, float]] = {}
     for group, column in nodes.groupby("depth", sort=True):
         depth = cast(int, group)  # a value of the int column "depth"
@@ -98,26 +108,28 @@ def _layout(nodes: pd.DataFrame, edges: pd.DataFrame) -> dict[int, tuple[float, 
                 ys = [position[c][1] for c in children.get(i, []) if c in position]
                 return (float(np.mean(ys)) if ys else 0.0, i)
             ids.sort(key=key)
-        offset = (len(ids) - 1) / 2
-        for row, ident in enumerate(ids):
-            position[ident] = (-COLUMN * float(depth), ROW * (row - offset))
-    return position
-
-
-def _fit(position: dict[int, tuple[float, float]]) -> tuple[dict[int, tuple[float, float]],
-                                                            bool]:
-    """The layout centred on the origin, squeezed into WIDTH x HEIGHT; room for labels."""
-    xy = np.array(list(position.values()), dtype=np.float64).reshape(-1, 2)
-    low, high = xy.min(axis=0), xy.max(axis=0)
-    extent = np.maximum(high - low, 1e-9)
-    scale = np.minimum(1.0, np.array([WIDTH, HEIGHT]) / extent)
-    centre = (low + high) / 2
-    fitted: dict[int, tuple[float, float]] = {}
-    for i, p in position.items():
-        x, y = (np.array(p) - centre) * scale
-        fitted[i] = (float(x), float(y))
-    room = scale[0] * COLUMN >= LABEL_COLUMN and scale[1] * ROW >= LABEL_ROW
-    return fitted, bool(room)
+        columns[depth] = ids
+        for row, ident in enumerate(ids):  # provisional: only the order matters here
+            position[ident] = (0.0, row - (len(ids) - 1) / 2)
+    right = WIDTH / 2 - MARGIN
+    top = -HEIGHT / 2 + MARGIN
+    line_of: dict[int, int] = {}
+    depths = sorted(columns)
+    for line in range(0, (max(depths) // COLUMNS + 1) if depths else 0):
+        in_line = [d for d in depths if d // COLUMNS == line]
+        if not in_line:
+            continue
+        rows = max(len(columns[d]) for d in in_line)
+        middle = top + ROW * (rows - 1) / 2
+        for depth in in_line:
+            ids = columns[depth]
+            offset = (len(ids) - 1) / 2
+            for row, ident in enumerate(ids):
+                position[ident] = (right - COLUMN * float(depth % COLUMNS),
+                                   middle + ROW * (row - offset))
+                line_of[ident] = line
+        top += ROW * (rows + 1)
+    return position, line_of
 
 
 def lineage_graph(nodes: pd.DataFrame, edges: pd.DataFrame, colour_range: FitnessRange | None,
@@ -141,7 +153,7 @@ def lineage_graph(nodes: pd.DataFrame, edges: pd.DataFrame, colour_range: Fitnes
     LineageGraph
         Laid out as the module docstring says.
     """
-    position, room = _fit(_layout(nodes, edges))
+    position, line_of = _layout(nodes, edges)
     ids = nodes["id"].astype(np.int64).tolist()
     fitness = nodes["fitness"].to_numpy(np.float64)
     if colour_range is None:
@@ -153,6 +165,7 @@ def lineage_graph(nodes: pd.DataFrame, edges: pd.DataFrame, colour_range: Fitnes
     positions = [position[i] for i in ids]
     radii = [14.0 if d == 0 else 9.0 for d in nodes["depth"].tolist()]
     edge_colours, links = [], []
+    wrapped: dict[int, int] = {}  # edges so far from another line into each child
     for parent, child, changed, crossover in zip(
             edges["parent"].tolist(), edges["child"].tolist(), edges["changed"].tolist(),
             edges["crossover"].tolist(), strict=True):
@@ -161,7 +174,11 @@ def lineage_graph(nodes: pd.DataFrame, edges: pd.DataFrame, colour_range: Fitnes
         labels.append((CROSSOVER if crossover else "")
                       + (CHANGED_LABEL if changed else UNCHANGED_LABEL))
         (x0, y0), (x1, y1) = position[parent], position[child]
-        positions.append(((x0 + x1) / 2, (y0 + y1) / 2))
+        if line_of[parent] == line_of[child]:
+            positions.append(((x0 + x1) / 2, (y0 + y1) / 2))
+        else:  # from the line below: its edge node just left of the child
+            k = wrapped[child] = wrapped.get(child, -1) + 1
+            positions.append((x1 - COLUMN / 2, y1 + ROW * (0.3 * k - 0.15)))
         radii.append(4.0)
         edge_colours.append(CHANGED if changed else UNCHANGED)
         links += [(str(parent), marker), (marker, str(child))]
@@ -169,5 +186,5 @@ def lineage_graph(nodes: pd.DataFrame, edges: pd.DataFrame, colour_range: Fitnes
     return LineageGraph(
         node_ids=node_ids, labels=labels, positions=np.array(positions, dtype=np.float64),
         colours=all_colours, radii=np.array(radii), edges=links, individuals=len(ids),
-        show_labels=room, basis=basis, total=len(ids) if total is None else int(total),
+        show_labels=True, basis=basis, total=len(ids) if total is None else int(total),
     )

@@ -24,7 +24,7 @@ from qdmod.callbacks import Callback
 from qdmod.checks import check_int
 from qdmod.individuals import Individuals
 from qdmod.viewer.blueprint import default_blueprint
-from qdmod.viewer.colours import FitnessRange, lookup_table
+from qdmod.viewer.colours import SERIES_STYLE, FitnessRange, lookup_table
 from qdmod.viewer.heatmap import (
     axis_labels,
     cell_pixel,
@@ -78,7 +78,9 @@ class RerunLogger(Callback):
     Timelines: ``evaluations`` and ``batch`` for the run, ``sim_time`` (seconds) for
     replays of a genome (the robot's gait). Entities:
 
-    * ``metrics/<column>``: every metric of the batch (:data:`SERIES`), as scalars;
+    * ``metrics/<column>``: every metric of the batch (:data:`SERIES`), as scalars,
+      each with its name and colour (:data:`qdmod.viewer.colours.SERIES_STYLE`, a static
+      ``rr.SeriesLines``);
     * ``archive/fitness``: the archive as a tensor, one fitness per cell, NaN where
       empty, dimensions named after the descriptors (:mod:`qdmod.viewer.heatmap`);
       ``archive/heatmap``: its picture in a fixed colour range (empty cells grey,
@@ -281,6 +283,10 @@ class RerunLogger(Callback):
         if self.blueprint:
             rec.send_blueprint(default_blueprint(
                 task.descriptor_space, None if self._view is None else self._view.blueprint()))
+        for column in SERIES:
+            style = SERIES_STYLE[column]
+            rec.log(f"metrics/{column}", rr.SeriesLines(colors=[style.rgb], names=[style.name],
+                                                        widths=[style.width]), static=True)
         space = task.descriptor_space
         positions, texts = axis_labels(space)
         rec.log("archive/axes", rr.Points2D(positions, radii=0.01, labels=texts,

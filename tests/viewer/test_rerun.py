@@ -22,11 +22,21 @@ from qdmod.viewer.heatmap import fitness_grid
 ROW_ID = "rerun.controls.RowId"
 
 
+def style_only(row: dict[str, Any]) -> bool:
+    """Whether a row only styles a series (the static ``SeriesLines`` of a metric)."""
+    return all(key == ROW_ID or key.startswith("SeriesLines:") or value is None
+               for key, value in row.items())
+
+
 def read_rows(path: Path) -> dict[str, list[dict[str, Any]]]:
-    """Every row of the recording, by entity path, in logging order (row ids are TUIDs)."""
+    """Every row of the recording, by entity path, in logging order (row ids are TUIDs).
+
+    Without the series' style rows (tests/viewer/test_viewer_style.py reads those).
+    """
     rows: dict[str, list[dict[str, Any]]] = defaultdict(list)
     for chunk in RrdReader(path).stream():
-        rows[chunk.entity_path].extend(chunk.to_record_batch().to_pylist())
+        rows[chunk.entity_path].extend(row for row in chunk.to_record_batch().to_pylist()
+                                       if not style_only(row))
     for entity_rows in rows.values():
         entity_rows.sort(key=lambda row: row[ROW_ID])
     return rows
