@@ -15,12 +15,14 @@ individuals' ids as text; edge nodes are the only ids with a ``>``.
 Layout, at a fixed scale so that every label is readable at the view's default zoom
 (the :data:`WIDTH` x :data:`HEIGHT` box that the default blueprint shows, about one
 unit a screen pixel in a 1600 x 1000 window): the root (the individual whose lineage
-it is) at the top right, each generation back (``depth``) one column further left, up
-to :data:`COLUMNS` generations a line; older generations wrap onto further lines below,
-as text does (the newest generations on top, time flowing left to right within a
-line), an edge from one line to the line above entering its child from the left. The
-nodes of a column are ordered by the mean height of their children to keep edges
-short. A lineage taller than the box goes on below it: pan or zoom out to see it.
+it is) at the top right, each generation back (``depth``) one column further on, up
+to :data:`COLUMNS` generations a line; older generations go on in the line below,
+which runs the other way (a snake: the first line runs leftwards from the best, the
+second rightwards from the left end, and so on), so that an edge from one line into
+the line above stays at the end where they meet, its edge node outside the columns,
+and crosses no other node. The newest generations are on top. The nodes of a column
+are ordered by the mean height of their children to keep edges short. A lineage
+taller than the box goes on below it: pan or zoom out to see it.
 """
 
 from __future__ import annotations
@@ -49,8 +51,9 @@ ROW = 44.0
 #: the origin.
 WIDTH = 760.0
 HEIGHT = 420.0
-#: Space kept free inside the box, around the layout.
-MARGIN = 40.0
+#: Space kept free inside the box, around the layout (room for the edge nodes of the
+#: edges between lines, half a column outside the columns).
+MARGIN = 60.0
 #: Generations per line: as many columns as fit in the box.
 COLUMNS = int((WIDTH - 2 * MARGIN) // COLUMN) + 1
 
@@ -125,7 +128,8 @@ def _layout(nodes: pd.DataFrame, edges: pd.DataFrame) -> tuple[dict[int, tuple[f
             ids = columns[depth]
             offset = (len(ids) - 1) / 2
             for row, ident in enumerate(ids):
-                position[ident] = (right - COLUMN * float(depth % COLUMNS),
+                step = depth % COLUMNS if line % 2 == 0 else COLUMNS - 1 - depth % COLUMNS
+                position[ident] = (right - COLUMN * float(step),
                                    middle + ROW * (row - offset))
                 line_of[ident] = line
         top += ROW * (rows + 1)
@@ -165,7 +169,6 @@ def lineage_graph(nodes: pd.DataFrame, edges: pd.DataFrame, colour_range: Fitnes
     positions = [position[i] for i in ids]
     radii = [14.0 if d == 0 else 9.0 for d in nodes["depth"].tolist()]
     edge_colours, links = [], []
-    wrapped: dict[int, int] = {}  # edges so far from another line into each child
     for parent, child, changed, crossover in zip(
             edges["parent"].tolist(), edges["child"].tolist(), edges["changed"].tolist(),
             edges["crossover"].tolist(), strict=True):
@@ -174,11 +177,11 @@ def lineage_graph(nodes: pd.DataFrame, edges: pd.DataFrame, colour_range: Fitnes
         labels.append((CROSSOVER if crossover else "")
                       + (CHANGED_LABEL if changed else UNCHANGED_LABEL))
         (x0, y0), (x1, y1) = position[parent], position[child]
-        if line_of[parent] == line_of[child]:
+        if x0 == x1 and line_of[parent] != line_of[child]:  # where two lines meet
+            outside = -COLUMN / 2 if x1 < 0 else COLUMN / 2
+            positions.append((x1 + outside, (y0 + y1) / 2))
+        else:
             positions.append(((x0 + x1) / 2, (y0 + y1) / 2))
-        else:  # from the line below: its edge node just left of the child
-            k = wrapped[child] = wrapped.get(child, -1) + 1
-            positions.append((x1 - COLUMN / 2, y1 + ROW * (0.3 * k - 0.15)))
         radii.append(4.0)
         edge_colours.append(CHANGED if changed else UNCHANGED)
         links += [(str(parent), marker), (marker, str(child))]

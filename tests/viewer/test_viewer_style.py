@@ -160,3 +160,11 @@ def test_lineage_layout_is_readable_at_the_default_zoom(generations: int,
     assert (np.abs(xy[:, 0]) <= WIDTH / 2).all()  # lines wrap rather than run off
     if generations >= 2 * COLUMNS:
         assert inside.sum() >= 2 * COLUMNS  # more than one line fits the box
+    assert (np.abs(everything[:, 0]) <= WIDTH / 2).all()  # edge nodes too
+    where = dict(zip(graph.node_ids, everything, strict=True))
+    for first, second in graph.edges:  # no edge passes over a node it does not join
+        a, b = where[first], where[second]
+        for node, p in where.items():
+            if node not in (first, second):
+                t = np.clip(np.dot(p - a, b - a) / np.dot(b - a, b - a), 0.0, 1.0)
+                assert np.linalg.norm(a + t * (b - a) - p) > ROW / 4, (first, second, node)
