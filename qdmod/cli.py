@@ -24,14 +24,13 @@ from qdmod.errors import MissingDependencyError, MissingRunFolderError, QdmodErr
 from qdmod.evaluation.cluster import connect_scheduler
 from qdmod.optimizer_arguments import MAX_EVALUATIONS
 from qdmod.paper.bench_command import add_bench_command, run_bench
-from qdmod.paper.task_params import paper_task_params
 from qdmod.robots.engines import ENGINES
 from qdmod.run.files import RunFolderError
 from qdmod.run.lock import LOCK_NAME, check_unlocked, empty_run_dir
 from qdmod.run.summary import finish_lines, ignore_foreign_teardown, interrupted_line
 from qdmod.strategies.registry import available_strategies
-from qdmod.task import Task
-from qdmod.tasks import available_tasks, task_spec
+from qdmod.task import AUDITABLE, REPLAYABLE, Task
+from qdmod.tasks import available_tasks, task_capabilities, task_spec
 
 if TYPE_CHECKING:  # imported only when --rerun asks for it (rerun-sdk is optional)
     from qdmod.viewer import RerunLogger
@@ -70,8 +69,9 @@ def _registered_tasks() -> str:
 def task_from_args(args: argparse.Namespace) -> Task:
     """The task of ``qdmod run``, made by :func:`qdmod.tasks.make`.
 
-    It is made with the options the task takes (:data:`TASK_OPTIONS`) over the paper's
-    parameters for the strategy on the robot tasks (:func:`qdmod.paper.paper_task_params`).
+    It is made with the options the task takes (:data:`TASK_OPTIONS`) over the task's
+    own defaults for the strategy (:attr:`qdmod.Task.strategy_params`: the robot tasks
+    give each strategy the paper's operator parameters).
     """
     spec = task_spec(args.task)
     accepted = spec.parameters()
@@ -81,7 +81,7 @@ def task_from_args(args: argparse.Namespace) -> Task:
     if getattr(args, "engine", None) is not None and "engine" not in accepted:
         raise ValueError(f"--engine: task {spec.name!r} has no physics engine (only a "
                          "simulated task does, e.g. locomotion)")
-    params = paper_task_params(args.strategy, spec.name)
+    params = spec.strategy_defaults(args.strategy)
     for option, names in TASK_OPTIONS.items():
         value = getattr(args, option, None)
         name = next((n for n in names if n in accepted), None)
@@ -485,13 +485,10 @@ def _best_note(result: Any, task: Task, workers: int) -> str:
     from qdmod.run.summary import best_row
 
     best = best_row(result.population)
-    if task.name != "locomotion" or best is None or "genome" not in best:
+    if AUDITABLE not in task.capabilities or best is None or "genome" not in best:
         return ""
-    from qdmod.robots.locomotion import Locomotion
     from qdmod.robots.reevaluate import fresh_note
 
-    if not isinstance(task, Locomotion):
-        return ""
     return fresh_note(task, best["genome"], workers)
 
 
@@ -526,9 +523,9 @@ def _replay(args: argparse.Namespace) -> int:
     if args.source.is_dir():
         run = load_run(args.source)
         task_config = dict(run.config.get("task") or {})
-        if task_config.get("name") != "locomotion":
+        if REPLAYABLE not in task_capabilities(task_config):
             raise ValueError(f"{args.source} is a run of task {task_config.get('name')!r}, "
-                             "not of the robot task 'locomotion'")
+                             "whose individuals cannot be replayed (a robot task's can)")
         if run.lineage is None:
             raise ValueError(f"{args.source} has no lineage.sqlite to take the genome from")
         ident = args.id

@@ -117,6 +117,15 @@ class Task(ABC):
     #: one needs ``trust_checkpoint=True``. Off by default; registered tasks are stored as
     #: their config.
     pickled_state: ClassVar[bool] = False
+    #: What qdmod's tools can do with this task's runs besides running and analysing
+    #: them (:data:`REPLAYABLE`, :data:`AUDITABLE`): the command line and the reports
+    #: ask the task, never its name. A task draws itself in the viewer through
+    #: :meth:`genome_view`.
+    capabilities: ClassVar[frozenset[str]] = frozenset()
+    #: Parameters this task is made with by default for a strategy (by the strategy's
+    #: registered name), as ``qdmod run --task NAME --strategy S`` makes it; an option
+    #: given on the command line wins. Empty for most tasks.
+    strategy_params: ClassVar[dict[str, dict[str, Any]]] = {}
     #: Independent simulations per evaluation: 1 for a task whose evaluation is one;
     #: more for a robust fitness (see :meth:`evaluate_samples`).
     samples: int = 1
@@ -208,6 +217,14 @@ class Task(ABC):
     @abstractmethod
     def __repr__(self) -> str:
         """The task as its constructor call, e.g. ``Sphere(dim=2, resolution=50, sigma=0.1)``."""
+
+
+#: The capability of a task whose individuals ``qdmod replay`` renders (its genomes are
+#: robots that can be simulated and drawn), and that the best-robots figure pictures.
+REPLAYABLE = "replayable"
+#: The capability of a task whose fitness is a physics simulation that ``qdmod audit``
+#: and ``qdmod reevaluate`` repeat from fresh starts (its config records the physics).
+AUDITABLE = "auditable"
 
 
 class GenomeView:

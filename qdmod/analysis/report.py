@@ -50,6 +50,8 @@ from qdmod.analysis.statistics import (
     pairwise_mannwhitney,
 )
 from qdmod.descriptor_space import DescriptorSpace
+from qdmod.task import AUDITABLE
+from qdmod.tasks import task_capabilities
 
 #: The stepping-stone metrics of every run and evaluation count, written beside the report.
 ANCESTRY_FILE = "ancestry.csv"
@@ -297,7 +299,8 @@ def _corrected_section(groups: RunGroups, report: _Report) -> None:
     table = corrected_table((run.name, strategy, run.path)
                             for strategy, runs in groups.items() for run in runs)
     if not len(table):
-        if any(run.task_name == "locomotion" for runs in groups.values() for run in runs):
+        if any(AUDITABLE in task_capabilities(run.task_name)
+               for runs in groups.values() for run in runs):
             report.notes.append("No corrected figures: no run was re-evaluated "
                                 "(`qdmod reevaluate RUN`).")
         return

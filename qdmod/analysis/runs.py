@@ -26,8 +26,8 @@ from qdmod.lineage.store import LineageStore
 from qdmod.representation import Representation
 from qdmod.run.files import RunFolderError, read_csv, read_json, read_run_table
 from qdmod.run.manifest import verify
-from qdmod.task import Task
-from qdmod.tasks import available_tasks, from_config, task_spec
+from qdmod.task import AUDITABLE, Task
+from qdmod.tasks import available_tasks, from_config, task_capabilities, task_spec
 
 
 @dataclass
@@ -294,7 +294,7 @@ def run_physics(run: Run) -> Any:
     :data:`qdmod.robots.LEGACY_PHYSICS`.
     """
     task = run.config.get("task") or {}
-    if task.get("name") != "locomotion":
+    if AUDITABLE not in task_capabilities(task):
         return None
     from qdmod.robots.engines import MUJOCO, engine_of_task
     from qdmod.robots.mujoco_physics import MujocoPhysics

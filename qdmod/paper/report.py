@@ -43,11 +43,12 @@ from qdmod.lineage.store import LineageStore
 from qdmod.paper import findings as check
 from qdmod.paper.ablations import get_ablations
 from qdmod.paper.figures import RobotPanel, best_robots, sweep_grid, transfer_fitness
-from qdmod.paper.plan import ROBOT_TASK, SURROGATE_TASK, TERRAINS_TRANSFER, RunSpec
+from qdmod.paper.plan import SURROGATE_TASK, TERRAINS_TRANSFER, RunSpec
 from qdmod.paper.runner import AUDIT_FILE, is_complete, make_task, run_directory
 from qdmod.paper.scales import PAPER_STRATEGIES, SCALES, Scale
 from qdmod.paper.transfer_check import ABSOLUTE_CHANGE, RELATIVE_CHANGE, terrain_contact
 from qdmod.robots.physics import Physics
+from qdmod.task import REPLAYABLE
 
 ORDER = list(PAPER_STRATEGIES.values())  # SOFO, MOFD, QDSA
 #: The ratios of the paper's own scale, by name (the report's header).
@@ -203,7 +204,7 @@ def best_robot_panels(root: Path, specs: Sequence[RunSpec], table: pd.DataFrame,
             label = f"r{spec.repetition}"
             surrogate = spec.task == SURROGATE_TASK
             try:
-                _, robots = run_robots(directory, top=1, tasks=(ROBOT_TASK, SURROGATE_TASK))
+                _, robots = run_robots(directory, top=1, need=REPLAYABLE)
                 robot = robots.iloc[0]
                 population = pd.read_csv(directory / "population.csv")
                 row = population[population["id"] == robot["id"]].iloc[0]

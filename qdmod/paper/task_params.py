@@ -1,19 +1,21 @@
 """The paper's robot-task parameters per strategy, in one table.
 
-The table is used by the plan of the paper's runs (:mod:`qdmod.paper.plan`) and by
-``qdmod run --task locomotion``.
+The table is the robot task's own (:attr:`qdmod.robots.Locomotion.strategy_params`,
+which ``qdmod run --task locomotion`` uses); the plan of the paper's runs
+(:mod:`qdmod.paper.plan`) reads it here.
 
 The paper gives each strategy its own representation parameters (its table of
 experiment parameters): the morphological mutation probability ``p_morph``, the
 controller mutation probability ``p_ctrl`` and the controller mutation ``sigma``, the
-same on the robot task and on its surrogate. The robot package itself knows nothing of
-the paper: :class:`~qdmod.robots.Locomotion` takes these as ordinary parameters.
+same on the robot task and on its surrogate. :class:`~qdmod.robots.Locomotion` takes
+them as ordinary parameters.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
+from qdmod.robots.strategy_params import STRATEGY_PARAMS
 from qdmod.strategies.registry import strategy_class
 from qdmod.task import Task
 from qdmod.tasks import make, task_spec
@@ -25,12 +27,9 @@ SURROGATE_TASK = "surrogate-locomotion"
 #: The tasks the paper's parameters are for.
 ROBOT_TASKS = (ROBOT_TASK, SURROGATE_TASK)
 
-#: The paper's robot-task parameters per strategy (by registered strategy name).
-PAPER_TASK_PARAMS: dict[str, dict[str, float]] = {
-    "map-elites": {"p_morph": 0.4, "p_ctrl": 1.0, "sigma": 0.005},
-    "nsga2": {"p_morph": 0.2, "p_ctrl": 1.0, "sigma": 0.01},
-    "ga": {"p_morph": 0.2, "p_ctrl": 1.0, "sigma": 0.01},
-}
+#: The paper's robot-task parameters per strategy (by registered strategy name): the
+#: robot task's own table (:data:`qdmod.robots.strategy_params.STRATEGY_PARAMS`).
+PAPER_TASK_PARAMS: dict[str, dict[str, float]] = STRATEGY_PARAMS
 
 
 def paper_strategy(strategy: str) -> str:

@@ -54,6 +54,8 @@ from qdmod.robots.morphology import Module, Morphology
 from qdmod.robots.separation import separation
 from qdmod.robots.simulation import STATUS_OK, Robot, SimulationResult
 from qdmod.robots.starts import NOMINAL, Start, jittered_starts
+from qdmod.task import AUDITABLE
+from qdmod.tasks import task_capabilities
 
 #: Largest root displacement (m) of a robot with all amplitudes 0 over
 #: :data:`STILL_SECONDS` once it has settled.
@@ -471,13 +473,15 @@ def audit_robot(morphology: Morphology, physics: EngineSettings, terrain: str = 
 
 
 def run_robots(run_dir: str | Path, top: int = 10, ids: Sequence[int] | None = None,
-               tasks: Sequence[str] = ("locomotion",)) -> tuple[dict[str, Any], pd.DataFrame]:
+               need: str = AUDITABLE) -> tuple[dict[str, Any], pd.DataFrame]:
     """A robot run's best robots: its task config and a table of ``top`` (or ``ids``).
 
     The genomes come from ``population_genomes.jsonl`` (row ``i`` is population row
-    ``i``) or, for individuals not in the final population, from the lineage. ``tasks``
-    are the task names accepted: the robot task by default (whose fitness an audit can
-    check); the best-robots figure also takes the surrogate's robots, to picture them.
+    ``i``) or, for individuals not in the final population, from the lineage. ``need``
+    is the capability the run's task must have (:attr:`qdmod.Task.capabilities`):
+    :data:`~qdmod.task.AUDITABLE` by default (a fitness an audit can check); the
+    best-robots figure asks :data:`~qdmod.task.REPLAYABLE`, to picture the surrogate's
+    robots too.
 
     Returns
     -------
@@ -488,16 +492,17 @@ def run_robots(run_dir: str | Path, top: int = 10, ids: Sequence[int] | None = N
     Raises
     ------
     ValueError
-        Not a run of one of ``tasks``, or no genomes for the asked individuals.
+        Not a run of a task with the capability ``need``, or no genomes for the asked
+        individuals.
     """
     from qdmod.analysis.runs import load_run
 
     run = load_run(run_dir)
     try:
         task = dict(run.config.get("task") or {})
-        if task.get("name") not in tasks:
-            raise ValueError(f"{run.path} is a run of task {task.get('name')!r}, not of the "
-                             f"robot task {' or '.join(map(repr, tasks))}")
+        if need not in task_capabilities(task):
+            raise ValueError(f"{run.path} is a run of task {task.get('name')!r}, which is "
+                             f"not {need} (a robot task's runs are)")
         population = run.population
         if population is None or "fitness" not in population:
             raise ValueError(f"{run.path} has no population.csv with fitness values")

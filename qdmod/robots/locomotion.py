@@ -28,8 +28,9 @@ from qdmod.robots.starts import (
     Start,
     jittered_starts,
 )
+from qdmod.robots.strategy_params import STRATEGY_PARAMS
 from qdmod.robots.terrains import Terrain, make_terrain
-from qdmod.task import Evaluations, Task
+from qdmod.task import AUDITABLE, REPLAYABLE, Evaluations, Task
 
 if TYPE_CHECKING:
     from qdmod.robots.mujoco_world import MujocoWorld
@@ -114,6 +115,8 @@ class Locomotion(Task):
     """
 
     name = "locomotion"
+    capabilities = frozenset({REPLAYABLE, AUDITABLE})
+    strategy_params = STRATEGY_PARAMS
     fitness_unit = "m"
     fitness_description = "distance walked"
     representation: MorphologyRepresentation
@@ -185,23 +188,6 @@ class Locomotion(Task):
         self._world: World | MujocoWorld | None = None
         # Fail now, not in a worker, on an unknown terrain or a bad parameter.
         make_terrain(terrain, **self.terrain_params)
-
-    @classmethod
-    def paper(cls, strategy: str, terrain: str = "flat", **kwargs: Any) -> Locomotion:
-        """Deprecated (removed in qdmod 0.3): use :func:`qdmod.paper.paper_task`.
-
-        The paper's parameters per strategy now live in :mod:`qdmod.paper`.
-
-        ``Locomotion.paper(strategy, terrain, **kwargs)`` is
-        ``qdmod.paper.paper_task(strategy, "locomotion", terrain=terrain, **kwargs)``
-        (``SurrogateLocomotion.paper``: task ``"surrogate-locomotion"``).
-        """
-        warnings.warn("Locomotion.paper is deprecated and will be removed in qdmod 0.3; "
-                      "use qdmod.paper.paper_task(strategy, task, terrain=..., ...)",
-                      DeprecationWarning, stacklevel=2)
-        from qdmod.paper.task_params import PAPER_TASK_PARAMS, paper_strategy
-
-        return cls(terrain, **{**PAPER_TASK_PARAMS[paper_strategy(strategy)], **kwargs})
 
     @property
     def timestep(self) -> float:

@@ -37,6 +37,7 @@ from qdmod.robots.audit import converged, run_robots
 from qdmod.robots.encoding import from_json
 from qdmod.robots.locomotion import Locomotion
 from qdmod.robots.morphology import Morphology
+from qdmod.task import Task
 
 #: The starts' stream of a re-evaluation.
 REEVALUATION_STREAM = "reevaluate"
@@ -206,14 +207,14 @@ def reevaluate_run(run_dir: str | Path, samples: int = REEVALUATION_SAMPLES,
     return Reevaluation(out, samples, seed)
 
 
-def fresh_note(task: Locomotion, genome: Morphology, workers: int = 1,
+def fresh_note(task: Task, genome: Morphology, workers: int = 1,
                samples: int = REEVALUATION_SAMPLES) -> str:
     """What ``qdmod run`` says of its best robot: its median over fresh starts.
 
     Parameters
     ----------
-    task : Locomotion
-        The run's task.
+    task : Task
+        The run's task (one that is auditable: its config names the robot task).
     genome : Morphology
         The best robot.
     workers : int

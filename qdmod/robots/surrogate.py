@@ -45,6 +45,7 @@ from qdmod.robots.locomotion import Locomotion
 from qdmod.robots.morphology import Morphology
 from qdmod.robots.simulation import SimulationResult
 from qdmod.robots.starts import NOMINAL, Start
+from qdmod.task import REPLAYABLE
 
 #: Joint limit (rad) and speed cap (rad/s) of the servo, as in the real task.
 JOINT_LIMIT = 1.57
@@ -132,6 +133,9 @@ class SurrogateLocomotion(Locomotion):
     """
 
     name = "surrogate-locomotion"
+    #: Its robots can be pictured and replayed under physics; its fitness is a
+    #: formula, so there is nothing to audit.
+    capabilities = frozenset({REPLAYABLE})
     fitness_unit = ""
     fitness_description = "the surrogate formula, not a distance"
 

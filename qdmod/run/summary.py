@@ -18,12 +18,9 @@ from typing import Any
 import pandas as pd
 
 from qdmod.run.result import Result
-from qdmod.task import Task
+from qdmod.task import REPLAYABLE, Task
 
 __all__ = ["best_row", "finish_lines", "ignore_foreign_teardown", "interrupted_line"]
-
-#: The tasks whose individuals ``qdmod replay`` renders.
-REPLAYABLE_TASKS = ("locomotion",)
 
 
 def _number(value: float) -> str:
@@ -93,7 +90,7 @@ def finish_lines(result: Result, task: Task, out: str | Path, verb: str = "ran",
     files = sorted(p.name for p in out.iterdir() if p.is_file() and not p.name.startswith("."))
     lines = [head, f"files in {out}: {', '.join(files)}"]
     nexts = []
-    if best is not None and task.name in REPLAYABLE_TASKS and result.lineage is not None:
+    if best is not None and REPLAYABLE in task.capabilities and result.lineage is not None:
         nexts.append(f"qdmod replay {folder} --id {int(best['id'])}")
         # whether the best robots' fitnesses are physics or simulator artefacts
         nexts.append(f"qdmod audit {folder} --top 10")

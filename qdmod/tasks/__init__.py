@@ -17,6 +17,7 @@ from qdmod.tasks.registry import (
     from_config,
     make,
     register_task,
+    task_capabilities,
     task_spec,
 )
 from qdmod.tasks.sphere import Sphere
@@ -36,5 +37,6 @@ __all__ = [
     "from_config",
     "make",
     "register_task",
+    "task_capabilities",
     "task_spec",
 ]

@@ -120,6 +120,26 @@ class TaskSpec:
             _check_name(self.name, factory)
         return factory
 
+    @property
+    def capabilities(self) -> frozenset[str]:
+        """What the tools can do with the task's runs (:attr:`qdmod.Task.capabilities`).
+
+        Empty for a task made by a function, which declares none.
+        """
+        return frozenset(getattr(self.load(), "capabilities", frozenset()))
+
+    def strategy_defaults(self, strategy: str) -> dict[str, Any]:
+        """The parameters the task is made with for ``strategy`` by default.
+
+        ``strategy`` is a registered strategy name or alias; the defaults are the
+        task's :attr:`~qdmod.Task.strategy_params` for its registered name (none for a
+        strategy the task gives none).
+        """
+        from qdmod.strategies.registry import strategy_class
+
+        table: dict[str, dict[str, Any]] = getattr(self.load(), "strategy_params", {})
+        return dict(table.get(strategy_class(strategy).name, {}))
+
     def parameters(self) -> tuple[str, ...]:
         """The names of the keyword parameters the task is made with, in order."""
         try:
@@ -271,6 +291,21 @@ def task_spec(name: str) -> TaskSpec:
                           for n, a in sorted(available_tasks().items()))
         raise ValueError(f"unknown task {name!r}; valid tasks: {valid}")
     return _SPECS[_ALIASES[key]]
+
+
+def task_capabilities(task: str | Mapping[str, Any] | None) -> frozenset[str]:
+    """The capabilities of the task ``task`` names: a name, or a run's task config.
+
+    Empty for a task that is not registered (or cannot be loaded here), so a tool asked
+    about a run of such a task says it cannot, instead of failing.
+    """
+    name = task.get("name") if isinstance(task, Mapping) else task
+    if not isinstance(name, str):
+        return frozenset()
+    try:
+        return task_spec(name).capabilities
+    except (ValueError, ImportError, TypeError):
+        return frozenset()
 
 
 def make(name: str, **params: Any) -> Task:

@@ -11,6 +11,12 @@ from qdmod.paper.scales import PAPER_STRATEGIES, get_scale
 from qdmod.robots import Locomotion, SurrogateLocomotion
 
 
+def test_the_table_is_the_robot_tasks_own() -> None:
+    assert PAPER_TASK_PARAMS is Locomotion.strategy_params
+    assert SurrogateLocomotion.strategy_params is Locomotion.strategy_params
+    assert not hasattr(Locomotion, "paper")  # the deprecated alias is gone
+
+
 def test_the_table_has_the_papers_strategies_and_values() -> None:
     assert set(PAPER_TASK_PARAMS) == set(PAPER_STRATEGIES)
     assert PAPER_TASK_PARAMS["map-elites"] == {"p_morph": 0.4, "p_ctrl": 1.0, "sigma": 0.005}
@@ -46,17 +52,6 @@ def test_a_strategy_the_paper_does_not_compare(monkeypatch: pytest.MonkeyPatch) 
     with pytest.raises(ValueError, match=r"the paper has no parameters for strategy 'sofo'; "
                                          r"it has \['map-elites', 'nsga2'\]"):
         paper_task("sofo")
-    with pytest.warns(DeprecationWarning), \
-            pytest.raises(ValueError, match="the paper has no parameters for strategy"):
-        Locomotion.paper("ga")
-
-
-def test_locomotion_paper_is_a_deprecated_alias() -> None:
-    with pytest.warns(DeprecationWarning, match="qdmod.paper.paper_task"):
-        old = SurrogateLocomotion.paper("qdsa", "ripple", sim_seconds=4.0)
-    assert isinstance(old, SurrogateLocomotion)
-    assert old.config() == paper_task("qdsa", "surrogate", terrain="ripple",
-                                      sim_seconds=4.0).config()
 
 
 def test_the_plan_and_its_runner_use_the_table() -> None:

@@ -102,6 +102,6 @@ def test_a_run_without_robots_is_refused(tmp_path: Path) -> None:
     assert qdmod_cmd("run", "--task", "sphere", "--dim", "2", "--evaluations", "100",
                      "--out", str(sphere), "--no-progress").returncode == 0
     proc = qdmod_cmd("reevaluate", str(sphere))
-    assert proc.returncode == 1 and "not of the robot task" in proc.stderr
+    assert proc.returncode == 1 and "which is not auditable" in proc.stderr
     with pytest.raises(ValueError, match="samples"):
         reevaluate_run(sphere, samples=0)
