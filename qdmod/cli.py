@@ -641,7 +641,8 @@ def _audit(args: argparse.Namespace) -> int:
     physics = run_physics(run)
     run.close()
     if physics is None:
-        raise ValueError(f"{args.run_dir} is not a run of the robot task 'locomotion'")
+        raise ValueError(f"{args.run_dir} is not a run of an auditable task (one whose "
+                         "fitness is a physics simulation, such as the robot task)")
     from qdmod.robots.engines import default_settings, engine_of_settings, other_engine
 
     own = engine_of_settings(physics)

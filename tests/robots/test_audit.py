@@ -93,7 +93,7 @@ def test_audit_errors_are_one_line(tmp_path: Path) -> None:
     sphere = tmp_path / "sphere"
     assert qdmod_cmd("run", "--task", "sphere", "--dim", "2", "--evaluations", "100",
                      "--out", str(sphere), "--no-progress").returncode == 0
-    for target, expected in ((sphere, "not a run of the robot task"),
+    for target, expected in ((sphere, "not a run of an auditable task"),
                              (tmp_path / "missing", "no run directory")):
         proc = qdmod_cmd("audit", str(target))
         assert proc.returncode == 2  # audit's own: 1 means a robot does not walk
