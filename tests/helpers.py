@@ -117,14 +117,11 @@ def registered_task(name: str, entry_point, **options) -> Iterator[qdmod.tasks.T
     only: the registry is restored afterwards."""
     from qdmod.tasks import registry
 
-    saved = dict(registry._SPECS), dict(registry._ALIASES)
+    saved = registry.TASKS.snapshot()
     try:
         yield qdmod.tasks.register_task(name, entry_point, **options)
     finally:
-        registry._SPECS.clear()
-        registry._SPECS.update(saved[0])
-        registry._ALIASES.clear()
-        registry._ALIASES.update(saved[1])
+        registry.TASKS.restore(saved)
 
 
 def info_of(genomes: np.ndarray) -> dict[str, np.ndarray]:

@@ -38,11 +38,13 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, fields
 from functools import cached_property
+from typing import Any
 
 import numpy as np
 
 from qdmod.checks import check_int
 from qdmod.optional import optional_import
+from qdmod.registry import Registry
 
 with optional_import("pybullet", extra="robots", purpose="the modular-robot benchmark"):
     import pybullet as p
@@ -391,10 +393,30 @@ class RippleTerrain(Terrain):
         return groups
 
 
-#: Terrain classes by kind.
-TERRAINS: dict[str, type[Terrain]] = {
-    cls.kind: cls for cls in (FlatTerrain, WallTerrain, RippleTerrain)
-}
+#: The entry-point group a plugin package registers its terrains under.
+ENTRY_POINT_GROUP = "qdmod.terrains"
+
+
+def _adopt(kind: str, cls: Any) -> type[Terrain]:
+    """A registered terrain: a Terrain subclass whose ``kind`` is its registered name."""
+    if not (isinstance(cls, type) and issubclass(cls, Terrain)):
+        raise TypeError(f"{cls!r} is not a subclass of qdmod.robots.terrains.Terrain")
+    if cls.kind != kind:
+        raise ValueError(f"terrain class {cls.__name__} has kind {cls.kind!r}, so it cannot "
+                         f"be registered as {kind!r}")
+    return cls
+
+
+#: Terrain classes by kind (:class:`qdmod.registry.Registry`; ``TERRAINS["wall"]``).
+TERRAINS: Registry[type[Terrain]] = Registry("terrain", ENTRY_POINT_GROUP, _adopt)
+for _cls in (FlatTerrain, WallTerrain, RippleTerrain):
+    TERRAINS.register(_cls.kind, _cls)
+
+
+def register_terrain(cls: type[Terrain]) -> type[Terrain]:
+    """Class decorator that registers a :class:`Terrain` subclass under its ``kind``."""
+    TERRAINS.register(cls.kind, cls)
+    return cls
 
 
 def make_terrain(name: str | Terrain = "flat", **params: float) -> Terrain:
@@ -419,9 +441,7 @@ def make_terrain(name: str | Terrain = "flat", **params: float) -> Terrain:
         if params:
             raise ValueError("give terrain parameters with a terrain name, not an instance")
         return name
-    if name not in TERRAINS:
-        raise ValueError(f"unknown terrain {name!r}; valid terrains: {sorted(TERRAINS)}")
-    cls = TERRAINS[name]
+    cls = TERRAINS.load(name)  # ValueError naming the valid terrains
     valid = {f.name for f in fields(cls)}
     unknown = sorted(set(params) - valid)
     if unknown:

@@ -13,104 +13,65 @@ or, from another package, with an entry point in its ``pyproject.toml``::
     [project.entry-points."qdmod.strategies"]
     my-strategy = "my_package.my_module:MyStrategy"
 
-Entry points are loaded the first time a name is looked up that is not yet known.
-qdmod's own strategies (:data:`BUILTIN`) are imported when one of their names is first
-looked up, so that importing qdmod loads neither pyribs, pymoo nor DEAP.
+Entry points are read the first time a name is looked up that is not yet known, and
+imported when that strategy is first made. qdmod's own strategies (:data:`BUILTIN`) are
+``"module:class"`` entries too, imported when one of their names is first looked up, so
+that importing qdmod loads neither pyribs, pymoo nor DEAP. The registry is
+:data:`STRATEGIES`, a :class:`qdmod.registry.Registry` as the tasks' and terrains' are.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from importlib import import_module
-from importlib.metadata import entry_points
 from typing import Any, TypeVar
 
+from qdmod.registry import Registry
 from qdmod.strategies.base import Strategy
 
 ENTRY_POINT_GROUP = "qdmod.strategies"
 
-#: qdmod's own strategies: name -> (module that registers it on import, aliases).
+#: qdmod's own strategies: name -> ("module:class", aliases), imported on first use.
 BUILTIN: dict[str, tuple[str, tuple[str, ...]]] = {
-    "map-elites": ("qdmod.strategies.map_elites", ("qdsa", "mapelites", "me")),
-    "nsga2": ("qdmod.strategies.nsga2", ("mofd",)),
-    "ga": ("qdmod.strategies.ga", ("sofo",)),
+    "map-elites": ("qdmod.strategies.map_elites:MapElites", ("qdsa", "mapelites", "me")),
+    "nsga2": ("qdmod.strategies.nsga2:NSGA2", ("mofd",)),
+    "ga": ("qdmod.strategies.ga:GA", ("sofo",)),
 }
-_BUILTIN_ALIASES = {alias: name for name, (_, aliases) in BUILTIN.items()
-                    for alias in (name, *aliases)}
-
-_CLASSES: dict[str, type[Strategy]] = {}
-_ALIASES: dict[str, str] = {}
-_entry_points_loaded = False
 
 S = TypeVar("S", bound=type[Strategy])
 
 
-def _normalise(name: str) -> str:
-    return name.strip().lower().replace("_", "-")
+def _adopt(name: str, cls: Any) -> type[Strategy]:
+    """A registered strategy: a Strategy subclass, named as registered."""
+    if not (isinstance(cls, type) and issubclass(cls, Strategy)):
+        raise TypeError(f"{cls!r} is not a subclass of qdmod.strategies.Strategy")
+    cls.name = name
+    return cls
+
+
+#: Every strategy by name and alias (:class:`qdmod.registry.Registry`).
+STRATEGIES: Registry[type[Strategy]] = Registry("strategy", ENTRY_POINT_GROUP, _adopt)
+for _name, (_entry, _aliases) in BUILTIN.items():
+    STRATEGIES.register(_name, _entry, _aliases)
 
 
 def register_strategy(name: str, aliases: tuple[str, ...] = ()) -> Callable[[S], S]:
     """Class decorator that registers a :class:`Strategy` under ``name`` and ``aliases``."""
 
     def decorator(cls: S) -> S:
-        if not (isinstance(cls, type) and issubclass(cls, Strategy)):
-            raise TypeError(f"{cls!r} is not a subclass of qdmod.strategies.Strategy")
-        key = _normalise(name)
-        if key in _ALIASES and _CLASSES[_ALIASES[key]] is not cls:
-            raise ValueError(f"a strategy named {name!r} is already registered")
-        cls.name = key
-        _CLASSES[key] = cls
-        _ALIASES[key] = key
-        for alias in aliases:
-            _ALIASES[_normalise(alias)] = key
+        STRATEGIES.register(name, cls, tuple(aliases))
         return cls
 
     return decorator
 
 
-def _load_entry_points() -> None:
-    global _entry_points_loaded
-    if _entry_points_loaded:
-        return
-    _entry_points_loaded = True
-    for ep in entry_points(group=ENTRY_POINT_GROUP):
-        cls = ep.load()
-        if _normalise(ep.name) not in _ALIASES:
-            register_strategy(ep.name)(cls)
-
-
-def _load_builtin(key: str) -> None:
-    """Imports the module of qdmod's own strategy named ``key`` (an alias too), if any."""
-    name = _BUILTIN_ALIASES.get(key)
-    if name is not None and name not in _CLASSES:
-        import_module(BUILTIN[name][0])  # its @register_strategy registers it
-
-
 def available_strategies() -> dict[str, list[str]]:
     """Registered names, each with its aliases (qdmod's own ones without importing them)."""
-    _load_entry_points()
-    out: dict[str, list[str]] = {name: list(aliases) for name, (_, aliases) in BUILTIN.items()}
-    for name in _CLASSES:
-        out.setdefault(name, [])
-    for alias, name in _ALIASES.items():
-        if alias != name and alias not in out[name]:
-            out[name].append(alias)
-    return out
+    return STRATEGIES.names()
 
 
 def strategy_class(name: str) -> type[Strategy]:
     """The class registered under ``name`` or one of its aliases."""
-    key = _normalise(name)
-    if key not in _ALIASES:
-        _load_builtin(key)
-    if key not in _ALIASES:
-        _load_entry_points()
-    if key not in _ALIASES:
-        valid = ", ".join(
-            f"{n} ({', '.join(a)})" if a else n for n, a in available_strategies().items()
-        )
-        raise ValueError(f"unknown strategy {name!r}; valid strategies: {valid}")
-    return _CLASSES[_ALIASES[key]]
+    return STRATEGIES.load(name)
 
 
 def make_strategy(spec: str | Strategy, **params: Any) -> Strategy:

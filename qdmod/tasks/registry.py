@@ -24,14 +24,12 @@ task is made. :func:`from_config` rebuilds a run's task from its ``config.json``
 
 from __future__ import annotations
 
-import functools
-import importlib
 import inspect
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from importlib.metadata import entry_points
 from typing import Any, TypeVar
 
+from qdmod.registry import Registry, load_entry_point
 from qdmod.task import Task
 
 ENTRY_POINT_GROUP = "qdmod.tasks"
@@ -41,37 +39,19 @@ TaskFactory = Callable[..., Task]
 
 T = TypeVar("T", bound=TaskFactory)
 
-_SPECS: dict[str, TaskSpec] = {}
-_ALIASES: dict[str, str] = {}
-_entry_points_loaded = False
-
-
-def _normalise(name: str) -> str:
-    return name.strip().lower().replace("_", "-")
+#: Every task's factory (or its ``"module:attribute"``) by name and alias.
+TASKS: Registry[TaskFactory] = Registry("task", ENTRY_POINT_GROUP)
 
 
 def _import(entry_point: str) -> Any:
     """The object named by ``"module:attribute"`` (the attribute may be dotted)."""
-    module, _, attribute = entry_point.partition(":")
-    return functools.reduce(getattr, attribute.split("."), importlib.import_module(module))
-
-
-def _same(first: str | TaskFactory, second: str | TaskFactory) -> bool:
-    """Whether two entry points name the same object (a string and what it names agree)."""
-    def path(entry_point: str | TaskFactory) -> str:
-        if isinstance(entry_point, str):
-            return entry_point.replace(" ", "")
-        return f"{entry_point.__module__}:{entry_point.__qualname__}"
-
-    if first is second or first == second:
-        return True
-    return (isinstance(first, str) or isinstance(second, str)) and path(first) == path(second)
+    return load_entry_point(entry_point)
 
 
 def _check_name(name: str, factory: Any) -> None:
     """A Task class must record its runs under the name it is registered as."""
     if isinstance(factory, type) and issubclass(factory, Task) and \
-            _normalise(str(factory.name)) != name:
+            TASKS.normalise(str(factory.name)) != name:
         raise ValueError(
             f"task class {factory.__name__} records its runs as {factory.name!r} (its "
             f"name attribute), so it cannot be registered as {name!r}: set "
@@ -225,7 +205,7 @@ def register_task(
         return decorator
     if not isinstance(name, str) or not name.strip():
         raise TypeError(f"a task name must be a non-empty string, got {name!r}")
-    key = _normalise(name)
+    key = TASKS.normalise(name)
     if isinstance(aliases, str) or not all(isinstance(a, str) for a in aliases):
         raise TypeError(f"task {name!r}: aliases must be a tuple of names, got {aliases!r}")
     if isinstance(entry_point, str):
@@ -239,36 +219,14 @@ def register_task(
         raise TypeError(f"task {name!r}: entry point must be a Task class, a function or "
                         f"'module:attribute', got {entry_point!r}")
     _check_name(key, entry_point)
-    keys = (key, *(_normalise(a) for a in aliases))
-    for alias in keys:
-        owner = _ALIASES.get(alias)
-        if owner is not None and not _same(_SPECS[owner].entry_point, entry_point):
-            raise ValueError(f"a task named {alias!r} is already registered "
-                             f"({_SPECS[owner].name!r})")
-    previous = _SPECS.get(key)
-    spec = TaskSpec(key, entry_point, tuple(dict.fromkeys(
-        (*(previous.aliases if previous else ()), *keys[1:]))))
-    _SPECS[key] = spec
-    for alias in keys:
-        _ALIASES[alias] = key
+    TASKS.register(key, entry_point, tuple(aliases))
+    spec = task_spec(key)
     return spec
-
-
-def _load_entry_points() -> None:
-    """Registers the ``qdmod.tasks`` entry points not yet known, without importing them."""
-    global _entry_points_loaded
-    if _entry_points_loaded:
-        return
-    _entry_points_loaded = True
-    for ep in entry_points(group=ENTRY_POINT_GROUP):
-        if _normalise(ep.name) not in _ALIASES:
-            register_task(ep.name, ep.value)
 
 
 def available_tasks() -> dict[str, list[str]]:
     """Registered names, each with its aliases (entry points included)."""
-    _load_entry_points()
-    return {name: list(spec.aliases) for name, spec in _SPECS.items()}
+    return TASKS.names()
 
 
 def task_spec(name: str) -> TaskSpec:
@@ -281,16 +239,8 @@ def task_spec(name: str) -> TaskSpec:
     ValueError
         No task is registered under it; the message lists those that are.
     """
-    if not isinstance(name, str):
-        raise TypeError(f"a task name must be a string, got {name!r}")
-    key = _normalise(name)
-    if key not in _ALIASES:
-        _load_entry_points()
-    if key not in _ALIASES:
-        valid = ", ".join(f"{n} ({', '.join(a)})" if a else n
-                          for n, a in sorted(available_tasks().items()))
-        raise ValueError(f"unknown task {name!r}; valid tasks: {valid}")
-    return _SPECS[_ALIASES[key]]
+    key = TASKS.key(name)
+    return TaskSpec(key, TASKS.entry(key), TASKS.aliases(key))
 
 
 def task_capabilities(task: str | Mapping[str, Any] | None) -> frozenset[str]:

@@ -13,7 +13,7 @@ import qdmod
 from qdmod.cli import main, task_from_args
 from qdmod.task import AUDITABLE, REPLAYABLE
 from qdmod.tasks import register_task, task_capabilities, task_spec
-from qdmod.tasks.registry import _ALIASES, _SPECS
+from qdmod.tasks.registry import TASKS
 
 QDMOD_DIR = Path(qdmod.__file__).resolve().parent
 
@@ -55,8 +55,7 @@ class Walker(qdmod.tasks.Sphere):
 def walker() -> Any:
     register_task("test-walker", Walker)
     yield Walker
-    _SPECS.pop("test-walker", None)
-    _ALIASES.pop("test-walker", None)
+    TASKS.unregister("test-walker")
 
 
 def test_a_plugin_task_declares_capabilities_and_strategy_defaults(walker: Any) -> None:

@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 
 import qdmod
+import qdmod.registry
 from qdmod.tasks import available_tasks, from_config, make, register_task, registry, task_spec
 
 from helpers import LineTask, registered_task
@@ -102,7 +103,7 @@ def test_a_class_a_function_a_string_and_a_decorator() -> None:
         task = from_config({"name": "maze", "dof": 4})  # a function: config minus name
         assert isinstance(task, qdmod.tasks.Arm) and task.dof == 4
 
-    saved = dict(registry._SPECS), dict(registry._ALIASES)
+    saved = registry.TASKS.snapshot()
     try:
         @register_task("line")
         class Line(LineTask):
@@ -110,9 +111,7 @@ def test_a_class_a_function_a_string_and_a_decorator() -> None:
 
         assert isinstance(make("line"), Line)
     finally:
-        for table, old in zip((registry._SPECS, registry._ALIASES), saved, strict=True):
-            table.clear()
-            table.update(old)
+        registry.TASKS.restore(saved)
 
 
 def test_bad_registrations_are_errors_naming_the_problem() -> None:
@@ -155,8 +154,8 @@ def test_entry_points_are_registered_lazily(tmp_path: Path,
         calls.append(group)
         return found
 
-    monkeypatch.setattr(registry, "entry_points", entry_points)
-    monkeypatch.setattr(registry, "_entry_points_loaded", False)
+    monkeypatch.setattr(qdmod.registry, "entry_points", entry_points)
+    monkeypatch.setattr(registry.TASKS, "_entry_points_read", False)
     with registered_task("sphere", qdmod.tasks.Sphere):  # restores the registry after
         assert isinstance(make("sphere"), qdmod.tasks.Sphere)
         assert calls == []  # a known name reads no entry points
