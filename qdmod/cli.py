@@ -20,12 +20,16 @@ from typing import TYPE_CHECKING, Any, NoReturn
 import qdmod
 from qdmod.checks import int_argument, positive_int_argument
 from qdmod.cores import add_workers_option, check_workers_option
-from qdmod.errors import MissingDependencyError, MissingRunFolderError, QdmodError
+from qdmod.errors import (
+    MissingDependencyError,
+    MissingRunFolderError,
+    QdmodError,
+    RunFolderError,
+)
 from qdmod.evaluation.cluster import connect_scheduler
 from qdmod.optimizer_arguments import MAX_EVALUATIONS
 from qdmod.paper.bench_command import add_bench_command, run_bench
 from qdmod.robots.engines import ENGINES
-from qdmod.run.files import RunFolderError
 from qdmod.run.lock import LOCK_NAME, check_unlocked, empty_run_dir
 from qdmod.run.summary import finish_lines, ignore_foreign_teardown, interrupted_line
 from qdmod.strategies.registry import available_strategies
@@ -514,11 +518,12 @@ def _resume(args: argparse.Namespace) -> int:
 
 def _replay(args: argparse.Namespace) -> int:
     from qdmod.analysis.runs import load_run
-    from qdmod.robots.encoding import MorphologyError, from_json
+    from qdmod.errors import MorphologyError
+    from qdmod.robots.encoding import from_json
     from qdmod.robots.physics import physics_of_task
     from qdmod.robots.replay import render_frames, save_frames
 
-    task_config: dict = {}
+    task_config: dict[str, Any] = {}
     physics = None
     if args.source.is_dir():
         run = load_run(args.source)

@@ -128,7 +128,9 @@ def operators_from_parents(parents: np.ndarray) -> np.ndarray:
     """
     parents = np.asarray(parents)
     names = np.array(["init", "mutation", "crossover"], dtype=object)
-    return names[(parents[:, 0] != NO_PARENT).astype(np.intp) + (parents[:, 1] != NO_PARENT)]
+    operators: np.ndarray = names[(parents[:, 0] != NO_PARENT).astype(np.intp)
+                                  + (parents[:, 1] != NO_PARENT)]
+    return operators
 
 
 @dataclass(frozen=True, eq=False)

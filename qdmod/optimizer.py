@@ -206,7 +206,7 @@ class Optimizer:
     @property
     def checkpoint_every(self) -> int | None:
         """Batches between two checkpoints (None: no checkpoints)."""
-        return self._callback_config()["checkpoint_every"]
+        return cast("int | None", self._callback_config()["checkpoint_every"])
 
     def _callback_config(self) -> dict[str, Any]:
         """The config entries the run's own callbacks decide (:data:`ABSENT` filled in)."""

@@ -474,7 +474,7 @@ def runs_per_niche_heatmaps(groups: Groups, space: DescriptorSpace | None = None
 
 # -- genealogy ------------------------------------------------------------------------
 
-def _table_styles(table: pd.DataFrame, names: Sequence[str] | None) -> dict[str, dict]:
+def _table_styles(table: pd.DataFrame, names: Sequence[str] | None) -> dict[str, dict[str, str]]:
     order = list(names) if names is not None else list(dict.fromkeys(table["strategy"]))
     return strategy_styles(order)
 

@@ -481,7 +481,7 @@ def add_analyse_command(subparsers: Any) -> argparse.ArgumentParser:
     argparse.ArgumentParser
         The new sub-parser (``args.command == "analyse"``).
     """
-    parser = subparsers.add_parser(
+    parser: argparse.ArgumentParser = subparsers.add_parser(
         "analyse", help="figures and a Markdown report of run directories",
         description="Figures (PNG and PDF) and a Markdown report of run directories, "
                     "grouped by their recorded strategy.")

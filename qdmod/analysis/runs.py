@@ -20,11 +20,16 @@ from ribs.archives import GridArchive
 
 from qdmod.analysis.ancestry import ancestry_over_time, cell_index
 from qdmod.descriptor_space import DescriptorSpace
-from qdmod.errors import MissingRunFolderError, UnknownIndividualError, UnknownTaskError
+from qdmod.errors import (
+    MissingRunFolderError,
+    RunFolderError,
+    UnknownIndividualError,
+    UnknownTaskError,
+)
 from qdmod.individuals import NO_PARENT, object_array
 from qdmod.lineage.store import LineageStore
 from qdmod.representation import Representation
-from qdmod.run.files import RunFolderError, read_csv, read_json, read_run_table
+from qdmod.run.files import read_csv, read_json, read_run_table
 from qdmod.run.manifest import verify
 from qdmod.task import AUDITABLE, Task
 from qdmod.tasks import available_tasks, from_config, task_capabilities, task_spec

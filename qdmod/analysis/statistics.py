@@ -105,7 +105,8 @@ class MeanCI(NamedTuple):
     @property
     def half_width(self) -> np.ndarray:
         """``high - mean``."""
-        return self.high - self.mean
+        half_width: np.ndarray = self.high - self.mean
+        return half_width
 
 
 def mean_ci(values: Sequence[float] | np.ndarray, confidence: float = 0.95,
@@ -299,7 +300,7 @@ def _design(data: pd.DataFrame, spec: ModelSpec, columns: dict[str, str]) -> pd.
 def _usable(data: pd.DataFrame, specs: Sequence[ModelSpec], target: str,
             columns: dict[str, str]) -> np.ndarray:
     """Rows with a finite target and finite regressors of every one of ``specs``."""
-    usable = np.isfinite(data[target].to_numpy(np.float64))
+    usable: np.ndarray = np.isfinite(data[target].to_numpy(np.float64))
     for spec in specs:
         usable &= np.isfinite(_design(data, spec, columns).to_numpy(np.float64)).all(axis=1)
     return usable

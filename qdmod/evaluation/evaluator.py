@@ -323,7 +323,7 @@ class Evaluator:
                 "the run from its last checkpoint with `qdmod resume RUN_DIR` (or "
                 "Optimizer.resume), on a new cluster with --scheduler or locally")
 
-    def _wait(self, futures: list[Future]) -> None:
+    def _wait(self, futures: list[Future[tuple[Evaluations, float]]]) -> None:
         """Waits until every future is done, in short slices.
 
         Between slices Ctrl-C can interrupt, and a lost Dask cluster raises
@@ -334,7 +334,8 @@ class Evaluator:
             _, pending = wait(pending, timeout=_WAIT_SLICE, return_when=FIRST_COMPLETED)
             self._check_cluster()
 
-    def _submit(self, genomes: np.ndarray, task: Task, token: str) -> Future:
+    def _submit(self, genomes: np.ndarray, task: Task,
+                token: str) -> Future[tuple[Evaluations, float]]:
         """Submits one chunk; its future gives ``(Evaluations, seconds)``."""
         assert self._executor is not None
         self._check_cluster(wait=True)
@@ -342,7 +343,9 @@ class Evaluator:
         if client is not None:
             # Impure: every chunk is new work, and the client need not hash its genomes.
             executor: Any = self._executor  # dask's ClientExecutor passes pure= on
-            return executor.submit(timed_chunk, token, task, genomes, pure=False)
+            future: Future[tuple[Evaluations, float]] = executor.submit(
+                timed_chunk, token, task, genomes, pure=False)
+            return future
         try:
             return self._executor.submit(timed_chunk, token, task, genomes)
         except BrokenExecutor:

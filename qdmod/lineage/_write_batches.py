@@ -59,7 +59,7 @@ def sql_values(kind: str, values: Any) -> list[Any]:
     """
     if kind == "list":
         return list(values)
-    listed = values.tolist()
+    listed: list[Any] = values.tolist()
     if kind == "parent" and (values == NO_PARENT).any():
         return [None if v == NO_PARENT else v for v in listed]
     if kind == "float" and np.isnan(values).any():
@@ -256,7 +256,8 @@ class _Messages:
                 (size,) = _LENGTH.unpack_from(self._buffer, self._start)
                 end = self._start + _LENGTH.size + size
                 if len(self._buffer) >= end:
-                    message = pickle.loads(self._buffer[self._start + _LENGTH.size:end])
+                    message: tuple[Any, ...] = pickle.loads(
+                        self._buffer[self._start + _LENGTH.size:end])
                     self._start = end
                     if self._start > len(self._buffer) // 2:
                         del self._buffer[:self._start]

@@ -272,7 +272,7 @@ class BatchRows:
 
     def _distinct(self, texts: np.ndarray) -> set[Any]:
         """The distinct values of one of the text columns (computed once per column)."""
-        cache = self.__dict__.setdefault("_distinct_values", {})
+        cache: dict[int, set[Any]] = self.__dict__.setdefault("_distinct_values", {})
         if id(texts) not in cache:
             cache[id(texts)] = set(texts.tolist())
         return cache[id(texts)]

@@ -12,9 +12,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from qdmod.callbacks import Callback
-from qdmod.errors import LineageExistsError
+from qdmod.errors import LineageError, LineageExistsError
 from qdmod.individuals import Individuals
-from qdmod.lineage.store import LineageError, LineageStore
+from qdmod.lineage.store import LineageStore
 
 if TYPE_CHECKING:
     from qdmod.optimizer import Optimizer

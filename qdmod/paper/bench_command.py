@@ -38,7 +38,7 @@ def add_bench_command(subparsers: Any) -> argparse.ArgumentParser:
     from qdmod.paper.ablation_report import add_compare_arguments
     from qdmod.paper.cli import add_paper_arguments
 
-    bench = subparsers.add_parser("bench", help="the benchmark suite")
+    bench: argparse.ArgumentParser = subparsers.add_parser("bench", help="the benchmark suite")
     suites = bench.add_subparsers(dest="suite", required=True)
     add_paper_arguments(suites.add_parser(
         "paper", help="the paper's experiments at smoke, small or paper scale"))

@@ -20,8 +20,9 @@ from qdmod.checks import positive_int_argument
 from qdmod.cores import add_workers_option
 from qdmod.evaluation.cluster import connect_scheduler
 from qdmod.paper.ablations import ABLATIONS, get_ablations
-from qdmod.paper.plan import EXPERIMENTS, ROBOT_TASK, SURROGATE_TASK, plan
+from qdmod.paper.plan import EXPERIMENTS, plan
 from qdmod.paper.scales import SCALES, get_scale
+from qdmod.paper.task_params import ROBOT_TASK, SURROGATE_TASK
 
 #: Records the scale an output directory was run at.
 SUITE_FILE = "suite.json"
@@ -95,7 +96,7 @@ def _check_suite(out: Path, scale: str, running: bool = True,
 
     path = out / SUITE_FILE
     if path.is_file():
-        record = json.loads(path.read_text())
+        record: dict[str, Any] = json.loads(path.read_text())
         if record.get("scale") != scale:
             raise ValueError(f"{out} holds a run of the suite at scale "
                              f"{record.get('scale')!r}; use another --out for scale {scale!r}")

@@ -22,6 +22,7 @@ import tarfile
 import tempfile
 from pathlib import Path
 
+from qdmod.errors import RunFolderError
 from qdmod.paper.plan import RunSpec
 from qdmod.run.checkpoint_format import (
     CHECKPOINT_NAME,
@@ -29,7 +30,6 @@ from qdmod.run.checkpoint_format import (
     LEGACY_PREVIOUS_NAME,
     PREVIOUS_NAME,
 )
-from qdmod.run.files import RunFolderError
 from qdmod.run.lock import LOCK_NAME
 
 #: The folder of a suite's output directory holding the packed finished runs.

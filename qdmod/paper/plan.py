@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -205,7 +206,7 @@ def scales_markdown(scales: dict[str, Scale]) -> str:
 
     The table of ``docs/reproducing-the-paper.md``.
     """
-    def row(name: str, cell) -> str:
+    def row(name: str, cell: Callable[[Scale], str]) -> str:
         return f"| {name} | " + " | ".join(cell(s) for s in scales.values()) + " |"
 
     def number(n: float) -> str:
@@ -216,13 +217,16 @@ def scales_markdown(scales: dict[str, Scale]) -> str:
         evaluations = sum(r.evaluations for r in runs)
         return f"{len(runs)}, {number(evaluations)}"
 
+    def ratio(name: str) -> Callable[[Scale], str]:
+        return lambda s: s.ratios()[name]
+
     init = "initial population SOFO / MOFD / QDSA"
     lines = ["| | " + " | ".join(scales) + " |", "|---|" + "---|" * len(scales),
              row("repetitions", lambda s: str(s.repetitions)),
              row("evaluations per run", lambda s: number(s.evaluations)),
              row("batch size (SOFO's and MOFD's population)", lambda s: str(s.batch_size)),
              row(init, lambda s: " / ".join(str(s.init_size[k]) for k in PAPER_STRATEGIES))]
-    lines += [row(name, lambda s, name=name: s.ratios()[name])
+    lines += [row(name, ratio(name))
               for name in next(iter(scales.values())).ratios()]
     lines += [row("transfer runs per strategy and terrain", lambda s: str(
                   min(s.transfer_repetitions, s.repetitions))),

@@ -43,9 +43,10 @@ from qdmod.lineage.store import LineageStore
 from qdmod.paper import findings as check
 from qdmod.paper.ablations import get_ablations
 from qdmod.paper.figures import RobotPanel, best_robots, sweep_grid, transfer_fitness
-from qdmod.paper.plan import SURROGATE_TASK, TERRAINS_TRANSFER, RunSpec
+from qdmod.paper.plan import TERRAINS_TRANSFER, RunSpec
 from qdmod.paper.runner import AUDIT_FILE, is_complete, make_task, run_directory
 from qdmod.paper.scales import PAPER_STRATEGIES, SCALES, Scale
+from qdmod.paper.task_params import SURROGATE_TASK
 from qdmod.paper.transfer_check import ABSOLUTE_CHANGE, RELATIVE_CHANGE, terrain_contact
 from qdmod.robots.physics import Physics
 from qdmod.task import REPLAYABLE

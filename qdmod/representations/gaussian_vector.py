@@ -55,7 +55,8 @@ class GaussianVector(Representation):
     def _clip(self, genomes: np.ndarray) -> np.ndarray:
         if self.lower is None and self.upper is None:
             return genomes
-        return np.clip(genomes, self.lower, self.upper)
+        clipped: np.ndarray = np.clip(genomes, self.lower, self.upper)
+        return clipped
 
     def random(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """``(n, dim)`` genomes ``x0 + N(0, sigma^2)``."""

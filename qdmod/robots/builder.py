@@ -151,11 +151,12 @@ def _visual(client: int, piece: Piece) -> int:
         centres = ((merged[:, 1] + merged[:, 0]) / 2).tolist()
         turns = [[0.0, 0.0, 0.0, 1.0]] * len(half)
         colours = [COLOURS["merged"]] * len(half)
-    return p.createVisualShapeArray([p.GEOM_BOX] * len(half), halfExtents=half,
-                                    visualFramePositions=centres,
-                                    visualFrameOrientations=turns,
-                                    rgbaColors=[list(c) for c in colours],
-                                    physicsClientId=client)
+    shape: int = p.createVisualShapeArray([p.GEOM_BOX] * len(half), halfExtents=half,
+                                          visualFramePositions=centres,
+                                          visualFrameOrientations=turns,
+                                          rgbaColors=[list(c) for c in colours],
+                                          physicsClientId=client)
+    return shape
 
 
 @dataclass(frozen=True)

@@ -149,8 +149,8 @@ class CollisionPlan:
         """The ``createMultiBody`` flags of the mode."""
         p = require("pybullet", extra="robots", purpose="the modular-robot benchmark")
         if self.mode == LEGACY_LINKS:
-            return p.URDF_USE_SELF_COLLISION
-        return p.URDF_USE_SELF_COLLISION | p.URDF_USE_SELF_COLLISION_INCLUDE_PARENT
+            return cast(int, p.URDF_USE_SELF_COLLISION)
+        return cast(int, p.URDF_USE_SELF_COLLISION | p.URDF_USE_SELF_COLLISION_INCLUDE_PARENT)
 
 
 def plan(realisation: Realisation, mode: str = MODULE_PAIRS, prune: bool = True,
@@ -345,7 +345,8 @@ def _cylinder_bounds(centres: np.ndarray, rotations: np.ndarray, halves: np.ndar
 
 def _radius(xy: np.ndarray) -> np.ndarray:
     """``(n,)`` distances from the Z axis of ``(n, 2)`` points, ``sqrt(x x + y y)``."""
-    return np.sqrt(xy[:, 0] * xy[:, 0] + xy[:, 1] * xy[:, 1])
+    radius: np.ndarray = np.sqrt(xy[:, 0] * xy[:, 0] + xy[:, 1] * xy[:, 1])
+    return radius
 
 
 def reachable(fixed: Sequence[PlacedBox], moving: Sequence[PlacedBox], to_joint: Frame,

@@ -86,4 +86,5 @@ def targets(parameters: np.ndarray, t: float | np.ndarray) -> np.ndarray:
     a, w, phi, o = parameters.T
     angle = np.asarray(w * t + phi, dtype=np.float64)
     sine = np.fromiter(map(math.sin, angle.ravel().tolist()), np.float64, angle.size)
-    return np.clip(a * sine.reshape(angle.shape) + o, -JOINT_LIMIT, JOINT_LIMIT)
+    targets: np.ndarray = np.clip(a * sine.reshape(angle.shape) + o, -JOINT_LIMIT, JOINT_LIMIT)
+    return targets

@@ -60,7 +60,7 @@ from numbers import Real
 from typing import Any
 
 from qdmod.checks import is_integer, is_real
-from qdmod.errors import MorphologyError
+from qdmod.errors import MorphologyError as MorphologyError  # re-exported, see qdmod.errors
 from qdmod.robots.controller import BOUNDS, PARAMETERS, WaveController
 from qdmod.robots.modules import MODULE_TYPES, RECT, free_face_names
 from qdmod.robots.morphology import MAX_DEPTH, MAX_MODULES, Module, Morphology

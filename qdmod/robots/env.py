@@ -17,8 +17,8 @@ from qdmod.optional import optional_import
 with optional_import("pybullet", extra="robots", purpose="the modular-robot benchmark"):
     import pybullet as p
 
-from qdmod.errors import CallOrderError
-from qdmod.robots.encoding import MorphologyError, from_json
+from qdmod.errors import CallOrderError, MorphologyError
+from qdmod.robots.encoding import from_json
 from qdmod.robots.engines import MUJOCO, PYBULLET, check_engine, realise_for
 from qdmod.robots.examples import two_servo_walker
 from qdmod.robots.modules import JOINT_LIMIT
@@ -88,7 +88,7 @@ def _outside_caller() -> int:
     return level
 
 
-def _morphology(value: Morphology | str | bytes | dict) -> Morphology:
+def _morphology(value: Morphology | str | bytes | dict[str, Any]) -> Morphology:
     if isinstance(value, Morphology):
         return value
     if isinstance(value, dict):
@@ -173,7 +173,7 @@ class ModularRobotEnv(gym.Env):
 
     def __init__(
         self,
-        morphology: Morphology | str | dict | None = None,
+        morphology: Morphology | str | dict[str, Any] | None = None,
         terrain: str = "flat",
         frame_skip: int = 8,
         max_joints: int | None = None,
@@ -231,7 +231,7 @@ class ModularRobotEnv(gym.Env):
         return self.robot_joints(self.morphology, self.world.physics)
 
     @staticmethod
-    def robot_joints(morphology: Morphology | str | dict,
+    def robot_joints(morphology: Morphology | str | dict[str, Any],
                      physics: Physics | MujocoPhysics = DEFAULT_PHYSICS) -> int:
         """The number of servos of ``morphology`` once built under ``physics``.
 
@@ -429,7 +429,7 @@ class ModularRobotEnvV0(ModularRobotEnv):
     ``FutureWarning``), besides gymnasium's own note that the id is out of date.
     """
 
-    def __init__(self, morphology: Morphology | str | dict | None = None,
+    def __init__(self, morphology: Morphology | str | dict[str, Any] | None = None,
                  terrain: str = "flat", frame_skip: int = 8,
                  max_joints: int | None = MAX_JOINTS, **kwargs: Any) -> None:
         warnings.warn(f"{ENV_ID_V0} is deprecated: use {ENV_ID}, whose actions are in "
@@ -455,4 +455,5 @@ class ModularRobotEnvV0(ModularRobotEnv):
 
     def _targets(self, action: np.ndarray) -> np.ndarray:
         assert self.robot is not None
-        return np.clip(action[: self.robot.n_joints], -JOINT_LIMIT, JOINT_LIMIT)
+        targets: np.ndarray = np.clip(action[: self.robot.n_joints], -JOINT_LIMIT, JOINT_LIMIT)
+        return targets

@@ -38,7 +38,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import cast
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -107,7 +107,8 @@ class Frame:
 
     def apply(self, point: Sequence[float]) -> np.ndarray:
         """A point ``(3,)`` of the local frame, in the parent frame."""
-        return self.position + matvec3(self.rotation, point)
+        applied: np.ndarray = self.position + matvec3(self.rotation, point)
+        return applied
 
     def quaternion(self) -> tuple[float, float, float, float]:
         """The rotation as a PyBullet quaternion ``(x, y, z, w)``."""
@@ -389,8 +390,8 @@ def boxes_overlap(boxes: Sequence[PlacedBox], others: Sequence[PlacedBox],
     length = np.sqrt(np.clip(1.0 - r * r, 0.0, None))
     valid = length > 1e-6
     pen_x = np.where(valid, (rad_a + rad_b - dist) / np.where(valid, length, 1.0), np.inf)
-    separated = ((pen_a <= tolerance).any(-1) | (pen_b <= tolerance).any(-1)
-                 | (pen_x <= tolerance).any((-1, -2)))
+    separated: np.ndarray = ((pen_a <= tolerance).any(-1) | (pen_b <= tolerance).any(-1)
+                             | (pen_x <= tolerance).any((-1, -2)))
     return ~separated
 
 
@@ -508,7 +509,7 @@ def realise(morphology: Morphology, max_modules: int = MAX_MODULES,
     placed: list[PlacedModule] = []
     by_id: dict[int, int] = {}                  # id(Module) -> index in placed
     all_boxes = _Placed(2 * morphology.size())
-    links: list[dict] = [dict(parent=None, frame=ROOT_FRAME, boxes=[], servo=None)]
+    links: list[dict[str, Any]] = [dict(parent=None, frame=ROOT_FRAME, boxes=[], servo=None)]
     unrealised: list[Module] = []
     for module, parent, face, depth in morphology.walk():
         if parent is not None and id(parent) not in by_id:
@@ -551,7 +552,7 @@ def realise(morphology: Morphology, max_modules: int = MAX_MODULES,
     return Realisation(tuple(placed), built, tuple(unrealised))
 
 
-def _fits_link(link: dict, box: PlacedBox) -> bool:
+def _fits_link(link: dict[str, Any], box: PlacedBox) -> bool:
     """Whether ``box`` can join ``link`` within :data:`MAX_LINK_BOXES` merged boxes."""
     if len(link["boxes"]) < MAX_LINK_BOXES:
         return True

@@ -421,7 +421,7 @@ _WORLDS: dict[tuple[str, Physics], World] = {}
 
 
 def evaluate(
-    morphology: Morphology | str | dict,
+    morphology: Morphology | str | dict[str, Any],
     terrain: str = "flat",
     sim_seconds: float = 20.0,
     warmup_seconds: float = 2.0,

@@ -145,7 +145,8 @@ class Morphology:
             return NotImplemented
         if self is other:
             return True
-        from qdmod.robots.encoding import MorphologyError, canonical_json
+        from qdmod.errors import MorphologyError
+        from qdmod.robots.encoding import canonical_json
 
         try:
             return canonical_json(self) == canonical_json(other)
@@ -154,7 +155,8 @@ class Morphology:
 
     def __hash__(self) -> int:
         """Hash of the canonical form (of the object's identity if it has none)."""
-        from qdmod.robots.encoding import MorphologyError, canonical_hash
+        from qdmod.errors import MorphologyError
+        from qdmod.robots.encoding import canonical_hash
 
         try:
             return hash(canonical_hash(self))

@@ -219,11 +219,13 @@ class MujocoRobot:
 
     def joint_positions(self) -> np.ndarray:
         """``(n_joints,)`` joint angles (rad)."""
-        return self.data.qpos[self._qpos].copy()
+        positions: np.ndarray = self.data.qpos[self._qpos].copy()
+        return positions
 
     def joint_velocities(self) -> np.ndarray:
         """``(n_joints,)`` joint velocities (rad/s)."""
-        return self.data.qvel[self._qvel].copy()
+        velocities: np.ndarray = self.data.qvel[self._qvel].copy()
+        return velocities
 
     def link_poses(self) -> np.ndarray:
         """``(n_links, 7)`` world poses of the link frames: position then (x, y, z, w).

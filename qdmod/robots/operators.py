@@ -347,7 +347,7 @@ class MorphologyRepresentation(ObjectRepresentation):
         ops = self._possible_operations(m)
         if not ops:
             return None
-        op = _pick(ops, rng)
+        op: str = _pick(ops, rng)
         if op == "add":
             self._add(m, rng)
         elif op == "remove":

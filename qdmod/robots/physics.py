@@ -167,7 +167,8 @@ class Physics:
             raise ValueError(f"factor must be a number > 0, got {factor!r}")
 
         def per_second(erp: float) -> float:
-            return 1.0 - (1.0 - erp) ** (1.0 / factor)
+            kept: float = (1.0 - erp) ** (1.0 / factor)
+            return 1.0 - kept
 
         return replace(
             self, timestep=self.timestep / factor,

@@ -61,7 +61,8 @@ def separation(ca: np.ndarray, ra: np.ndarray, ha: np.ndarray,
     length = np.sqrt(np.clip(1.0 - r * r, 0.0, None))
     valid = length > 1e-6                       # parallel edges: covered by the normals
     gap_x = np.where(valid, (dist - rad_a - rad_b) / np.where(valid, length, 1.0), -np.inf)
-    return np.maximum(np.maximum(gap_a.max(-1), gap_b.max(-1)), gap_x.max((-1, -2)))
+    gap: np.ndarray = np.maximum(np.maximum(gap_a.max(-1), gap_b.max(-1)), gap_x.max((-1, -2)))
+    return gap
 
 
 def rotation_z(angles: np.ndarray) -> np.ndarray:

@@ -40,8 +40,9 @@ def matmul3(a: ArrayLike, b: ArrayLike) -> np.ndarray:
         b[..., 1, j] + a[..., i, 2] b[..., 2, j]``, summed left to right.
     """
     a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
-    return (a[..., :, 0:1] * b[..., 0:1, :] + a[..., :, 1:2] * b[..., 1:2, :]
-            + a[..., :, 2:3] * b[..., 2:3, :])
+    out: np.ndarray = (a[..., :, 0:1] * b[..., 0:1, :] + a[..., :, 1:2] * b[..., 1:2, :]
+                       + a[..., :, 2:3] * b[..., 2:3, :])
+    return out
 
 
 def matvec3(a: ArrayLike, v: ArrayLike) -> np.ndarray:
@@ -61,8 +62,9 @@ def matvec3(a: ArrayLike, v: ArrayLike) -> np.ndarray:
         + a[..., i, 2] v[..., 2]``, summed left to right.
     """
     a, v = np.asarray(a, dtype=np.float64), np.asarray(v, dtype=np.float64)
-    return (a[..., :, 0] * v[..., 0:1] + a[..., :, 1] * v[..., 1:2]
-            + a[..., :, 2] * v[..., 2:3])
+    out: np.ndarray = (a[..., :, 0] * v[..., 0:1] + a[..., :, 1] * v[..., 1:2]
+                       + a[..., :, 2] * v[..., 2:3])
+    return out
 
 
 def rmatvec3(a: ArrayLike, v: ArrayLike) -> np.ndarray:
@@ -98,7 +100,8 @@ def dot3(u: ArrayLike, v: ArrayLike) -> np.ndarray:
         ``(...)``; a 0-d array for two single vectors.
     """
     u, v = np.asarray(u, dtype=np.float64), np.asarray(v, dtype=np.float64)
-    return u[..., 0] * v[..., 0] + u[..., 1] * v[..., 1] + u[..., 2] * v[..., 2]
+    out: np.ndarray = u[..., 0] * v[..., 0] + u[..., 1] * v[..., 1] + u[..., 2] * v[..., 2]
+    return out
 
 
 def det3(a: ArrayLike) -> float:
@@ -113,7 +116,7 @@ def det3(a: ArrayLike) -> float:
     -------
     float
     """
-    m = np.asarray(a, dtype=np.float64).tolist()
+    m: list[list[float]] = np.asarray(a, dtype=np.float64).tolist()
     return (m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
             - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
             + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]))

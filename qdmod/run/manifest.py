@@ -60,7 +60,8 @@ from glob import escape as glob_escape
 from pathlib import Path
 from typing import Any
 
-from qdmod.run.files import RunFolderError, read_json, temporary_path, write_failed
+from qdmod.errors import RunFolderError
+from qdmod.run.files import read_json, temporary_path, write_failed
 
 __all__ = ["FIRST_WRITER", "FORMAT", "MANIFEST_NAME", "OWN_CHECKSUMS", "VERSION", "FileEntry",
            "Manifest", "file_entry", "manifest_writer", "read_manifest", "save_files",

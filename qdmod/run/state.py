@@ -13,7 +13,7 @@ from __future__ import annotations
 import dataclasses
 import pickle
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -305,7 +305,7 @@ def _task_from_data(data: Any, trust: bool) -> Task:
     from qdmod.tasks.registry import from_config
 
     if isinstance(data, dict) and PICKLED in data:
-        return _unpickled(data, "task", trust)
+        return cast(Task, _unpickled(data, "task", trust))
     if not isinstance(data, dict) or not isinstance(data.get("config"), dict):
         raise StateError("its 'task' must hold the task's config")
     try:
@@ -338,7 +338,7 @@ def _strategy_from_data(data: Any, task: Task, seed: np.random.SeedSequence,
     from qdmod.strategies.registry import strategy_class
 
     if isinstance(data, dict) and PICKLED in data:
-        return _unpickled(data, "strategy", trust)
+        return cast(Strategy, _unpickled(data, "strategy", trust))
     if not isinstance(data, dict) or not all(k in data for k in ("name", "params", "state")):
         raise StateError("its 'strategy' must hold a name, params and state")
     if not isinstance(data["params"], dict):

@@ -319,7 +319,8 @@ def genomes_from_state(state: dict[str, Any], representation: Any) -> np.ndarray
         Neither an array nor a list of JSON texts.
     """
     if isinstance(state, dict) and isinstance(state.get("array"), np.ndarray):
-        return state["array"]
+        array: np.ndarray = state["array"]
+        return array
     texts = state.get("json") if isinstance(state, dict) else None
     if not isinstance(texts, list):
         raise StateError("a genome batch must hold an 'array' or a 'json' list")

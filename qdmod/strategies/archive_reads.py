@@ -147,7 +147,8 @@ class ArchiveReader:
             ``(len(cells), *shape)`` of the field's dtype.
         """
         if self.private:
-            return self.archive._store._fields[field][cells]  # type: ignore[attr-defined]
+            held: np.ndarray = self.archive._store._fields[field][cells]  # type: ignore[attr-defined]
+            return held
         archive: Any = self.archive
         index, values = archive.data(["index", field], return_type="tuple")
         index = np.asarray(index)
@@ -227,7 +228,8 @@ class ArchiveReader:
         measures = np.asarray(measures, dtype=dtype)
         indices = ((dims * (measures - lower) + epsilon) / interval).astype(np.int32)
         # np.clip(indices, 0, dims - 1) and ravel_multi_index, in fewer NumPy calls
-        return np.minimum(np.maximum(indices, 0), top) @ strides
+        index: np.ndarray = np.minimum(np.maximum(indices, 0), top) @ strides
+        return index
 
 
 def sample_cells(archive: ArchiveBase, n: int) -> np.ndarray:

@@ -184,5 +184,7 @@ def initial_genomes(seeds: np.ndarray | None, representation: Any, n: int,
                     rng: np.random.Generator) -> np.ndarray:
     """``n`` initial genomes: ``seeds`` in order, cycling, or random ones if None."""
     if seeds is None:
-        return representation.random(n, rng)
-    return seeds[np.arange(n) % len(seeds)]
+        drawn: np.ndarray = representation.random(n, rng)
+        return drawn
+    cycled: np.ndarray = seeds[np.arange(n) % len(seeds)]
+    return cycled

@@ -382,7 +382,8 @@ class CuriosityEmitter(EmitterBase):
     def _tournament_rows(self, cells: np.ndarray, n: int, k: int) -> np.ndarray:
         """The winner of each of ``n`` tournaments of ``k`` consecutive ``cells``."""
         curiosity = self._grown()[cells].reshape(n, k)
-        return np.arange(0, n * k, k) + np.argmax(curiosity, axis=1)
+        rows: np.ndarray = np.arange(0, n * k, k) + np.argmax(curiosity, axis=1)
+        return rows
 
     def _vary(self, operators: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
         """The next batch's genomes and operators; remembers its parents for :meth:`tell`.
@@ -687,7 +688,8 @@ class CuriosityEmitter(EmitterBase):
         taken = np.zeros(len(self.curiosity), dtype=bool)
         taken[taken_cells] = True
         has = draw.cells != NO_PARENT
-        return has & ~taken[np.where(has, draw.cells, 0)]
+        alive: np.ndarray = has & ~taken[np.where(has, draw.cells, 0)]
+        return alive
 
 
 class GaussianNoise(Representation):

@@ -103,7 +103,7 @@ class _Member:
 
 
 def _member(individual: Individual) -> _Member:
-    return individual.X[0]
+    return cast(_Member, individual.X[0])
 
 
 def _told_id(member: _Member) -> int:

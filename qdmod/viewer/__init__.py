@@ -6,12 +6,12 @@ Rerun viewer and/or saves it as an ``.rrd`` recording; :func:`find_recording` an
 ``docs/viewing-runs.md``.
 """
 
+from qdmod.errors import NoDisplayError
 from qdmod.viewer.colours import FitnessRange
 from qdmod.viewer.rerun_logger import APPLICATION_ID, SERIES, RerunLogger
 from qdmod.viewer.view import (
     DEFAULT_BIND,
     RECORDING_NAME,
-    NoDisplayError,
     display_problem,
     find_recording,
     open_viewer,

@@ -56,7 +56,8 @@ def _plane(values: np.ndarray) -> np.ndarray:
         return values
     with warnings.catch_warnings():  # all-NaN columns stay NaN
         warnings.simplefilter("ignore", RuntimeWarning)
-        return np.nanmax(values.reshape(*values.shape[:2], -1), axis=2)
+        plane: np.ndarray = np.nanmax(values.reshape(*values.shape[:2], -1), axis=2)
+        return plane
 
 
 def heatmap_image(grid: np.ndarray, space: DescriptorSpace,

@@ -213,7 +213,7 @@ class RerunLogger(Callback):
 
     def _reset(self) -> None:
         self._rec: rr.RecordingStream | None = None
-        self._finalizer: weakref.finalize | None = None
+        self._finalizer: weakref.finalize[[rr.RecordingStream], RerunLogger] | None = None
         self._range: FitnessRange | None = None
         self._view: GenomeView | None = None   # the task's drawing of its genomes
         self._best_seen: int | None = None       # best id of the last batch
