@@ -181,7 +181,7 @@ def places(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     (root / "garbage" / "lineage.sqlite").write_bytes(b"SQLite format 2\x00junk")
     (root / "wrong-pickle").mkdir()
     (root / "wrong-pickle" / "checkpoint.pkl").write_bytes(
-        pickle.dumps({"format": "qdmod.run.checkpoint_format", "version": 1, "task": "sphere"}))
+        pickle.dumps({"format": "qdmod.checkpoint", "version": 1, "task": "sphere"}))
     (root / "morphology.json").write_text('{"format": "qdmod.morphology", "version": 1}')
     sphere_run = root / "sphere-run"
     assert main(["run", "--task", "sphere", "--dim", "2", "--evaluations", "8",

@@ -547,7 +547,7 @@ def garbage_checkpoints(draw: st.DrawFn, state: dict[str, Any]) -> tuple[bytes, 
             return good[:len(good) // 2], "corrupt"
         return flipped, "corrupt"
     if kind == "pickle":
-        return pickle.dumps({"format": "qdmod.run.checkpoint_format", "version": 2}), "is a pickle"
+        return pickle.dumps({"format": "qdmod.checkpoint", "version": 2}), "is a pickle"
     if kind == "not a dict":
         return as_file(draw(junk)), "not a qdmod checkpoint"
     changed = dict(state)

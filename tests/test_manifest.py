@@ -57,7 +57,7 @@ def sha256(path: Path) -> str:
 def test_a_saved_run_lists_every_file_it_wrote_but_lineage_lock_and_checkpoints(
         finished: Path) -> None:
     document = json.loads((finished / MANIFEST_NAME).read_text())
-    assert document["format"] == "qdmod.run.manifest" and "pending" not in document
+    assert document["format"] == "qdmod.manifest" and "pending" not in document
     files = document["files"]
     assert files.pop("lineage.sqlite") == {"own_checksums": True}  # it is there, that is all
     assert sorted(files) == SAVED
@@ -133,7 +133,7 @@ def test_a_file_the_run_did_not_write_is_not_taken_for_one_it_did(finished: Path
      r"manifest\.json is not a usable manifest: it does not match its own SHA-256"),
     (lambda text: text[: len(text) // 2], r"manifest\.json is not valid JSON"),
     (lambda text: "", r"manifest\.json is not valid JSON"),
-    (lambda text: text.replace("qdmod.run.manifest", "qdmod.manifesto"),
+    (lambda text: text.replace("qdmod.manifest", "qdmod.manifesto"),
      r"manifest\.json is not a usable manifest: it is not a qdmod manifest"),
 ])
 def test_a_damaged_manifest_is_reported_as_such(finished: Path, tmp_path: Path, damage,

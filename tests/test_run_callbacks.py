@@ -147,7 +147,7 @@ def test_run_state_round_trips_and_reads_the_layout_before_it(tmp_path) -> None:
 
     # The pickled layout of checkpoint version 1 (qdmod 0.1): lineage and period at the
     # top, no counter, in checkpoint.pkl. It is read only when trusted.
-    state = {"format": "qdmod.run.checkpoint_format", **again.to_dict()}
+    state = {"format": "qdmod.checkpoint", **again.to_dict()}
     old = {k: v for k, v in state.items() if k not in ("batches", "callbacks")}
     old.update(version=1, lineage=data["callbacks"]["lineage"], checkpoint_every=2,
                run_dir=str(tmp_path))

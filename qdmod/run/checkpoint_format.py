@@ -55,7 +55,7 @@ PREVIOUS_NAME = "checkpoint.previous.npz"
 LEGACY_NAME = "checkpoint.pkl"
 #: The previous checkpoint beside :data:`LEGACY_NAME`.
 LEGACY_PREVIOUS_NAME = "checkpoint.previous.pkl"
-FORMAT = "qdmod.run.checkpoint_format"
+FORMAT = "qdmod.checkpoint"
 #: The version written: 3 is data only (JSON and arrays); 2 and 1 were pickles of a
 #: :class:`~qdmod.run.state.RunState` and of the layout before it.
 VERSION = 3

@@ -70,7 +70,7 @@ __all__ = ["FIRST_WRITER", "FORMAT", "MANIFEST_NAME", "OWN_CHECKSUMS", "VERSION"
 #: The manifest's file name inside a run folder.
 MANIFEST_NAME = "manifest.json"
 #: The manifest's ``format`` entry.
-FORMAT = "qdmod.run.manifest"
+FORMAT = "qdmod.manifest"
 #: The manifest version written (and the newest one read).
 VERSION = 1
 
@@ -212,7 +212,7 @@ def _name(value: Any) -> str:
 def _parse(document: dict[str, Any]) -> Manifest:
     """The manifest a JSON document describes; ``ValueError`` saying what is wrong."""
     if document.get("format") != FORMAT:
-        raise ValueError("it is not a qdmod manifest (no 'format': 'qdmod.run.manifest')")
+        raise ValueError("it is not a qdmod manifest (no 'format': 'qdmod.manifest')")
     version = document.get("version")
     if version != VERSION:
         raise ValueError(f"it has version {version!r}; this qdmod reads version {VERSION} "
