@@ -18,7 +18,7 @@ import functools
 import importlib
 from collections.abc import Callable, Iterator
 from importlib.metadata import entry_points
-from typing import Any, Generic, TypeVar
+from typing import Any, Generic, TypeVar, cast
 
 __all__ = ["Registry", "entry_point_path", "load_entry_point"]
 
@@ -180,8 +180,9 @@ class Registry(Generic[T]):
                 return current
             if self._adopt is not None:
                 loaded = self._adopt(key, loaded)
-            self._entries[key] = loaded
-            return loaded
+            obj = cast(T, loaded)  # adopt checked it; a plain registry trusts the entry
+            self._entries[key] = obj
+            return obj
         return entry
 
     def aliases(self, name: str) -> tuple[str, ...]:
