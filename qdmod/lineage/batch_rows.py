@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from qdmod.lineage._write_batches import NO_PARENT, batch_checksum, write_plans
+from qdmod.lineage.batch_sql import NO_PARENT, batch_checksum, write_plans
 from qdmod.lineage.genomes import compress_genome
 from qdmod.lineage.schema import CREATE_EVALUATION_INFO, EVENTS, STATUS_CODES
 
@@ -312,7 +312,7 @@ class BatchRows:
         return batch_checksum(previous, self._checksum_of(genomes_sha256))
 
     def _checksum_of(self, genomes_sha256: str | None) -> dict[str, Any]:
-        """What :func:`~qdmod.lineage._write_batches.batch_checksum` reads of the batch."""
+        """What :func:`~qdmod.lineage.batch_sql.batch_checksum` reads of the batch."""
         texts = {"status": self.status, "operators": self.operators, "errors": self.errors}
         return {"batch": self.batch, "evaluation": self.evaluation, "ids": self.ids,
                 "parents": self.parents, "births": self.births, "entered": self.entered,
@@ -324,7 +324,7 @@ class BatchRows:
                 "genomes_sha256": genomes_sha256, "info_sha256": self.info_sha256()}
 
     def plan(self, membership: str) -> dict[str, Any]:
-        """The batch ready for SQL (:mod:`qdmod.lineage._write_batches`).
+        """The batch ready for SQL (:mod:`qdmod.lineage.batch_sql`).
 
         Parameters
         ----------
@@ -336,7 +336,7 @@ class BatchRows:
         dict
             ``inserts``: ``(statement, columns, count)`` for the individuals, genomes
             and events, each column ``(kind, values)`` (see
-            :func:`~qdmod.lineage._write_batches.sql_values`); ``batch_sql`` and
+            :func:`~qdmod.lineage.batch_sql.sql_values`); ``batch_sql`` and
             ``batch_row``: the ``batches`` row, its checksum (last) left to the writer;
             ``checksum_of``: what the writer computes it from, with the checksum of the
             batch before as the store holds it; ``batch``: the batch's index;

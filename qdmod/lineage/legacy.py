@@ -26,8 +26,8 @@ import numpy as np
 
 from qdmod.errors import one_line
 from qdmod.individuals import Individuals
-from qdmod.lineage._write_batches import apply_plan
 from qdmod.lineage.batch_rows import BatchRows
+from qdmod.lineage.batch_sql import apply_plan
 from qdmod.lineage.schema import (
     EVENTS,
     SCHEMA_VERSION,

@@ -55,8 +55,8 @@ import pandas as pd
 from qdmod.checks import check_int
 from qdmod.errors import LineageError, UnknownIndividualError, one_line
 from qdmod.individuals import NO_PARENT, Individuals
-from qdmod.lineage._write_batches import failure
 from qdmod.lineage.batch_rows import BatchRows, batch_columns, write_columns
+from qdmod.lineage.batch_sql import failure
 from qdmod.lineage.genomes import genome_text
 from qdmod.lineage.legacy import _LegacyBatchError, migrate
 from qdmod.lineage.schema import (

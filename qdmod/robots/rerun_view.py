@@ -27,7 +27,7 @@ Entities (under ``robot/``):
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
 
@@ -35,15 +35,13 @@ from qdmod.optional import optional_import
 from qdmod.robots.builder import COLOURS
 from qdmod.robots.geometry import Realisation, realise
 from qdmod.robots.morphology import Morphology
+from qdmod.robots.simulation import SimulationResult
 from qdmod.robots.terrains import Terrain, make_terrain
 from qdmod.task import GenomeView
 
 with optional_import("rerun", extra="rerun", purpose="the robot's drawing in the Rerun viewer"):
     import rerun as rr
     import rerun.blueprint as rrb
-
-if TYPE_CHECKING:
-    from qdmod.robots.locomotion import Locomotion
 
 #: Colour of the terrain's boxes and ground (RGBA).
 TERRAIN_COLOUR = (128, 122, 110, 255)
@@ -124,6 +122,34 @@ def terrain_boxes(terrain: Terrain, view: float = 2.5
             np.array(colours, dtype=np.uint8))
 
 
+class RobotTask(Protocol):
+    """What :class:`RobotView` reads of its task.
+
+    :class:`~qdmod.robots.locomotion.Locomotion` is one; a protocol, so that this module
+    need not import the task that imports it.
+    """
+
+    @property
+    def terrain(self) -> str:
+        """The terrain's name (:func:`~qdmod.robots.terrains.make_terrain`)."""
+
+    @property
+    def terrain_params(self) -> dict[str, float]:
+        """The terrain's parameters."""
+
+    @property
+    def timestep(self) -> float:
+        """The physics step (s)."""
+
+    @property
+    def physics(self) -> object:
+        """The physics settings (a PyBullet one has ``servo_base_length``)."""
+
+    def simulate(self, genome: Morphology, record_every: int | None = None
+                 ) -> SimulationResult:
+        """One simulation of ``genome``, recording link poses every ``record_every``."""
+
+
 class RobotView(GenomeView):
     """The robot task's :class:`~qdmod.task.GenomeView`.
 
@@ -131,8 +157,9 @@ class RobotView(GenomeView):
 
     Parameters
     ----------
-    task : Locomotion
-        The task whose robots are drawn (its terrain, and its simulation for the gait).
+    task : RobotTask
+        The task whose robots are drawn (its terrain, and its simulation for the
+        gait): a :class:`~qdmod.robots.locomotion.Locomotion`.
     replay_fps : float
         Recorded frames per simulated second of a replay.
     terrain_view : float
@@ -142,7 +169,7 @@ class RobotView(GenomeView):
     entity_path = "robot"
     title = "best robot"
 
-    def __init__(self, task: Locomotion, replay_fps: float = 30.0,
+    def __init__(self, task: RobotTask, replay_fps: float = 30.0,
                  terrain_view: float = 2.5) -> None:
         self.task = task
         self.replay_fps = float(replay_fps)
