@@ -37,8 +37,8 @@ PACKAGE = ROOT / "qdmod"
 #: The floors, from the ground floor up; each a group of rooms (see the module's
 #: docstring). A room may import rooms on its own floor or below.
 LAYERS: tuple[tuple[str, ...], ...] = (
-    # ground floor: errors, optional dependencies, argument checks, versions
-    ("errors", "optional", "checks", "versions"),
+    # ground floor: errors, optional dependencies, argument checks, versions, the registry
+    ("errors", "optional", "checks", "versions", "registry"),
     # the data every other part exchanges
     ("individuals", "descriptor_space", "cores", "metrics"),
     # the contracts: a representation, a task, an optimizer's callback

@@ -20,9 +20,9 @@ GRAPH = build()
 #: Still open when the measurement landed; ``strict``, so fixing them fails the test
 #: until the mark goes.
 OPEN = pytest.mark.xfail(strict=True, reason=(
-    "issue 30: still open: qdmod <-> versions (qdmod.__version__), robots.audit <-> "
-    "robots.cross_engine, robots.encoding <-> robots.morphology, analysis.runs -> "
-    "robots (run_physics), strategies -> run.state_encoding"))
+    "issue 30: still open: qdmod <-> versions (qdmod.__version__), "
+    "robots.encoding <-> robots.morphology, strategies -> run.state_encoding, "
+    "run -> optimizer_arguments, and type-only imports of the Optimizer"))
 
 
 def _listed(found: list[list[str]], by_room: bool = False) -> str:

@@ -293,22 +293,20 @@ def load_runs(directories: Iterable[str | Path]) -> RunGroups:
 def run_physics(run: Run) -> Any:
     """The robot physics settings a run was simulated under, or None for a run of another task.
 
-    The settings are a :class:`qdmod.robots.Physics`, or for a run on the MuJoCo engine
-    a :class:`qdmod.robots.MujocoPhysics` (never equal to a Physics, so runs of the two
-    engines are never pooled). Robot runs of qdmod 0.1 recorded none: they used
-    :data:`qdmod.robots.LEGACY_PHYSICS`.
+    The task's class reads them (its ``recorded_physics(config)``, as
+    :meth:`qdmod.robots.Locomotion.recorded_physics`): a :class:`qdmod.robots.Physics`,
+    or for a run on the MuJoCo engine a :class:`qdmod.robots.MujocoPhysics` (never equal
+    to a Physics, so runs of the two engines are never pooled). Robot runs of qdmod 0.1
+    recorded none: they used :data:`qdmod.robots.LEGACY_PHYSICS`.
     """
     task = run.config.get("task") or {}
     if AUDITABLE not in task_capabilities(task):
         return None
-    from qdmod.robots.engines import MUJOCO, engine_of_task
-    from qdmod.robots.mujoco_physics import MujocoPhysics
-    from qdmod.robots.physics import physics_of_task
-
+    recorded = getattr(task_spec(str(task["name"])).load(), "recorded_physics", None)
+    if recorded is None:  # an auditable task that records no physics settings
+        return None
     try:
-        if engine_of_task(task) == MUJOCO:
-            return MujocoPhysics.from_config(task.get("physics"))
-        return physics_of_task(task)
+        return recorded(task)
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{run.path / 'config.json'}: bad physics settings: {exc}") from None
 

@@ -47,6 +47,23 @@ import pandas as pd
 from qdmod.checks import check_int
 from qdmod.cores import usable_cores
 from qdmod.evaluation.pool import new_pool
+from qdmod.robots.audit_rules import AUDIT_HEADING_JITTER as AUDIT_HEADING_JITTER
+from qdmod.robots.audit_rules import AUDIT_JITTER as AUDIT_JITTER
+from qdmod.robots.audit_rules import AUDIT_STARTS as AUDIT_STARTS
+from qdmod.robots.audit_rules import AUDIT_STREAM as AUDIT_STREAM
+from qdmod.robots.audit_rules import CHAOS_TOLERANCE as CHAOS_TOLERANCE
+from qdmod.robots.audit_rules import CHECK_EVERY as CHECK_EVERY
+from qdmod.robots.audit_rules import CHECKS as CHECKS
+from qdmod.robots.audit_rules import FITNESS_FLOOR as FITNESS_FLOOR
+from qdmod.robots.audit_rules import FITNESS_TOLERANCE as FITNESS_TOLERANCE
+from qdmod.robots.audit_rules import JOINT_TOLERANCE as JOINT_TOLERANCE
+from qdmod.robots.audit_rules import PENETRATION_TOLERANCE as PENETRATION_TOLERANCE
+from qdmod.robots.audit_rules import STILL_SECONDS as STILL_SECONDS
+from qdmod.robots.audit_rules import STILL_SETTLE_SECONDS as STILL_SETTLE_SECONDS
+from qdmod.robots.audit_rules import (  # re-exported: the audit's public numbers
+    STILL_TOLERANCE as STILL_TOLERANCE,
+)
+from qdmod.robots.audit_rules import VERDICTS as VERDICTS
 from qdmod.robots.engines import EngineSettings, make_world, realise_for, simulate_in
 from qdmod.robots.geometry import Realisation
 from qdmod.robots.modules import JOINT_LIMIT
@@ -56,40 +73,6 @@ from qdmod.robots.simulation import STATUS_OK, Robot, SimulationResult
 from qdmod.robots.starts import NOMINAL, Start, jittered_starts
 from qdmod.task import AUDITABLE
 from qdmod.tasks import task_capabilities
-
-#: Largest root displacement (m) of a robot with all amplitudes 0 over
-#: :data:`STILL_SECONDS` once it has settled.
-STILL_TOLERANCE = 0.01
-#: Measured time (s) of the still check, whatever the evaluation's own duration.
-STILL_SECONDS = 40.0
-#: Settling time (s) before the still check measures: a robot whose joints move to
-#: their offsets may tip over and rock for a few seconds, which is real motion.
-STILL_SETTLE_SECONDS = 10.0
-#: Largest interpenetration (m) of two modules not in contact by construction.
-PENETRATION_TOLERANCE = 0.005
-#: Largest excess (rad) of a joint angle over the joint limit.
-JOINT_TOLERANCE = 0.02
-#: Fitness agreement (lucky start, numerics): relative, or absolute (m) if larger.
-FITNESS_TOLERANCE = 0.10
-FITNESS_FLOOR = 0.02
-#: Largest spread of the fitness over the audit's starts, relative to their median
-#: (and at least :data:`FITNESS_FLOOR`), of a robot that is not chaotic.
-CHAOS_TOLERANCE = 0.30
-#: Starts of the audit: moved by this much (m) from the spawn point ...
-AUDIT_JITTER = 1e-3
-#: ... and turned by up to this much (rad), this many of them.
-AUDIT_HEADING_JITTER = 1e-3
-AUDIT_STARTS = 5
-#: The starts' stream (:func:`~qdmod.robots.starts.jittered_starts`): none of them is
-#: a start a robust evaluation used.
-AUDIT_STREAM = "audit"
-#: Physics steps between two interpenetration checks (8: 30 checks per second).
-CHECK_EVERY = 8
-
-#: The verdicts, in the order they are tried; only the last is trusted.
-VERDICTS = ("exploit", "chaotic", "lucky start", "numerics-sensitive", "walks")
-#: The physical checks, in table order.
-CHECKS = ("still", "interpenetration", "joint_limits")
 
 
 def ladder(physics: EngineSettings) -> tuple[tuple[str, EngineSettings], ...]:

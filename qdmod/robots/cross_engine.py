@@ -22,7 +22,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from qdmod.robots.audit import FITNESS_FLOOR, VERDICTS
+from qdmod.robots.audit_rules import FITNESS_FLOOR, VERDICTS
 
 #: The verdict of a robot that walks in its own engine and not in the other.
 ENGINE_SPECIFIC = "engine-specific"

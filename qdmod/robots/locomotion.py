@@ -365,6 +365,23 @@ class Locomotion(Task):
         return config
 
     @classmethod
+    def recorded_physics(cls, config: Mapping[str, Any]) -> Physics | MujocoPhysics:
+        """The physics settings a run of this task recorded in its task ``config``.
+
+        A :class:`~qdmod.robots.Physics`, or a :class:`~qdmod.robots.MujocoPhysics` for
+        a run on the MuJoCo engine; a qdmod 0.1 config (none recorded) gives
+        :data:`~qdmod.robots.LEGACY_PHYSICS`.
+
+        Raises
+        ------
+        TypeError, ValueError
+            The recorded settings are not valid ones.
+        """
+        if engine_of_task(dict(config)) == MUJOCO:
+            return MujocoPhysics.from_config(config.get("physics"))
+        return physics_of_task(dict(config))
+
+    @classmethod
     def from_config(cls, config: dict[str, Any]) -> Locomotion:
         """The task a run recorded with :meth:`config`.
 
