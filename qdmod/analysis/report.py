@@ -50,6 +50,8 @@ from qdmod.analysis.statistics import (
     pairwise_mannwhitney,
 )
 from qdmod.descriptor_space import DescriptorSpace
+from qdmod.task import AUDITABLE
+from qdmod.tasks import task_capabilities
 
 #: The stepping-stone metrics of every run and evaluation count, written beside the report.
 ANCESTRY_FILE = "ancestry.csv"
@@ -297,7 +299,8 @@ def _corrected_section(groups: RunGroups, report: _Report) -> None:
     table = corrected_table((run.name, strategy, run.path)
                             for strategy, runs in groups.items() for run in runs)
     if not len(table):
-        if any(run.task_name == "locomotion" for runs in groups.values() for run in runs):
+        if any(AUDITABLE in task_capabilities(run.task_name)
+               for runs in groups.values() for run in runs):
             report.notes.append("No corrected figures: no run was re-evaluated "
                                 "(`qdmod reevaluate RUN`).")
         return
@@ -478,7 +481,7 @@ def add_analyse_command(subparsers: Any) -> argparse.ArgumentParser:
     argparse.ArgumentParser
         The new sub-parser (``args.command == "analyse"``).
     """
-    parser = subparsers.add_parser(
+    parser: argparse.ArgumentParser = subparsers.add_parser(
         "analyse", help="figures and a Markdown report of run directories",
         description="Figures (PNG and PDF) and a Markdown report of run directories, "
                     "grouped by their recorded strategy.")

@@ -28,8 +28,9 @@ from qdmod.robots.starts import (
     Start,
     jittered_starts,
 )
+from qdmod.robots.strategy_params import STRATEGY_PARAMS
 from qdmod.robots.terrains import Terrain, make_terrain
-from qdmod.task import Evaluations, Task
+from qdmod.task import AUDITABLE, REPLAYABLE, Evaluations, Task
 
 if TYPE_CHECKING:
     from qdmod.robots.mujoco_world import MujocoWorld
@@ -114,6 +115,8 @@ class Locomotion(Task):
     """
 
     name = "locomotion"
+    capabilities = frozenset({REPLAYABLE, AUDITABLE})
+    strategy_params = STRATEGY_PARAMS
     fitness_unit = "m"
     fitness_description = "distance walked"
     representation: MorphologyRepresentation
@@ -185,23 +188,6 @@ class Locomotion(Task):
         self._world: World | MujocoWorld | None = None
         # Fail now, not in a worker, on an unknown terrain or a bad parameter.
         make_terrain(terrain, **self.terrain_params)
-
-    @classmethod
-    def paper(cls, strategy: str, terrain: str = "flat", **kwargs: Any) -> Locomotion:
-        """Deprecated (removed in qdmod 0.3): use :func:`qdmod.paper.paper_task`.
-
-        The paper's parameters per strategy now live in :mod:`qdmod.paper`.
-
-        ``Locomotion.paper(strategy, terrain, **kwargs)`` is
-        ``qdmod.paper.paper_task(strategy, "locomotion", terrain=terrain, **kwargs)``
-        (``SurrogateLocomotion.paper``: task ``"surrogate-locomotion"``).
-        """
-        warnings.warn("Locomotion.paper is deprecated and will be removed in qdmod 0.3; "
-                      "use qdmod.paper.paper_task(strategy, task, terrain=..., ...)",
-                      DeprecationWarning, stacklevel=2)
-        from qdmod.paper.task_params import PAPER_TASK_PARAMS, paper_strategy
-
-        return cls(terrain, **{**PAPER_TASK_PARAMS[paper_strategy(strategy)], **kwargs})
 
     @property
     def timestep(self) -> float:
@@ -379,6 +365,23 @@ class Locomotion(Task):
         return config
 
     @classmethod
+    def recorded_physics(cls, config: Mapping[str, Any]) -> Physics | MujocoPhysics:
+        """The physics settings a run of this task recorded in its task ``config``.
+
+        A :class:`~qdmod.robots.Physics`, or a :class:`~qdmod.robots.MujocoPhysics` for
+        a run on the MuJoCo engine; a qdmod 0.1 config (none recorded) gives
+        :data:`~qdmod.robots.LEGACY_PHYSICS`.
+
+        Raises
+        ------
+        TypeError, ValueError
+            The recorded settings are not valid ones.
+        """
+        if engine_of_task(dict(config)) == MUJOCO:
+            return MujocoPhysics.from_config(config.get("physics"))
+        return physics_of_task(dict(config))
+
+    @classmethod
     def from_config(cls, config: dict[str, Any]) -> Locomotion:
         """The task a run recorded with :meth:`config`.
 
@@ -435,7 +438,7 @@ _WORLDS: dict[tuple[str, Physics], World] = {}
 
 
 def evaluate(
-    morphology: Morphology | str | dict,
+    morphology: Morphology | str | dict[str, Any],
     terrain: str = "flat",
     sim_seconds: float = 20.0,
     warmup_seconds: float = 2.0,
