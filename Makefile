@@ -34,7 +34,7 @@ setup: $(SETUP)  ## create .venv and install qdmod with its dev tools
 run: $(SETUP)  ## the main job: a short MAP-Elites run on the modular-robot benchmark
 	$(call need,qdmod)
 	$(BIN)/qdmod run --strategy map-elites --task locomotion --terrain flat \
-		--evaluations 300 --init-size 100 --batch-size 50 --seed 1 --workers 2 \
+		--evaluations 300 --init-size 100 --batch-size 50 --seed 1 --workers auto \
 		--out runs/quickstart-$$(date +%Y%m%d-%H%M%S)
 
 test: $(SETUP)  ## the test suite
