@@ -125,7 +125,7 @@ class RunFolderError(QdmodError, ValueError):
     """
 
 
-class MissingRunFolderError(RunFolderError, FileNotFoundError):
+class MissingRunFolderError(FileNotFoundError, RunFolderError):
     """No run folder, or no such file, where one is named (also a ``FileNotFoundError``)."""
 
 
@@ -164,7 +164,7 @@ class LineageError(QdmodError, RuntimeError):
     """
 
 
-class LineageExistsError(LineageError, FileExistsError):
+class LineageExistsError(FileExistsError, LineageError):
     """A new run's lineage file exists already (also a ``FileExistsError``)."""
 
 

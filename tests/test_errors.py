@@ -226,3 +226,25 @@ def test_the_command_line_reports_problems_and_keeps_the_traceback_of_a_bug(
     assert not reported_as_error(AttributeError("'NoneType' object has no attribute"))
     assert not reported_as_error(RuntimeError("an invariant broke"))  # a bug: traceback
     assert not reported_as_error(KeyError(3))
+
+
+def test_every_error_crosses_a_dask_process_boundary() -> None:
+    """Dask installs tblib's exception pickling (each error rebuilt by its ``__new__``),
+    under which an error that is also an OSError must put the OSError first."""
+    pytest.importorskip("tblib")
+    code = (
+        "import pickle, qdmod, qdmod.errors\n"
+        "from tblib import pickling_support\n"
+        "pickling_support.install()\n"
+        "for name in qdmod.errors.__all__:\n"
+        "    cls = getattr(qdmod.errors, name)\n"
+        "    if not isinstance(cls, type) or not issubclass(cls, BaseException):\n"
+        "        continue\n"
+        "    try:\n"
+        "        raise cls('something is wrong')\n"
+        "    except cls as exc:\n"
+        "        copy = pickle.loads(pickle.dumps(exc))\n"
+        "        assert type(copy) is cls and str(copy) == 'something is wrong', name\n"
+        "print('ok')\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode == 0 and done.stdout.strip() == "ok", done.stderr

@@ -270,7 +270,8 @@ def test_spawn_viewer_without_a_display_is_one_clear_error(monkeypatch) -> None:
 
 def test_spawn_viewer_says_when_the_viewer_exits_before_listening(monkeypatch,
                                                                    tmp_path) -> None:
-    """A viewer that exits at once (here a ``rerun`` on PATH that fails with status 3).
+    """A viewer that exits at once (here a ``rerun`` that fails with status 3, given as
+    ``RERUN_CLI_PATH``, which qdmod prefers to the binary rerun-sdk ships, as Rerun does).
 
     The real viewer, given a DISPLAY without an X server, listens on its port before its
     window fails, so whether it exits "before listening" is a race; this one always does.
@@ -280,7 +281,7 @@ def test_spawn_viewer_says_when_the_viewer_exits_before_listening(monkeypatch,
     failing = tmp_path / "rerun"
     failing.write_text("#!/bin/sh\nexit 3\n")
     failing.chmod(0o755)
-    monkeypatch.setenv("PATH", f"{tmp_path}{os.pathsep}{os.environ['PATH']}")
+    monkeypatch.setenv("RERUN_CLI_PATH", str(failing))
     monkeypatch.setenv("DISPLAY", ":97")
     port = free_port()
     with pytest.raises(RuntimeError, match=rf"exited with status 3 before listening on "

@@ -38,6 +38,10 @@ RESUME_ON_A_FULL_DISK = textwrap.dedent("""
     import contextlib, io, json, resource, shutil, signal, sys
     signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a write past the limit fails: EFBIG
     from qdmod.cli import main
+    # qdmod imports pyribs on first use; under the file-size limit that stands in for a
+    # full disk, joblib (imported with it) would fail its /dev/shm probe and warn, which
+    # a full disk does not cause (/dev/shm is not on it): import it before the limit.
+    import ribs.archives, pymoo.algorithms.moo.nsga2, deap.base  # noqa: E401, F401
 
     sources, root, total = json.loads(sys.argv[1]), sys.argv[2], sys.argv[3]
     report = {}
