@@ -29,9 +29,9 @@ from benchmarks.sphere_overhead import load_average
 #: Target: seconds of ``import qdmod`` in a fresh interpreter on a quiet machine.
 TARGET_SECONDS = 0.6
 #: Packages that ``import qdmod`` must not load (they are loaded on first use).
-LAZY = ("ribs", "pymoo", "deap", "numba", "pybullet")
+LAZY = ("ribs", "pymoo", "deap", "numba", "pybullet", "pandas")
 #: Packages whose presence after ``import qdmod`` is reported.
-HEAVY = (*LAZY, "scipy", "sklearn", "pandas", "gymnasium", "mujoco", "rerun",
+HEAVY = (*LAZY, "scipy", "sklearn", "gymnasium", "mujoco", "rerun",
          "matplotlib", "dask", "tqdm")
 
 _TIMED = """

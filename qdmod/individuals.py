@@ -12,10 +12,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass, fields, replace
 from functools import cached_property
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
+
+if TYPE_CHECKING:
+    import pandas as pd  # imported on first use: import qdmod stays cheap
 
 #: Parent id meaning "no parent".
 NO_PARENT = -1
@@ -284,6 +286,7 @@ class Individuals:
         ``descriptor_names``, default ``descriptor_0`` ...); parents into ``parent_0``
         and ``parent_1``; genomes are kept, one Python object per row, in ``genome``.
         """
+        import pandas as pd
         frame: dict[str, Any] = {}
         if self.ids is not None:
             frame["id"] = self.ids

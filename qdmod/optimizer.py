@@ -9,7 +9,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
-import pandas as pd
 
 from qdmod.callbacks import Callback, ProgressBar
 from qdmod.errors import CallOrderError
@@ -32,6 +31,8 @@ from qdmod.task import Evaluations, Task
 from qdmod.versions import package_versions
 
 if TYPE_CHECKING:
+    import pandas as pd
+
     from qdmod.lineage import LineageRecorder, LineageStore
 
 
@@ -465,6 +466,7 @@ class Optimizer:
     @property
     def metrics(self) -> pd.DataFrame:
         """One row per told batch (columns :data:`qdmod.metrics.METRIC_COLUMNS`)."""
+        import pandas as pd
         return pd.DataFrame(self.state.metrics, columns=list(METRIC_COLUMNS))
 
     def population(self) -> pd.DataFrame:

@@ -1,5 +1,5 @@
-"""`import qdmod` loads pyribs, pymoo, DEAP, numba and PyBullet only on first use (issue 29,
-item 8). Behaviour, not timing: benchmarks/import_time.py measures the time."""
+"""`import qdmod` loads pyribs, pymoo, DEAP, numba, PyBullet and pandas only on first use
+(issue 29, item 8). Behaviour, not timing: benchmarks/import_time.py measures the time."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import sys
 
 import pytest
 
-LAZY = ("ribs", "pymoo", "deap", "numba", "pybullet")
+LAZY = ("ribs", "pymoo", "deap", "numba", "pybullet", "pandas")
 
 
 def loaded_after(code: str) -> list[str]:

@@ -47,10 +47,9 @@ import weakref
 from collections import deque
 from collections.abc import Callable, Generator, Iterator, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
 
 from qdmod.checks import check_int
 from qdmod.errors import LineageError, UnknownIndividualError, one_line
@@ -81,6 +80,9 @@ from qdmod.lineage.stored_rows import (
 )
 from qdmod.lineage.writer import BackgroundWriter
 from qdmod.lineage.writer_process import ProcessWriter, _WriterNotStarted, _WriterProcessError
+
+if TYPE_CHECKING:
+    import pandas as pd  # imported on first use: import qdmod stays cheap
 
 #: The ``meta`` key of the checksum over the other ``meta`` entries.
 META_CHECKSUM = "meta_sha256"
@@ -766,6 +768,7 @@ class LineageStore:
         return columns
 
     def _frame(self, rows: np.ndarray | slice, columns: Columns, genomes: bool) -> pd.DataFrame:
+        import pandas as pd
         frame: dict[str, Any] = {
             "id": columns.ids[rows],
             "parent_0": columns.parents[rows, 0],
@@ -795,6 +798,7 @@ class LineageStore:
         dict: name -> float, or list of floats for an ``(n, k)`` column, NaN where the
         task gave NaN; the others have no ``"info"`` entry.
         """
+        import pandas as pd
         id_ = check_int("id_", id_)
         if not _INT64_MIN <= id_ <= _INT64_MAX:  # no id is; SQLite could not even look
             raise UnknownIndividualError(f"individual {id_} is not in {self.path}")
@@ -849,6 +853,7 @@ class LineageStore:
         lacked the name. Individuals whose evaluation returned no info are not in it;
         a store without info gives an empty frame.
         """
+        import pandas as pd
         ids: list[int] = []
         records: list[dict[str, Any]] = []
         for batch in self._checked():
@@ -864,6 +869,7 @@ class LineageStore:
 
     def events(self) -> pd.DataFrame:
         """Every membership event, batch by batch (entering before leaving)."""
+        import pandas as pd
         columns = self.columns()
         enter, leave = EVENTS[self._membership or "archive"]
         return pd.DataFrame({
@@ -882,6 +888,7 @@ class LineageStore:
         ones, and whose ``{genomes}`` placeholder (after the ``FROM`` clause that
         joins ``i``) becomes the join of the genomes, when they are asked for.
         """
+        import pandas as pd
         names = [*individual_columns(self._descriptor_columns),
                  *(["genome"] if genomes else [])]
         selected = ", ".join(f"{'g' if c == 'genome' else 'i'}.{quoted(c)}" for c in names)

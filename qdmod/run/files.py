@@ -14,11 +14,12 @@ import json
 import os
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
-
-import pandas as pd
+from typing import TYPE_CHECKING, Any
 
 from qdmod.errors import RunFolderError, one_line
+
+if TYPE_CHECKING:
+    import pandas as pd  # imported on first use: import qdmod stays cheap
 
 
 def read_json(path: Path) -> dict[str, Any]:
@@ -56,6 +57,7 @@ def read_csv(path: Path, required: Sequence[str] = ()) -> pd.DataFrame:
         If the file cannot be read, is empty, is not a CSV table, or lacks a required
         column (the message names the missing ones).
     """
+    import pandas as pd
     try:
         frame = pd.read_csv(path)
     except pd.errors.EmptyDataError:
@@ -100,6 +102,7 @@ def nullable_parents(frame: pd.DataFrame) -> pd.DataFrame:
     arrays, and the CSV files of earlier versions, mark no parent) and NaN (an empty
     cell read by ``pd.read_csv``) both become <NA>; ``frame`` is left unchanged.
     """
+    import pandas as pd
     present = [c for c in PARENT_COLUMNS if c in frame.columns]
     if not present:
         return frame

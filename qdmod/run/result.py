@@ -12,12 +12,14 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
 
 from qdmod.lineage.store import LineageStore
 from qdmod.representation import Representation
 from qdmod.run.files import archive_frame, nullable_parents
 from qdmod.run.manifest import save_files
+
+if TYPE_CHECKING:
+    import pandas as pd  # imported on first use: import qdmod stays cheap
 
 if TYPE_CHECKING:  # pyribs is imported on first use, not with qdmod
     from ribs.archives import GridArchive
