@@ -196,6 +196,7 @@ class Evaluator:
                              f"{cluster_timeout!r}")
         self.cluster_timeout = float(cluster_timeout)
         self._lost_since: float | None = None  # when the Dask client was last seen connected
+        self._scheduler_address: str | None = None  # the scheduler's, while it was known
         self.task = task
         self._token = uuid.uuid4().hex
         self._owned: Executor | None = None
@@ -301,11 +302,16 @@ class Evaluator:
             status = client.status
             if status == "running":
                 self._lost_since = None
+                # remembered while connected: a closed client no longer knows it
+                self._scheduler_address = getattr(
+                    getattr(client, "scheduler", None), "address", None) \
+                    or self._scheduler_address
                 return
             now = time.monotonic()
             if self._lost_since is None:
                 self._lost_since = now
-            address = getattr(getattr(client, "scheduler", None), "address", None) or "?"
+            address = getattr(getattr(client, "scheduler", None), "address", None) \
+                or self._scheduler_address or _configured_address(client)
             if status in ("closing", "closed"):
                 reason = ("the Dask client is closed (as it does after failing to "
                           "reconnect for its own timeout)")
@@ -413,3 +419,12 @@ class Evaluator:
     def __exit__(self, *exc: object) -> None:
         """Closes the evaluator (:meth:`close`) on leaving a ``with`` block."""
         self.close()
+
+
+def _configured_address(client: Any) -> str:
+    """The scheduler address a Dask client was made with, or "its address unknown"."""
+    for where in (getattr(client, "_start_arg", None),
+                  getattr(getattr(client, "cluster", None), "scheduler_address", None)):
+        if isinstance(where, str) and where:
+            return where
+    return "(its address unknown)"

@@ -63,10 +63,18 @@ def resume(cls: type[Optimizer], run_dir: str | Path, *, workers: int = 1,
         if run_lock is not None and not has_checkpoint(run_dir) \
                 and (run_dir / CONFIG_NAME).is_file():
             if (run_dir / METRICS_NAME).exists():  # finished, not stopped early
+                every = read_json(run_dir / CONFIG_NAME).get("checkpoint_every")
+                if every is None:
+                    raise CheckpointError(
+                        f"no checkpoint at {run_dir / CHECKPOINT_NAME}: the run in "
+                        f"{run_dir} finished without checkpoints (no checkpoint_every), so "
+                        "there is nothing to continue from; run it again with the larger "
+                        "budget")
                 raise CheckpointError(
                     f"no checkpoint at {run_dir / CHECKPOINT_NAME}: the run in {run_dir} "
-                    "finished without checkpoints (no checkpoint_every), so there is "
-                    "nothing to continue from; run it again with the larger budget")
+                    f"wrote one every {every} batches (its config.json says "
+                    "checkpoint_every), but neither it nor the previous one is there: they "
+                    "were deleted or moved; restore them from a copy, or run it again")
             return restart(cls, run_dir, run_lock, workers, executor, user_callbacks)
         loaded: list[RunState] = []
         trust = bool(trust_checkpoint)

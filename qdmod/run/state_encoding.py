@@ -218,6 +218,20 @@ def write_state_file(file: Any, tree: Any) -> None:
     np.savez(file, **members)  # (no allow_pickle: NumPy < 2.1 would store it as a member)
 
 
+def _reason(exc: BaseException) -> str:
+    """Why NumPy could not read a state file, without its advice to unpickle it.
+
+    NumPy says how to load pickled data "unsafely" (``allow_pickle=True``); a qdmod state
+    file never holds a pickle, so the advice would only lead a reader to run the file's
+    code.
+    """
+    text = " ".join(str(exc).split())
+    if "allow_pickle" in text or "pickled" in text:
+        return ("it holds pickled Python objects, which a qdmod state file never does; "
+                "it was not written by qdmod or was altered, and is not loaded")
+    return f"{type(exc).__name__}: {text}"
+
+
 def read_state_file(file: str | Path | io.BufferedIOBase, require_digest: bool = True) -> Any:
     """The state tree in a file written by :func:`write_state_file`.
 
@@ -247,8 +261,7 @@ def read_state_file(file: str | Path | io.BufferedIOBase, require_digest: bool =
     except OSError:
         raise
     except Exception as exc:  # a malformed file, whatever part of it (data only: no code ran)
-        raise StateError(f"not a qdmod state file ({type(exc).__name__}: "
-                         f"{' '.join(str(exc).split())})") from None
+        raise StateError(f"not a qdmod state file ({_reason(exc)})") from None
     recorded = arrays.pop(DIGEST, None)
     if recorded is None:
         if require_digest:

@@ -112,6 +112,8 @@ def test_a_closed_client_stops_a_batch_at_once(tmp_path) -> None:
         assert len(evaluator.evaluate(genomes).fitness) == 4
         client.close()
         started = time.monotonic()
-        with pytest.raises(qdmod.ClusterLostError, match="qdmod resume"):
+        with pytest.raises(qdmod.ClusterLostError, match="qdmod resume") as info:
             evaluator.evaluate(genomes)
         assert time.monotonic() - started < 5
+        # the scheduler it lost is named, though a closed client no longer knows it
+        assert f"lost the Dask scheduler at {cluster.scheduler_address}:" in str(info.value)
