@@ -39,16 +39,16 @@ PACKAGE = ROOT / "qdmod"
 LAYERS: tuple[tuple[str, ...], ...] = (
     # ground floor: errors, optional dependencies, argument checks, versions, the registry
     ("errors", "optional", "checks", "versions", "registry"),
-    # the data every other part exchanges
-    ("individuals", "descriptor_space", "cores", "metrics"),
+    # the data every other part exchanges, and state as data only (checkpoints)
+    ("individuals", "descriptor_space", "cores", "metrics", "state_encoding"),
     # the contracts: a representation, a task, an optimizer's callback
     ("representation", "task", "callbacks"),
     # parts that fill the contracts
     ("representations", "strategies", "evaluation", "lineage", "tasks"),
-    # the run folder: state, files, lock, manifest, checkpoints
+    # the run folder: state, files, lock, manifest, checkpoints, the arguments a run takes
     ("run",),
     # the loop
-    ("optimizer_arguments", "optimizer"),
+    ("optimizer",),
     # reading finished runs
     ("analysis",),
     # the modular-robot benchmark (a task, its physics, replay and audit)

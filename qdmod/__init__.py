@@ -36,9 +36,7 @@ from qdmod.run.checkpoint_callback import Checkpointer
 from qdmod.run.result import Result
 from qdmod.run.state import RunState
 from qdmod.task import Evaluations, GenomeView, Task
-
-#: qdmod's version, the one place it is written (pyproject.toml reads it from here).
-__version__ = "0.2.0.dev0"
+from qdmod.versions import __version__
 
 _register_env()  # gymnasium.make("qdmod/ModularRobot-v1") works after `import qdmod`
 

@@ -27,9 +27,9 @@ from qdmod.errors import (
     RunFolderError,
 )
 from qdmod.evaluation.cluster import connect_scheduler
-from qdmod.optimizer_arguments import MAX_EVALUATIONS
 from qdmod.paper.bench_command import add_bench_command, run_bench
 from qdmod.robots.engines import ENGINES
+from qdmod.run.arguments import MAX_EVALUATIONS
 from qdmod.run.lock import LOCK_NAME, check_unlocked, empty_run_dir
 from qdmod.run.summary import finish_lines, ignore_foreign_teardown, interrupted_line
 from qdmod.strategies.registry import available_strategies

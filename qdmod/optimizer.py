@@ -16,7 +16,7 @@ from qdmod.evaluation.evaluator import Evaluator
 from qdmod.evaluation.validate import validate_evaluations
 from qdmod.individuals import OK, Individuals
 from qdmod.metrics import METRIC_COLUMNS, archive_metrics
-from qdmod.optimizer_arguments import (
+from qdmod.run.arguments import (
     check_evaluations,
 )
 from qdmod.run.checkpoint_format import CHECKPOINT_NAME, write_checkpoint

@@ -1,10 +1,10 @@
-"""Deprecated alias of :mod:`qdmod.run.state_encoding`, where this module moved (qdmod 0.2).
+"""Deprecated alias of :mod:`qdmod.state_encoding`, where this module moved (qdmod 0.2).
 
 ``import qdmod.safe_state`` gives that module itself, so old imports and pickles work.
 """
 
 import sys
 
-from qdmod.run import state_encoding as _moved
+from qdmod import state_encoding as _moved
 
 sys.modules[__name__] = _moved

@@ -9,7 +9,12 @@ from collections.abc import Iterable
 from functools import lru_cache
 from importlib.metadata import PackageNotFoundError, version
 
-__all__ = ["RECORDED_PACKAGES", "package_versions"]
+__all__ = ["RECORDED_PACKAGES", "__version__", "package_versions"]
+
+#: qdmod's version, the one place it is written (``qdmod.__version__`` is this;
+#: pyproject.toml reads it from here). Kept on the ground floor, so recording it
+#: imports nothing of qdmod.
+__version__ = "0.2.0.dev0"
 
 #: The distributions whose versions a run records, qdmod's first; pybullet only when it
 #: is installed (it comes with ``qdmod[robots]``).
@@ -57,10 +62,8 @@ def _installed_versions(names: tuple[str, ...]) -> tuple[tuple[str, str], ...]:
     """
     out: dict[str, str] = {}
     for name in names:
-        if name == "qdmod":
-            import qdmod
-
-            out[name] = qdmod.__version__
+        if name == "qdmod":  # this source's version, not an installed copy's
+            out[name] = __version__
             continue
         try:
             out[name] = version(name)

@@ -17,7 +17,7 @@ import pytest
 import qdmod
 from qdmod.cli import main
 from qdmod.run.checkpoint_format import CHECKPOINT_NAME, LEGACY_NAME, PREVIOUS_NAME, read_checkpoint
-from qdmod.run.state_encoding import StateError, decode, encode, read_state_file, write_state_file
+from qdmod.state_encoding import StateError, decode, encode, read_state_file, write_state_file
 from qdmod.strategies import GA, register_strategy
 from qdmod.strategies.base import Strategy
 

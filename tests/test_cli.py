@@ -363,7 +363,7 @@ def test_a_run_with_workers_auto_uses_every_usable_core(tmp_path) -> None:
 def test_a_budget_beyond_2_53_evaluations_is_refused_naming_the_limit(tmp_path,
                                                                       capsys) -> None:
     """Issue 29: ``--evaluations 99999999999999999999999`` was accepted."""
-    from qdmod.optimizer_arguments import MAX_EVALUATIONS
+    from qdmod.run.arguments import MAX_EVALUATIONS
 
     assert MAX_EVALUATIONS == 2**53
     out = tmp_path / "run"

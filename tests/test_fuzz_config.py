@@ -31,7 +31,7 @@ from hypothesis import strategies as st
 
 import qdmod
 from qdmod.run.checkpoint_format import CHECKPOINT_NAME, PREVIOUS_NAME, CheckpointError
-from qdmod.run.state_encoding import encode, read_state_file, write_state_file
+from qdmod.state_encoding import encode, read_state_file, write_state_file
 
 FUZZ = settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 FEW = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow,

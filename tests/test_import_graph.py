@@ -17,13 +17,6 @@ MOST_ARROWS_BACK_UP = 5
 
 GRAPH = build()
 
-#: Still open when the measurement landed; ``strict``, so fixing them fails the test
-#: until the mark goes.
-OPEN = pytest.mark.xfail(strict=True, reason=(
-    "issue 30: still open: qdmod <-> versions (qdmod.__version__), "
-    "robots.encoding <-> robots.morphology, strategies -> run.state_encoding, "
-    "run -> optimizer_arguments, and type-only imports of the Optimizer"))
-
 
 def _listed(found: list[list[str]], by_room: bool = False) -> str:
     return "\n".join(" <-> ".join(c) + "\n" + "\n".join(
@@ -61,20 +54,17 @@ def test_errors_import_nothing_of_qdmod() -> None:  # circle 2
     assert not [a.text() for a in GRAPH.arrows if a.source == "qdmod.errors"]
 
 
-@OPEN
 def test_no_import_circle_between_modules() -> None:
     found = circles(GRAPH.edges())
     assert not found, f"{len(found)} import circles:\n{_listed(found)}"
 
 
-@OPEN
 def test_no_import_circle_between_rooms() -> None:
     found = circles(GRAPH.room_edges())
     assert not found, f"{len(found)} import circles between rooms:\n" \
                       f"{_listed(found, by_room=True)}"
 
 
-@OPEN
 def test_few_arrows_run_back_up() -> None:
     upward = GRAPH.upward()
     pairs = {(a.source, a.target) for a in upward}

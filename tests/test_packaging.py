@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 
 import qdmod
+import qdmod.versions
 from qdmod.optional import EXTRAS
 from qdmod.versions import RECORDED_PACKAGES, package_versions
 
@@ -31,12 +32,13 @@ def test_the_version_is_written_once_in_qdmod_and_read_by_pyproject() -> None:
     project = PYPROJECT["project"]
     assert "version" not in project and "version" in project["dynamic"]
     assert PYPROJECT["tool"]["setuptools"]["dynamic"]["version"] == {
-        "attr": "qdmod.__version__"}
+        "attr": "qdmod.versions.__version__"}
     assert re.fullmatch(r"\d+\.\d+\.\d+((a|b|rc)\d+)?(\.post\d+)?(\.dev\d+)?",
                         qdmod.__version__)
     written = [p.relative_to(ROOT) for p in sorted((ROOT / "qdmod").rglob("*.py"))
                if qdmod.__version__ in p.read_text()]
-    assert written == [Path("qdmod/__init__.py")]
+    assert written == [Path("qdmod/versions.py")]
+    assert qdmod.versions.__version__ is qdmod.__version__
 
 
 def test_the_installed_metadata_has_that_version() -> None:

@@ -37,7 +37,10 @@ Canonical form
 :func:`canonical_json` is the document with sorted keys (hence sorted faces) and no
 whitespace; :func:`canonical_hash` is its SHA-256. Both depend only on the body and the
 controllers, not on the order in which children were attached. They are what
-``Morphology.__eq__`` and ``Morphology.__hash__`` compare.
+``Morphology.__eq__`` and ``Morphology.__hash__`` compare, so the writer
+(:func:`to_dict`, :func:`to_json`, :func:`canonical_json`, :func:`body_json`,
+:func:`canonical_hash`) is defined beside the tree in :mod:`qdmod.robots.morphology`
+and re-exported here.
 
 Validation
 ----------
@@ -53,22 +56,22 @@ numbers too large for a float, cycles in a tree in memory), is a
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
-from numbers import Real
 from typing import Any
 
 from qdmod.checks import is_integer, is_real
 from qdmod.errors import MorphologyError as MorphologyError  # re-exported, see qdmod.errors
 from qdmod.robots.controller import BOUNDS, PARAMETERS, WaveController
 from qdmod.robots.modules import MODULE_TYPES, RECT, free_face_names
-from qdmod.robots.morphology import MAX_DEPTH, MAX_MODULES, Module, Morphology
-
-#: Value of the document's "format" key.
-FORMAT = "qdmod.morphology"
-#: The schema version this module writes and reads.
-VERSION = 1
+from qdmod.robots.morphology import FORMAT as FORMAT
+from qdmod.robots.morphology import MAX_DEPTH, MAX_MODULES, Module, Morphology, child_faces
+from qdmod.robots.morphology import VERSION as VERSION
+from qdmod.robots.morphology import body_json as body_json
+from qdmod.robots.morphology import canonical_hash as canonical_hash
+from qdmod.robots.morphology import canonical_json as canonical_json
+from qdmod.robots.morphology import to_dict as to_dict
+from qdmod.robots.morphology import to_json as to_json
 
 #: Deepest module a document may hold, whatever ``max_depth`` (the paper's limit is 4):
 #: deeper documents are rejected before they can exhaust Python's recursion limit in
@@ -78,199 +81,6 @@ MAX_DOCUMENT_DEPTH = 100
 _DOCUMENT_KEYS = frozenset({"format", "version", "root"})
 _NODE_KEYS = frozenset({"type", "rotation", "children", "controller"})
 _REQUIRED_NODE_KEYS = ("type", "rotation", "children")
-
-
-# --------------------------------------------------------------------------- writing
-
-
-def _json_value(value: Any, path: str, field: str) -> Any:
-    """A node's value as JSON can hold it (numpy numbers as Python ones), or an error."""
-    if is_integer(value):
-        return int(value)
-    if isinstance(value, Real) and not isinstance(value, bool | int):
-        value = float(value)
-        if not math.isfinite(value):
-            raise MorphologyError(f"{path}: {field} is {value}, which JSON cannot hold")
-        return value
-    if value is None or isinstance(value, str | bool):
-        return value
-    raise MorphologyError(
-        f"{path}: {field} {_show(value)} (a {type(value).__name__}) cannot be written as JSON"
-    )
-
-
-def _controller_dict(controller: Any, path: str) -> dict[str, float]:
-    if not isinstance(controller, WaveController):
-        raise MorphologyError(
-            f"{path}: controller must be a WaveController, got {type(controller).__name__}"
-        )
-    return {
-        name: _json_value(getattr(controller, name), path, f"controller {name}")
-        for name in PARAMETERS
-    }
-
-
-def _face_order(module: Module, is_root: bool) -> list[Any]:
-    """The module's child faces: valid ones in face order, then any others sorted."""
-    try:
-        valid = [f for f in free_face_names(module.kind, is_root) if f in module.children]
-    except (ValueError, TypeError):
-        valid = []
-    rest = sorted((f for f in module.children if f not in valid), key=repr)
-    return valid + rest
-
-
-def _node_dict(module: Any, is_root: bool, path: str, ancestors: set[int]) -> dict[str, Any]:
-    if not isinstance(module, Module):
-        raise MorphologyError(f"{path}: expected a Module, got {type(module).__name__}")
-    if id(module) in ancestors:
-        raise MorphologyError(f"{path}: the tree is cyclic (a module contains itself)")
-    if not isinstance(module.children, dict):
-        raise MorphologyError(
-            f"{path}: children must be a dict of face name to Module, "
-            f"got {type(module.children).__name__}"
-        )
-    for face in module.children:
-        if not isinstance(face, str):
-            raise MorphologyError(f"{path}: face names must be strings, got {_show(face)}")
-    node: dict[str, Any] = {
-        "type": _json_value(module.kind, path, "type"),
-        "rotation": _json_value(module.rotation, path, "rotation"),
-    }
-    if module.controller is not None:
-        node["controller"] = _controller_dict(module.controller, path)
-    ancestors.add(id(module))
-    node["children"] = {
-        face: _node_dict(module.children[face], False, f"{path}.{face}", ancestors)
-        for face in _face_order(module, is_root)
-    }
-    ancestors.discard(id(module))
-    return node
-
-
-def to_dict(m: Morphology) -> dict[str, Any]:
-    """The JSON document of a morphology, as plain Python data.
-
-    The tree is written as it is, without validation (see :func:`validate`); children
-    appear in each module's face order.
-
-    Parameters
-    ----------
-    m : Morphology
-        The genome.
-
-    Returns
-    -------
-    dict
-        ``{"format": "qdmod.morphology", "version": 1, "root": {...}}``, see the
-        module docstring.
-
-    Raises
-    ------
-    MorphologyError
-        If ``m`` cannot be written at all, naming the path: not a Morphology, a node
-        that is not a :class:`~qdmod.robots.morphology.Module`, a controller that is
-        not a :class:`~qdmod.robots.controller.WaveController`, a NaN or infinite
-        value or one of a type JSON cannot hold, a face name that is not a string, a
-        cycle, or a tree nested too deeply for Python's recursion limit.
-    """
-    if not isinstance(m, Morphology):
-        raise MorphologyError(f"expected a Morphology, got {type(m).__name__}")
-    try:
-        root = _node_dict(m.root, True, "root", set())
-    except RecursionError:
-        raise MorphologyError("root: the tree is nested too deeply to be written") from None
-    return {"format": FORMAT, "version": VERSION, "root": root}
-
-
-def _dumps(m: Morphology, **kwargs: Any) -> str:
-    """``json.dumps`` of :func:`to_dict` (which leaves nothing JSON cannot hold)."""
-    document = to_dict(m)
-    try:
-        return json.dumps(document, allow_nan=False, **kwargs)
-    except RecursionError:
-        raise MorphologyError("root: the tree is nested too deeply to be written") from None
-
-
-def to_json(m: Morphology, indent: int | None = None) -> str:
-    """The JSON text of a morphology (see :func:`to_dict`).
-
-    Parameters
-    ----------
-    m : Morphology
-        The genome.
-    indent : int, optional
-        Pretty-printing indent; None (the default) writes a single line.
-
-    Returns
-    -------
-    str
-        JSON text; floats round-trip exactly.
-
-    Raises
-    ------
-    MorphologyError
-        For what :func:`to_dict` rejects (a NaN controller value, a cycle ...),
-        naming its path.
-    """
-    return _dumps(m, indent=indent)
-
-
-def canonical_json(m: Morphology) -> str:
-    """The canonical JSON text: sorted keys and faces, no whitespace.
-
-    Two morphologies have the same canonical text if and only if they have the same
-    modules, rotations, faces and controller values, whatever the order in which the
-    children were attached.
-
-    Parameters
-    ----------
-    m : Morphology
-        The genome.
-
-    Returns
-    -------
-    str
-        Compact JSON text.
-
-    Raises
-    ------
-    MorphologyError
-        As :func:`to_json`.
-    """
-    return _dumps(m, sort_keys=True, separators=(",", ":"))
-
-
-def body_json(m: Morphology) -> str:
-    """The canonical JSON of the body alone: modules, rotations and faces, no controllers.
-
-    Equal for two morphologies that differ only in their controllers' values.
-    """
-
-    def strip(node: dict[str, Any]) -> dict[str, Any]:
-        return {
-            "type": node["type"],
-            "rotation": node["rotation"],
-            "children": {face: strip(child) for face, child in node["children"].items()},
-        }
-
-    return json.dumps(strip(to_dict(m)["root"]), sort_keys=True, separators=(",", ":"))
-
-
-def canonical_hash(m: Morphology) -> str:
-    """SHA-256 of :func:`canonical_json`, as 64 hexadecimal digits.
-
-    Parameters
-    ----------
-    m : Morphology
-        The genome.
-
-    Returns
-    -------
-    str
-        A stable identifier of the body and its controllers.
-    """
-    return hashlib.sha256(canonical_json(m).encode("utf-8")).hexdigest()
 
 
 # --------------------------------------------------------------------------- validation
@@ -423,7 +233,7 @@ def validate(
         if max_depth is not None and depth > max_depth:
             raise MorphologyError(f"{path}: depth {depth} exceeds max_depth={max_depth}")
         _check_module(module, path, depth == 0)
-        for face in reversed(_face_order(module, depth == 0)):
+        for face in reversed(child_faces(module, depth == 0)):
             stack.append((module.children[face], f"{path}.{face}", depth + 1))
     if max_modules is not None and len(seen) > max_modules:
         raise MorphologyError(

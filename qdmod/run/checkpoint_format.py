@@ -2,7 +2,7 @@
 
 A checkpoint (``checkpoint.npz``, version 3) is a :class:`~qdmod.run.state.RunState` as
 data only: one NumPy ``.npz`` holding a JSON document and arrays
-(:mod:`qdmod.run.state_encoding`), read with ``allow_pickle=False``, so reading a checkpoint can
+(:mod:`qdmod.state_encoding`), read with ``allow_pickle=False``, so reading a checkpoint can
 never run code, whoever wrote it. It holds the SHA-256 of its document and arrays,
 checked on every read: a checkpoint changed after it was written is a corrupt one (the
 previous checkpoint is then read instead, with a warning). Checkpoints verify
@@ -40,7 +40,7 @@ from typing import Any
 
 from qdmod.checks import shown
 from qdmod.errors import CheckpointError, UntrustedCheckpointError
-from qdmod.run.state_encoding import (
+from qdmod.state_encoding import (
     StateError,
     UntrustedStateError,
     read_state_file,
@@ -154,13 +154,13 @@ def remove_stale_temporaries(directory: str | Path) -> list[Path]:
 
 
 def write_checkpoint(path: str | Path, state: dict[str, Any]) -> Path:
-    """Writes ``state`` (a :mod:`qdmod.run.state_encoding` tree) to ``path`` atomically.
+    """Writes ``state`` (a :mod:`qdmod.state_encoding` tree) to ``path`` atomically.
 
     It goes to a temporary file, is flushed with fsync, then renamed. The checkpoint
     it replaces is kept beside it (:data:`PREVIOUS_NAME`). If writing fails (disk full,
     read-only directory) a :class:`CheckpointError` names the file and the existing
     checkpoints are left as they were; so does a state that holds something other than
-    data (:class:`~qdmod.run.state_encoding.StateError`). Temporary files left by a killed
+    data (:class:`~qdmod.state_encoding.StateError`). Temporary files left by a killed
     writer are removed first (:func:`remove_stale_temporaries`).
     """
     path = Path(path)
@@ -209,7 +209,7 @@ def read_checkpoint(
 ) -> dict[str, Any]:
     """Reads a checkpoint written by :func:`write_checkpoint`; clear errors otherwise.
 
-    A checkpoint of version 3 is data only and reads as a :mod:`qdmod.run.state_encoding` tree. A
+    A checkpoint of version 3 is data only and reads as a :mod:`qdmod.state_encoding` tree. A
     pickled one (``checkpoint.pkl`` of qdmod before 0.2) is read only with ``trust``.
 
     With ``fall_back``, a missing, truncated or corrupt latest checkpoint is reported

@@ -25,7 +25,7 @@ What the manifest does not hash, and why
 - ``run.lock`` is the lock of a live run (:mod:`qdmod.run.lock`).
 - The checkpoints, ``checkpoint.npz`` and ``checkpoint.previous.npz``, verify themselves:
   each holds the SHA-256 of its JSON document and of every array
-  (:mod:`qdmod.run.state_encoding`), checked whenever it is read, and a mismatch is a corrupt
+  (:mod:`qdmod.state_encoding`), checked whenever it is read, and a mismatch is a corrupt
   checkpoint (the previous one is then used, with a warning). Listing them here would
   put two renames where there is one: a checkpoint is renamed into place every few
   batches for the whole run, and a run killed after that rename and before the

@@ -20,7 +20,7 @@ import numpy as np
 from qdmod.callbacks import Callback
 from qdmod.checks import is_integer
 from qdmod.evaluation.evaluator import Evaluator
-from qdmod.optimizer_arguments import check_arguments, check_callbacks, check_genomes
+from qdmod.run.arguments import check_arguments, check_callbacks, check_genomes
 from qdmod.run.lock import RunLock
 from qdmod.run.own_callbacks import own_callbacks
 from qdmod.run.state import RunState

@@ -18,7 +18,7 @@ from qdmod.callbacks import Callback, in_order, resumable_callback
 from qdmod.errors import CheckpointError, RunFolderError, one_line
 from qdmod.evaluation.evaluator import Evaluator
 from qdmod.lineage.recorder import LINEAGE_NAME
-from qdmod.optimizer_arguments import check_callbacks, check_run_dir, check_workers
+from qdmod.run.arguments import check_callbacks, check_run_dir, check_workers
 from qdmod.run.checkpoint_format import (
     CHECKPOINT_NAME,
     PICKLED_VERSIONS,

@@ -1,6 +1,6 @@
 """The state of a run between two batches: what a checkpoint holds and resume rebuilds.
 
-:meth:`RunState.to_data` gives it as data only (a :mod:`qdmod.run.state_encoding` tree: the task
+:meth:`RunState.to_data` gives it as data only (a :mod:`qdmod.state_encoding` tree: the task
 as its config, the strategy as its registered name, parameters and
 :meth:`~qdmod.strategies.Strategy.state_dict`), which is what a checkpoint stores;
 :meth:`RunState.from_data` rebuilds the task and strategy from it. A task or strategy
@@ -18,7 +18,7 @@ from typing import Any, cast
 import numpy as np
 
 from qdmod.checks import is_integer, is_real
-from qdmod.run.state_encoding import StateError, UntrustedStateError
+from qdmod.state_encoding import StateError, UntrustedStateError
 from qdmod.strategies.base import Strategy
 from qdmod.task import Task
 
@@ -81,11 +81,11 @@ class RunState:
         return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
 
     def to_data(self) -> dict[str, Any]:
-        """The state as data (a :mod:`qdmod.run.state_encoding` tree), as a checkpoint stores it.
+        """The state as data (a :mod:`qdmod.state_encoding` tree), as a checkpoint stores it.
 
         Raises
         ------
-        qdmod.run.state_encoding.StateError
+        qdmod.state_encoding.StateError
             The task is not registered (so its config cannot rebuild it) or the strategy
             implements no ``state_dict``, and its class does not opt in to
             ``pickled_state``; or a state holds something that is not data.
@@ -121,7 +121,7 @@ class RunState:
             The state holds a pickle and ``trust`` is False.
         ValueError
             Naming the first missing, wrongly typed or malformed entry (a
-            :class:`~qdmod.run.state_encoding.StateError` for a part that does not rebuild).
+            :class:`~qdmod.state_encoding.StateError` for a part that does not rebuild).
         """
         if not isinstance(data, dict):
             raise ValueError(f"it must be a dict, got {type(data).__name__}")

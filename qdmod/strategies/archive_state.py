@@ -1,4 +1,4 @@
-"""A pyribs ``GridArchive`` as data (a :mod:`qdmod.run.state_encoding` tree), and back.
+"""A pyribs ``GridArchive`` as data (a :mod:`qdmod.state_encoding` tree), and back.
 
 :func:`archive_state` records everything of an archive that changes after it is built,
 and :func:`load_archive_state` writes it into an archive just built with the same
@@ -20,7 +20,7 @@ pyribs has no public API for this, so both functions read and write pyribs inter
   with the saved ones, not restored.
 
 Any other attribute of the archive or of its store (one a new pyribs version adds) is a
-:class:`~qdmod.run.state_encoding.StateError` at :func:`archive_state`, so that a checkpoint
+:class:`~qdmod.state_encoding.StateError` at :func:`archive_state`, so that a checkpoint
 never silently misses state; ``tests/strategies/test_archive_state.py`` pins these names
 against the installed pyribs.
 """
@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 from ribs.archives import ArchiveStats, GridArchive
 
-from qdmod.run.state_encoding import (
+from qdmod.state_encoding import (
     StateError,
     generator_from_state,
     generator_state,
@@ -84,14 +84,14 @@ def archive_state(archive: GridArchive, representation: Any) -> dict[str, Any]:
     representation : qdmod.Representation
         The archive's genomes' representation: an object ``solution`` field (robot
         morphologies) is stored as the JSON of each occupied cell's genome
-        (:func:`~qdmod.run.state_encoding.genomes_state`). Other object fields (none of
+        (:func:`~qdmod.state_encoding.genomes_state`). Other object fields (none of
         qdmod's own) are stored as they are, so they must hold plain values
         (``None``, ``str``, numbers).
 
     Returns
     -------
     dict
-        A :mod:`qdmod.run.state_encoding` tree with the entries ``layout`` (what construction
+        A :mod:`qdmod.state_encoding` tree with the entries ``layout`` (what construction
         set: field names, shapes and dtypes, dims, bounds, epsilon, learning rate,
         threshold_min, qd_score_offset), ``fields`` (every field's array over all
         cells), ``props`` (the store's occupancy and update counters), ``rng``,
@@ -99,7 +99,7 @@ def archive_state(archive: GridArchive, representation: Any) -> dict[str, Any]:
 
     Raises
     ------
-    qdmod.run.state_encoding.StateError
+    qdmod.state_encoding.StateError
         The archive is not a NumPy ``GridArchive`` or has attributes this module does
         not know (another pyribs version).
     """
@@ -145,13 +145,13 @@ def load_archive_state(archive: GridArchive, state: dict[str, Any], representati
         The archive to restore into (its construction parameters are kept).
     state : dict
         What :func:`archive_state` returned, e.g. read back with
-        :func:`~qdmod.run.state_encoding.read_state_file`.
+        :func:`~qdmod.state_encoding.read_state_file`.
     representation : qdmod.Representation
         Turns the stored JSON of object genomes back into genomes.
 
     Raises
     ------
-    qdmod.run.state_encoding.StateError
+    qdmod.state_encoding.StateError
         Naming the first missing or malformed entry, or the first construction
         parameter, field name, shape or dtype of ``state`` that differs from
         ``archive``'s. Nothing of the archive is changed then.

@@ -142,11 +142,11 @@ class Strategy(ABC):
     def state_dict(self) -> dict[str, Any]:
         """The strategy's state between two batches, as data (a state tree).
 
-        The tree is :mod:`qdmod.run.state_encoding`'s.
+        The tree is :mod:`qdmod.state_encoding`'s.
 
         Everything :meth:`load_state_dict` needs to continue bit for bit: random
-        generators (:func:`~qdmod.run.state_encoding.generator_state`), the archive or
-        population, and the genomes as their JSON (:func:`~qdmod.run.state_encoding.genomes_state`).
+        generators (:func:`~qdmod.state_encoding.generator_state`), the archive or
+        population, and the genomes as their JSON (:func:`~qdmod.state_encoding.genomes_state`).
         Checkpoints store it without pickle, so loading one can never run code.
 
         The default raises ``NotImplementedError``: a strategy that does not implement it

@@ -14,7 +14,7 @@ from qdmod.checks import check_int, is_real
 from qdmod.errors import CallOrderError
 from qdmod.individuals import NO_PARENT, Individuals, filled
 from qdmod.representation import Representation
-from qdmod.run.state_encoding import (
+from qdmod.state_encoding import (
     StateError,
     generator_from_state,
     generator_state,
@@ -268,7 +268,7 @@ class CuriosityEmitter(EmitterBase):
     def state_dict(self) -> dict[str, Any]:
         """The emitter's own state between two batches, as data (a state tree).
 
-        The tree is :mod:`qdmod.run.state_encoding`'s.
+        The tree is :mod:`qdmod.state_encoding`'s.
 
         That is every cell's curiosity, the generator's state, whether the first batch
         was asked, the inserted mask of the last told batch and any initial genomes not
@@ -302,7 +302,7 @@ class CuriosityEmitter(EmitterBase):
 
         Raises
         ------
-        qdmod.run.state_encoding.StateError
+        qdmod.state_encoding.StateError
             A missing or malformed entry, named.
         RuntimeError
             With a batch asked but not told.

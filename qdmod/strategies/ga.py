@@ -22,7 +22,7 @@ from deap import base, tools
 from qdmod.checks import check_int
 from qdmod.errors import CallOrderError
 from qdmod.individuals import NO_PARENT, Individuals
-from qdmod.run.state_encoding import StateError, generator_from_state, generator_state
+from qdmod.state_encoding import StateError, generator_from_state, generator_state
 from qdmod.strategies.population_strategy import PopulationStrategy
 from qdmod.strategies.registry import register_strategy
 from qdmod.task import Task
@@ -359,7 +359,7 @@ class GA(PopulationStrategy):
 
         Raises
         ------
-        qdmod.run.state_encoding.StateError
+        qdmod.state_encoding.StateError
             A missing or malformed entry.
         """
         self._require_setup()

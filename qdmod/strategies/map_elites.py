@@ -11,7 +11,7 @@ from qdmod.checks import check_int, is_real
 from qdmod.descriptor_space import archive_fields
 from qdmod.errors import CallOrderError
 from qdmod.individuals import NO_PARENT, OK, Individuals, operators_from_parents
-from qdmod.run.state_encoding import StateError, genomes_from_state, genomes_state
+from qdmod.state_encoding import StateError, genomes_from_state, genomes_state
 from qdmod.strategies.archive_state import archive_state, load_archive_state
 from qdmod.strategies.base import Strategy
 from qdmod.strategies.curiosity_emitter import SELECTIONS, CuriosityEmitter
@@ -212,7 +212,7 @@ class MapElites(Strategy):
 
         Raises
         ------
-        qdmod.run.state_encoding.StateError
+        qdmod.state_encoding.StateError
             A missing or malformed entry, or an archive of another shape (named).
         RuntimeError
             Before :meth:`setup`.

@@ -40,7 +40,7 @@ from pymoo.operators.survival.rank_and_crowding import RankAndCrowding
 from qdmod.errors import CallOrderError, StrategyError
 from qdmod.individuals import NO_PARENT, Individuals, object_array
 from qdmod.representation import Representation
-from qdmod.run.state_encoding import (
+from qdmod.state_encoding import (
     StateError,
     generator_from_state,
     generator_state,
@@ -702,7 +702,7 @@ class NSGA2(PopulationStrategy):
         Returns
         -------
         dict
-            A :mod:`qdmod.run.state_encoding` tree for :meth:`load_state_dict`.
+            A :mod:`qdmod.state_encoding` tree for :meth:`load_state_dict`.
 
         Raises
         ------
@@ -787,7 +787,7 @@ class NSGA2(PopulationStrategy):
 
         Raises
         ------
-        qdmod.run.state_encoding.StateError
+        qdmod.state_encoding.StateError
             A missing or malformed entry (the message names it), or a state that does not
             fit this strategy's parameters or task. The strategy is then left as
             :meth:`setup` made it.

@@ -14,7 +14,7 @@ from ribs.archives import GridArchive
 from qdmod.descriptor_space import archive_fields
 from qdmod.errors import CallOrderError
 from qdmod.individuals import Individuals
-from qdmod.run.state_encoding import (
+from qdmod.state_encoding import (
     StateError,
     genomes_from_state,
     genomes_state,

@@ -13,7 +13,7 @@ from ribs.archives import ArchiveStats, GridArchive
 
 import qdmod
 from qdmod.descriptor_space import ARCHIVE_FIELDS, DescriptorSpace
-from qdmod.run.state_encoding import StateError, read_state_file, write_state_file
+from qdmod.state_encoding import StateError, read_state_file, write_state_file
 from qdmod.strategies import archive_state as module
 from qdmod.strategies.archive_state import archive_state, load_archive_state
 from qdmod.task import Task

@@ -10,7 +10,7 @@ import pytest
 
 import qdmod
 from qdmod.individuals import Individuals
-from qdmod.run.state_encoding import StateError, read_state_file, write_state_file
+from qdmod.state_encoding import StateError, read_state_file, write_state_file
 from qdmod.strategies import MapElites
 from qdmod.task import Task
 

@@ -19,7 +19,7 @@ import pytest
 
 import qdmod
 from qdmod.individuals import FAILED, OK, Individuals, object_array
-from qdmod.run.state_encoding import StateError, read_state_file, write_state_file
+from qdmod.state_encoding import StateError, read_state_file, write_state_file
 from qdmod.strategies.nsga2 import NSGA2, _member
 from qdmod.task import Task
 
