@@ -20,7 +20,8 @@ import pytest
 import qdmod
 from qdmod.individuals import FAILED, OK, Individuals, object_array
 from qdmod.run.state_encoding import StateError, read_state_file, write_state_file
-from qdmod.strategies.nsga2 import NSGA2, _member
+from qdmod.strategies.nsga2 import NSGA2
+from qdmod.strategies.nsga2_members import member_of
 from qdmod.task import Task
 
 SEED = 11
@@ -121,7 +122,7 @@ def pymoo_view(strategy: NSGA2, task: Task, clock: bool = True) -> dict[str, Any
             return None
         rows = []
         for ind in pop:
-            m = _member(ind)
+            m = member_of(ind)
             genome = genome_keys(strategy._variation.stack([m.genome]), task)[0]
             rows.append((
                 genome, m.parents, m.operator, m.id, repr(m.fitness),
@@ -194,7 +195,7 @@ def test_a_loaded_state_continues_bit_for_bit(task_name: str, stale: bool, dupli
     assert pymoo_view(restored, task, clock=bool(before)) == pymoo_view(original, task,
                                                                         clock=bool(before))
     if stale:
-        diversities = [_member(ind).diversity for ind in restored._algorithm.pop]
+        diversities = [member_of(ind).diversity for ind in restored._algorithm.pop]
         assert all(d is not None for d in diversities)
 
 
