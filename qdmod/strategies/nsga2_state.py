@@ -20,7 +20,7 @@ from pymoo.core.population import Population
 from qdmod.errors import StrategyError
 from qdmod.individuals import Individuals, object_array
 from qdmod.representation import Representation
-from qdmod.run.state_encoding import (
+from qdmod.state_encoding import (
     StateError,
     generator_from_state,
     generator_state,
@@ -51,13 +51,13 @@ def state_entries(variation: Variation, algorithm: Algorithm,
     Returns
     -------
     dict
-        A :mod:`qdmod.run.state_encoding` tree.
+        A :mod:`qdmod.state_encoding` tree.
 
     Raises
     ------
     qdmod.errors.StrategyError
         If pymoo's population is not ``population``.
-    qdmod.run.state_encoding.StateError
+    qdmod.state_encoding.StateError
         If a pymoo individual holds what the state does not store.
     """
     seeds = algorithm.initialization.sampling.seeds
@@ -93,7 +93,7 @@ def load_state_entries(state: dict[str, Any], variation: Variation, algorithm: A
 
     Raises
     ------
-    qdmod.run.state_encoding.StateError
+    qdmod.state_encoding.StateError
         A missing or malformed entry (the message names it), or one that does not fit
         the strategy's parameters, task or population.
     """
