@@ -71,7 +71,10 @@ def wal_mode(path: Path) -> bool:
 
 
 def batch_column(rows: list[tuple[Any, ...]]) -> int:
-    """The batch of rows read by :meth:`LineageStore._batches` (-1 if they differ)."""
+    """The batch of the rows read for one batch (-1 if they differ).
+
+    The rows as :func:`~qdmod.lineage.store_checks.checked_batches` reads them.
+    """
     values = {row[4] for row in rows}
     return values.pop() if len(values) == 1 else -1
 
@@ -88,7 +91,9 @@ def interned(values: Sequence[Any], vocabulary: dict[Any, Any]) -> np.ndarray:
 def batch_rows(b: int, evaluation: int, rows: list[tuple[Any, ...]],
                 changes: list[tuple[Any, ...]], d: int, enter: str,
                 genomes: bool, vocabulary: dict[Any, Any], info: bool = False) -> BatchRows:
-    """One batch's rows as read back (see :meth:`LineageStore._batches` for the columns).
+    """One batch's rows as read back.
+
+    The columns are those :func:`~qdmod.lineage.store_checks.checked_batches` reads.
 
     ``vocabulary`` interns the text columns across batches (:func:`interned`). With
     ``info``, the last column of each row is its ``evaluation_info`` text (or None).

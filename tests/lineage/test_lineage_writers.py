@@ -102,7 +102,7 @@ def test_auto_moves_fast_batches_to_the_process_and_ends_it_on_close(tmp_path: P
         rows = batch(b)
         store.write_batch(rows, b, (b + 1) * 30, entered=rows.ids[:1],
                           left=np.array([], dtype=int))
-        assert isinstance(store._writer, ProcessWriter) == (b >= FAST_BATCHES)
+        assert isinstance(store._writers.writer, ProcessWriter) == (b >= FAST_BATCHES)
     started = [c for c in writer_children() if c not in before]
     assert len(started) == 1
     assert store.verify() == FAST_BATCHES + 10  # thread and process batches chain as one
@@ -221,7 +221,7 @@ def test_a_writer_process_writes_nothing_once_its_parent_is_killed(
                               genomes=[str(i) * (1 + 400 // len(str(i))) for i in rows.ids])
             if b == 0 and {batches} > 1:
                 store.flush()  # it has started: the next batches go down the pipe
-        print(store._writer._ready, store._writer._process.pid, flush=True)
+        print(store._writers.writer._ready, store._writers.writer._process.pid, flush=True)
         os.kill(os.getpid(), signal.SIGKILL)
     """)
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
