@@ -18,6 +18,7 @@ No file x damage pair is skipped.
 
 from __future__ import annotations
 
+import re
 import shutil
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -107,8 +108,9 @@ def resume(folder: Path, work: Path, capsys) -> Outcome:
     files = {name: (folder / name).read_bytes() for name in
              ("archive.csv", "config.json", "population.csv", "population_genomes.npy")}
     metrics = pd.read_csv(folder / "metrics.csv").drop(columns="elapsed_s").to_csv()
-    return Outcome(code, err, (out.replace(str(folder), "RUN"), files, metrics,
-                               lineage_tables(folder / "lineage.sqlite")))
+    # the finish line's wall time ("260 evaluations in 1 s") is no part of the result
+    out = re.sub(r"evaluations in [^;]+;", "evaluations in T;", out.replace(str(folder), "RUN"))
+    return Outcome(code, err, (out, files, metrics, lineage_tables(folder / "lineage.sqlite")))
 
 
 def replay(folder: Path, work: Path, capsys) -> Outcome:

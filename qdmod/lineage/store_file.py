@@ -227,9 +227,13 @@ class StoreFile:
     @property
     def conn(self) -> sqlite3.Connection:
         """The connection; after :meth:`close`, the file reopened (and checked again)."""
-        if self.closed:  # queries after close() reopen the file
+        if self.closed:  # queries after close() reopen the file, checked again
+            try:
+                self.db = self._open_existing()
+            except BaseException:  # refused: stays closed, so the next query checks again
+                self._close_quietly()
+                raise
             self.closed = False
-            self.db = self._open_existing()
         return self.db
 
     @contextlib.contextmanager

@@ -166,6 +166,17 @@ def test_a_changed_meta_entry_is_an_error_naming_the_file(stopped, tmp_path) -> 
         LineageStore(path, readonly=True)
 
 
+def test_a_store_changed_while_closed_is_refused_at_every_query(stopped, tmp_path) -> None:
+    path = copy_of(stopped, tmp_path / "copy") / "lineage.sqlite"
+    store = LineageStore(path, readonly=True)
+    assert len(store.individuals()) > 0
+    store.close()
+    sql(path, "UPDATE meta SET value = '[\"a\", \"b\"]' WHERE key = 'descriptor_names'")
+    for _ in range(2):  # the second query must not run on the refused connection
+        with pytest.raises(LineageError, match="does not match its checksum"):
+            store.individuals()
+
+
 def test_batches_after_the_checkpoint_are_dropped_and_redone(stopped, whole,
                                                              tmp_path) -> None:
     run_dir = copy_of(stopped, tmp_path / "copy")
