@@ -128,8 +128,8 @@ def import_time_measurements(figures: dict[str, Any]) -> list[Measurement]:
                     figures["qdmod"], "s", at_most(TARGET_SECONDS)),
         Measurement("import", f"import numpy, fresh interpreter, median of {repeats}",
                     figures["numpy"], "s"),
-        Measurement("import", "of pyribs, pymoo, DEAP, numba, PyBullet: loaded by "
-                    "import qdmod", len(lazy), "packages", at_most(0)),
+        Measurement("import", f"of {', '.join(LAZY)}: loaded by import qdmod", len(lazy),
+                    "packages", at_most(0)),
         Measurement("import", "load average (1 min) at the end", figures["load"], ""),
     ]
 

@@ -30,5 +30,9 @@ def test_import_time_reports_the_lazy_packages_as_not_loaded() -> None:
     assert figures["seconds"] > 0
     assert not set(figures["loaded"]) & set(LAZY)
     rows = import_time_measurements({"qdmod": 0.5, "numpy": 0.1, "nothing": 0.0,
-                                     "qdmod_all": [0.5], "loaded": ["pandas"], "load": 1.0})
+                                     "qdmod_all": [0.5], "loaded": ["scipy"], "load": 1.0})
     assert rows[0].within_target and rows[2].value == 0 and rows[2].within_target
+    rows = import_time_measurements({"qdmod": 0.5, "numpy": 0.1, "nothing": 0.0,
+                                     "qdmod_all": [0.5], "loaded": ["scipy", "pandas"],
+                                     "load": 1.0})
+    assert rows[2].value == 1 and not rows[2].within_target  # a lazy package loaded
