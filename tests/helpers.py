@@ -86,6 +86,18 @@ class WorkerKillingSphere(qdmod.tasks.Sphere):
         return super().evaluate(genomes)
 
 
+def ctrl_c_reaches_it() -> None:
+    """A ``preexec_fn`` giving the child the default SIGINT disposition.
+
+    A test runner started in the background of a non-interactive shell (``pytest &``, a
+    CI step, ``nohup``) ignores SIGINT, every child inherits that, and Python then
+    installs no KeyboardInterrupt handler: a test's Ctrl-C would go unheard.
+    """
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def kill_when_ready(script: str, ready, timeout: float = 120.0) -> int:
     """Runs ``script`` in a new Python process, SIGKILLs it once ``ready()`` is true
     (``ready`` may raise while the files it reads are not there yet), returns its code."""

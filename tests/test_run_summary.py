@@ -20,6 +20,8 @@ from qdmod.cli import main
 from qdmod.robots import Locomotion
 from qdmod.run.summary import finish_lines
 
+from helpers import ctrl_c_reaches_it
+
 SPHERE_RUN = ["run", "--task", "sphere", "--dim", "3", "--evaluations", "60", "--batch-size",
               "20", "--init-size", "20", "--seed", "1", "--no-progress"]
 
@@ -102,7 +104,8 @@ def test_ctrl_c_says_how_to_resume(tmp_path) -> None:
         [sys.executable, "-m", "qdmod.cli", "run", "--task", "locomotion", "--sim-seconds", "2",
          "--warmup-seconds", "0.5", "--evaluations", "400", "--batch-size", "10",
          "--init-size", "10", "--seed", "1", "--no-progress", "--out", str(out)],
-        stderr=subprocess.PIPE, text=True, env={**os.environ, "PYTHONPATH": os.getcwd()})
+        stderr=subprocess.PIPE, text=True, env={**os.environ, "PYTHONPATH": os.getcwd()},
+        preexec_fn=ctrl_c_reaches_it)
     deadline = time.monotonic() + 120
     while not (out / "config.json").exists() and time.monotonic() < deadline:
         time.sleep(0.2)

@@ -19,6 +19,8 @@ from qdmod.task import GenomeView
 from qdmod.viewer import SERIES, FitnessRange, RerunLogger, find_recording
 from qdmod.viewer.heatmap import fitness_grid
 
+from helpers import ctrl_c_reaches_it
+
 ROW_ID = "rerun.controls.RowId"
 
 
@@ -390,7 +392,7 @@ def test_connect_and_save_at_once(tmp_path: Path) -> None:
     # `.venv/bin/rerun` is a Python wrapper around the real binary, which must get it too.
     server = subprocess.Popen([*command, "--save", str(received), "--port", str(port)],
                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                              start_new_session=True)
+                              start_new_session=True, preexec_fn=ctrl_c_reaches_it)
     try:
         for _ in range(600):  # until the server listens (up to a minute on a busy machine)
             with socket.socket() as probe:
@@ -412,9 +414,8 @@ def test_connect_and_save_at_once(tmp_path: Path) -> None:
         try:
             server.wait(timeout=30)
         except subprocess.TimeoutExpired:
-            # Seen in the full suite only: the server ignores the SIGINT. It writes
-            # received.rrd as data arrive (only the footer is written at exit), so what it
-            # received is still checked below.
+            # A server that ignores the SIGINT still wrote received.rrd as data arrived
+            # (only the footer is written at exit), so what it received is checked below.
             os.killpg(server.pid, signal.SIGKILL)
             server.wait(timeout=30)
     for path in (saved, received):
