@@ -46,6 +46,8 @@ SEED = 2028
 TOP = 10
 #: Where the PyBullet runs' elites are committed.
 PYBULLET_RUNS = Path("benchmarks/results/fitness-robustness")
+#: The MuJoCo settings' study's audit of its chosen settings.
+MUJOCO_STUDY = Path("benchmarks/results/mujoco-study/audit-stiff-contacts.csv")
 
 
 def audit_in(genome_json: str, settings, recorded: float = math.nan) -> dict:
@@ -177,6 +179,36 @@ def walks_in_other(table: pd.DataFrame) -> str:
     return f"{int(both.sum())} of {int(own.sum())}"
 
 
+def band_evidence(elites_in_both: pd.Series, study: Path = MUJOCO_STUDY) -> str:
+    """The paragraph saying how well the band fits the robots that walk in both engines.
+
+    ``elites_in_both`` are the MuJoCo / PyBullet ratios of this study's elites that walk
+    in both engines; the MuJoCo study's elites (``study``) that walk in MuJoCo and move
+    over :data:`~qdmod.robots.audit_rules.FITNESS_FLOOR` in PyBullet are added to them.
+    """
+    from qdmod.robots.audit_rules import FITNESS_FLOOR
+    from qdmod.robots.cross_engine import MUJOCO_OVER_PYBULLET
+
+    low, high = MUJOCO_OVER_PYBULLET
+    parts = [elites_in_both.to_numpy(dtype=float)]
+    if study.is_file():
+        table = pd.read_csv(study)
+        walking = table[(table["source"] == "elite") & (table["verdict"] == "walks")
+                        & (table["pybullet_median"] > FITNESS_FLOOR)]
+        parts.append((walking["median_fitness"] / walking["pybullet_median"]).to_numpy())
+    ratios = np.concatenate(parts)
+    ratios = ratios[np.isfinite(ratios)]
+    if not len(ratios):
+        return "No robot walks in both engines yet: the band is not checked."
+    inside = int(((ratios >= low) & (ratios <= high)).sum())
+    return (f"The band of `qdmod.robots.cross_engine.MUJOCO_OVER_PYBULLET` ({low:g} to "
+            f"{high:g}) against the robots that walk in both engines (the elites above, and "
+            f"the elites of the MuJoCo study, `{study}`, that walk in MuJoCo and move over "
+            f"{FITNESS_FLOOR * 100:g} cm in PyBullet): {len(ratios)} robots, ratios "
+            f"{ratios.min():.2f} to {ratios.max():.2f}, median {np.median(ratios):.2f}, "
+            f"**{inside} inside** ({inside / len(ratios):.0%}).")
+
+
 def readme(out: Path) -> str:
     """``OUT/README.md`` from the parts there."""
     from qdmod.robots.cross_engine import MUJOCO_OVER_PYBULLET
@@ -223,12 +255,7 @@ def readme(out: Path) -> str:
             q = pooled.quantile([0.05, 0.95])
             lines += [f"Elites that walk in both engines, pooled ({len(pooled)}): MuJoCo / "
                       f"PyBullet from {q[0.05]:.2f} (5 %) to {q[0.95]:.2f} (95 %).", ""]
-    lines += ["The band of `qdmod.robots.cross_engine.MUJOCO_OVER_PYBULLET` is a factor of two "
-              "around the typical ratio (0.9) of robots that walk in both engines: the "
-              "elites above that walk in both, and the 17 elites of the MuJoCo study "
-              "(`benchmarks/results/mujoco-study/audit-stiff-contacts.csv`) that walk in "
-              "MuJoCo and move over 2 cm in PyBullet: 27 robots, ratios 0.33 to 1.51, "
-              "26 inside.", ""]
+    lines += [band_evidence(pd.concat(ratios) if ratios else pd.Series(dtype=float)), ""]
     text = "\n".join(lines)
     (out / "README.md").write_text(text)
     return text
