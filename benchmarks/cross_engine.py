@@ -172,10 +172,23 @@ def rejudge(table: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def walking(table: pd.DataFrame, side: str) -> pd.Series:
+    """Rows whose robot walks in engine ``side`` ("own" or "other").
+
+    The audit's verdict *walks* means that every check passed, even for a robot that
+    hardly moves; walking here also needs a median over
+    :data:`~qdmod.robots.audit_rules.FITNESS_FLOOR`.
+    """
+    from qdmod.robots.audit_rules import FITNESS_FLOOR
+
+    median = table["median_fitness" if side == "own" else "other_median_fitness"]
+    return (table[f"{side}_verdict"] == "walks") & (median > FITNESS_FLOOR)
+
+
 def walks_in_other(table: pd.DataFrame) -> str:
     """How many of the robots that walk in their own engine walk in the other."""
-    own = table["own_verdict"] == "walks"
-    both = own & (table["other_verdict"] == "walks")
+    own = walking(table, "own")
+    both = own & walking(table, "other")
     return f"{int(both.sum())} of {int(own.sum())}"
 
 
@@ -211,6 +224,7 @@ def band_evidence(elites_in_both: pd.Series, study: Path = MUJOCO_STUDY) -> str:
 
 def readme(out: Path) -> str:
     """``OUT/README.md`` from the parts there."""
+    from qdmod.robots.audit_rules import FITNESS_FLOOR
     from qdmod.robots.cross_engine import MUJOCO_OVER_PYBULLET
 
     low, high = MUJOCO_OVER_PYBULLET
@@ -218,7 +232,9 @@ def readme(out: Path) -> str:
              "`python -m benchmarks.cross_engine --out benchmarks/results/cross-engine` "
              "(issue 28, item 4). Both engines at their default settings; audits as "
              "`qdmod audit --engine other`. Engine-specific counts are judged with "
-             f"today's band, MuJoCo / PyBullet {low:g} to {high:g}.", ""]
+             f"today's band, MuJoCo / PyBullet {low:g} to {high:g}. A robot *walks* in "
+             "an engine when its audit there passes every check (verdict `walks`) and its "
+             f"median over the audit's starts is over {FITNESS_FLOOR * 100:g} cm.", ""]
     ratios = []
     for name, label in (("pybullet-elites", "PyBullet runs' elites in MuJoCo"),
                         ("mujoco-elites", "MuJoCo runs' elites in PyBullet")):
@@ -227,10 +243,9 @@ def readme(out: Path) -> str:
             lines += [f"- {label}: not run yet", ""]
             continue
         table = rejudge(pd.read_csv(path))
-        walking = table[(table["own_verdict"] == "walks")
-                        & (table["other_verdict"] == "walks")]
-        ratios.append(walking["mujoco_over_pybullet"])
-        q = walking["mujoco_over_pybullet"].quantile([0.05, 0.5, 0.95])
+        in_both = table[walking(table, "own") & walking(table, "other")]
+        ratios.append(in_both["mujoco_over_pybullet"])
+        q = in_both["mujoco_over_pybullet"].quantile([0.05, 0.5, 0.95])
         lines += [f"- {label}: {len(table)} elites of {table['run'].nunique()} runs; "
                   f"own verdicts {table['own_verdict'].value_counts().to_dict()}; "
                   f"**{walks_in_other(table)}** that walk in their own engine walk in the "

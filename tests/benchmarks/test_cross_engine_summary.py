@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pandas as pd
 
-from benchmarks.cross_engine import band_evidence
+from benchmarks.cross_engine import band_evidence, walks_in_other
 from qdmod.robots.cross_engine import MUJOCO_OVER_PYBULLET
 
 
@@ -33,3 +33,13 @@ def test_the_band_is_checked_against_every_robot_that_walks_in_both(tmp_path) ->
 def test_without_robots_that_walk_in_both_the_band_is_not_checked(tmp_path) -> None:
     text = band_evidence(pd.Series(dtype=float), tmp_path / "absent.csv")
     assert "not checked" in text
+
+
+def test_a_robot_that_passes_every_check_but_stays_put_does_not_walk() -> None:
+    table = pd.DataFrame({
+        "own_verdict": ["walks", "walks", "walks", "chaotic"],
+        "median_fitness": [0.30, 0.30, 0.30, 0.30],
+        "other_verdict": ["walks", "walks", "chaotic", "walks"],
+        "other_median_fitness": [0.25, 0.01, 0.25, 0.25],  # the second hardly moves
+    })
+    assert walks_in_other(table) == "1 of 3"
