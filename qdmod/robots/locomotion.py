@@ -15,6 +15,7 @@ from qdmod.evaluation.validate import validate_evaluations
 from qdmod.individuals import FAILED
 from qdmod.robots.encoding import MorphologyError, from_json, validate
 from qdmod.robots.engines import MUJOCO, PYBULLET, check_engine, engine_of_task
+from qdmod.robots.geometry import Realisation, realise
 from qdmod.robots.morphology import MAX_DEPTH, MAX_MODULES, Morphology
 from qdmod.robots.mujoco_physics import DEFAULT_MUJOCO_PHYSICS, MujocoPhysics
 from qdmod.robots.operators import MorphologyRepresentation
@@ -223,6 +224,21 @@ class Locomotion(Task):
         return simulate_mujoco(world, genome, self.sim_seconds, self.warmup_seconds,
                                record_every=record_every, start=start)
 
+    def _simulate_in_mujoco(self, realisation: Realisation, start: Start) -> SimulationResult:
+        """:meth:`simulate` of a realised genome in this MuJoCo task's world.
+
+        The world reuses the model it compiled for this same realisation object last
+        (:meth:`~qdmod.robots.mujoco_world.MujocoWorld.reused`), so the starts of a robust
+        fitness share one compiled model.
+        """
+        from qdmod.robots.mujoco_world import MujocoWorld
+        from qdmod.robots.mujoco_world import simulate as simulate_mujoco
+
+        world = self.world
+        assert isinstance(world, MujocoWorld)
+        return simulate_mujoco(world, realisation, self.sim_seconds, self.warmup_seconds,
+                               start=start)
+
     def starts(self, genome: Morphology) -> tuple[Start, ...]:
         """The :attr:`samples` starts an evaluation of ``genome`` simulates from."""
         return jittered_starts(genome, self.samples, self.start_jitter, self.heading_jitter,
@@ -293,6 +309,10 @@ class Locomotion(Task):
         descriptors = np.full((n, 2), np.nan)
         status = np.full(n, "ok", dtype=object)
         errors = np.full(n, None, dtype=object)
+        # MuJoCo: consecutive rows of one genome (its starts) share one realisation,
+        # hence one compiled model; PyBullet realises with its physics' own settings.
+        shares = isinstance(self.physics, MujocoPhysics)
+        shared: tuple[Morphology, Realisation] | None = None
         for i, genome in enumerate(genomes):
             if not isinstance(genome, Morphology):
                 status[i] = FAILED
@@ -310,7 +330,12 @@ class Locomotion(Task):
                 raise ValueError(f"sample {sample} of a task with samples={self.samples}")
             nominal = sample == 0 and self.start_stream == EVALUATION_STREAM
             start = NOMINAL if nominal else self.starts(genome)[sample]
-            result = self.simulate(genome, start=start)
+            if shares:
+                if shared is None or shared[0] is not genome:
+                    shared = (genome, realise(genome))
+                result = self._simulate_in_mujoco(shared[1], start)
+            else:
+                result = self.simulate(genome, start=start)
             fitness[i] = result.fitness
             descriptors[i] = result.descriptors
             status[i] = result.status

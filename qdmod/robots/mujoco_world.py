@@ -8,9 +8,12 @@ compiles one MuJoCo model of the robot on that terrain
 wave controllers through the warm-up and the measured period and scores the root's
 horizontal displacement.
 
-Determinism: every evaluation compiles its model from the same MJCF text and steps
-fresh ``MjData`` from rest, so the same genome gives the same bits whatever was
-evaluated before (MuJoCo's own computation is deterministic on one machine).
+Determinism: a robot's model is always compiled from the same MJCF text, at the
+terrain's nominal spawn pose, and every evaluation starts from MuJoCo's reset state with
+the root put at its start, so the same genome and start give the same bits whatever was
+evaluated before, and whether or not the model was reused (the starts of a robust fitness
+share one model, :meth:`MujocoWorld.reused`; MuJoCo's own computation is deterministic
+on one machine).
 
 Instability: a model MuJoCo rejects, a MuJoCo warning (non-finite or huge ``qpos``,
 ``qvel`` or ``qacc``, after which MuJoCo resets the state; full contact or constraint
@@ -31,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from qdmod.checks import check_int
-from qdmod.robots.builder import world_boxes
+from qdmod.robots.builder import spawn_frame, world_boxes
 from qdmod.robots.controller import targets as wave_targets
 from qdmod.robots.geometry import Realisation, matrix_to_quaternion, realise
 from qdmod.robots.modules import RECT_BOX
@@ -93,23 +96,51 @@ class MujocoWorld:
         self.physics = physics
         self.evaluations = 0
         self._terrain_xml = terrain_mjcf(self.terrain)
+        self._last: MujocoRobot | None = None
 
     @property
     def timestep(self) -> float:
         """Physics step (s)."""
         return self.physics.timestep
 
-    def mjcf(self, robot: Morphology | Realisation, start: Start = NOMINAL) -> RobotModel:
-        """The robot's MJCF at the terrain's spawn pose moved by ``start``."""
-        realisation = robot if isinstance(robot, Realisation) else realise(robot)
-        spawn = self.terrain.spawn_offset() + np.array([start.dx, start.dy, 0.0])
+    def spawn(self, realisation: Realisation, start: Start = NOMINAL) -> np.ndarray:
+        """``(3,)`` the robot frame's origin in the world: the spawn point moved by ``start``.
+
+        On a terrain that rises above the spawn point the robot is lifted to rest on it.
+        """
+        spawn: np.ndarray = self.terrain.spawn_offset() + np.array([start.dx, start.dy, 0.0])
         if self.terrain.rises_above_spawn:  # rest on a ring or wall, not inside it
             spawn[2] += self.terrain.spawn_lift(*world_boxes(realisation, spawn,
                                                              start.heading))
-        return robot_mjcf(realisation, spawn, self.physics, self._terrain_xml, start.heading)
+        return spawn
+
+    def mjcf(self, robot: Morphology | Realisation, start: Start = NOMINAL) -> RobotModel:
+        """The robot's MJCF at the terrain's spawn pose moved by ``start``."""
+        realisation = robot if isinstance(robot, Realisation) else realise(robot)
+        return robot_mjcf(realisation, self.spawn(realisation, start), self.physics,
+                          self._terrain_xml, start.heading)
+
+    def root_qpos(self, built: RobotModel, realisation: Realisation,
+                  start: Start) -> np.ndarray:
+        """``(7,)`` the root's free-joint position and quaternion (w x y z) at ``start``.
+
+        Exactly the ``qpos0`` MuJoCo compiles from :meth:`mjcf` at that start (the MJCF
+        writes every number with 17 significant digits).
+        """
+        frame = spawn_frame(self.spawn(realisation, start),
+                            start.heading).compose(built.plan.pieces[0].frame)
+        x, y, z, w = frame.quaternion()
+        qpos: np.ndarray = np.array([*frame.position, w, x, y, z])
+        return qpos
 
     def add(self, robot: Morphology | Realisation, start: Start = NOMINAL) -> MujocoRobot:
-        """Compiles the robot on the terrain and returns its handle, at rest.
+        """Compiles the robot on the terrain and returns its handle, at rest at ``start``.
+
+        The model is always compiled at the nominal start and the robot then put at
+        ``start`` (:meth:`MujocoRobot.place`), so a robot has one model whatever its
+        start. (MuJoCo derives constants such as ``dof_invweight0`` from the pose a model is
+        compiled in; compiled at each start they would differ by about 1e-14, which a
+        chaotic gait amplifies.)
 
         Raises
         ------
@@ -118,11 +149,30 @@ class MujocoWorld:
             that as "unstable").
         """
         realisation = robot if isinstance(robot, Realisation) else realise(robot)
-        built = self.mjcf(realisation, start)
-        return MujocoRobot(self, built, compile_model(built.xml), realisation)
+        built = self.mjcf(realisation)
+        handle = MujocoRobot(self, built, compile_model(built.xml), realisation)
+        if not start.nominal:
+            handle.place(self.root_qpos(built, realisation, start))
+        return handle
+
+    def reused(self, realisation: Realisation, start: Start = NOMINAL) -> MujocoRobot:
+        """:meth:`add`, reusing the model of the realisation this world compiled last.
+
+        The starts of a robust fitness (consecutive simulations of one realisation) share
+        one compiled model: the robot is put back at rest at ``start``, the state
+        :meth:`add` would give. The handle is the world's, valid until the next call.
+        """
+        last = self._last
+        if last is not None and last.realisation is realisation:
+            last.place(self.root_qpos(last.built, realisation, start))
+            return last
+        self._last = None  # a model MuJoCo rejects leaves no stale robot behind
+        self._last = self.add(realisation, start)
+        return self._last
 
     def close(self) -> None:
-        """Nothing to release (models live with their robots); for symmetry with World."""
+        """Forgets the reused model (:meth:`reused`); for symmetry with World."""
+        self._last = None
 
     def __repr__(self) -> str:
         """The world as ``MujocoWorld(terrain=...)``."""
@@ -169,6 +219,16 @@ class MujocoRobot:
     def n_joints(self) -> int:
         """Number of servo joints."""
         return len(self._qpos)
+
+    def place(self, root_qpos: np.ndarray) -> None:
+        """Puts the robot at rest with its root at ``root_qpos`` ``(7,)``, joints at 0.
+
+        MuJoCo's whole state is reset (time, velocities, controls, warnings, warm start).
+        """
+        mj = self.world.mujoco
+        mj.mj_resetData(self.model, self.data)
+        self.data.qpos[:7] = root_qpos
+        mj.mj_forward(self.model, self.data)
 
     def set_targets(self, targets: list[float] | np.ndarray) -> None:
         """Position targets (rad), one per joint, under the physics' speed cap.
@@ -346,7 +406,7 @@ def simulate(world: MujocoWorld, morphology: Morphology | Realisation,
     info: dict[str, Any] = {"realised_modules": len(realisation.modules),
                             "unrealised_modules": len(realisation.unrealised)}
     try:
-        robot = world.add(realisation, start=start)
+        robot = world.reused(realisation, start=start)
     except ValueError as exc:  # MuJoCo rejects the model
         info.update(steps=0, wall_time=time.perf_counter() - start_time)
         message = " ".join(str(exc).split())
