@@ -29,9 +29,9 @@ ENGINE_SPECIFIC = "engine-specific"
 #: The verdicts of a cross-engine audit, in the order they are tried.
 CROSS_ENGINE_VERDICTS = (*VERDICTS[:-1], ENGINE_SPECIFIC, VERDICTS[-1])
 #: MuJoCo's median fitness over PyBullet's that a robot trusted in both engines may
-#: have: within a factor of two of the typical ratio, 0.9. Measured on the 27 robots that
-#: walk in both (``benchmarks/results/cross-engine``: 10 elites of PyBullet runs, 17 of
-#: MuJoCo runs): 0.33 to 1.51, median 0.90, 26 of them inside.
+#: have: within a factor of two of the typical ratio, 0.9. Measured on the 33 elites that
+#: walk in both (``benchmarks/results/cross-engine``: 10 of PyBullet runs and 6 of MuJoCo
+#: runs there, 17 of the MuJoCo study's runs): 0.33 to 1.53, median 0.93, 31 inside.
 MUJOCO_OVER_PYBULLET = (0.45, 1.8)
 #: Columns of the other engine's audit kept in the cross-engine row.
 OTHER_COLUMNS = ("median_fitness", "spread", "verdict", "why")
