@@ -310,8 +310,10 @@ class Locomotion(Task):
         status = np.full(n, "ok", dtype=object)
         errors = np.full(n, None, dtype=object)
         # MuJoCo: consecutive rows of one genome (its starts) share one realisation,
-        # hence one compiled model; PyBullet realises with its physics' own settings.
-        shares = isinstance(self.physics, MujocoPhysics)
+        # hence one compiled model; PyBullet realises with its physics' own settings, and
+        # a subclass with a simulate of its own (the surrogate) is left to it.
+        shares = (isinstance(self.physics, MujocoPhysics)
+                  and type(self).simulate is Locomotion.simulate)
         shared: tuple[Morphology, Realisation] | None = None
         for i, genome in enumerate(genomes):
             if not isinstance(genome, Morphology):

@@ -83,3 +83,12 @@ def test_split_rows_give_the_bits_of_one_evaluation() -> None:
     assert np.array_equal(whole.info["fitness_samples"], split.info["fitness_samples"],
                           equal_nan=True)
     assert np.array_equal(whole.fitness, split.fitness, equal_nan=True)
+
+
+def test_a_task_with_its_own_simulate_keeps_it_on_mujoco() -> None:
+    from qdmod.robots.surrogate import SurrogateLocomotion
+
+    genomes = object_array(random_robots(3, 35))
+    robust = SurrogateLocomotion(engine="mujoco", samples=2, **SHORT).evaluate(genomes)
+    formula = SurrogateLocomotion(**SHORT).evaluate(genomes)
+    assert np.array_equal(robust.fitness, formula.fitness)  # the formula knows no start
