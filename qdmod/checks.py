@@ -77,9 +77,12 @@ def _integer_range(minimum: int | None, maximum: int | None) -> str:
     return "an integer"
 
 
-def shown(value: Any) -> str:
-    """``repr(value)``, huge integers and long texts cut, for an error message."""
-    if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 64:
+def shown(value: Any, max_bits: int = 64) -> str:
+    """``repr(value)``, huge integers and long texts cut, for an error message.
+
+    An integer of more than ``max_bits`` bits is named by its size, not its digits.
+    """
+    if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > max_bits:
         return f"an integer of {value.bit_length()} bits"
     try:
         text = repr(value)

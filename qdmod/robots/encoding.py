@@ -65,7 +65,14 @@ from qdmod.errors import MorphologyError as MorphologyError  # re-exported, see 
 from qdmod.robots.controller import BOUNDS, PARAMETERS, WaveController
 from qdmod.robots.modules import MODULE_TYPES, RECT, free_face_names
 from qdmod.robots.morphology import FORMAT as FORMAT
-from qdmod.robots.morphology import MAX_DEPTH, MAX_MODULES, Module, Morphology, child_faces
+from qdmod.robots.morphology import (
+    MAX_DEPTH,
+    MAX_MODULES,
+    Module,
+    Morphology,
+    child_faces,
+    shown_value,
+)
 from qdmod.robots.morphology import VERSION as VERSION
 from qdmod.robots.morphology import body_json as body_json
 from qdmod.robots.morphology import canonical_hash as canonical_hash
@@ -86,17 +93,6 @@ _REQUIRED_NODE_KEYS = ("type", "rotation", "children")
 # --------------------------------------------------------------------------- validation
 
 
-def _show(value: Any) -> str:
-    """``repr(value)`` cut to 80 characters (an int of thousands of digits included)."""
-    if isinstance(value, int) and value.bit_length() > 256:
-        return f"an integer of {value.bit_length()} bits"
-    try:
-        text = repr(value)
-    except Exception:  # a repr that fails must not hide the real problem
-        text = f"<{type(value).__name__}>"
-    return text if len(text) <= 80 else text[:77] + "..."
-
-
 def _as_float(value: Any) -> float:
     """A real number as a float; ints too large for a float become +-inf."""
     try:
@@ -115,7 +111,7 @@ def _check_value(name: str, value: Any, path: str, number: str) -> float:
     lo, hi = BOUNDS[name]
     if not lo <= as_float <= hi:
         raise MorphologyError(
-            f"{path}: controller {name} = {_show(value)} is out of bounds [{lo}, {hi}]"
+            f"{path}: controller {name} = {shown_value(value)} is out of bounds [{lo}, {hi}]"
         )
     return as_float
 
@@ -123,7 +119,7 @@ def _check_value(name: str, value: Any, path: str, number: str) -> float:
 def _check_kind(module: Module, path: str, is_root: bool) -> None:
     if not isinstance(module.kind, str) or module.kind not in MODULE_TYPES:
         raise MorphologyError(
-            f"{path}: unknown module type {_show(module.kind)} (valid types: "
+            f"{path}: unknown module type {shown_value(module.kind)} (valid types: "
             f"{', '.join(MODULE_TYPES)})"
         )
     if is_root and module.kind != RECT:
@@ -134,7 +130,7 @@ def _check_rotation(module: Module, path: str) -> None:
     rotation = module.rotation
     if not is_integer(rotation) or not 0 <= rotation <= 3:
         raise MorphologyError(
-            f"{path}: rotation must be an int in 0..3 (quarter turns), got {_show(rotation)}"
+            f"{path}: rotation must be an int in 0..3 (quarter turns), got {shown_value(rotation)}"
         )
 
 
@@ -152,7 +148,7 @@ def _check_controller(module: Module, path: str) -> None:
         )
     for name in PARAMETERS:
         value = getattr(controller, name)
-        _check_value(name, value, path, _show(value))
+        _check_value(name, value, path, shown_value(value))
 
 
 def _owner(kind: str, is_root: bool) -> str:
@@ -170,10 +166,10 @@ def _check_children(module: Module, path: str, is_root: bool) -> None:
     offered = free_face_names(module.kind, is_root)
     for face, child in module.children.items():
         if not isinstance(face, str):
-            raise MorphologyError(f"{path}: face names must be strings, got {_show(face)}")
+            raise MorphologyError(f"{path}: face names must be strings, got {shown_value(face)}")
         if face not in offered:
             raise MorphologyError(
-                f"{path}.{face}: face {_show(face)} is not offered by "
+                f"{path}.{face}: face {shown_value(face)} is not offered by "
                 f"{_owner(module.kind, is_root)} "
                 f"(faces: {', '.join(offered)})"
             )
@@ -260,7 +256,7 @@ def _check_keys(obj: dict[str, Any], allowed: frozenset[str], required: tuple[st
     missing = [k for k in required if k not in obj]
     if missing:
         raise MorphologyError(f"{what}: missing key {missing[0]!r}")
-    unknown = sorted(k if isinstance(k, str) else _show(k) for k in obj if k not in allowed)
+    unknown = sorted(k if isinstance(k, str) else shown_value(k) for k in obj if k not in allowed)
     if unknown:
         raise MorphologyError(f"{what}: unknown key {unknown[0]!r}")
 
@@ -271,7 +267,7 @@ def _parse_controller(value: Any, path: str) -> WaveController:
     _check_keys(obj, params, PARAMETERS, f"{path}: controller")
     for name in PARAMETERS:
         if isinstance(obj[name], float) and math.isinf(obj[name]):
-            raise MorphologyError(f"{path}: controller {name} is {_show(obj[name])}, "
+            raise MorphologyError(f"{path}: controller {name} is {shown_value(obj[name])}, "
                                   "must be finite")
         _check_value(name, obj[name], path, _type_name(obj[name]))
     try:
@@ -299,7 +295,7 @@ def _parse_node(value: Any, path: str, depth: int = 0) -> Module:
     if not is_integer(rotation):
         raise MorphologyError(
             f"{path}: rotation must be an int in 0..3, got {_type_name(rotation)} "
-            f"{_show(rotation)}"
+            f"{shown_value(rotation)}"
         )
     children = _require_object(node["children"], f"{path}: children")
     controller = None
@@ -345,11 +341,12 @@ def from_dict(
         if "format" not in doc:
             raise MorphologyError(f"morphology document: missing key 'format' ({FORMAT!r})")
         raise MorphologyError(
-            f"not a morphology document: format is {_show(doc['format'])}, expected {FORMAT!r}"
+            f"not a morphology document: format is {shown_value(doc['format'])}, "
+            f"expected {FORMAT!r}"
         )
     version = doc.get("version")
     if not is_integer(version) or version != VERSION:
-        what = "missing" if "version" not in doc else _show(version)
+        what = "missing" if "version" not in doc else shown_value(version)
         raise MorphologyError(
             f"unsupported morphology version {what} (this reader reads version {VERSION})"
         )

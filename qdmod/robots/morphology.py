@@ -175,6 +175,15 @@ class Morphology:
 # --------------------------------------------------------------------------- canonical form
 
 
+def shown_value(value: Any) -> str:
+    """A genome's value for an error message: ``repr`` cut to 80 characters.
+
+    An integer of more than 256 bits is named by its size, so that an int of thousands
+    of digits cannot flood the message (:func:`qdmod.checks.shown`).
+    """
+    return shown(value, max_bits=256)
+
+
 def _json_value(value: Any, path: str, field: str) -> Any:
     """A node's value as JSON can hold it (numpy numbers as Python ones), or an error."""
     if is_integer(value):
@@ -187,7 +196,7 @@ def _json_value(value: Any, path: str, field: str) -> Any:
     if value is None or isinstance(value, str | bool):
         return value
     raise MorphologyError(
-        f"{path}: {field} {shown(value)} (a {type(value).__name__}) cannot be written as JSON"
+        f"{path}: {field} {shown_value(value)} (a {type(value).__name__}) cannot be written as JSON"
     )
 
 
@@ -224,7 +233,7 @@ def _node_dict(module: Any, is_root: bool, path: str, ancestors: set[int]) -> di
         )
     for face in module.children:
         if not isinstance(face, str):
-            raise MorphologyError(f"{path}: face names must be strings, got {shown(face)}")
+            raise MorphologyError(f"{path}: face names must be strings, got {shown_value(face)}")
     node: dict[str, Any] = {
         "type": _json_value(module.kind, path, "type"),
         "rotation": _json_value(module.rotation, path, "rotation"),
