@@ -24,7 +24,10 @@ otherwise the verdict is "inconclusive", never "not reproduced". In order:
 * a claim that no pair differs (:func:`none_differ`) is **not reproduced** when a test is
   significant, else **inconclusive** when a test is underpowered, else **reproduced**;
 * a threshold (:func:`at_least`) is reproduced or not, with no test;
-* a claim about strategies without runs is **not measured**.
+* a claim about strategies without runs is **not measured**: every group a claim
+  compares must have runs, since a missing group may be the winner, and its pairs add
+  to the Holm correction of the others (a suite stopped part-way reports what its
+  present groups show so far as evidence, never as a verdict).
 """
 
 from __future__ import annotations
@@ -172,8 +175,26 @@ def _present(frame: pd.DataFrame, groups: Sequence[str]) -> list[str]:
     return [g for g in groups if (frame["group"] == g).any()]
 
 
-def _not_measured(claim: str, present: Sequence[str]) -> Finding:
-    return Finding(claim, NOT_MEASURED, f"runs of {', '.join(present) or 'none'} only")
+def _not_measured(claim: str, present: Sequence[str], groups: Sequence[str],
+                  frame: pd.DataFrame | None = None, column: str = "") -> Finding:
+    """A claim on ``groups`` of which only ``present`` have runs (``frame``: their means)."""
+    missing = [g for g in groups if g not in present]
+    evidence = f"runs of {', '.join(present) or 'none'} only"
+    if missing:
+        evidence += (f"; {', '.join(missing)}, which the claim compares, "
+                     f"{'has' if len(missing) == 1 else 'have'} none")
+    if frame is not None and present:
+        evidence += f"; so far: means {_means_text(_means(frame, column, present))}"
+    return Finding(claim, NOT_MEASURED, evidence)
+
+
+def _unmeasured(claim: str, frame: pd.DataFrame, column: str,
+                groups: Sequence[str]) -> Finding | None:
+    """"Not measured" when a group of ``groups`` has no runs (or fewer than two are given)."""
+    present = _present(frame, groups)
+    if len(present) < max(2, len(groups)):
+        return _not_measured(claim, present, groups, frame, column)
+    return None
 
 
 def best_of(claim: str, frame: pd.DataFrame, column: str, winner: str,
@@ -194,13 +215,17 @@ def best_of(claim: str, frame: pd.DataFrame, column: str, winner: str,
     winner : str
         The group the paper found best.
     groups : sequence of str
-        All groups compared (``winner`` among them).
+        All groups the claim compares (``winner`` among them). Each must have runs in
+        ``frame``: with one missing the claim is "not measured".
     lowest : bool
         The claim is about the lowest mean instead.
     """
-    present = _present(frame, groups)
-    if winner not in present or len(present) < 2:
-        return _not_measured(claim, present)
+    if winner not in groups:
+        raise ValueError(f"the winner {winner!r} is not among the groups {list(groups)}")
+    unmeasured = _unmeasured(claim, frame, column, groups)
+    if unmeasured is not None:
+        return unmeasured
+    present = list(groups)
     means = _means(frame, column, present)
     sign = -1.0 if lowest else 1.0
     tests = pairwise_mannwhitney(_samples(frame, column, present))
@@ -226,11 +251,13 @@ def all_differ(claim: str, frame: pd.DataFrame, column: str,
     """Checks that every pair of groups differs significantly in ``column``.
 
     "Reproduced" when every test is significant; otherwise "inconclusive" when a test is
-    underpowered, else "not significant".
+    underpowered, else "not significant". "Not measured" while a group of ``groups`` has
+    no runs.
     """
-    present = _present(frame, groups)
-    if len(present) < 2:
-        return _not_measured(claim, present)
+    unmeasured = _unmeasured(claim, frame, column, groups)
+    if unmeasured is not None:
+        return unmeasured
+    present = list(groups)
     tests = pairwise_mannwhitney(_samples(frame, column, present))
     powered = _power_of(tests, tests)
     evidence = f"means: {_means_text(_means(frame, column, present))}; Holm: {_p_text(tests)}"
@@ -248,11 +275,13 @@ def none_differ(claim: str, frame: pd.DataFrame, column: str,
     A significant test gives "not reproduced". Absence of a difference is only evidence
     when a difference could have been detected: with a test that cannot reach
     significance or whose power is below :data:`MIN_POWER` the verdict is
-    "inconclusive", else "reproduced".
+    "inconclusive", else "reproduced". "Not measured" while a group of ``groups`` has no
+    runs.
     """
-    present = _present(frame, groups)
-    if len(present) < 2:
-        return _not_measured(claim, present)
+    unmeasured = _unmeasured(claim, frame, column, groups)
+    if unmeasured is not None:
+        return unmeasured
+    present = list(groups)
     tests = pairwise_mannwhitney(_samples(frame, column, present))
     powered = _power_of(tests, tests)
     evidence = f"means: {_means_text(_means(frame, column, present))}; Holm: {_p_text(tests)}"

@@ -52,6 +52,9 @@ from qdmod.robots.physics import Physics
 from qdmod.task import REPLAYABLE
 
 ORDER = list(PAPER_STRATEGIES.values())  # SOFO, MOFD, QDSA
+#: The transfer runs that continue QDSA's population (the paper's dagger runs) and QDSA's
+#: own: the groups of the paper's claim that they do not differ.
+SEEDED_FROM_QDSA = ["SOFO†", "MOFD†", "QDSA"]
 #: The ratios of the paper's own scale, by name (the report's header).
 PAPER_RATIOS = SCALES["paper"].ratios()
 #: The per-run columns of the summary table, with their labels (under physics; see
@@ -276,12 +279,12 @@ def _performance(root: Path, specs: Sequence[RunSpec], table: pd.DataFrame, out:
                  else "fitness") + " and descriptors.*", ""]
     found = [
         check.best_of("QDSA (MAP-Elites) evolves the highest-performing robots",
-                      perf, "best_fitness", "QDSA", present),
+                      perf, "best_fitness", "QDSA", ORDER),
         check.best_of("QDSA generates the largest morphological diversity "
                       "(coverage of reachable cells)", perf, "coverage_reachable", "QDSA",
-                      present),
+                      ORDER),
         check.all_differ("The QD-scores of all three strategies differ significantly",
-                         perf, "qd_score", present),
+                         perf, "qd_score", ORDER),
         check.at_least("Only QDSA consistently fills every reachable niche (its mean "
                        "coverage of reachable cells)",
                        float(perf.loc[perf["group"] == "QDSA", "coverage_reachable"].mean())
@@ -368,12 +371,12 @@ def _genealogy(root: Path, specs: Sequence[RunSpec], table: pd.DataFrame
     lines += model_lines
     found = [
         check.best_of("SOFO's generational replacement gives the youngest population",
-                      perf, "age", "SOFO", present, lowest=True),
-        *_ancestor_findings(perf, present),
+                      perf, "age", "SOFO", ORDER, lowest=True),
+        *_ancestor_findings(perf, ORDER),
         check.best_of("QDSA's ancestors cover the largest area of the descriptor space",
-                      perf, "ancestry_coverage_reachable", "QDSA", present),
+                      perf, "ancestry_coverage_reachable", "QDSA", ORDER),
         check.best_of("QDSA's ancestors are both diverse and high-performing "
-                      "(ancestry QD-score)", perf, "ancestry_qd_score", "QDSA", present),
+                      "(ancestry QD-score)", perf, "ancestry_qd_score", "QDSA", ORDER),
         check.at_least("Ancestry coverage and QD-score predict maximum fitness (linear model "
                        f"`{PAPER_MODEL.formula}` over {PAPER_MODEL.points}, the reading of "
                        "the paper's wording; the other specifications' R² in section 3)",
@@ -396,8 +399,6 @@ def _transfer(table: pd.DataFrame, specs: Sequence[RunSpec], out: Path,
     found = []
     for terrain in terrains:
         part = transfer[transfer["terrain"] == terrain]
-        own = [g for g in ORDER if (part["group"] == g).any()]
-        seeded = [g for g in ["SOFO†", "MOFD†", "QDSA"] if (part["group"] == g).any()]
         met, robots = int(part["met_terrain"].sum()), int(part["first_robots"].sum())
         lines += [f"### {terrain}", "",
                   f"Robots that met the terrain: {met} of the {robots} flat-ground robots "
@@ -422,9 +423,9 @@ def _transfer(table: pd.DataFrame, specs: Sequence[RunSpec], out: Path,
         lines += [markdown_table(summary), ""]
         found += [
             check.best_of(f"QDSA regains the best fitness after the transfer to {terrain}",
-                          part, "best_fitness", "QDSA", own),
+                          part, "best_fitness", "QDSA", ORDER),
             check.none_differ(f"From QDSA's population, SOFO, MOFD and QDSA do not differ "
-                              f"on {terrain}", part, "best_fitness", seeded),
+                              f"on {terrain}", part, "best_fitness", SEEDED_FROM_QDSA),
         ]
     figure = transfer_fitness(transfer, terrains, groups,
                               ylabel=fitness_label(specs, "final best fitness"))
@@ -485,7 +486,7 @@ def _sweep(table: pd.DataFrame, specs: Sequence[RunSpec], out: Path,
               "*Mean final best fitness over the sweep's grid.*", ""]
     found = [check.best_of("QDSA is on average better than SOFO and MOFD, whatever the "
                            "parameters (all sweep runs pooled)", sweep, "best_fitness",
-                           "QDSA", present)]
+                           "QDSA", ORDER)]
     return lines, found
 
 

@@ -123,8 +123,35 @@ def test_a_missing_group_is_not_measured() -> None:
     frame = _frame({"A": [1, 2, 3]})
     assert findings.best_of("B", frame, "value", "B", ["A", "B"]).verdict == \
         findings.NOT_MEASURED
+    with pytest.raises(ValueError, match="the winner 'D' is not among the groups"):
+        findings.best_of("D", frame, "value", "D", ["A", "B"])
     assert findings.at_least("r2", float("nan"), 0.8, "R²").verdict == findings.NOT_MEASURED
     assert findings.at_least("r2", 0.9, 0.8, "R²").verdict == findings.REPRODUCED
+
+
+def test_a_claim_on_three_groups_is_not_measured_while_one_has_no_runs() -> None:
+    # A and B apart with every test significant, C not run yet (a suite stopped part-way):
+    # C may be the winner, and its pairs would change Holm's correction of A against B
+    frame = _frame({"A": list(range(8)), "B": list(range(100, 108))})
+    checks = [findings.best_of("B is best", frame, "value", "B", ["A", "B", "C"]),
+              findings.best_of("A is lowest", frame, "value", "A", ["A", "B", "C"],
+                               lowest=True),
+              findings.all_differ("all differ", frame, "value", ["A", "B", "C"]),
+              findings.none_differ("none differ", frame, "value", ["A", "B", "C"])]
+    for found in checks:
+        assert found.verdict == findings.NOT_MEASURED, found
+        assert found.evidence == ("runs of A, B only; C, which the claim compares, has "
+                                  "none; so far: means A 3.5, B 103.5"), found
+    # the same data on the two groups they hold decide
+    assert findings.best_of("B is best", frame, "value", "B", ["A", "B"]).verdict == \
+        findings.REPRODUCED
+    assert findings.all_differ("all differ", frame, "value", ["A", "B"]).verdict == \
+        findings.REPRODUCED
+    assert findings.none_differ("none differ", frame, "value", ["A", "B"]).verdict == \
+        findings.NOT_REPRODUCED
+    two_missing = findings.all_differ("all", frame.iloc[:8], "value", ["A", "B", "C"])
+    assert two_missing.evidence.startswith("runs of A only; B, C, which the claim "
+                                           "compares, have none")
 
 
 def test_the_sweep_model_picks_the_grid_point_with_the_highest_fitness() -> None:

@@ -95,6 +95,34 @@ def test_the_report_has_every_section_figure_and_finding(suite: tuple[Path, str]
                                                          strict=True))
 
 
+def test_a_suite_without_one_strategys_runs_gives_no_verdict_comparing_it(
+        suite: tuple[Path, str], tmp_path: Path) -> None:
+    """A suite stopped before QDSA's performance runs: every claim that compares the three
+    strategies is "not measured", though SOFO's and MOFD's runs alone are tested."""
+    out = tmp_path / "partial"
+    shutil.copytree(suite[0], out, symlinks=True)
+    specs = plan(SMOKE)
+    qdsa = {s.key for s in specs if s.experiment == "performance" and s.strategy == "map-elites"}
+    removed = [s for s in specs if s.key in qdsa or s.source in qdsa]  # and runs from them
+    for spec in removed:
+        shutil.rmtree(run_directory(out, spec))
+        finished_path(out, spec).unlink(missing_ok=True)
+    with contextlib.redirect_stdout(io.StringIO()):
+        assert main(["bench", "paper", "--scale", "smoke", "--out", str(out),
+                     "--report-only", "--formats", "png"]) == 0
+    report = (out / "report.md").read_text()
+    assert f"Runs complete: {len(specs) - len(removed)} of {len(specs)};" in report
+    found = pd.read_csv(out / "findings.csv").set_index("claim")
+    for claim in ("The QD-scores of all three strategies differ significantly",
+                  "SOFO's generational replacement gives the youngest population",
+                  "SOFO's robots have by far the most ancestors (counted distinct: "
+                  "`num_ancestors`)"):
+        assert found.loc[claim, "verdict"] == "not measured", claim
+        assert found.loc[claim, "evidence"].startswith(
+            "runs of SOFO, MOFD only; QDSA, which the claim compares, has none; so far: "
+            "means SOFO "), claim
+
+
 def test_each_performance_runs_best_robots_are_reevaluated_audited_and_packed(
         suite: tuple[Path, str]) -> None:
     """The scale's ``check_top`` best robots of every robot performance run, not others."""
