@@ -509,7 +509,8 @@ VERDICTS_TEXT = (
     "*reproduced* when every test is significant (else *inconclusive* or *not "
     "significant*); a claim of no difference is *not reproduced* when a test is "
     "significant and *reproduced* when none is and the tests had that power. A threshold "
-    "(R², coverage) is *reproduced* or *not reproduced* as the value stands.")
+    "(R², coverage) is *reproduced* or *not reproduced* as the value stands. A claim is "
+    "*not measured* while a strategy it compares has no runs.")
 
 
 def _suite_physics(root: Path) -> Physics:
