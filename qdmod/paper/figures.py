@@ -6,6 +6,7 @@ strategy, and the paper's best-robots figure.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
@@ -121,6 +122,11 @@ class RobotPanel:
     surrogate : bool
         Whether it was evolved on the surrogate task: its caption then says "surrogate
         fitness", without a unit.
+    median : float
+        Its median fitness over the re-evaluation's fresh starts (``reevaluation.csv``;
+        NaN when the run was not re-evaluated).
+    verdict : str
+        Its ``qdmod audit`` verdict (``audit.csv``; empty when the run was not audited).
     """
 
     strategy: str
@@ -130,19 +136,27 @@ class RobotPanel:
     image: np.ndarray | None = None
     note: str = ""
     surrogate: bool = False
+    median: float = math.nan
+    verdict: str = ""
 
     @property
     def caption(self) -> str:
-        """Its title line: the run and the fitness, e.g. ``r3: 1.234 m``.
+        """Its title line: the run and the recorded fitness, e.g. ``r3: 1.234 m``.
 
-        A surrogate-evolved robot reads ``r3: surrogate fitness 1.234``; a robot without
-        a fitness (not pictured) just its run.
+        With a re-evaluation and an audit it adds both, so a lucky or chaotic best robot
+        says so under its picture: ``r3: 1.234 m, median 1.180, chaotic``. A
+        surrogate-evolved robot reads ``r3: surrogate fitness 1.234``; a robot without a
+        fitness (not pictured) just its run.
         """
         if not np.isfinite(self.fitness):
             return self.run
         if self.surrogate:
-            return f"{self.run}: surrogate fitness {self.fitness:.3f}"
-        return f"{self.run}: {self.fitness:.3f} m"
+            caption = f"{self.run}: surrogate fitness {self.fitness:.3f}"
+        else:
+            caption = f"{self.run}: {self.fitness:.3f} m"
+        if np.isfinite(self.median):
+            caption += f", median {self.median:.3f}"
+        return caption + (f", {self.verdict}" if self.verdict else "")
 
 
 def best_robots(panels: Sequence[RobotPanel], strategies: Sequence[str]) -> Figure:

@@ -26,6 +26,7 @@ with optional_import("statsmodels", extra="analysis", purpose="the paper's repor
     import statsmodels.formula.api as smf
 
 from qdmod.analysis.ancestry import population_ancestry
+from qdmod.analysis.corrected import TABLE_FILE as REEVALUATION_FILE
 from qdmod.analysis.corrected import corrected_table
 from qdmod.analysis.figures import save_figure
 from qdmod.analysis.report import (
@@ -179,6 +180,9 @@ def _figure(out: Path, name: str, fig: Any, formats: Sequence[str]) -> str:
 
 #: Runs per strategy shown in the best-robots figure (the paper's three best).
 BEST_RUNS = 3
+#: What the best-robots figure's captions add to the recorded fitness, where the run has it.
+CHECKED_CAPTION = (", where the run was checked its median over the re-evaluation's fresh "
+                   "starts and its `qdmod audit` verdict (only *walks* is trusted),")
 
 
 def best_robot_panels(root: Path, specs: Sequence[RunSpec], table: pd.DataFrame,
@@ -224,9 +228,31 @@ def best_robot_panels(root: Path, specs: Sequence[RunSpec], table: pd.DataFrame,
                 note = ""
             except (ValueError, RuntimeError) as exc:
                 image, note = None, f"no picture: {exc}"
+            median, verdict = _checked(directory, int(robot["id"]))
             panels.append(RobotPanel(strategy, label, float(robot["fitness"]), descriptors,
-                                     image, note, surrogate=surrogate))
+                                     image, note, surrogate=surrogate, median=median,
+                                     verdict=verdict))
     return panels
+
+
+def _checked(directory: Path, ident: int) -> tuple[float, str]:
+    """A robot's median over the re-evaluation's fresh starts and its audit verdict.
+
+    NaN and "" where the run has no such file or the file no row for the robot.
+    """
+    median, verdict = np.nan, ""
+    for name, column in ((REEVALUATION_FILE, "median"), (AUDIT_FILE, "verdict")):
+        path = directory / name
+        if not path.is_file():
+            continue
+        table = pd.read_csv(path)
+        rows = table.loc[table["id"] == ident, column]
+        if len(rows) and pd.notna(rows.iloc[0]):
+            if column == "median":
+                median = float(rows.iloc[0])
+            else:
+                verdict = str(rows.iloc[0])
+    return median, verdict
 
 
 def _performance(root: Path, specs: Sequence[RunSpec], table: pd.DataFrame, out: Path,
@@ -276,7 +302,7 @@ def _performance(root: Path, specs: Sequence[RunSpec], table: pd.DataFrame, out:
               "and pictured once settled, with its recorded "
               + ("surrogate fitness (the formula it was evolved on, no unit; not a "
                  "distance under the physics pictured)" if is_surrogate(specs)
-                 else "fitness") + " and descriptors.*", ""]
+                 else "fitness") + CHECKED_CAPTION + " and descriptors.*", ""]
     found = [
         check.best_of("QDSA (MAP-Elites) evolves the highest-performing robots",
                       perf, "best_fitness", "QDSA", ORDER),

@@ -192,6 +192,13 @@ def test_the_best_robots_are_each_strategys_best_runs_pictured(
         population = pd.read_csv(out / "runs" / best["key"] / "population.csv")
         assert panel.fitness == population["fitness"].max()
         assert set(panel.descriptors) == {"rect_modules", "servo_modules"}
+        # with what the run's check found of it: its median and its audit verdict
+        robot = population.loc[population["fitness"].idxmax(), "id"]
+        checked = pd.read_csv(out / "runs" / best["key"] / "reevaluation.csv")
+        assert panel.median == checked.loc[checked["id"] == robot, "median"].item()
+        audited = pd.read_csv(out / "runs" / best["key"] / "audit.csv")
+        assert panel.verdict == audited.loc[audited["id"] == robot, "verdict"].item()
+        assert panel.caption.endswith(f", median {panel.median:.3f}, {panel.verdict}")
         assert panel.image is not None and panel.image.shape == (360, 480, 3)
         assert panel.image.std() > 5          # a scene, not a blank frame
     assert len(best_robot_panels(out, plan(SMOKE), perf)) == 3 * SMOKE.repetitions

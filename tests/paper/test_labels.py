@@ -47,6 +47,17 @@ def test_a_surrogate_robots_caption_says_surrogate_fitness() -> None:
     assert titles == ["r1: 0.500 m\nrect modules 1", "r3: surrogate fitness 1.234\nrect modules 2"]
 
 
+def test_a_checked_robots_caption_gives_its_median_and_verdict() -> None:
+    image = np.zeros((8, 8, 3), np.uint8)
+    lucky = RobotPanel("SOFO", "r2", 2.0006, {"rect_modules": 8.0}, image, median=1.2297,
+                       verdict="lucky start")
+    assert lucky.caption == "r2: 2.001 m, median 1.230, lucky start"
+    assert RobotPanel("SOFO", "r2", 2.0006, {}, image, verdict="walks").caption == \
+        "r2: 2.001 m, walks"
+    assert RobotPanel("QDSA", "r0", 0.5, {}, image, median=0.25,
+                      surrogate=True).caption == "r0: surrogate fitness 0.500, median 0.250"
+
+
 def test_the_sweep_grid_takes_its_fitness_label() -> None:
     sweep = pd.DataFrame({"strategy": "QDSA", "p_morph": [0.1, 0.1, 0.4, 0.4],
                           "sigma": [0.01, 0.05, 0.01, 0.05], "best_fitness": [1, 2, 3, 4.0]})
