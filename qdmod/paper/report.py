@@ -181,8 +181,9 @@ def _figure(out: Path, name: str, fig: Any, formats: Sequence[str]) -> str:
 #: Runs per strategy shown in the best-robots figure (the paper's three best).
 BEST_RUNS = 3
 #: What the best-robots figure's captions add to the recorded fitness, where the run has it.
-CHECKED_CAPTION = (", where the run was checked its median over the re-evaluation's fresh "
-                   "starts and its `qdmod audit` verdict (only *walks* is trusted),")
+CHECKED_CAPTION = (", then (where the run was checked) its median over the re-evaluation's "
+                   "fresh starts and its `qdmod audit` verdict (only *walks* is trusted), "
+                   "and its")
 
 
 def best_robot_panels(root: Path, specs: Sequence[RunSpec], table: pd.DataFrame,
@@ -302,7 +303,7 @@ def _performance(root: Path, specs: Sequence[RunSpec], table: pd.DataFrame, out:
               "and pictured once settled, with its recorded "
               + ("surrogate fitness (the formula it was evolved on, no unit; not a "
                  "distance under the physics pictured)" if is_surrogate(specs)
-                 else "fitness") + CHECKED_CAPTION + " and descriptors.*", ""]
+                 else "fitness") + CHECKED_CAPTION + " descriptors.*", ""]
     found = [
         check.best_of("QDSA (MAP-Elites) evolves the highest-performing robots",
                       perf, "best_fitness", "QDSA", ORDER),
