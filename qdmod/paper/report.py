@@ -241,19 +241,19 @@ def _checked(directory: Path, ident: int) -> tuple[float, str]:
 
     NaN and "" where the run has no such file or the file no row for the robot.
     """
-    median, verdict = np.nan, ""
-    for name, column in ((REEVALUATION_FILE, "median"), (AUDIT_FILE, "verdict")):
-        path = directory / name
-        if not path.is_file():
-            continue
-        table = pd.read_csv(path)
-        rows = table.loc[table["id"] == ident, column]
-        if len(rows) and pd.notna(rows.iloc[0]):
-            if column == "median":
-                median = float(rows.iloc[0])
-            else:
-                verdict = str(rows.iloc[0])
-    return median, verdict
+    median = _cell(directory / REEVALUATION_FILE, ident, "median")
+    verdict = _cell(directory / AUDIT_FILE, ident, "verdict")
+    return (np.nan if median is None else float(median),
+            "" if verdict is None else str(verdict))
+
+
+def _cell(path: Path, ident: int, column: str) -> Any:
+    """``column`` of the row of individual ``ident`` in the CSV at ``path``, else None."""
+    if not path.is_file():
+        return None
+    table = pd.read_csv(path)
+    rows = table.loc[table["id"] == ident, column]
+    return rows.iloc[0] if len(rows) and pd.notna(rows.iloc[0]) else None
 
 
 def _performance(root: Path, specs: Sequence[RunSpec], table: pd.DataFrame, out: Path,
